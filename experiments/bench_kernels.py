@@ -1,0 +1,176 @@
+"""``ovgjax bench kernels``: batched FMM and Dijkstra against scikit-fmm and scipy.
+
+At the sizes ovgjax uses them: local maps (48x48, 64x64 at 5 cm) and
+whole-house grids (400x400) for FMM; OVGs of 128 and 256 nodes for Dijkstra;
+batches of 1, 64 and 256. The JAX kernels run as one ``jit(vmap(...))`` over
+the batch; the references are called in a Python loop, as a user without
+ovgjax would. Each timing is a median over repeats after compilation. Prints
+a Markdown table and writes JSON.
+
+    python experiments/bench_kernels.py [--quick] [--out results/bench/kernels.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import sys
+
+import jax
+import numpy as np
+
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.config import GRID
+from ovgjax.kernels import dijkstra, fmm_distance
+from ovgjax.testing import (
+    geometric_graph,
+    random_obstacles,
+    rooms_grid,
+    scipy_dijkstra,
+    skfmm_distance,
+)
+
+CELL = GRID.cell_size_m
+
+
+def _fmm_problems(kind: str, side: int, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """A batch of (free, sources): local maps or whole houses, goal at one cell."""
+    frees, srcs = [], []
+    for i in range(batch):
+        if kind == "local":
+            free = random_obstacles((side, side), 0.15, seed=i)
+        else:
+            free = rooms_grid(side, 8, seed=i)
+        src = np.zeros_like(free)
+        rng = np.random.default_rng(1000 + i)
+        cells = np.argwhere(free)
+        src[tuple(cells[rng.integers(len(cells))])] = True
+        frees.append(free)
+        srcs.append(src)
+    return np.stack(frees), np.stack(srcs)
+
+
+def bench_fmm(kind: str, side: int, batch: int, repeats: int, budget_s: float) -> dict:
+    free, src = _fmm_problems(kind, side, batch)
+    # The budget covers the longest path the batch needs (module doc of
+    # ovgjax.kernels.fmm); the loop ends early at convergence.
+    ref = [skfmm_distance(free[i], src[i], CELL) for i in range(batch)]
+    longest = max(np.max(r[np.isfinite(r)]) for r in ref) / CELL
+    num_iters = int(1.5 * longest + 8)
+    solve = jax.jit(
+        jax.vmap(functools.partial(fmm_distance, cell_size=CELL, num_iters=num_iters))
+    )
+    free_d, src_d = jax.device_put(free), jax.device_put(src)
+    dist, converged = solve(free_d, src_d)
+    fin = [np.isfinite(r) for r in ref]
+    err = max(
+        float(np.max(np.abs(np.asarray(dist[i])[f] - r[f]) / np.maximum(r[f], CELL)))
+        for i, (r, f) in enumerate(zip(ref, fin))
+    )
+    t_jax = time_call(lambda: solve(free_d, src_d), repeats, budget_s)
+    t_ref = time_call(
+        lambda: [skfmm_distance(free[i], src[i], CELL) for i in range(batch)],
+        repeats,
+        budget_s,
+        warmup=0,
+    )
+    return {
+        "kernel": "fmm",
+        "case": f"{kind} {side}x{side}",
+        "batch": batch,
+        "num_iters_budget": num_iters,
+        "converged": float(np.mean(np.asarray(converged))),
+        "max_rel_err": err,
+        "jax": t_jax,
+        "reference": "scikit-fmm distance(order=1), Python loop",
+        "ref": t_ref,
+    }
+
+
+def bench_dijkstra(n: int, batch: int, repeats: int, budget_s: float) -> dict:
+    graphs = [geometric_graph(n, int(0.8 * n), seed=i) for i in range(batch)]
+    w = np.stack([g[0] for g in graphs])
+    valid = np.stack([g[1] for g in graphs])
+    src = np.zeros(batch, np.int32)
+    solve = jax.jit(jax.vmap(dijkstra))
+    w_d, v_d, s_d = map(jax.device_put, (w, valid, src))
+    dist = np.asarray(solve(w_d, v_d, s_d)[0])
+    ref = [scipy_dijkstra(w[i], valid[i], 0) for i in range(batch)]
+    err = 0.0
+    for d, r in zip(dist, ref):
+        f = np.isfinite(r)
+        err = max(err, float(np.max(np.abs(d[f] - r[f]) / np.maximum(r[f], 1e-6))))
+    t_jax = time_call(lambda: solve(w_d, v_d, s_d), repeats, budget_s)
+    t_ref = time_call(
+        lambda: [scipy_dijkstra(w[i], valid[i], 0) for i in range(batch)],
+        repeats,
+        budget_s,
+        warmup=0,
+    )
+    return {
+        "kernel": "dijkstra",
+        "case": f"{n} nodes",
+        "batch": batch,
+        "converged": 1.0,
+        "max_rel_err": err,
+        "jax": t_jax,
+        "reference": "scipy.sparse.csgraph.dijkstra, Python loop",
+        "ref": t_ref,
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="ovgjax bench kernels", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="results/bench/kernels.json", help="JSON output path")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per case (median)")
+    parser.add_argument("--budget-s", type=float, default=20.0, help="stop repeating a case after this")
+    parser.add_argument("--batches", default="1,64,256", help="comma-separated batch sizes")
+    parser.add_argument("--quick", action="store_true", help="small set: batches 1 and 64, houses at batch 1")
+    args = parser.parse_args(argv)
+    try:
+        batches = [int(b) for b in args.batches.split(",")]
+    except ValueError:
+        parser.error(f"--batches must be comma-separated integers, got {args.batches!r}")
+    if any(b < 1 for b in batches):
+        parser.error(f"--batches must be positive, got {args.batches!r}")
+    if args.quick:
+        batches = [1, 64]
+    cases = []
+    for b in batches:
+        cases += [("fmm", "local", 48, b), ("fmm", "local", 64, b)]
+        if not args.quick or b == 1:
+            cases.append(("fmm", "house", 400, b))
+        cases += [("dijkstra", None, 128, b), ("dijkstra", None, 256, b)]
+    results = []
+    for i, (kernel, kind, size, b) in enumerate(cases):
+        label = f"{kernel} {kind or ''} {size} x batch {b}"
+        print(f"[{i + 1}/{len(cases)}] {label}", file=sys.stderr, flush=True)
+        if kernel == "fmm":
+            results.append(bench_fmm(kind, size, b, args.repeats, args.budget_s))
+        else:
+            results.append(bench_dijkstra(size, b, args.repeats, args.budget_s))
+    rows = []
+    for r in results:
+        jt, rt = r["jax"]["median_s"], r["ref"]["median_s"]
+        rows.append([
+            r["kernel"], r["case"], r["batch"], r.get("num_iters_budget", "-"),
+            1e3 * jt, 1e3 * rt, r["batch"] / jt, r["batch"] / rt, rt / jt,
+            r["max_rel_err"], f"{r['converged']:.0%}",
+        ])
+    headers = [
+        "kernel", "case", "batch", "iter budget", "ovgjax ms", "reference ms",
+        "ovgjax items/s", "reference items/s", "speed-up", "max rel err", "converged",
+    ]
+    table = markdown_table(headers, rows)
+    machine = machine_info()
+    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, "
+          f"jax {machine['jax']} on {machine['backend']} ({', '.join(machine['devices'])})")
+    print(table)
+    payload = {"benchmark": "kernels", "machine": machine, "results": results, "table": table}
+    path = write_json(args.out, payload)
+    print(f"\nwrote {path}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,85 @@
+"""Helpers every ``ovgjax bench ...`` command shares: timing, tables, JSON.
+
+Timings are medians over repeated runs after a warm-up (compilation is never
+timed); every result records the machine it came from.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+
+
+def block(tree: Any) -> Any:
+    """Wait for every array in ``tree`` (so a timing includes the work)."""
+    return jax.block_until_ready(tree)
+
+
+def time_call(
+    fn: Callable[[], Any], repeats: int = 5, budget_s: float = 20.0, warmup: int = 1
+) -> dict[str, float]:
+    """Median wall time of ``fn()`` in seconds.
+
+    Runs ``warmup`` untimed calls, then up to ``repeats`` timed ones, stopping
+    early (after at least one) once ``budget_s`` seconds have been spent.
+
+    Returns:
+      dict with ``median_s``, ``min_s``, ``runs``.
+    """
+    for _ in range(warmup):
+        block(fn())
+    times: list[float] = []
+    spent = 0.0
+    while len(times) < repeats and (not times or spent < budget_s):
+        t0 = time.perf_counter()
+        block(fn())
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        spent += dt
+    return {"median_s": statistics.median(times), "min_s": min(times), "runs": len(times)}
+
+
+def machine_info() -> dict[str, Any]:
+    """Where a benchmark ran: host, CPU count, JAX backend and devices."""
+    devices = jax.devices()
+    return {
+        "host": platform.node(),
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "backend": jax.default_backend(),
+        "devices": [d.device_kind for d in devices],
+    }
+
+
+def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A GitHub Markdown table; floats are printed with 3 significant digits."""
+
+    def fmt(x: Any) -> str:
+        if isinstance(x, float):
+            return f"{x:.3g}"
+        return str(x)
+
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(fmt(x) for x in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def write_json(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` as indented JSON atomically (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, default=float))
+    tmp.replace(path)
+    return path

@@ -1,0 +1,57 @@
+"""The ``ovgjax`` command.
+
+    ovgjax bench kernels [...]   FMM and Dijkstra throughput against references
+    ovgjax demo                  the main job on the embedded defaults
+"""
+
+from __future__ import annotations
+
+import argparse
+import runpy
+import sys
+from pathlib import Path
+
+_EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+_BENCHES = {"kernels": "bench_kernels.py"}
+
+
+def _run_experiment(script: str, argv: list[str]) -> None:
+    path = _EXPERIMENTS / script
+    if not path.is_file():
+        sys.exit(
+            f"ovgjax: {path} not found; the benchmarks live in the source "
+            "checkout's experiments/ folder (install with `pip install -e .`)"
+        )
+    saved = sys.argv
+    sys.argv = [str(path), *argv]
+    try:
+        runpy.run_path(str(path), run_name="__main__")
+    finally:
+        sys.argv = saved
+
+
+def _demo(argv: list[str]) -> None:
+    # The full job (generate, train, evaluate) grows with the pipeline; today
+    # it measures the planning kernels on the embedded defaults.
+    parser = argparse.ArgumentParser(prog="ovgjax demo")
+    parser.add_argument("--out", default="results", help="output folder")
+    args = parser.parse_args(argv)
+    _run_experiment("bench_kernels.py", ["--quick", "--out", f"{args.out}/bench/kernels.json"])
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog="ovgjax", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    bench = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
+    bench.add_argument("what", choices=sorted(_BENCHES))
+    sub.add_parser("demo", help="the main job on the embedded defaults")
+    args, rest = parser.parse_known_args(argv)
+    if args.command == "bench":
+        _run_experiment(_BENCHES[args.what], rest)
+    elif args.command == "demo":
+        _demo(rest)
+
+
+if __name__ == "__main__":
+    main()

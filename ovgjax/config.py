@@ -1,0 +1,288 @@
+"""The numbers OVG-Nav fixes, in one place.
+
+Every constant of the method (DESIGN.md §3) lives here; kernels, tests and
+experiments read them from this module and never repeat a literal. Each group
+is a frozen dataclass so it can be closed over by ``make_*`` factories (static
+configuration); values that a sweep varies are passed to jitted code as arrays
+instead.
+
+Units are in the field names or docstrings: metres (``_m``), degrees
+(``_deg``), radians (``_rad``), seconds (``_s``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+# Habitat MP3D ObjectNav goal categories, in their id order 0-20.
+GOAL_CATEGORIES: tuple[str, ...] = (
+    "chair",
+    "table",
+    "picture",
+    "cabinet",
+    "cushion",
+    "sofa",
+    "bed",
+    "chest_of_drawers",
+    "plant",
+    "sink",
+    "toilet",
+    "stool",
+    "towel",
+    "tv_monitor",
+    "shower",
+    "bathtub",
+    "counter",
+    "fireplace",
+    "gym_equipment",
+    "seating",
+    "clothes",
+)
+NUM_GOAL_CATEGORIES: int = len(GOAL_CATEGORIES)
+
+
+@dataclass(frozen=True)
+class Actions:
+    """Discrete action space (Habitat ObjectNav ids).
+
+    Attributes:
+      stop, move_forward, turn_left, turn_right: action ids (int).
+      forward_m: translation of ``move_forward`` in metres.
+      turn_deg: rotation of a turn in degrees; ``turn_left`` is
+        counter-clockwise (+heading), ``turn_right`` clockwise.
+    """
+
+    stop: int = 0
+    move_forward: int = 1
+    turn_left: int = 2
+    turn_right: int = 3
+    forward_m: float = 0.25
+    turn_deg: float = 30.0
+
+    @property
+    def num_actions(self) -> int:
+        return 4
+
+    @property
+    def turn_rad(self) -> float:
+        return math.radians(self.turn_deg)
+
+
+@dataclass(frozen=True)
+class Agent:
+    """The mobile base (a cylinder) and where its cameras sit, in metres."""
+
+    radius_m: float = 0.18
+    height_m: float = 0.88
+    camera_height_m: float = 0.88
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Front RGB-D camera.
+
+    Habitat renders 640x480; ovgjax defaults to a smaller image (configurable)
+    so that thousands of cameras ray-cast at once.
+    """
+
+    hfov_deg: float = 79.0
+    min_depth_m: float = 0.5
+    max_depth_m: float = 5.0
+    width: int = 160
+    height: int = 120
+    habitat_width: int = 640
+    habitat_height: int = 480
+
+
+@dataclass(frozen=True)
+class Panorama:
+    """360-degree RGB camera, split into ``num_views`` views of ``view_deg``."""
+
+    num_views: int = 12
+    view_deg: float = 30.0
+
+
+@dataclass(frozen=True)
+class OVGConfig:
+    """Object Value Graph construction.
+
+    Attributes:
+      edge_length_m: distance l of a new candidate from the current node.
+      candidate_headings_deg: candidate directions relative to the view.
+      merge_radius_m: nodes closer than this are merged.
+      num_placeholders: orientation placeholders per node (one per 30 deg).
+      max_nodes: static padding size of one OVG.
+    """
+
+    edge_length_m: float = 1.0
+    candidate_headings_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    merge_radius_m: float = 0.5
+    num_placeholders: int = 12
+    max_nodes: int = 128
+
+
+@dataclass(frozen=True)
+class ObjectValue:
+    """v(n) = max(1 - d_geo(n, goal) / d_max_m, 0)."""
+
+    d_max_m: float = 30.0
+
+
+@dataclass(frozen=True)
+class OVGNetConfig:
+    """OVGNet: ``num_layers`` GCN layers of width ``width``."""
+
+    num_layers: int = 10
+    width: int = 512
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Loss = alpha * L2(v_hat, v) + beta * L_adj."""
+
+    alpha: float = 1.0
+    beta: float = 100.0
+
+
+@dataclass(frozen=True)
+class Training:
+    """Training schedule of the reference code.
+
+    Adam with weight decay; the learning rate is multiplied by
+    ``lr_decay`` at each fraction of the run in ``lr_decay_at``.
+    """
+
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-4
+    epochs: int = 6
+    lr_decay: float = 0.1
+    lr_decay_at: tuple[float, ...] = (1.0 / 3.0, 2.0 / 3.0)
+    batch_size: int = 512
+
+
+@dataclass(frozen=True)
+class PaperDataset:
+    """Size of the paper's OVG data set (MP3D)."""
+
+    num_snapshots: int = 343_294
+    num_train_scenes: int = 56
+    num_val_scenes: int = 11
+
+
+@dataclass(frozen=True)
+class Episode:
+    """ObjectNav episode limits."""
+
+    max_steps: int = 500
+    success_distance_m: float = 1.0
+    # Habitat's implementation of success: geodesic distance to the goal's
+    # view points at most this.
+    habitat_view_point_distance_m: float = 0.1
+
+
+@dataclass(frozen=True)
+class MotionNoise:
+    """Truncated-Gaussian noise of one action type (LoCoBot ILQR model).
+
+    Attributes:
+      trans_mean_m: mean of |noise| along (forward, lateral), metres.
+      trans_var_m2: variance along (forward, lateral), m^2 (sigma = sqrt).
+      rot_mean_rad: mean of |rotation noise|, radians.
+      rot_var_rad2: variance of rotation noise, rad^2.
+    """
+
+    trans_mean_m: tuple[float, float]
+    trans_var_m2: tuple[float, float]
+    rot_mean_rad: float
+    rot_var_rad2: float
+
+
+@dataclass(frozen=True)
+class ActuationNoise:
+    """LoCoBot ILQR actuation noise.
+
+    Samples are truncated at ``truncate_sigma`` standard deviations; the
+    translation noise never cancels more than ``max_cancel`` of the commanded
+    amount, and noise takes the sign of the command. ``multiplier`` scales the
+    noise (0 = off); sweeps pass it as a traced array.
+    """
+
+    forward: MotionNoise = field(
+        default_factory=lambda: MotionNoise(
+            trans_mean_m=(0.014, 0.009),
+            trans_var_m2=(0.006, 0.005),
+            rot_mean_rad=0.008,
+            rot_var_rad2=0.004,
+        )
+    )
+    turn: MotionNoise = field(
+        default_factory=lambda: MotionNoise(
+            trans_mean_m=(0.003, 0.003),
+            trans_var_m2=(0.002, 0.003),
+            rot_mean_rad=0.023,
+            rot_var_rad2=0.012,
+        )
+    )
+    truncate_sigma: float = 3.0
+    max_cancel: float = 0.95
+    multiplier: float = 1.0
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """Redwood-style depth noise.
+
+    Pixel jitter ``jitter_px * k * N(0, 1)``; disparity noise
+    ``d' = baseline_focal * quant / round((baseline_focal / d +
+    disparity_sigma * k * N(0, 1)) * quant)``; depths at or beyond
+    ``max_valid_m`` read 0. ``k`` is the multiplier (0 = off).
+    """
+
+    jitter_px: float = 0.25
+    baseline_focal: float = 35.130
+    quantisation: float = 8.0
+    disparity_sigma: float = 0.027778
+    max_valid_m: float = 10.0
+    multiplier: float = 1.0
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Rasterisation of scenes and local maps."""
+
+    cell_size_m: float = 0.05
+
+
+@dataclass(frozen=True)
+class PaperResults:
+    """Published numbers to compare orderings with (MP3D val).
+
+    Table I: (SR, SPL, DTS_m). Table III: (SR, SPL). Table II: (NRS, ESA).
+    """
+
+    ovgnav_clean: tuple[float, float, float] = (0.358, 0.123, 5.69)
+    ovgnav_noisy: tuple[float, float, float] = (0.278, 0.081, 6.40)
+    ablation_random: tuple[float, float] = (0.197, 0.053)
+    ablation_commonsense_only: tuple[float, float] = (0.259, 0.074)
+    ablation_visual_only: tuple[float, float] = (0.345, 0.116)
+    ablation_both: tuple[float, float] = (0.358, 0.123)
+    ovgnet_without_commonsense: tuple[float, float] = (0.909, 0.675)
+    ovgnet_with_commonsense: tuple[float, float] = (0.912, 0.695)
+
+
+ACTIONS = Actions()
+AGENT = Agent()
+CAMERA = Camera()
+PANORAMA = Panorama()
+OVG = OVGConfig()
+OBJECT_VALUE = ObjectValue()
+OVGNET = OVGNetConfig()
+LOSS = LossWeights()
+TRAINING = Training()
+PAPER_DATASET = PaperDataset()
+EPISODE = Episode()
+ACTUATION_NOISE = ActuationNoise()
+DEPTH_NOISE = DepthNoise()
+GRID = Grid()
+PAPER_RESULTS = PaperResults()
