@@ -1,7 +1,9 @@
 """The ``ovgjax`` command.
 
-    ovgjax bench kernels [...]   FMM and Dijkstra throughput against references
-    ovgjax demo                  the main job on the embedded defaults
+    ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
+    ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
+    ovgjax view house --seed S           top-down PNG and rerun recording of a house
+    ovgjax demo                          the main job on the embedded defaults
 """
 
 from __future__ import annotations
@@ -45,10 +47,22 @@ def main(argv: list[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     bench = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
     bench.add_argument("what", choices=sorted(_BENCHES))
+    gen = sub.add_parser("generate", help="generate data sets")
+    gen.add_argument("what", choices=["episodes"])
+    view = sub.add_parser("view", help="pictures and recordings")
+    view.add_argument("what", choices=["house"])
     sub.add_parser("demo", help="the main job on the embedded defaults")
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
         _run_experiment(_BENCHES[args.what], rest)
+    elif args.command == "generate":
+        from ovgjax.scene.commands import generate_episodes
+
+        generate_episodes(rest)
+    elif args.command == "view":
+        from ovgjax.scene.commands import view_house
+
+        view_house(rest)
     elif args.command == "demo":
         _demo(rest)
 

@@ -1,0 +1,75 @@
+"""``ovgjax generate episodes`` and ``ovgjax view house``."""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+from pathlib import Path
+
+import cv2
+
+from ovgjax.benchmark import markdown_table
+from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.progress import Progress
+from ovgjax.scene.arrays import rasterise
+from ovgjax.scene.episodes import PRESETS, episodes_to_json, generate_split, save_episodes
+from ovgjax.scene.house import HouseConfig, generate_house
+
+
+def generate_episodes(argv: list[str]) -> dict:
+    parser = argparse.ArgumentParser(prog="ovgjax generate episodes",
+                                     description="Generate the houses and ObjectNav episodes of a preset.")
+    parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
+    parser.add_argument("--out", default=None, help="folder (default results/episodes/<preset>)")
+    args = parser.parse_args(argv)
+    preset = PRESETS[args.preset]
+    out = Path(args.out or f"results/episodes/{preset.name}")
+    report = {"preset": preset.name, "splits": {}}
+    for split in ("train", "val"):
+        bar = Progress(preset.train_houses if split == "train" else preset.val_houses, f"{split} houses")
+        episodes, houses, stats = generate_split(preset, split, progress=lambda d, t, m: bar.update(d, m))
+        bar.close()
+        doc = episodes_to_json(episodes, {s: p.house for s, p in houses.items()}, preset, split)
+        path = save_episodes(out / f"{split}.json", doc)
+        per_cat = collections.Counter(GOAL_CATEGORIES[e.goal_category] for e in episodes)
+        stats.update(episodes=len(episodes), per_category=dict(sorted(per_cat.items())), file=str(path))
+        report["splits"][split] = stats
+        print(f"{split}: {stats['houses']} houses, {len(episodes)} episodes -> {path}")
+        print(f"  {stats['houses_per_s']:.2f} houses/s generated+rasterised, "
+              f"{stats['houses_per_s_with_fields']:.2f} houses/s with oracle geodesic fields")
+    rows = [[c, report["splits"]["train"]["per_category"].get(c, 0),
+             report["splits"]["val"]["per_category"].get(c, 0)] for c in GOAL_CATEGORIES]
+    print(markdown_table(["category", "train episodes", "val episodes"], rows))
+    (out / "report.json").write_text(json.dumps(report, indent=1))
+    return report
+
+
+def view_house(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog="ovgjax view house",
+                                     description="Top-down PNG and rerun recording of one house.")
+    parser.add_argument("--seed", type=int, required=True)
+    parser.add_argument("--out", default="results/view", help="output folder")
+    parser.add_argument("--min-rooms", type=int, default=HouseConfig.min_rooms)
+    parser.add_argument("--max-rooms", type=int, default=HouseConfig.max_rooms)
+    parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    args = parser.parse_args(argv)
+    if args.seed < 0:
+        parser.error(f"--seed must be non-negative, got {args.seed}")
+    from ovgjax.viz.topdown import draw_house
+
+    house = generate_house(args.seed, HouseConfig(min_rooms=args.min_rooms, max_rooms=args.max_rooms))
+    img = draw_house(house, rasterise(house))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / f"house_{args.seed}.png"
+    cv2.imwrite(str(png), img)
+    print(f"wrote {png}")
+    if not args.no_rrd:
+        from ovgjax.viz import record
+
+        rec = record.new_recording(f"house_{args.seed}")
+        path = record.save(rec, out / f"house_{args.seed}.rrd")
+        record.log_house(rec, house, img)
+        rec.flush()
+        print(f"wrote {path}")

@@ -1,0 +1,1 @@
+"""Pictures and recordings: top-down maps (OpenCV) and rerun logging."""

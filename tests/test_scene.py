@@ -1,0 +1,207 @@
+"""Procedural houses: reachability, determinism, priors, packing, episodes."""
+
+import collections
+import json
+
+import numpy as np
+import pytest
+
+from ovgjax.config import EPISODE, GOAL_CATEGORIES
+from ovgjax.scene import (
+    PRESETS,
+    HouseConfig,
+    episodes_to_json,
+    generate_house,
+    generate_split,
+    load_episodes,
+    rasterise,
+    save_episodes,
+    scene_arrays,
+    vocab,
+)
+from ovgjax.scene.raster import components
+from ovgjax.testing import skfmm_distance
+
+TINY = PRESETS["tiny"]
+
+
+@pytest.fixture(scope="module")
+def tiny_split():
+    return generate_split(TINY, "train")
+
+
+def _room_cells(grids, room):
+    return (grids.room == room) & grids.navigable
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 42])
+def test_every_room_reachable_from_every_other(seed):
+    house = generate_house(seed)
+    grids = rasterise(house)
+    labels = components(grids.navigable)
+    seen = set()
+    for r in range(len(house.rooms)):
+        cells = _room_cells(grids, r)
+        assert cells.any(), f"room {r} ({house.rooms[r].room_type}) has no navigable cell"
+        # The room's largest navigable part belongs to the house's one component.
+        counts = np.bincount(labels[cells])
+        seen.add(int(np.argmax(counts)))
+    assert len(seen) == 1, f"rooms fall into {len(seen)} separate components"
+    assert 3 <= len(house.rooms) <= 12
+    w, d = house.size_m
+    assert 6.0 <= w <= 20.0 and 6.0 <= d <= 20.0
+
+
+def test_same_seed_same_house_byte_for_byte():
+    a, b = scene_arrays(generate_house(11)), scene_arrays(generate_house(11))
+    for x, y in zip(a, b):
+        assert x.tobytes() == y.tobytes()
+    c = scene_arrays(generate_house(12))
+    assert a.centre.tobytes() != c.centre.tobytes()
+
+
+def test_max_boxes_overflow_raises():
+    house = generate_house(3)
+    with pytest.raises(ValueError, match="max_boxes"):
+        scene_arrays(house, max_boxes=len(house.boxes) - 1)
+    arr = scene_arrays(house, max_boxes=len(house.boxes))
+    assert arr.valid.all()
+
+
+def test_padding_boxes_are_parked():
+    arr = scene_arrays(generate_house(3), max_boxes=600)
+    pad = ~arr.valid
+    assert pad.any()
+    assert np.all(arr.centre[pad, 2] < -100) and np.all(arr.half[pad] == 0)
+    assert np.all(arr.class_id[pad] == -1)
+    assert len(set(arr.instance_id[arr.valid].tolist())) == arr.valid.sum()
+
+
+def test_objects_inside_their_room_and_off_the_agent_path_at_doors():
+    v = vocab()
+    for seed in range(5):
+        house = generate_house(seed)
+        for b in house.objects():
+            x0, y0, x1, y1 = house.rooms[b.room].rect
+            assert x0 - 1e-6 <= b.centre[0] <= x1 + 1e-6 and y0 - 1e-6 <= b.centre[1] <= y1 + 1e-6
+        grids = rasterise(house)
+        for d in house.doors:
+            cell = grids.transform.world_to_cell(np.array(d.centre))
+            assert grids.navigable[tuple(cell)], f"door {d} of house {seed} is blocked"
+        assert any(b.class_id == v.wall_id for b in house.boxes)
+
+
+def test_priors_respected_over_200_houses_with_atypical_share():
+    v = vocab()
+    cfg = HouseConfig(max_rooms=8)
+    where = collections.defaultdict(collections.Counter)
+    atypical = total = 0
+    for seed in range(200):
+        house = generate_house(seed, cfg)
+        for b in house.objects():
+            where[v.classes[b.class_id]][house.rooms[b.room].room_type] += 1
+            atypical += b.atypical
+            total += 1
+    share = lambda cat, room: where[cat][room] / max(sum(where[cat].values()), 1)
+    assert share("toilet", "bathroom") > 0.7
+    assert share("bed", "bedroom") > 0.7
+    assert share("shower", "bathroom") > 0.7
+    assert share("sofa", "living_room") + share("sofa", "office") > 0.6
+    assert share("counter", "kitchen") > 0.5
+    # ... yet toilets and beds also turn up elsewhere, at about the configured share.
+    assert share("toilet", "bathroom") < 0.97 and share("bed", "bedroom") < 0.97
+    assert 0.08 < atypical / total < 0.2
+    # All 21 goal categories occur across the houses.
+    assert set(GOAL_CATEGORIES) <= set(where)
+
+
+def test_rasterised_navigable_excludes_obstacles_with_agent_radius():
+    house = generate_house(5)
+    grids = rasterise(house)
+    from ovgjax.scene.raster import distance_to_mask_m
+
+    d = distance_to_mask_m(grids.obstacle, grids.transform.cell_size_m)
+    assert np.all(d[grids.navigable] > 0.18)
+    assert not (grids.navigable & grids.obstacle).any()
+    # Round trip of the transform at cell centres.
+    t = grids.transform
+    cells = np.array([[3, 4], [10, 20], [t.shape[0] - 1, t.shape[1] - 1]])
+    np.testing.assert_array_equal(t.world_to_cell(t.cell_to_world(cells)), cells)
+
+
+def test_geodesic_fields_match_reference_and_episodes_in_bounds(tiny_split):
+    episodes, houses, _ = tiny_split
+    assert len(episodes) >= TINY.train_episodes * TINY.train_houses // 2
+    for prep in houses.values():
+        f = prep.fields
+        assert f.categories.size > 0
+        k = 0
+        ref = skfmm_distance(prep.grids.navigable, f.success[k], prep.grids.transform.cell_size_m)
+        fin = np.isfinite(ref)
+        np.testing.assert_array_equal(np.isfinite(f.dist[k]), fin)
+        np.testing.assert_allclose(f.dist[k][fin], ref[fin], rtol=1e-4, atol=1e-4)
+        # Success regions: navigable and within 1 m of an instance.
+        assert not (f.success & ~prep.grids.navigable).any()
+    for e in episodes:
+        prep = houses[e.house_seed]
+        field = prep.fields.field(e.goal_category)
+        cell = prep.grids.transform.world_to_cell(np.array(e.start_xy))
+        assert prep.grids.navigable[tuple(cell)]
+        assert np.isfinite(field[tuple(cell)])
+        assert 1.0 <= e.geodesic_distance_m <= 30.0
+        assert abs(field[tuple(cell)] - e.geodesic_distance_m) < 1e-3
+
+
+def test_success_region_within_success_distance(tiny_split):
+    _, houses, _ = tiny_split
+    prep = next(iter(houses.values()))
+    cat = int(prep.fields.categories[0])
+    from ovgjax.scene.raster import distance_to_mask_m, fill_box
+
+    fp = np.zeros(prep.grids.navigable.shape, np.uint8)
+    for b in prep.house.objects():
+        if b.class_id == cat:
+            fill_box(fp, prep.grids.transform, b.centre[:2], b.half[:2], b.yaw)
+    d = distance_to_mask_m(fp.astype(bool), prep.grids.transform.cell_size_m)
+    succ = prep.fields.success[0]
+    assert np.all(d[succ] <= EPISODE.success_distance_m + 1e-6)
+    assert np.all(succ[(d <= EPISODE.success_distance_m) & prep.grids.navigable])
+
+
+def test_train_and_val_houses_disjoint():
+    from ovgjax.scene import house_seeds
+
+    for preset in PRESETS.values():
+        assert not set(house_seeds(preset, "train")) & set(house_seeds(preset, "val"))
+    assert len(house_seeds(PRESETS["mp3d-like"], "train")) == 56
+    assert len(house_seeds(PRESETS["mp3d-like"], "val")) == 11
+
+
+def test_episode_json_round_trip(tiny_split, tmp_path):
+    episodes, houses, _ = tiny_split
+    doc = episodes_to_json(episodes, {s: p.house for s, p in houses.items()}, TINY, "train")
+    path = save_episodes(tmp_path / "train.json", doc)
+    loaded, cfg, raw = load_episodes(path)
+    assert loaded == episodes
+    assert cfg == TINY.house
+    row = raw["episodes"][0]
+    for key in ("episode_id", "scene_id", "start_position", "start_rotation", "object_category",
+                "info", "goals"):
+        assert key in row
+    assert row["goals"] and all(g["object_category"] == row["object_category"] for g in row["goals"])
+    # Habitat frame: y up, quaternion of unit norm.
+    assert row["start_position"][1] == 0.0
+    assert abs(np.linalg.norm(row["start_rotation"]) - 1) < 1e-6
+
+
+def test_load_episodes_names_bad_file(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(ValueError, match="bad.json"):
+        load_episodes(bad)
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="bad.json"):
+        load_episodes(bad)
+    bad.write_text(json.dumps({"format": "ovgjax-objectnav", "house_config": {}, "episodes": [{}]}))
+    with pytest.raises(ValueError, match="malformed"):
+        load_episodes(bad)
