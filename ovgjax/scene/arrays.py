@@ -114,6 +114,8 @@ def rasterise(house: House, cell_size_m: float = GRID.cell_size_m, margin_m: flo
     instance = np.zeros(t.shape, np.int32)
     # Paint from the lowest top surface up so each cell keeps the top-most box.
     for b in sorted(house.boxes, key=lambda b: b.centre[2] + b.half[2]):
+        if b.class_id == v.ceiling_id:
+            continue  # the top-down map shows what lies under the ceiling
         raster.fill_box(semantic, t, b.centre[:2], b.half[:2], b.yaw, value=b.class_id)
         raster.fill_box(instance, t, b.centre[:2], b.half[:2], b.yaw, value=b.instance_id)
         bottom, top = b.centre[2] - b.half[2], b.centre[2] + b.half[2]
@@ -127,3 +129,18 @@ def rasterise(house: House, cell_size_m: float = GRID.cell_size_m, margin_m: flo
 def room_type_ids(house: House) -> np.ndarray:
     """int32[R] room type id (``ROOM_TYPES``) of each room."""
     return np.array([ROOM_TYPES.index(r.room_type) for r in house.rooms], np.int32)
+
+
+def boxes_to_arrays(boxes: list[tuple], max_boxes: int) -> SceneArrays:
+    """SceneArrays from explicit boxes (constructed scenes for tests and demos).
+
+    Args:
+      boxes: (centre (3,), half (3,), yaw, class_id, material_id, instance_id)
+        tuples; max_boxes: padding size.
+    """
+    from ovgjax.scene.house import Box, House
+
+    house = House(seed=0, size_m=(0.0, 0.0), rooms=[], doors=[],
+                  boxes=[Box(tuple(c), tuple(h), float(y), int(k), int(m), int(i), 0)
+                         for c, h, y, k, m, i in boxes])
+    return scene_arrays(house, max_boxes)

@@ -12,7 +12,8 @@ A house is built in four steps:
 3. **Doors**: a random spanning tree of the rooms that share at least
    ``min_shared_m`` of wall, plus extra doors, so every room is reachable.
    Each room has its own wall boxes (half the wall thickness), cut at doors.
-4. **Objects**: per room, Poisson counts with the room type's means; each
+4. **Objects**: per room, counts with the room type's means (Bernoulli up to a
+   mean of 1, then 1 + Poisson); each
    instance is moved with probability ``atypical_share`` to a room whose type
    does not favour it. Objects are placed against walls, freely, on top of a
    supporting object, or on a wall above the agent, and an object is rejected
@@ -30,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ovgjax.config import AGENT, EPISODE, GRID
+from ovgjax.config import AGENT, EPISODE, GOAL_CATEGORIES, GRID
 from ovgjax.data import load_table
 from ovgjax.scene import raster
 from ovgjax.scene.vocab import ROOM_TYPES, vocab
@@ -49,7 +50,8 @@ class HouseConfig:
       door_width_m: range of door widths.
       extra_door_prob: chance of a door on a shared wall outside the tree.
       wall_thickness_m: total interior wall thickness (two room-owned halves).
-      wall_height_m: height of walls.
+      wall_height_m: height of walls (and of the ceilings on top of them).
+      ceiling_material: material of every ceiling.
       atypical_share: chance that an object instance goes to a room whose type
         does not favour it.
       max_per_class: cap of one class's instances in one room.
@@ -67,6 +69,7 @@ class HouseConfig:
     extra_door_prob: float = 0.25
     wall_thickness_m: float = 0.12
     wall_height_m: float = 2.5
+    ceiling_material: str = "white paint"
     atypical_share: float = 0.15
     max_per_class: int = 6
     place_tries: int = 12
@@ -141,9 +144,10 @@ class House:
     boxes: list[Box] = field(default_factory=list)
 
     def objects(self) -> list[Box]:
-        """The object boxes (no walls or floors)."""
+        """The object boxes (no walls, floors or ceilings)."""
         v = vocab()
-        return [b for b in self.boxes if b.class_id not in (v.wall_id, v.floor_id)]
+        structural = (v.wall_id, v.floor_id, v.ceiling_id)
+        return [b for b in self.boxes if b.class_id not in structural]
 
 
 def blocks_agent(bottom_m: float, top_m: float) -> bool:
@@ -305,6 +309,9 @@ def _wall_boxes(house: House, cfg: HouseConfig, next_id, v) -> list[Box]:
         mat = v.material_id(room.wall_material)
         boxes.append(Box(((x0 + x1) / 2, (y0 + y1) / 2, -0.025), ((x1 - x0) / 2, (y1 - y0) / 2, 0.025),
                          0.0, v.floor_id, v.material_id(room.floor_material), next_id(), r))
+        boxes.append(Box(((x0 + x1) / 2, (y0 + y1) / 2, cfg.wall_height_m + 0.025),
+                         ((x1 - x0) / 2, (y1 - y0) / 2, 0.025), 0.0, v.ceiling_id,
+                         v.material_id(cfg.ceiling_material), next_id(), r))
         sides = [  # (axis, at, lo, hi, inward sign)
             (0, y0, x0, x1, +1), (0, y1, x0, x1, -1), (1, x0, y0, y1, +1), (1, x1, y0, y1, -1)]
         for axis, at, lo, hi, inward in sides:
@@ -327,6 +334,17 @@ def _wall_boxes(house: House, cfg: HouseConfig, next_id, v) -> list[Box]:
     return boxes
 
 
+def _draw_count(rng: np.random.Generator, mean: float) -> int:
+    """Instances of one class in one room with expectation ``mean``.
+
+    Bernoulli(mean) up to 1 (a bedroom with mean 1.0 always has its bed),
+    else 1 + Poisson(mean - 1): fewer empty rooms than a plain Poisson.
+    """
+    if mean <= 1.0:
+        return int(rng.random() < mean)
+    return 1 + int(rng.poisson(mean - 1.0))
+
+
 def _sample_counts(rng, house: House, cfg: HouseConfig, priors: dict) -> list[tuple[str, int, bool]]:
     """(class name, room index, atypical) for every object instance to place."""
     rooms = priors["rooms"]
@@ -334,7 +352,7 @@ def _sample_counts(rng, house: House, cfg: HouseConfig, priors: dict) -> list[tu
     out = []
     for r, room in enumerate(house.rooms):
         for name, mean in rooms[room.room_type]["mean_count"].items():
-            n = min(int(rng.poisson(mean)), cfg.max_per_class)
+            n = min(_draw_count(rng, mean), cfg.max_per_class)
             for _ in range(n):
                 target, atypical = r, False
                 if rng.random() < cfg.atypical_share:
@@ -390,7 +408,9 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                               v.material_id(spec.material), 0, r, atypical)
                     placed.append(_with_id(box, next_id()))
                     break
-                mode = "free"  # no support in this room: it lies on the floor
+                if spec.name not in GOAL_CATEGORIES:
+                    break  # a distractor with nothing to stand on is left out
+                mode = "free"  # cushions and clothes with no support lie on the floor
             if mode in ("wall", "wall_mounted"):
                 side = int(rng.integers(4))
                 along_x = side < 2

@@ -28,7 +28,7 @@ ROOM_TYPES: tuple[str, ...] = (
     "rec_room",
     "garage",
 )
-STRUCTURAL: tuple[str, ...] = ("wall", "floor")
+STRUCTURAL: tuple[str, ...] = ("wall", "floor", "ceiling")
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,10 @@ class Vocab:
     @property
     def floor_id(self) -> int:
         return self.class_id("floor")
+
+    @property
+    def ceiling_id(self) -> int:
+        return self.class_id("ceiling")
 
 
 _PLACEMENTS = {"wall", "free", "wall_mounted", "on_top"}

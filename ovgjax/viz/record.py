@@ -22,7 +22,7 @@ def log_house(rec: rr.RecordingStream, house: House, topdown_bgr: np.ndarray | N
               path: str = "house") -> None:
     """Log the house's boxes in 3-D (coloured by material, labelled) and its map."""
     v = vocab()
-    boxes = [b for b in house.boxes if b.class_id != v.floor_id]
+    boxes = [b for b in house.boxes if b.class_id not in (v.floor_id, v.ceiling_id)]
     centres = np.array([b.centre for b in boxes], np.float32)
     halves = np.array([b.half for b in boxes], np.float32)
     yaw = np.array([b.yaw for b in boxes], np.float32)

@@ -63,7 +63,7 @@ def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0,
         img = cv2.addWeighted(overlay, 0.12, img, 0.88, 0)
     order = sorted(house.boxes, key=lambda b: b.centre[2] + b.half[2])
     for b in order:
-        if b.class_id == v.floor_id:
+        if b.class_id in (v.floor_id, v.ceiling_id):
             continue
         pts = px(box_corners(b.centre[:2], b.half[:2], b.yaw)).astype(np.int32)
         if b.class_id == v.wall_id:

@@ -1,0 +1,286 @@
+"""Ray-cast sensors: a batched ray-box kernel, pinhole cameras, shading.
+
+Every ray is tested against every box of the house (the slab test in the
+box's own frame) in chunks of boxes under ``lax.scan``, keeping the nearest
+hit. From the hit come depth (along the optical axis, like Habitat's depth
+sensor), the semantic class and instance of the box, and RGB: the box
+material's colour times a procedural texture evaluated at the *world* hit
+point (so keypoints stay put when the camera moves) times Lambert shading
+under a fixed light.
+
+Camera frame: x forward (the heading), y left, z up. Pixel (row 0, col 0) is
+top-left. The panorama is ``PANORAMA.num_views`` pinhole views of
+``PANORAMA.view_deg`` each; view k looks at heading ``offset + k * 30 deg``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.config import AGENT, CAMERA, PANORAMA
+from ovgjax.scene.arrays import SceneArrays
+from ovgjax.scene.vocab import vocab
+
+# Floating-point operations of one ray-box test in ``_slab`` (counted by
+# hand: 3 sub + 4 mul + 2 add for the rotated origin, 4 mul + 2 add for the
+# rotated direction, 3 div, 6 sub + 6 mul for the slabs, 9 min/max for the
+# interval, 2 compares): the figure ``ovgjax bench sim`` divides by.
+FLOPS_PER_RAY_BOX = 41
+
+_PATTERNS = ("noise", "planks", "tiles", "checker", "stripes", "bricks", "veins")
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A pinhole camera: image size, horizontal field of view, depth range."""
+
+    width: int = CAMERA.width
+    height: int = CAMERA.height
+    hfov_deg: float = CAMERA.hfov_deg
+    min_depth_m: float = CAMERA.min_depth_m
+    max_depth_m: float = CAMERA.max_depth_m
+    mount_height_m: float = AGENT.camera_height_m
+
+    @property
+    def focal_px(self) -> float:
+        return 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2)
+
+
+def panorama_view_spec(view_width: int = 32, view_height: int = 48) -> CameraSpec:
+    """One panorama view: ``PANORAMA.view_deg`` wide, square pixels."""
+    return CameraSpec(width=view_width, height=view_height, hfov_deg=PANORAMA.view_deg)
+
+
+class RenderScene(NamedTuple):
+    """Device arrays of one house for rendering (see ``SceneArrays``).
+
+    Attributes:
+      centre, half: float32[B, 3]; yaw: float32[B]; class_id, instance_id:
+      int32[B]; valid: bool[B]; rgb: float32[B, 3] material colour in [0, 1];
+      pattern: int32[B] texture pattern id; scale: float32[B] texture period (m).
+    """
+
+    centre: jax.Array
+    half: jax.Array
+    yaw: jax.Array
+    class_id: jax.Array
+    instance_id: jax.Array
+    valid: jax.Array
+    rgb: jax.Array
+    pattern: jax.Array
+    scale: jax.Array
+
+
+def render_scene(scene: SceneArrays) -> RenderScene:
+    """Host side: scene arrays plus per-box material look-ups, as device arrays."""
+    v = vocab()
+    mat = np.maximum(scene.material_id, 0)
+    pattern_ids = np.array([_PATTERNS.index(p) for p in v.material_pattern], np.int32)
+    return RenderScene(
+        centre=jnp.asarray(scene.centre), half=jnp.asarray(scene.half), yaw=jnp.asarray(scene.yaw),
+        class_id=jnp.asarray(scene.class_id), instance_id=jnp.asarray(scene.instance_id),
+        valid=jnp.asarray(scene.valid),
+        rgb=jnp.asarray(v.material_rgb[mat].astype(np.float32) / 255.0),
+        pattern=jnp.asarray(pattern_ids[mat]),
+        scale=jnp.asarray(v.material_scale_m[mat]),
+    )
+
+
+class View(NamedTuple):
+    """One rendered view.
+
+    Attributes:
+      rgb: uint8[H, W, 3]; depth: float32[H, W] metres along the optical axis,
+      clipped to the camera's range (no hit reads the maximum);
+      semantic: int32[H, W] class id (-1: no hit); instance: int32[H, W]
+      (0: no hit).
+    """
+
+    rgb: jax.Array
+    depth: jax.Array
+    semantic: jax.Array
+    instance: jax.Array
+
+
+def camera_rays(spec: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Unit ray directions in the camera frame and their cosines to the axis.
+
+    Returns:
+      (dirs float32[H*W, 3] (x forward, y left, z up), cos float32[H*W]).
+    """
+    f = spec.focal_px
+    cols = np.arange(spec.width) + 0.5 - 0.5 * spec.width
+    rows = np.arange(spec.height) + 0.5 - 0.5 * spec.height
+    r, c = np.meshgrid(rows, cols, indexing="ij")
+    d = np.stack([np.full_like(c, f), -c, -r], -1).reshape(-1, 3)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return d.astype(np.float32), d[:, 0].astype(np.float32)
+
+
+def _slab(o, d, centre, half, cos_yaw, sin_yaw):
+    """Entry/exit distances of rays in boxes (broadcasting), and entry axis."""
+    rel = o - centre
+    ox = cos_yaw * rel[..., 0] + sin_yaw * rel[..., 1]
+    oy = -sin_yaw * rel[..., 0] + cos_yaw * rel[..., 1]
+    dx = cos_yaw * d[..., 0] + sin_yaw * d[..., 1]
+    dy = -sin_yaw * d[..., 0] + cos_yaw * d[..., 1]
+    lo_o = jnp.stack([ox, oy, rel[..., 2]], -1)
+    lo_d = jnp.stack([dx, dy, jnp.broadcast_to(d[..., 2], dx.shape)], -1)
+    safe = jnp.where(jnp.abs(lo_d) < 1e-9, jnp.where(lo_d < 0, -1e-9, 1e-9), lo_d)
+    inv = 1.0 / safe
+    t1 = (-half - lo_o) * inv
+    t2 = (half - lo_o) * inv
+    near = jnp.minimum(t1, t2)
+    far = jnp.maximum(t1, t2)
+    t_near = jnp.max(near, -1)
+    t_far = jnp.min(far, -1)
+    return t_near, t_far, jnp.argmax(near, -1), lo_d
+
+
+def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array,
+              chunk: int = 64) -> tuple[jax.Array, jax.Array]:
+    """Nearest box hit of each ray.
+
+    Args:
+      scene: one house; origin: float32[3] world ray origin; dirs: float32[R, 3]
+        world unit directions; chunk: static boxes per scan step.
+
+    Returns:
+      (t float32[R] distance to the hit, +inf for none; box int32[R], -1 none).
+    """
+    n = scene.centre.shape[0]
+    pad = (-n) % chunk
+    cy, sy = jnp.cos(scene.yaw), jnp.sin(scene.yaw)
+    fields = [scene.centre, scene.half, cy, sy, scene.valid]
+    if pad:
+        fields = [jnp.concatenate([f, jnp.zeros((pad, *f.shape[1:]), f.dtype)]) for f in fields]
+    chunks = [f.reshape(-1, chunk, *f.shape[1:]) for f in fields]
+    ids = jnp.arange(n + pad, dtype=jnp.int32).reshape(-1, chunk)
+
+    def body(carry, xs):
+        best_t, best_i = carry
+        centre, half, c, s, valid, idx = xs
+        t_near, t_far, _, _ = _slab(origin[None, None], dirs[:, None], centre[None], half[None],
+                                    c[None], s[None])
+        hit = valid[None] & (t_far >= t_near) & (t_near > 1e-4)
+        t = jnp.where(hit, t_near, jnp.inf)
+        k = jnp.argmin(t, axis=1)
+        t_min = jnp.take_along_axis(t, k[:, None], 1)[:, 0]
+        better = t_min < best_t
+        return (jnp.where(better, t_min, best_t), jnp.where(better, idx[k], best_i)), None
+
+    init = (jnp.full(dirs.shape[0], jnp.inf, jnp.float32), jnp.full(dirs.shape[0], -1, jnp.int32))
+    (t, box), _ = jax.lax.scan(body, init, (*chunks, ids))
+    return t, box
+
+
+def _hash2(i, j):
+    """Deterministic pseudo-random value in [0, 1) per integer lattice point."""
+    h = jnp.sin(i * 12.9898 + j * 78.233) * 43758.5453
+    return h - jnp.floor(h)
+
+
+def _texture(pattern, u, v, scale):
+    """Brightness factor of the material texture at world surface coords (u, v)."""
+    su, sv = u / scale, v / scale
+    iu, iv = jnp.floor(su), jnp.floor(sv)
+    fu, fv = su - iu, sv - iv
+    fine = 0.92 + 0.16 * _hash2(jnp.floor(u / 0.02), jnp.floor(v / 0.02))
+    noise = 0.85 + 0.3 * _hash2(iu, iv)
+    planks = (0.78 + 0.3 * _hash2(iv, jnp.floor(su / 6.0))) * jnp.where(fv < 0.05, 0.6, 1.0)
+    tiles = jnp.where((fu < 0.06) | (fv < 0.06), 0.55, 0.95 + 0.1 * _hash2(iu, iv))
+    checker = jnp.where((iu + iv) % 2 == 0, 0.78, 1.1)
+    stripes = jnp.where(fu < 0.5, 0.85, 1.1)
+    row = jnp.floor(sv * 2.0)
+    bu = su + 0.5 * (row % 2)
+    bricks = jnp.where(((sv * 2.0) % 1.0 < 0.1) | ((bu % 1.0) < 0.05), 0.55,
+                       0.85 + 0.25 * _hash2(jnp.floor(bu), row))
+    veins = 0.9 + 0.15 * jnp.sin((su + 0.5 * jnp.sin(3.0 * sv)) * 6.0)
+    table = jnp.stack([noise, planks, tiles, checker, stripes, bricks, veins])
+    return fine * jnp.take_along_axis(table, pattern[None], 0)[0]
+
+
+_LIGHT = np.array([0.3, 0.5, 0.81], np.float32) / np.linalg.norm([0.3, 0.5, 0.81])
+
+
+def shade(scene: RenderScene, origin, dirs, t, box) -> tuple[jax.Array, jax.Array]:
+    """RGB (float32[R, 3] in [0, 1]) and world normals (float32[R, 3]) of hits."""
+    b = jnp.maximum(box, 0)
+    c, s = jnp.cos(scene.yaw[b]), jnp.sin(scene.yaw[b])
+    _, _, axis, lo_d = _slab(origin[None], dirs, scene.centre[b], scene.half[b], c, s)
+    sign = -jnp.sign(jnp.take_along_axis(lo_d, axis[:, None], 1)[:, 0])
+    n_local = jax.nn.one_hot(axis, 3) * sign[:, None]
+    normal = jnp.stack([c * n_local[:, 0] - s * n_local[:, 1],
+                        s * n_local[:, 0] + c * n_local[:, 1], n_local[:, 2]], -1)
+    t_safe = jnp.where(jnp.isfinite(t), t, 0.0)
+    p = origin[None] + dirs * t_safe[:, None]
+    vertical = jnp.abs(normal[:, 2]) > 0.5
+    # Surface coordinates in world metres: (x, y) on horizontal faces, (along
+    # the face, z) on vertical ones.
+    u = jnp.where(vertical, p[:, 0], -normal[:, 1] * p[:, 0] + normal[:, 0] * p[:, 1])
+    v = jnp.where(vertical, p[:, 1], p[:, 2])
+    tex = _texture(scene.pattern[b], u, v, scene.scale[b])
+    light = 0.5 + 0.5 * jnp.abs(normal @ jnp.asarray(_LIGHT))
+    rgb = scene.rgb[b] * (tex * light)[:, None]
+    sky = jnp.array([0.75, 0.8, 0.85], jnp.float32)
+    return jnp.where((box >= 0)[:, None], jnp.clip(rgb, 0.0, 1.0), sky), normal
+
+
+def _rotation_z(heading):
+    c, s = jnp.cos(heading), jnp.sin(heading)
+    return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@functools.partial(jax.jit, static_argnames=("spec", "chunk"))
+def render_view(scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSpec(),
+                chunk: int = 64) -> View:
+    """Render one camera at ``pose``.
+
+    Args:
+      scene: one house; pose: float32[3] (x m, y m, heading rad) of the camera
+        (mounted at ``spec.mount_height_m``); spec: static camera; chunk:
+        static boxes per scan step.
+    """
+    dirs_cam, cos = camera_rays(spec)
+    rot = _rotation_z(pose[2])
+    dirs = jnp.asarray(dirs_cam) @ rot.T
+    origin = jnp.array([pose[0], pose[1], spec.mount_height_m], jnp.float32)
+    t, box = cast_rays(scene, origin, dirs, chunk)
+    rgb, _ = shade(scene, origin, dirs, t, box)
+    depth = jnp.clip(t * jnp.asarray(cos), spec.min_depth_m, spec.max_depth_m)
+    hw = (spec.height, spec.width)
+    b = jnp.maximum(box, 0)
+    semantic = jnp.where(box >= 0, scene.class_id[b], -1)
+    instance = jnp.where(box >= 0, scene.instance_id[b], 0)
+    return View(
+        rgb=(rgb.reshape(*hw, 3) * 255.0 + 0.5).astype(jnp.uint8),
+        depth=depth.reshape(hw).astype(jnp.float32),
+        semantic=semantic.reshape(hw).astype(jnp.int32),
+        instance=instance.reshape(hw).astype(jnp.int32),
+    )
+
+
+def panorama_headings(offset_rad: jax.Array) -> jax.Array:
+    """float32[12] heading of each panorama view: offset + k * 30 deg."""
+    return offset_rad + jnp.arange(PANORAMA.num_views, dtype=jnp.float32) * math.radians(PANORAMA.view_deg)
+
+
+@functools.partial(jax.jit, static_argnames=("spec", "chunk"))
+def render_panorama(scene: RenderScene, xy: jax.Array, offset_rad: jax.Array,
+                    spec: CameraSpec = panorama_view_spec(), chunk: int = 64) -> View:
+    """The 12-view panorama from ``xy``: view k looks at ``offset + 30 deg * k``.
+
+    Returns:
+      View with a leading view axis: rgb uint8[12, h, w, 3], depth, semantic,
+      instance [12, h, w].
+    """
+    poses = jnp.concatenate([jnp.broadcast_to(xy, (PANORAMA.num_views, 2)),
+                             panorama_headings(offset_rad)[:, None]], -1)
+    return jax.vmap(lambda p: render_view(scene, p, spec, chunk))(poses)
