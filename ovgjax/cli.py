@@ -1,8 +1,10 @@
 """The ``ovgjax`` command.
 
     ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
+    ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
     ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
     ovgjax view house --seed S           top-down PNG and rerun recording of a house
+    ovgjax view episode --seed S         image strip of the simulated sensors
     ovgjax demo                          the main job on the embedded defaults
 """
 
@@ -14,7 +16,7 @@ import sys
 from pathlib import Path
 
 _EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-_BENCHES = {"kernels": "bench_kernels.py"}
+_BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py"}
 
 
 def _run_experiment(script: str, argv: list[str]) -> None:
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     gen = sub.add_parser("generate", help="generate data sets")
     gen.add_argument("what", choices=["episodes"])
     view = sub.add_parser("view", help="pictures and recordings")
-    view.add_argument("what", choices=["house"])
+    view.add_argument("what", choices=["house", "episode"])
     sub.add_parser("demo", help="the main job on the embedded defaults")
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
@@ -59,10 +61,14 @@ def main(argv: list[str] | None = None) -> None:
         from ovgjax.scene.commands import generate_episodes
 
         generate_episodes(rest)
-    elif args.command == "view":
+    elif args.command == "view" and args.what == "house":
         from ovgjax.scene.commands import view_house
 
         view_house(rest)
+    elif args.command == "view":
+        from ovgjax.sim.commands import view_episode
+
+        view_episode(rest)
     elif args.command == "demo":
         _demo(rest)
 

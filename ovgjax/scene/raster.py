@@ -4,13 +4,15 @@ Grid conventions (shared with ``ovgjax.kernels.planner``): ``grid[row, col]``;
 column = +x, row = +y; cell (row, col) covers
 ``[ox + col * c, ox + (col + 1) * c) x [oy + row * c, oy + (row + 1) * c)``
 with ``(ox, oy)`` the origin and ``c`` the cell size in metres.
+
+OpenCV is imported inside the functions that use it, so code that only needs
+scene arrays (the simulator on a GPU machine) does not require it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 _SHIFT = 4  # fixed-point bits for sub-cell polygon corners in cv2.fillPoly
@@ -78,6 +80,8 @@ def fill_box(
       transform: the grid's transform; centre_xy, half_xy: metres; yaw_rad:
         rotation of the rectangle about +z.
     """
+    import cv2
+
     corners = box_corners(centre_xy, half_xy, yaw_rad)
     # Continuous cell coordinates with cell centres at integers.
     u = (corners[:, 0] - transform.origin_xy[0]) / transform.cell_size_m - 0.5
@@ -98,6 +102,8 @@ def distance_to_mask_m(mask: np.ndarray, cell_size_m: float) -> np.ndarray:
     Exact (OpenCV's precise distance transform); +inf everywhere when the mask
     is empty.
     """
+    import cv2
+
     if not mask.any():
         return np.full(mask.shape, np.inf, np.float32)
     d = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
@@ -111,5 +117,7 @@ def inflate_free(free: np.ndarray, radius_m: float, cell_size_m: float) -> np.nd
 
 def components(mask: np.ndarray) -> np.ndarray:
     """int32[H, W] 4-connected component labels of ``mask`` (0 = background)."""
+    import cv2
+
     _, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=4)
     return labels.astype(np.int32)

@@ -137,6 +137,7 @@ class Sim(NamedTuple):
     reset: object
     step: object
     observe: object
+    observe_front: object
 
 
 def load_scene(scene: SceneArrays, cfg: SimConfig) -> EnvScene:
@@ -210,12 +211,16 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
                              travelled_m=state.travelled_m + moved, steps=state.steps + 1)
         return new, StepInfo(target, moved)
 
+    def observe_front(state: SimState, key: jax.Array) -> View:
+        """Render the front RGB-D camera (depth noise from ``key``)."""
+        front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk)
+        return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise,
+                                                 cfg.camera))
+
     def observe(state: SimState, key: jax.Array) -> Observation:
         """Render the front camera and the panorama at the current pose."""
         k_front, k_pano = jax.random.split(key)
-        front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk)
-        front = front._replace(depth=_noisy_depth(k_front, front.depth, state.params.depth_noise,
-                                                  cfg.camera))
+        front = observe_front(state, k_front)
         pano = render_panorama(state.scene.render, state.pose[:2], state.pose[2], cfg.panorama_view,
                                cfg.render_chunk)
         keys = jax.random.split(k_pano, pano.depth.shape[0])
@@ -223,7 +228,7 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
             keys, pano.depth, state.params.depth_noise, cfg.panorama_view)
         return Observation(front, pano._replace(depth=pano_depth), state.pose)
 
-    return Sim(cfg, template, reset, step, observe)
+    return Sim(cfg, template, reset, step, observe, observe_front)
 
 
 def start_poses(episodes) -> np.ndarray:

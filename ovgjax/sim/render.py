@@ -171,8 +171,10 @@ def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array,
                                     c[None], s[None])
         hit = valid[None] & (t_far >= t_near) & (t_near > 1e-4)
         t = jnp.where(hit, t_near, jnp.inf)
+        # Two reductions rather than argmin + gather: each fuses with the slab
+        # test, so no [rays, chunk] array has to be written to memory.
+        t_min = jnp.min(t, axis=1)
         k = jnp.argmin(t, axis=1)
-        t_min = jnp.take_along_axis(t, k[:, None], 1)[:, 0]
         better = t_min < best_t
         return (jnp.where(better, t_min, best_t), jnp.where(better, idx[k], best_i)), None
 

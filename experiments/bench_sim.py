@@ -1,0 +1,205 @@
+"""``ovgjax bench sim``: env-steps per second of the batched simulator.
+
+Three workloads, each a jitted ``lax.scan`` of ``--steps`` random actions over
+a batch of different houses (``vmap`` over per-house model fields): physics
+step alone; step + front RGB-D (with segmentation); step + front RGB-D + the
+12-view panorama. Batches 1, 16, 64 on a CPU and 256, 1024, 4096 on a GPU by
+default. Memory is XLA's compiled-program figure (arguments + outputs +
+temporaries) and, on a GPU, the device's peak bytes in use.
+
+Also the raw ray-box intersection rate of the front camera, as a number to
+beat: tests/s and FLOP/s (``FLOPS_PER_RAY_BOX`` operations a test) against
+the card's FP32 peak.
+
+    python experiments/bench_sim.py [--batches 1,16,64] [--scenes houses.npz]
+
+``--scenes`` loads pre-generated scene arrays (see ``--save-scenes``), so a
+machine without OpenCV can run it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.scene.arrays import SceneArrays
+from ovgjax.sim import FLOPS_PER_RAY_BOX, SimConfig, SimParams, camera_rays, cast_rays, load_scene, make_sim
+
+# FP32 (non-tensor) peak of the cards this project is measured on, FLOP/s.
+FP32_PEAK = {"H100": 66.9e12, "H200": 66.9e12}
+MODES = ("step", "step+front", "step+front+pano")
+
+
+def _card_peak() -> float | None:
+    kind = jax.devices()[0].device_kind
+    for name, peak in FP32_PEAK.items():
+        if name in kind:
+            return peak
+    return None
+
+
+def generate_scenes(n: int, cfg: SimConfig) -> list[SceneArrays]:
+    from ovgjax.scene import generate_house, scene_arrays
+
+    return [scene_arrays(generate_house(seed), cfg.max_boxes) for seed in range(n)]
+
+
+def save_scenes(path: str, scenes: list[SceneArrays]) -> None:
+    np.savez_compressed(path, **{f: np.stack([getattr(s, f) for s in scenes]) for f in SceneArrays._fields})
+
+
+def load_scenes_npz(path: str) -> list[SceneArrays]:
+    data = np.load(path)
+    n = data["valid"].shape[0]
+    return [SceneArrays(*(data[f][i] for f in SceneArrays._fields)) for i in range(n)]
+
+
+def _start_poses(scenes: list[SceneArrays], batch: int) -> np.ndarray:
+    """A free start pose per environment: near the centre of a room's floor."""
+    from ovgjax.scene.vocab import vocab
+
+    floor = vocab().floor_id
+    poses = []
+    for i in range(batch):
+        s = scenes[i % len(scenes)]
+        floors = np.flatnonzero(s.valid & (s.class_id == floor))
+        f = floors[(i // len(scenes)) % len(floors)]
+        poses.append([s.centre[f, 0], s.centre[f, 1], 0.1 * i])
+    return np.array(poses, np.float32)
+
+
+def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budget_s: float) -> list[dict]:
+    idx = [i % len(loaded) for i in range(batch)]
+    env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
+    params = SimParams(jnp.ones(batch), jnp.ones(batch))  # noise on: the full cost
+    state0 = jax.jit(jax.vmap(sim.reset))(env, jnp.asarray(_start_poses(scenes, batch)), params)
+    out = []
+    for mode in MODES:
+        def rollout(state, key, mode=mode):
+            def body(carry, k):
+                st, acc = carry
+                k_act, k_step, k_obs = jax.random.split(k, 3)
+                actions = jax.random.randint(k_act, (batch,), 1, 4)
+                st, _ = jax.vmap(sim.step)(st, actions, jax.random.split(k_step, batch))
+                keys = jax.random.split(k_obs, batch)
+                if mode == "step+front":
+                    acc = acc + jnp.sum(jax.vmap(sim.observe_front)(st, keys).depth)
+                elif mode == "step+front+pano":
+                    obs = jax.vmap(sim.observe)(st, keys)
+                    acc = acc + jnp.sum(obs.front.depth) + jnp.sum(obs.panorama.depth)
+                return (st, acc + jnp.sum(st.pose)), None
+
+            (state, acc), _ = jax.lax.scan(body, (state, jnp.float32(0)), jax.random.split(key, steps))
+            return state, acc
+
+        fn = jax.jit(rollout)
+        key = jax.random.key(0)
+        compiled = fn.lower(state0, key).compile()
+        mem = compiled.memory_analysis()
+        program_bytes = None
+        if mem is not None:
+            program_bytes = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
+        try:
+            t = time_call(lambda: compiled(state0, key), repeats, budget_s)
+        except Exception as err:  # an out-of-memory batch is a result, not a crash
+            if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
+                raise
+            out.append({"mode": mode, "batch": batch, "steps": steps, "error": "out of memory",
+                        "program_bytes": program_bytes})
+            print(f"  {mode:>16} batch {batch:5d}: out of memory ({program_bytes} bytes)", file=sys.stderr)
+            continue
+        stats = jax.devices()[0].memory_stats() or {}
+        out.append({
+            "mode": mode, "batch": batch, "steps": steps, "time": t,
+            "env_steps_per_s": batch * steps / t["median_s"],
+            "program_bytes": program_bytes, "device_peak_bytes": stats.get("peak_bytes_in_use"),
+        })
+        print(f"  {mode:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s", file=sys.stderr, flush=True)
+    return out
+
+
+def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -> dict:
+    cfg = sim.config
+    idx = [i % len(loaded) for i in range(batch)]
+    render = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i].render for i in idx])
+    poses = jnp.asarray(_start_poses(scenes, batch))
+    dirs_cam, _ = camera_rays(cfg.camera)
+
+    def one(scene, pose):
+        c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+        rot = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        origin = jnp.array([pose[0], pose[1], cfg.camera.mount_height_m])
+        return cast_rays(scene, origin, jnp.asarray(dirs_cam) @ rot.T, cfg.render_chunk)
+
+    fn = jax.jit(jax.vmap(one))
+    t = time_call(lambda: fn(render, poses), repeats, budget_s)
+    tests = batch * dirs_cam.shape[0] * cfg.max_boxes
+    rate = tests / t["median_s"]
+    peak = _card_peak()
+    return {"batch": batch, "rays_per_env": int(dirs_cam.shape[0]), "boxes": cfg.max_boxes,
+            "tests_per_s": rate, "flops_per_test": FLOPS_PER_RAY_BOX, "flop_per_s": rate * FLOPS_PER_RAY_BOX,
+            "fp32_peak_flop_per_s": peak,
+            "fraction_of_peak": None if peak is None else rate * FLOPS_PER_RAY_BOX / peak, "time": t}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="ovgjax bench sim", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="results/bench/sim.json")
+    parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
+    parser.add_argument("--steps", type=int, default=None, help="actions per timed rollout")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--budget-s", type=float, default=30.0)
+    parser.add_argument("--houses", type=int, default=8, help="distinct houses in the batch")
+    parser.add_argument("--scenes", default=None, help="load scene arrays from this .npz")
+    parser.add_argument("--save-scenes", default=None, help="write the generated scene arrays here and exit")
+    args = parser.parse_args(argv)
+    gpu = jax.default_backend() == "gpu"
+    cfg = SimConfig()
+    if args.save_scenes:
+        save_scenes(args.save_scenes, generate_scenes(args.houses, cfg))
+        print(f"wrote {args.save_scenes}")
+        return {}
+    scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
+    batches = [int(b) for b in (args.batches or ("256,1024,4096" if gpu else "1,16,64")).split(",")]
+    steps = args.steps or (8 if gpu else 2)
+    sim = make_sim(cfg)
+    loaded = [load_scene(s, cfg) for s in scenes]
+    results = []
+    for b in batches:
+        print(f"batch {b}", file=sys.stderr, flush=True)
+        results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s)
+    rays = bench_rays(sim, loaded, scenes, batches[-1], args.repeats, args.budget_s)
+    rows = []
+    for r in results:
+        mib = "-" if r["program_bytes"] is None else r["program_bytes"] / 2**20
+        if "error" in r:
+            rows.append([r["mode"], r["batch"], r["error"], "-", mib, "-"])
+            continue
+        rows.append([r["mode"], r["batch"], r["env_steps_per_s"], 1e3 * r["time"]["median_s"] / r["steps"], mib,
+                     "-" if r["device_peak_bytes"] is None else r["device_peak_bytes"] / 2**20])
+    table = markdown_table(["workload", "batch", "env-steps/s", "ms per batched step",
+                            "program MiB", "device peak MiB"], rows)
+    ray_row = [[rays["batch"], rays["rays_per_env"], rays["boxes"], rays["tests_per_s"], rays["flop_per_s"] / 1e12,
+                "-" if rays["fp32_peak_flop_per_s"] is None else f"{rays['fraction_of_peak']:.1%}"]]
+    ray_table = markdown_table(["batch", "rays/env", "boxes", "ray-box tests/s", "TFLOP/s", "of FP32 peak"], ray_row)
+    machine = machine_info()
+    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
+          f"on {machine['backend']} ({', '.join(machine['devices'])}); camera "
+          f"{cfg.camera.width}x{cfg.camera.height}, panorama 12x{cfg.panorama_view.width}x"
+          f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps")
+    print(table)
+    print("\nraw ray-box intersection rate (front camera):")
+    print(ray_table)
+    payload = {"benchmark": "sim", "machine": machine, "config": repr(cfg), "results": results,
+               "rays": rays, "table": table, "ray_table": ray_table}
+    print(f"\nwrote {write_json(args.out, payload)}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""``ovgjax view episode``: an image strip of what the simulated agent sees."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.config import ACTIONS, GOAL_CATEGORIES
+from ovgjax.kernels import fmm_action
+from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes, scene_arrays
+from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim
+
+_ACTION_NAMES = {ACTIONS.stop: "stop", ACTIONS.move_forward: "forward",
+                 ACTIONS.turn_left: "left", ACTIONS.turn_right: "right"}
+
+
+def _colour_ids(ids: np.ndarray) -> np.ndarray:
+    """uint8[H, W, 3] a stable colour per id (black for -1)."""
+    ids = ids.astype(np.int64)
+    rgb = np.stack([(ids * 67 + 40) % 255, (ids * 151 + 90) % 255, (ids * 29 + 160) % 255], -1)
+    return np.where((ids < 0)[..., None], 0, rgb).astype(np.uint8)
+
+
+def _depth_image(depth: np.ndarray, max_m: float) -> np.ndarray:
+    grey = (255 * np.clip(depth / max_m, 0, 1)).astype(np.uint8)
+    return cv2.applyColorMap(grey, cv2.COLORMAP_VIRIDIS)
+
+
+def episode_strip(obs_list, actions, cfg: SimConfig, scale: int = 2) -> np.ndarray:
+    """uint8 BGR image: one row per step (RGB | depth | segmentation | panorama)."""
+    rows = []
+    for obs, action in zip(obs_list, actions):
+        f = obs.front
+        rgb = np.asarray(f.rgb)[..., ::-1]
+        depth = _depth_image(np.asarray(f.depth), cfg.camera.max_depth_m)
+        seg = _colour_ids(np.asarray(f.semantic))[..., ::-1]
+        front = np.concatenate([rgb, depth, seg], 1)
+        front = cv2.resize(front, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+        pano = np.concatenate(list(np.asarray(obs.panorama.rgb)), 1)[..., ::-1]
+        pano = cv2.resize(pano, (pano.shape[1] * front.shape[0] // pano.shape[0], front.shape[0]),
+                          interpolation=cv2.INTER_NEAREST)
+        row = np.concatenate([front, np.full((front.shape[0], 6, 3), 255, np.uint8), pano], 1)
+        x, y, h = np.asarray(obs.pose)
+        label = f"({x:.2f}, {y:.2f}) {np.degrees(h):.0f} deg -> {_ACTION_NAMES[int(action)]}"
+        cv2.putText(row, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(row, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        rows.append(row)
+    header = np.full((24, rows[0].shape[1], 3), 255, np.uint8)
+    cv2.putText(header, "front RGB | depth | segmentation | panorama views 0-11 (heading + 30 deg * k)",
+                (6, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([header, *rows], 0)
+
+
+def view_episode(argv: list[str]) -> Path:
+    parser = argparse.ArgumentParser(prog="ovgjax view episode",
+                                     description="Image strip of an agent following the oracle field.")
+    parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
+    parser.add_argument("--steps", type=int, default=6)
+    parser.add_argument("--noise", type=float, default=0.0, help="actuation and depth noise multiplier")
+    parser.add_argument("--max-rooms", type=int, default=5)
+    parser.add_argument("--out", default="results/view")
+    args = parser.parse_args(argv)
+    if args.steps < 1:
+        parser.error(f"--steps must be at least 1, got {args.steps}")
+    house_cfg = HouseConfig(max_rooms=args.max_rooms)
+    prep = prepare_house(args.seed, house_cfg)
+    preset = Preset("view", 0, 0, 0, 0, house=house_cfg)
+    episodes = sample_episodes(prep, 1, preset, np.random.default_rng(args.seed), "view-")
+    if not episodes:
+        raise SystemExit(f"house {args.seed} has no valid episode")
+    ep = episodes[0]
+    cfg = SimConfig()
+    sim = make_sim(cfg)
+    scene = load_scene(scene_arrays(prep.house, cfg.max_boxes), cfg)
+    params = SimParams.noisy(args.noise)
+    state = jax.jit(sim.reset)(scene, jnp.array([*ep.start_xy, ep.start_heading_rad]), params)
+    step, observe = jax.jit(sim.step), jax.jit(sim.observe)
+    field = prep.fields.field(ep.goal_category)
+    t = prep.grids.transform
+    key = jax.random.key(args.seed)
+    obs_list, actions = [], []
+    for _ in range(args.steps):
+        key, k_obs, k_step = jax.random.split(key, 3)
+        obs = observe(state, k_obs)
+        cell = t.world_to_cell(np.asarray(state.pose[:2]))
+        # The field is the distance to the success region: stop once inside.
+        action = int(fmm_action(field, cell, state.pose[2], 0.0, t.cell_size_m).action)
+        obs_list.append(obs)
+        actions.append(action)
+        state, _ = step(state, jnp.int32(action), k_step)
+    img = episode_strip(obs_list, actions, cfg)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"episode_{args.seed}.png"
+    cv2.imwrite(str(path), img)
+    print(f"house {args.seed}, goal {GOAL_CATEGORIES[ep.goal_category]}, "
+          f"{ep.geodesic_distance_m:.1f} m away; wrote {path}")
+    return path
