@@ -35,12 +35,24 @@ def _run_experiment(script: str, argv: list[str]) -> None:
 
 
 def _demo(argv: list[str]) -> None:
-    # The full job (generate, train, evaluate) grows with the pipeline; today
-    # it measures the planning kernels on the embedded defaults.
+    """The main job on the embedded defaults, for what the pipeline has so far:
+    the tiny episode set, a house map and recording, an episode's sensor strip
+    and the kernel benchmark, all under ``--out``."""
     parser = argparse.ArgumentParser(prog="ovgjax demo")
     parser.add_argument("--out", default="results", help="output folder")
     args = parser.parse_args(argv)
-    _run_experiment("bench_kernels.py", ["--quick", "--out", f"{args.out}/bench/kernels.json"])
+    from ovgjax.scene.commands import generate_episodes, view_house
+    from ovgjax.sim.commands import view_episode
+
+    out = Path(args.out)
+    print("== episodes (preset tiny)", flush=True)
+    generate_episodes(["--preset", "tiny", "--out", str(out / "episodes" / "tiny")])
+    print("== a validation house", flush=True)
+    view_house(["--seed", "1000000", "--max-rooms", "5", "--out", str(out / "view")])
+    print("== what the simulated agent sees", flush=True)
+    view_episode(["--seed", "1000000", "--steps", "6", "--out", str(out / "view")])
+    print("== planning kernels against scikit-fmm and scipy", flush=True)
+    _run_experiment("bench_kernels.py", ["--quick", "--out", str(out / "bench" / "kernels.json")])
 
 
 def main(argv: list[str] | None = None) -> None:

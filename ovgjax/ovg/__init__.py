@@ -1,0 +1,29 @@
+"""The padded Object Value Graph: construction from observations, jit + vmap.
+
+Built so far: the OVG pytree with ``init``, ``add_node``, ``connect``,
+``expand``, ``observe_visited``, ``observe_candidates``, ``visit`` and
+``panorama_links``, and the egocentric local map from front depth.
+"""
+
+from ovgjax.ovg.graph import (
+    OVG,
+    OVGSpec,
+    add_node,
+    candidate_points,
+    connect,
+    expand,
+    init,
+    nearest_node,
+    observe_candidates,
+    observe_visited,
+    panorama_links,
+    placeholder_index,
+    visit,
+)
+from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, inflate, local_map, segment_clear
+
+__all__ = [
+    "OVG", "LocalMap", "LocalMapSpec", "OVGSpec", "add_node", "candidate_points", "connect", "expand",
+    "inflate", "init", "local_map", "nearest_node", "observe_candidates", "observe_visited",
+    "panorama_links", "placeholder_index", "segment_clear", "visit",
+]

@@ -1,0 +1,283 @@
+"""The padded Object Value Graph and its pure functions (jit + vmap).
+
+Nodes are places in the *estimated* frame of the episode's start (x, y in
+metres, headings in radians from the start heading). Node 0 is the start. A
+node is *visited* once the agent has stood on it; the others are candidates.
+Each node has ``num_placeholders`` (12) visual placeholders, one per 30 deg
+of global heading: placeholder k holds the view looking at heading 30 deg * k.
+
+Every function takes and returns an :class:`OVG` of fixed shape. Adding a
+node when all ``max_nodes`` are in use changes nothing but the ``overflow``
+counter, so overflow is counted, never silent. The ``*_time`` fields record
+the step at which each node, edge and placeholder value appeared, so that a
+trajectory's final OVG also describes every earlier snapshot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ovgjax.config import OVG as OVG_DEFAULTS
+from ovgjax.config import PANORAMA
+from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, segment_clear
+
+
+@dataclass(frozen=True)
+class OVGSpec:
+    """Static shape and geometry of an OVG (defaults: ``ovgjax.config.OVG``).
+
+    Attributes:
+      max_nodes: N; feat_dim: D of a visual feature; num_placeholders: P;
+      edge_length_m, candidate_headings_deg, merge_radius_m: expansion.
+      link_tolerance_deg: angular window of the panoramic navigability check.
+    """
+
+    max_nodes: int = OVG_DEFAULTS.max_nodes
+    feat_dim: int = 384
+    num_placeholders: int = OVG_DEFAULTS.num_placeholders
+    edge_length_m: float = OVG_DEFAULTS.edge_length_m
+    candidate_headings_deg: tuple[float, ...] = OVG_DEFAULTS.candidate_headings_deg
+    merge_radius_m: float = OVG_DEFAULTS.merge_radius_m
+    link_tolerance_deg: float = 0.5 * PANORAMA.view_deg
+
+
+class OVG(NamedTuple):
+    """One padded OVG (N = max_nodes, P = placeholders, D = feature size).
+
+    Attributes:
+      pos: float32[N, 2] node positions (m, start frame); 0 for padding.
+      valid: bool[N] real nodes; visited: bool[N] nodes the agent stood on.
+      feat: float32[N, P, D] visual placeholders (0 where unobserved).
+      observed: bool[N, P] placeholders holding a view.
+      edges: float32[N, N] symmetric edge lengths (m); 0 = no edge.
+      node_time, obs_time: int32[N], int32[N, P] step a node appeared / a
+        placeholder last changed (-1 never); edge_time: int32[N, N] (-1 none).
+      current: int32[] node the agent is at; count: int32[] nodes in use;
+      overflow: int32[] nodes that could not be added (full graph).
+    """
+
+    pos: jax.Array
+    valid: jax.Array
+    visited: jax.Array
+    feat: jax.Array
+    observed: jax.Array
+    edges: jax.Array
+    node_time: jax.Array
+    obs_time: jax.Array
+    edge_time: jax.Array
+    current: jax.Array
+    count: jax.Array
+    overflow: jax.Array
+
+
+def init(spec: OVGSpec, start_xy: jax.Array | None = None) -> OVG:
+    """An OVG holding the start node (visited, current)."""
+    n, p, d = spec.max_nodes, spec.num_placeholders, spec.feat_dim
+    start = jnp.zeros(2, jnp.float32) if start_xy is None else jnp.asarray(start_xy, jnp.float32)
+    first = jnp.arange(n) == 0
+    return OVG(
+        pos=jnp.zeros((n, 2), jnp.float32).at[0].set(start),
+        valid=first,
+        visited=first,
+        feat=jnp.zeros((n, p, d), jnp.float32),
+        observed=jnp.zeros((n, p), bool),
+        edges=jnp.zeros((n, n), jnp.float32),
+        node_time=jnp.where(first, 0, -1).astype(jnp.int32),
+        obs_time=jnp.full((n, p), -1, jnp.int32),
+        edge_time=jnp.full((n, n), -1, jnp.int32),
+        current=jnp.int32(0),
+        count=jnp.int32(1),
+        overflow=jnp.int32(0),
+    )
+
+
+def placeholder_index(heading_rad: jax.Array, num_placeholders: int = OVG_DEFAULTS.num_placeholders) -> jax.Array:
+    """int32[...]: the placeholder of a global heading (nearest multiple of 360/P deg)."""
+    step = 2.0 * math.pi / num_placeholders
+    return (jnp.round(heading_rad / step).astype(jnp.int32)) % num_placeholders
+
+
+def nearest_node(ovg: OVG, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(index int32[], distance float32[]) of the valid node nearest to xy."""
+    d = jnp.where(ovg.valid, jnp.linalg.norm(ovg.pos - xy, axis=-1), jnp.inf)
+    i = jnp.argmin(d).astype(jnp.int32)
+    return i, d[i]
+
+
+def add_node(ovg: OVG, xy: jax.Array, merge_radius_m: float, t: jax.Array) -> tuple[OVG, jax.Array]:
+    """Add a candidate at ``xy``, or reuse the node within ``merge_radius_m``.
+
+    Returns:
+      (ovg, index int32[]); index -1 when the graph was full (``overflow`` + 1).
+    """
+    near, dist = nearest_node(ovg, xy)
+    merge = dist < merge_radius_m
+    n = ovg.pos.shape[0]
+    room = ovg.count < n
+    new = jnp.where(room, ovg.count, -1)
+    adding = ~merge & room
+    slot = jnp.arange(n) == new
+    put = slot & adding
+    ovg = ovg._replace(
+        pos=jnp.where(put[:, None], xy[None, :], ovg.pos),
+        valid=ovg.valid | put,
+        node_time=jnp.where(put, t, ovg.node_time),
+        count=ovg.count + adding.astype(jnp.int32),
+        overflow=ovg.overflow + (~merge & ~room).astype(jnp.int32),
+    )
+    return ovg, jnp.where(merge, near, new).astype(jnp.int32)
+
+
+def connect(ovg: OVG, a: jax.Array, b: jax.Array, t: jax.Array) -> OVG:
+    """Join nodes a and b with an edge of their Euclidean length (no-op if either
+    is -1, a == b, or the edge exists)."""
+    n = ovg.pos.shape[0]
+    ok = (a >= 0) & (b >= 0) & (a != b)
+    ai, bi = jnp.maximum(a, 0), jnp.maximum(b, 0)
+    length = jnp.maximum(jnp.linalg.norm(ovg.pos[ai] - ovg.pos[bi]), 1e-3)
+    fresh = ok & (ovg.edges[ai, bi] == 0)
+    rows = jnp.arange(n)
+    mask = ((rows[:, None] == ai) & (rows[None, :] == bi)) | ((rows[:, None] == bi) & (rows[None, :] == ai))
+    mask = mask & fresh
+    return ovg._replace(edges=jnp.where(mask, length, ovg.edges),
+                        edge_time=jnp.where(mask, t, ovg.edge_time))
+
+
+def candidate_points(spec: OVGSpec, xy: jax.Array, heading_rad: jax.Array) -> jax.Array:
+    """float32[K, 2]: the candidate positions (start frame) around the agent."""
+    offs = jnp.radians(jnp.asarray(spec.candidate_headings_deg, jnp.float32))
+    ang = heading_rad + offs
+    return xy[None, :] + spec.edge_length_m * jnp.stack([jnp.cos(ang), jnp.sin(ang)], -1)
+
+
+def expand(ovg: OVG, spec: OVGSpec, lmap: LocalMap, map_spec: LocalMapSpec, heading_rad: jax.Array,
+           t: jax.Array) -> tuple[OVG, jax.Array]:
+    """Add the candidates around the current node that the local map shows free.
+
+    A candidate at heading ``heading + offset`` and distance ``edge_length_m``
+    is kept when the straight path to it is free of (inflated) obstacles in the
+    egocentric local map; it is merged with an existing node within
+    ``merge_radius_m`` and joined to the current node.
+
+    Args:
+      lmap: local map taken at the current node facing ``heading_rad``.
+
+    Returns:
+      (ovg, added int32[K]): node index of each candidate, -1 if not free or
+      not added.
+    """
+    here = ovg.pos[ovg.current]
+    offs = jnp.radians(jnp.asarray(spec.candidate_headings_deg, jnp.float32))
+    local = spec.edge_length_m * jnp.stack([jnp.cos(offs), jnp.sin(offs)], -1)  # agent frame
+    points = candidate_points(spec, here, heading_rad)
+    idx = []
+    for k in range(len(spec.candidate_headings_deg)):  # static: one per heading
+        free = segment_clear(lmap, local[k], map_spec)
+        grown, i = add_node(ovg, points[k], spec.merge_radius_m, t)
+        i = jnp.where(free, i, -1)
+        grown = connect(grown, ovg.current, i, t)
+        ovg = jax.tree_util.tree_map(lambda a, b: jnp.where(free, a, b), grown, ovg)
+        idx.append(i)
+    return ovg, jnp.stack(idx)
+
+
+def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headings: jax.Array,
+                    t: jax.Array) -> OVG:
+    """Fill a visited node's placeholders from its panorama.
+
+    Args:
+      node: int32[] node; view_feats: float32[V, D] encoded panorama views;
+      view_headings: float32[V] global heading of each view (radians).
+    """
+    p = ovg.observed.shape[1]
+    k = placeholder_index(view_headings, p)
+    hit = jax.nn.one_hot(k, p, dtype=jnp.float32)  # [V, P]
+    counts = hit.sum(0)
+    pooled = (hit.T @ view_feats) / jnp.maximum(counts, 1.0)[:, None]  # views sharing a slot average
+    seen = counts > 0
+    row = jnp.arange(ovg.pos.shape[0]) == node
+    upd = row[:, None] & seen[None, :]
+    return ovg._replace(
+        feat=jnp.where(upd[..., None], pooled[None], ovg.feat),
+        observed=ovg.observed | upd,
+        obs_time=jnp.where(upd, t, ovg.obs_time),
+    )
+
+
+def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_headings: jax.Array,
+                       t: jax.Array) -> OVG:
+    """Give each candidate the view that looks at it from the current node.
+
+    For every node in ``nodes`` (int32[K], -1 skipped) that is not visited, the
+    panorama view whose heading is nearest the direction current -> node is
+    written into the placeholder of that global heading (later observations
+    from other nodes fill or update other placeholders).
+    """
+    here = ovg.pos[ovg.current]
+    p = ovg.observed.shape[1]
+    n = ovg.pos.shape[0]
+    for j in range(nodes.shape[0]):  # static, K is small
+        i = nodes[j]
+        ii = jnp.maximum(i, 0)
+        d = ovg.pos[ii] - here
+        direction = jnp.arctan2(d[1], d[0])
+        gap = jnp.abs(jnp.angle(jnp.exp(1j * (view_headings - direction))))
+        v = jnp.argmin(gap)
+        slot = placeholder_index(view_headings[v], p)
+        ok = (i >= 0) & (i != ovg.current) & ~ovg.visited[ii]
+        upd = ((jnp.arange(n) == ii)[:, None] & (jnp.arange(p) == slot)[None, :]) & ok
+        ovg = ovg._replace(
+            feat=jnp.where(upd[..., None], view_feats[v][None, None], ovg.feat),
+            observed=ovg.observed | upd,
+            obs_time=jnp.where(upd, t, ovg.obs_time),
+        )
+    return ovg
+
+
+def visit(ovg: OVG, node: jax.Array) -> OVG:
+    """Mark ``node`` visited and make it the current node (no-op for -1)."""
+    ok = node >= 0
+    n = ovg.pos.shape[0]
+    row = (jnp.arange(n) == node) & ok
+    return ovg._replace(visited=ovg.visited | row, current=jnp.where(ok, node, ovg.current).astype(jnp.int32))
+
+
+def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,
+                   t: jax.Array, clearance_m: float = 0.3) -> OVG:
+    """Extra edges from the depth-based navigability check of the 12 directions.
+
+    Direction k is navigable when the central band of panorama view k (the
+    middle third of its columns, rows from the horizon down to the image's
+    lower quarter) is clear to ``edge_length_m + clearance_m``. Every node
+    lying in a navigable direction (within ``link_tolerance_deg``) at a
+    distance between ``merge_radius_m`` and ``edge_length_m + merge_radius_m``
+    is joined to the current node.
+
+    Args:
+      pano_depth: float32[V, h, w] panorama depth (0 = no reading, skipped);
+      view_headings: float32[V] global headings of the views.
+    """
+    v, h, w = pano_depth.shape
+    band = pano_depth[:, h // 2 : (3 * h) // 4, w // 3 : w - w // 3]
+    band = jnp.where(band > 0, band, jnp.inf)
+    clear = jnp.min(band.reshape(v, -1), axis=1) >= spec.edge_length_m + clearance_m
+    here = ovg.pos[ovg.current]
+    d = ovg.pos - here
+    dist = jnp.linalg.norm(d, axis=-1)
+    ang = jnp.arctan2(d[:, 1], d[:, 0])
+    gap = jnp.abs(jnp.angle(jnp.exp(1j * (ang[:, None] - view_headings[None, :]))))  # [N, V]
+    aligned = jnp.any((gap <= math.radians(spec.link_tolerance_deg)) & clear[None, :], axis=1)
+    near = (dist >= spec.merge_radius_m) & (dist <= spec.edge_length_m + spec.merge_radius_m)
+    link = ovg.valid & aligned & near & (jnp.arange(ovg.pos.shape[0]) != ovg.current)
+    n = ovg.pos.shape[0]
+    row = jnp.arange(n) == ovg.current
+    mask = (row[:, None] & link[None, :]) | (link[:, None] & row[None, :])
+    fresh = mask & (ovg.edges == 0)
+    length = jnp.maximum(jnp.linalg.norm(ovg.pos[:, None] - ovg.pos[None, :], axis=-1), 1e-3)
+    return ovg._replace(edges=jnp.where(fresh, length, ovg.edges),
+                        edge_time=jnp.where(fresh, t, ovg.edge_time))
