@@ -5,6 +5,7 @@
     ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
     ovgjax view house --seed S           top-down PNG and rerun recording of a house
     ovgjax view episode --seed S         image strip of the simulated sensors
+    ovgjax build text-table | commonsense FILES   rebuild a table in data/
     ovgjax demo                          the main job on the embedded defaults
 """
 
@@ -55,6 +56,26 @@ def _demo(argv: list[str]) -> None:
     _run_experiment("bench_kernels.py", ["--quick", "--out", str(out / "bench" / "kernels.json")])
 
 
+def _build_commonsense(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog="ovgjax build commonsense",
+                                     description="Commonsense table from ATOMIC-2020 / ConceptNet TSV files.")
+    parser.add_argument("files", nargs="+", help="tab-separated knowledge-base files")
+    parser.add_argument("--out", default="data/commonsense.json")
+    parser.add_argument("--top-k", type=int, default=6)
+    parser.add_argument("--all-places", action="store_true", help="keep places outside a home too")
+    args = parser.parse_args(argv)
+    import json
+
+    from ovgjax.data import load_table
+    from ovgjax.perception.commonsense import import_files
+
+    table = import_files(args.files, top_k=args.top_k, home_only=not args.all_places)
+    doc = dict(load_table("commonsense.json"))
+    doc.update(source=f"imported by `ovgjax build commonsense` from {', '.join(args.files)}", locations=table)
+    Path(args.out).write_text(json.dumps(doc, indent=1))
+    print(f"wrote {args.out}")
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="ovgjax", description=__doc__.split("\n")[0])
@@ -65,10 +86,18 @@ def main(argv: list[str] | None = None) -> None:
     gen.add_argument("what", choices=["episodes"])
     view = sub.add_parser("view", help="pictures and recordings")
     view.add_argument("what", choices=["house", "episode"])
+    build = sub.add_parser("build", help="rebuild a shipped table in data/")
+    build.add_argument("what", choices=["text-table", "commonsense"])
     sub.add_parser("demo", help="the main job on the embedded defaults")
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
         _run_experiment(_BENCHES[args.what], rest)
+    elif args.command == "build" and args.what == "text-table":
+        from ovgjax.perception.text import build_text_table
+
+        print(f"wrote {build_text_table(rest[0] if rest else None)}")
+    elif args.command == "build":
+        _build_commonsense(rest)
     elif args.command == "generate":
         from ovgjax.scene.commands import generate_episodes
 

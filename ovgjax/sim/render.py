@@ -62,8 +62,8 @@ class RenderScene(NamedTuple):
     """Device arrays of one house for rendering (see ``SceneArrays``).
 
     Attributes:
-      centre, half: float32[B, 3]; yaw: float32[B]; class_id, instance_id:
-      int32[B]; valid: bool[B]; rgb: float32[B, 3] material colour in [0, 1];
+      centre, half: float32[B, 3]; yaw: float32[B]; class_id, instance_id,
+      material_id: int32[B]; valid: bool[B]; rgb: float32[B, 3] material colour in [0, 1];
       pattern: int32[B] texture pattern id; scale: float32[B] texture period (m).
     """
 
@@ -72,6 +72,7 @@ class RenderScene(NamedTuple):
     yaw: jax.Array
     class_id: jax.Array
     instance_id: jax.Array
+    material_id: jax.Array
     valid: jax.Array
     rgb: jax.Array
     pattern: jax.Array
@@ -86,7 +87,7 @@ def render_scene(scene: SceneArrays) -> RenderScene:
     return RenderScene(
         centre=jnp.asarray(scene.centre), half=jnp.asarray(scene.half), yaw=jnp.asarray(scene.yaw),
         class_id=jnp.asarray(scene.class_id), instance_id=jnp.asarray(scene.instance_id),
-        valid=jnp.asarray(scene.valid),
+        material_id=jnp.asarray(scene.material_id), valid=jnp.asarray(scene.valid),
         rgb=jnp.asarray(v.material_rgb[mat].astype(np.float32) / 255.0),
         pattern=jnp.asarray(pattern_ids[mat]),
         scale=jnp.asarray(v.material_scale_m[mat]),
@@ -100,13 +101,14 @@ class View(NamedTuple):
       rgb: uint8[H, W, 3]; depth: float32[H, W] metres along the optical axis,
       clipped to the camera's range (no hit reads the maximum);
       semantic: int32[H, W] class id (-1: no hit); instance: int32[H, W]
-      (0: no hit).
+      (0: no hit); material: int32[H, W] material id (-1: no hit).
     """
 
     rgb: jax.Array
     depth: jax.Array
     semantic: jax.Array
     instance: jax.Array
+    material: jax.Array
 
 
 def camera_rays(spec: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -261,11 +263,13 @@ def render_view(scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSp
     b = jnp.maximum(box, 0)
     semantic = jnp.where(box >= 0, scene.class_id[b], -1)
     instance = jnp.where(box >= 0, scene.instance_id[b], 0)
+    material = jnp.where(box >= 0, scene.material_id[b], -1)
     return View(
         rgb=(rgb.reshape(*hw, 3) * 255.0 + 0.5).astype(jnp.uint8),
         depth=depth.reshape(hw).astype(jnp.float32),
         semantic=semantic.reshape(hw).astype(jnp.int32),
         instance=instance.reshape(hw).astype(jnp.int32),
+        material=material.reshape(hw).astype(jnp.int32),
     )
 
 

@@ -1,0 +1,22 @@
+"""Perception: text embeddings, the commonsense prior, visual encoders, node
+features theta = (phi, psi, mu), oracle object values, the goal detector."""
+
+from ovgjax.perception.commonsense import commonsense_table, import_files, parse_line
+from ovgjax.perception.features import (
+    Detection,
+    GoalTables,
+    commonsense_score,
+    detect_goal,
+    goal_tables,
+    info_feature,
+    make_semantic_encoder,
+    node_features,
+    object_values,
+)
+from ovgjax.perception.text import TextTable, build_text_table, text_table, vocabulary
+
+__all__ = [
+    "Detection", "GoalTables", "TextTable", "build_text_table", "commonsense_score", "commonsense_table",
+    "detect_goal", "goal_tables", "import_files", "info_feature", "make_semantic_encoder", "node_features",
+    "object_values", "parse_line", "text_table", "vocabulary",
+]

@@ -1,0 +1,203 @@
+"""Perception: MiniLM forward, tables, importer, encoder, psi, labels, detector."""
+
+import json
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.data import load_table
+from ovgjax.ovg import OVGSpec, add_node, init, observe_visited
+from ovgjax.perception import (
+    commonsense_score,
+    detect_goal,
+    goal_tables,
+    import_files,
+    make_semantic_encoder,
+    node_features,
+    object_values,
+    parse_line,
+    text_table,
+    vocabulary,
+)
+from ovgjax.perception.minilm import embed
+from ovgjax.scene import PRESETS, prepare_house
+from ovgjax.scene.arrays import scene_arrays
+from ovgjax.scene.house import Box, House, Room
+from ovgjax.scene.vocab import vocab
+from ovgjax.sim.render import CameraSpec, View, panorama_headings, render_panorama, render_scene, render_view
+
+FIXTURES = Path(__file__).parent / "fixtures"
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonsense_atlocation.json"
+V = vocab()
+TABLE = text_table()
+GOALS = goal_tables(TABLE)
+
+
+def test_jax_minilm_matches_sentence_transformers():
+    ref = np.load(FIXTURES / "minilm_reference.npz")
+    ours = embed([str(p) for p in ref["phrases"]])
+    np.testing.assert_allclose(ours, ref["vectors"], atol=2e-5)
+
+
+def test_text_table_covers_vocabulary_and_matches_the_model():
+    vocab_phrases = vocabulary()
+    assert set(vocab_phrases) <= set(TABLE.phrases)
+    np.testing.assert_allclose(np.linalg.norm(TABLE.vectors, axis=1), 1.0, atol=1e-5)
+    sample = ["toilet", "white ceramic tiles", "living room", "bathroom"]
+    np.testing.assert_allclose(TABLE.rows(sample), embed(sample), atol=2e-5)
+    with pytest.raises(KeyError, match="text table"):
+        TABLE["no such phrase"]
+
+
+def test_parse_line_layouts(tmp_path):
+    assert parse_line("toilet\tAtLocation\tthe bathroom") == ("toilet", "bathroom", 0.0)
+    assert parse_line("AtLocation\tcouch\tlive room") == ("couch", "living room", 0.0)
+    row = '/a/[x]\t/r/AtLocation\t/c/en/bed\t/c/en/bedroom\t{"weight": 2.5}'
+    assert parse_line(row) == ("bed", "bedroom", 2.5)
+    assert parse_line("bed\tUsedFor\tsleep") is None
+    bad = tmp_path / "kb.tsv"
+    bad.write_text("toilet\tAtLocation\tbathroom\nbroken line\n")
+    with pytest.raises(ValueError, match=r"kb.tsv:2"):
+        import_files([bad], {"toilet": "toilet"})
+
+
+def test_importer_keeps_home_places_and_normalises_weights(tmp_path):
+    kb = tmp_path / "atomic.tsv"
+    kb.write_text("toilet\tAtLocation\tbathroom\ntoilet\tAtLocation\ta bathroom\ntoilet\tAtLocation\tstadium\n"
+                  "toilet\tAtLocation\tmotel room\ncommode\tAtLocation\tpost office\n")
+    table = import_files([kb], {"toilet": "toilet", "commode": "toilet"})
+    assert table["toilet"] == [("bathroom", pytest.approx(2 / 3, abs=1e-4)), ("motel room", pytest.approx(1 / 3, abs=1e-4))]
+    assert table["bed"] == []
+
+
+@pytest.mark.skipif(not SHARED.is_file(), reason="the shared AtLocation extract is not beside this checkout")
+def test_importer_rebuilds_the_shipped_table_from_the_extract(tmp_path):
+    import runpy
+
+    out = tmp_path / "commonsense.json"
+    script = Path(__file__).resolve().parents[1] / "experiments" / "build_commonsense.py"
+    mod = runpy.run_path(str(script))
+    mod["main"](["--extract", str(SHARED), "--out", str(out)])
+    assert json.loads(out.read_text())["locations"] == load_table("commonsense.json")["locations"]
+
+
+def _view(sem, mat, depth=None):
+    sem, mat = jnp.asarray(sem, jnp.int32), jnp.asarray(mat, jnp.int32)
+    depth = jnp.ones(sem.shape, jnp.float32) if depth is None else jnp.asarray(depth, jnp.float32)
+    return View(jnp.zeros((*sem.shape, 3), jnp.uint8), depth, sem, jnp.zeros_like(sem), mat)
+
+
+def test_semantic_encoder_is_the_area_weighted_mean():
+    sem = np.full((4, 8), V.floor_id)
+    mat = np.full((4, 8), V.material_id("white ceramic tiles"))
+    sem[:, :2] = V.class_id("toilet")  # a quarter toilet, the rest tiled floor
+    enc = make_semantic_encoder(TABLE)
+    out = np.asarray(enc(_view(sem, mat), jax.random.key(0)))
+    expected = 0.25 * TABLE["toilet"] + 0.75 * TABLE["white ceramic tiles"]
+    np.testing.assert_allclose(out, expected / np.linalg.norm(expected), atol=1e-5)
+    noisy = np.asarray(make_semantic_encoder(TABLE, noise_std=0.1)(_view(sem, mat), jax.random.key(0)))
+    assert abs(np.linalg.norm(noisy) - 1) < 1e-5 and 0.5 < noisy @ out < 0.999
+    dropped = make_semantic_encoder(TABLE, class_dropout=1.0)(_view(sem, mat), jax.random.key(0))
+    assert np.all(np.asarray(dropped) == 0)
+    empty = enc(_view(np.full((4, 8), -1), np.full((4, 8), -1)), jax.random.key(0))
+    assert np.all(np.asarray(empty) == 0)
+
+
+def _room_house(kind):
+    """A 3 x 3 m bathroom or kitchen with its usual fittings."""
+    w, hz = 1.5, 1.25
+    if kind == "bathroom":
+        floor, wall = "white ceramic tiles", "white wall tiles"
+        objs = [("toilet", (1.2, 0.0)), ("bathtub", (0.0, 1.1)), ("sink", (-1.2, 0.0)), ("towel", (0.0, -1.3))]
+    else:
+        floor, wall = "terracotta tiles", "cream paint"
+        objs = [("refrigerator", (1.1, 0.0)), ("oven", (0.0, 1.1)), ("counter", (-1.1, 0.0)), ("cabinet", (0.0, -1.2))]
+    m = V.material_id
+    boxes = [Box((w + 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, m(wall), 1, 0),
+             Box((-w - 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, m(wall), 2, 0),
+             Box((0, w + 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, m(wall), 3, 0),
+             Box((0, -w - 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, m(wall), 4, 0),
+             Box((0, 0, -0.025), (w, w, 0.025), 0.0, V.floor_id, m(floor), 5, 0),
+             Box((0, 0, 2.525), (w, w, 0.025), 0.0, V.ceiling_id, m("white paint"), 6, 0)]
+    for i, (name, (x, y)) in enumerate(objs):
+        spec = V.objects[name]
+        boxes.append(Box((x, y, 0.45), (0.3, 0.3, 0.45), 0.0, spec.class_id, m(spec.material), 10 + i, 0))
+    return House(0, (3.0, 3.0), [Room(kind, (-w, -w, w, w), floor, wall)], [], boxes)
+
+
+def test_psi_prefers_a_bathroom_view_for_a_toilet():
+    enc = make_semantic_encoder(TABLE)
+    spec = OVGSpec(max_nodes=4, feat_dim=TABLE.dim)
+    scores = {}
+    for kind in ("bathroom", "kitchen"):
+        scene = render_scene(scene_arrays(_room_house(kind), 16))
+        pano = render_panorama(scene, jnp.zeros(2), jnp.float32(0.0), CameraSpec(width=16, height=24, hfov_deg=30.0))
+        feats = jax.vmap(enc, in_axes=(0, None))(pano, jax.random.key(0))
+        ovg = observe_visited(init(spec), jnp.int32(0), feats, panorama_headings(jnp.float32(0.0)), jnp.int32(0))
+        psi = np.asarray(commonsense_score(ovg, GOALS, jnp.int32(GOAL_CATEGORIES.index("toilet"))))
+        assert np.all(psi >= -1) and np.all(psi <= 1) and np.all(psi[1:] == 0)
+        per = np.asarray(commonsense_score(ovg, GOALS, jnp.int32(10), per_phrase=True))
+        assert per.shape == (4, 12, GOALS.phrase_emb.shape[1]) and np.all(np.abs(per) <= 1)
+        scores[kind] = (psi[0].mean(), psi[0].max())
+    # Higher on average, and clearly so for the views that show the fittings
+    # (views of bare corners look alike in both rooms).
+    assert scores["bathroom"][0] > scores["kitchen"][0], scores
+    assert scores["bathroom"][1] > scores["kitchen"][1] + 0.1, scores
+
+
+def test_node_features_shape_and_padding():
+    spec = OVGSpec(max_nodes=6, feat_dim=TABLE.dim)
+    ovg, _ = add_node(init(spec), jnp.array([1.0, 0.0]), 0.5, jnp.int32(1))
+    theta = np.asarray(node_features(ovg, GOALS, jnp.int32(3)))
+    d = TABLE.dim
+    assert theta.shape == (6, 12 * d + 12 + 3 + d)
+    assert np.all(theta[2:] == 0) and np.any(theta[:2] != 0)
+    np.testing.assert_allclose(theta[1, 12 * d + 12 : 12 * d + 14], [1.0, 0.0])  # position
+    assert theta[0, 12 * d + 14] == 1.0 and theta[1, 12 * d + 14] == 0.0  # visited flag
+    np.testing.assert_allclose(theta[1, -d:], TABLE["cabinet"], atol=1e-6)
+
+
+def test_object_values_equal_the_geodesic_field_at_nodes():
+    prep = prepare_house(1_000_000, PRESETS["tiny"].house)
+    t = prep.grids.transform
+    cat = int(prep.fields.categories[0])
+    field = prep.fields.field(cat)
+    cells = np.argwhere(prep.grids.navigable)[::997][:8]
+    start = np.array([*t.cell_to_world(cells[0]), 0.7], np.float32)
+    spec = OVGSpec(max_nodes=12, feat_dim=4)
+    ovg = init(spec)
+    c, s = math.cos(-start[2]), math.sin(-start[2])
+    for cell in cells[1:]:
+        rel = t.cell_to_world(cell) - start[:2]
+        ovg, _ = add_node(ovg, jnp.asarray([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]], jnp.float32),
+                          0.01, jnp.int32(1))
+    v = np.asarray(object_values(ovg, jnp.asarray(field), t.origin_xy, t.cell_size_m, jnp.asarray(start)))
+    expected = np.maximum(1 - field[tuple(cells.T)] / 30.0, 0)
+    n = int(ovg.count)
+    np.testing.assert_allclose(v[:n], np.where(np.isfinite(expected), expected, 0)[:n], atol=1e-5)
+    assert np.all(v[n:] == 0)
+
+
+def test_goal_detector_finds_the_goal_at_its_median_depth():
+    cam = CameraSpec(width=64, height=48)
+    chair = V.class_id("chair")
+    house = _room_house("kitchen")
+    house.boxes.append(Box((1.0, 0.4, 0.45), (0.2, 0.2, 0.45), 0.0, chair, V.material_id("light wood"), 50, 0))
+    scene = render_scene(scene_arrays(house, 16))
+    view = render_view(scene, jnp.array([-0.5, 0.4, 0.0]), cam)
+    det = detect_goal(view, jnp.int32(chair), cam, jax.random.key(0))
+    assert bool(det.found) and int(det.area) >= 20
+    # The chair's front face is 1.3 m ahead, straight on.
+    np.testing.assert_allclose(np.asarray(det.point), [1.3, 0.0], atol=0.06)
+    assert not bool(detect_goal(view, jnp.int32(chair), cam, jax.random.key(0), miss_rate=1.0).found)
+    assert not bool(detect_goal(view, jnp.int32(chair), cam, jax.random.key(0), max_range_m=1.0).found)
+    assert not bool(detect_goal(view, jnp.int32(chair), cam, jax.random.key(0), min_area_px=10_000).found)
+    toilet = jnp.int32(V.class_id("toilet"))
+    assert not bool(detect_goal(view, toilet, cam, jax.random.key(0)).found)
+    fp = detect_goal(view, toilet, cam, jax.random.key(0), false_positive_rate=1.0)
+    assert bool(fp.found)
