@@ -5,6 +5,7 @@
     ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
     ovgjax view house --seed S           top-down PNG and rerun recording of a house
     ovgjax view episode --seed S         image strip of the simulated sensors
+    ovgjax view ovg --seed S             an OVG along an oracle path over the house map
     ovgjax build text-table | commonsense FILES   rebuild a table in data/
     ovgjax demo                          the main job on the embedded defaults
 """
@@ -37,8 +38,9 @@ def _run_experiment(script: str, argv: list[str]) -> None:
 
 def _demo(argv: list[str]) -> None:
     """The main job on the embedded defaults, for what the pipeline has so far:
-    the tiny episode set, a house map and recording, an episode's sensor strip
-    and the kernel benchmark, all under ``--out``."""
+    the tiny episode set, a house map and recording, an episode's sensor strip,
+    an OVG drawing and recording, and the kernel benchmark, all under
+    ``--out``."""
     parser = argparse.ArgumentParser(prog="ovgjax demo")
     parser.add_argument("--out", default="results", help="output folder")
     args = parser.parse_args(argv)
@@ -52,6 +54,10 @@ def _demo(argv: list[str]) -> None:
     view_house(["--seed", "1000000", "--max-rooms", "5", "--out", str(out / "view")])
     print("== what the simulated agent sees", flush=True)
     view_episode(["--seed", "1000000", "--steps", "6", "--out", str(out / "view")])
+    print("== an Object Value Graph grown along an oracle path", flush=True)
+    from ovgjax.ovg.commands import view_ovg
+
+    view_ovg(["--seed", "1000000", "--steps", "80", "--out", str(out / "view")])
     print("== planning kernels against scikit-fmm and scipy", flush=True)
     _run_experiment("bench_kernels.py", ["--quick", "--out", str(out / "bench" / "kernels.json")])
 
@@ -85,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     gen = sub.add_parser("generate", help="generate data sets")
     gen.add_argument("what", choices=["episodes"])
     view = sub.add_parser("view", help="pictures and recordings")
-    view.add_argument("what", choices=["house", "episode"])
+    view.add_argument("what", choices=["house", "episode", "ovg"])
     build = sub.add_parser("build", help="rebuild a shipped table in data/")
     build.add_argument("what", choices=["text-table", "commonsense"])
     sub.add_parser("demo", help="the main job on the embedded defaults")
@@ -106,10 +112,14 @@ def main(argv: list[str] | None = None) -> None:
         from ovgjax.scene.commands import view_house
 
         view_house(rest)
-    elif args.command == "view":
+    elif args.command == "view" and args.what == "episode":
         from ovgjax.sim.commands import view_episode
 
         view_episode(rest)
+    elif args.command == "view":
+        from ovgjax.ovg.commands import view_ovg
+
+        view_ovg(rest)
     elif args.command == "demo":
         _demo(rest)
 

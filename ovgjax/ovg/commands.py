@@ -1,0 +1,191 @@
+"""``ovgjax view ovg``: an OVG built along an oracle path, over the house map.
+
+Node colours as in the paper's figures: visited green, candidates blue,
+current red, next subgoal (the candidate of highest oracle object value)
+yellow. Writes a PNG and a rerun recording.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.config import ACTIONS, GOAL_CATEGORIES
+from ovgjax.kernels import fmm_action
+from ovgjax.ovg import graph
+from ovgjax.ovg.local_map import LocalMapSpec, local_map
+from ovgjax.perception import goal_tables, make_semantic_encoder, object_values, text_table
+from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes, scene_arrays
+from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim
+from ovgjax.sim.render import panorama_headings
+from ovgjax.viz.topdown import draw_house
+
+COLOURS_BGR = {"visited": (60, 170, 60), "candidate": (200, 110, 30), "current": (40, 40, 220),
+               "subgoal": (0, 215, 255)}
+
+
+def build_along_oracle(seed: int, steps: int, max_rooms: int = 5, node_every_m: float = 1.0):
+    """Drive the agent along the oracle field and grow an OVG (ground-truth pose).
+
+    Returns:
+      (prepared house, episode, OVG, start pose float32[3], trajectory
+      float32[T, 3], oracle values float32[N]).
+    """
+    house_cfg = HouseConfig(max_rooms=max_rooms)
+    prep = prepare_house(seed, house_cfg)
+    eps = sample_episodes(prep, 1, Preset("view", 0, 0, 0, 0, house=house_cfg),
+                          np.random.default_rng(seed), "view-")
+    if not eps:
+        raise SystemExit(f"house {seed} has no valid episode")
+    ep = eps[0]
+    table = text_table()
+    cfg = SimConfig()
+    sim = make_sim(cfg)
+    scene = load_scene(scene_arrays(prep.house, cfg.max_boxes), cfg)
+    start = jnp.array([*ep.start_xy, ep.start_heading_rad], jnp.float32)
+    state = jax.jit(sim.reset)(scene, start, SimParams.clean())
+    step, observe = jax.jit(sim.step), jax.jit(sim.observe)
+    encode = jax.jit(jax.vmap(make_semantic_encoder(table), in_axes=(0, None)))
+    spec = graph.OVGSpec(feat_dim=table.dim)
+    map_spec = LocalMapSpec()
+
+    def to_start_frame(pose):
+        d = pose[:2] - start[:2]
+        c, s = jnp.cos(-start[2]), jnp.sin(-start[2])
+        return jnp.stack([c * d[0] - s * d[1], s * d[0] + c * d[1]]), pose[2] - start[2]
+
+    @jax.jit
+    def update(ovg, obs, t, key):
+        xy, heading = to_start_frame(obs.pose)
+        headings = panorama_headings(heading)
+        feats = encode(obs.panorama, key)
+        ovg = graph.observe_visited(ovg, ovg.current, feats, headings, t)
+        lmap = local_map(obs.front.depth, cfg.camera, map_spec)
+        ovg, added = graph.expand(ovg, spec, lmap, map_spec, heading, t)
+        ovg = graph.observe_candidates(ovg, added, feats, headings, t)
+        return graph.panorama_links(ovg, spec, obs.panorama.depth, headings, t)
+
+    @jax.jit
+    def arrive(ovg, pose, t):
+        xy, _ = to_start_frame(pose)
+        ovg, node = graph.add_node(ovg, xy, spec.merge_radius_m, t)
+        ovg = graph.connect(ovg, ovg.current, node, t)
+        return graph.visit(ovg, node)
+
+    ovg = graph.init(spec)
+    key = jax.random.key(seed)
+    field = prep.fields.field(ep.goal_category)
+    t_grid = prep.grids.transform
+    key, k = jax.random.split(key)
+    ovg = update(ovg, observe(state, k), jnp.int32(0), k)
+    last = np.asarray(state.pose[:2])
+    trajectory = [np.asarray(state.pose)]
+    for i in range(1, steps + 1):
+        cell = t_grid.world_to_cell(np.asarray(state.pose[:2]))
+        action = int(fmm_action(field, cell, state.pose[2], 0.0, t_grid.cell_size_m).action)
+        if action == ACTIONS.stop:
+            break
+        key, k_step, k_obs = jax.random.split(key, 3)
+        state, _ = step(state, jnp.int32(action), k_step)
+        trajectory.append(np.asarray(state.pose))
+        if np.linalg.norm(np.asarray(state.pose[:2]) - last) >= node_every_m:
+            last = np.asarray(state.pose[:2])
+            ovg = arrive(ovg, state.pose, jnp.int32(i))
+            ovg = update(ovg, observe(state, k_obs), jnp.int32(i), k_obs)
+    values = object_values(ovg, jnp.asarray(field), t_grid.origin_xy, t_grid.cell_size_m, start)
+    return prep, ep, ovg, np.asarray(start), np.stack(trajectory), np.asarray(values)
+
+
+def node_roles(ovg, values: np.ndarray) -> list[str]:
+    """'visited' / 'candidate' / 'current' / 'subgoal' for each valid node."""
+    valid, visited = np.asarray(ovg.valid), np.asarray(ovg.visited)
+    cand = valid & ~visited
+    sub = int(np.argmax(np.where(cand, values, -1))) if cand.any() else -1
+    roles = []
+    for i in range(int(valid.sum())):
+        roles.append("current" if i == int(ovg.current) else "subgoal" if i == sub
+                     else "visited" if visited[i] else "candidate")
+    return roles
+
+
+def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.ndarray,
+             px_per_m: float = 60.0) -> np.ndarray:
+    """uint8 BGR: the house map with the trajectory and the OVG on top."""
+    img = draw_house(prep.house, prep.grids, px_per_m, labels=False)
+    margin, h = 0.6, img.shape[0]
+
+    def px(xy):
+        return (int((xy[0] + margin) * px_per_m), int(h - (xy[1] + margin) * px_per_m))
+
+    c, s = math.cos(start[2]), math.sin(start[2])
+    n = int(np.asarray(ovg.valid).sum())
+    pos = np.asarray(ovg.pos)[:n]
+    world = start[:2] + np.stack([c * pos[:, 0] - s * pos[:, 1], s * pos[:, 0] + c * pos[:, 1]], -1)
+    for a, b in zip(trajectory[:-1], trajectory[1:]):
+        cv2.line(img, px(a), px(b), (120, 60, 160), 2, cv2.LINE_AA)
+    edges = np.asarray(ovg.edges)[:n, :n]
+    for i, j in zip(*np.nonzero(np.triu(edges))):
+        cv2.line(img, px(world[i]), px(world[j]), (90, 90, 90), 1, cv2.LINE_AA)
+    for i, role in enumerate(node_roles(ovg, values)):
+        cv2.circle(img, px(world[i]), 7, COLOURS_BGR[role], -1, cv2.LINE_AA)
+        cv2.circle(img, px(world[i]), 7, (30, 30, 30), 1, cv2.LINE_AA)
+        cv2.putText(img, f"{values[i]:.2f}", (px(world[i])[0] + 8, px(world[i])[1] - 6),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
+    x, y = img.shape[1] - 160, img.shape[0] - 110
+    for k, (role, col) in enumerate(COLOURS_BGR.items()):
+        cv2.circle(img, (x + 7, y + 20 * k), 6, col, -1)
+        cv2.putText(img, role, (x + 20, y + 4 + 20 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def view_ovg(argv: list[str]) -> Path:
+    parser = argparse.ArgumentParser(prog="ovgjax view ovg",
+                                     description="An OVG grown along an oracle path, drawn over the house map.")
+    parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
+    parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--max-rooms", type=int, default=5)
+    parser.add_argument("--out", default="results/view")
+    parser.add_argument("--no-rrd", action="store_true")
+    args = parser.parse_args(argv)
+    if args.steps < 1:
+        parser.error(f"--steps must be at least 1, got {args.steps}")
+    prep, ep, ovg, start, traj, values = build_along_oracle(args.seed, args.steps, args.max_rooms)
+    img = draw_ovg(prep, ovg, start, traj, values)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / f"ovg_{args.seed}.png"
+    cv2.imwrite(str(png), img)
+    print(f"goal {GOAL_CATEGORIES[ep.goal_category]}: {int(ovg.count)} nodes "
+          f"({int(np.asarray(ovg.visited).sum())} visited), {int((np.asarray(ovg.edges) > 0).sum()) // 2} edges, "
+          f"overflow {int(ovg.overflow)}; wrote {png}")
+    if not args.no_rrd:
+        import rerun as rr
+
+        from ovgjax.viz import record
+
+        rec = record.new_recording(f"ovg_{args.seed}")
+        path = record.save(rec, out / f"ovg_{args.seed}.rrd")
+        rec.log("ovg/map", rr.Image(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)), static=True)
+        record.log_house(rec, prep.house)
+        n = int(ovg.count)
+        c, s = math.cos(start[2]), math.sin(start[2])
+        pos = np.asarray(ovg.pos)[:n]
+        world = start[:2] + np.stack([c * pos[:, 0] - s * pos[:, 1], s * pos[:, 0] + c * pos[:, 1]], -1)
+        roles = node_roles(ovg, values)
+        rgb = {k: v[::-1] for k, v in COLOURS_BGR.items()}
+        rec.log("ovg/nodes", rr.Points3D(np.c_[world, np.full(n, 0.3)], colors=[rgb[r] for r in roles],
+                                         radii=0.12, labels=[f"{values[i]:.2f}" for i in range(n)]), static=True)
+        e = np.asarray(ovg.edges)[:n, :n]
+        strips = [[[*world[i], 0.3], [*world[j], 0.3]] for i, j in zip(*np.nonzero(np.triu(e)))]
+        rec.log("ovg/edges", rr.LineStrips3D(strips, colors=[(90, 90, 90)]), static=True)
+        rec.log("ovg/trajectory", rr.LineStrips3D([np.c_[traj[:, :2], np.full(len(traj), 0.05)]],
+                                                  colors=[(160, 60, 120)]), static=True)
+        rec.flush()
+        print(f"wrote {path}")
+    return png
