@@ -1,0 +1,5 @@
+"""OVGNet: a pure-JAX GCN predicting object values, and its loss."""
+
+from ovgjax.model.ovgnet import GraphBatch, LossParts, OVGNetConfig, apply, init, loss, normalised_adjacency
+
+__all__ = ["GraphBatch", "LossParts", "OVGNetConfig", "apply", "init", "loss", "normalised_adjacency"]
