@@ -8,7 +8,6 @@ yellow. Writes a PNG and a rerun recording.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import cv2
@@ -55,14 +54,9 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5, node_every_m: 
     spec = graph.OVGSpec(feat_dim=table.dim)
     map_spec = LocalMapSpec()
 
-    def to_start_frame(pose):
-        d = pose[:2] - start[:2]
-        c, s = jnp.cos(-start[2]), jnp.sin(-start[2])
-        return jnp.stack([c * d[0] - s * d[1], s * d[0] + c * d[1]]), pose[2] - start[2]
-
     @jax.jit
     def update(ovg, obs, t, key):
-        xy, heading = to_start_frame(obs.pose)
+        _, heading = graph.world_to_start_frame(obs.pose, start)
         headings = panorama_headings(heading)
         feats = encode(obs.panorama, key)
         ovg = graph.observe_visited(ovg, ovg.current, feats, headings, t)
@@ -73,7 +67,7 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5, node_every_m: 
 
     @jax.jit
     def arrive(ovg, pose, t):
-        xy, _ = to_start_frame(pose)
+        xy, _ = graph.world_to_start_frame(pose, start)
         ovg, node = graph.add_node(ovg, xy, spec.merge_radius_m, t)
         ovg = graph.connect(ovg, ovg.current, node, t)
         return graph.visit(ovg, node)
@@ -123,10 +117,8 @@ def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.nd
     def px(xy):
         return (int((xy[0] + margin) * px_per_m), int(h - (xy[1] + margin) * px_per_m))
 
-    c, s = math.cos(start[2]), math.sin(start[2])
     n = int(np.asarray(ovg.valid).sum())
-    pos = np.asarray(ovg.pos)[:n]
-    world = start[:2] + np.stack([c * pos[:, 0] - s * pos[:, 1], s * pos[:, 0] + c * pos[:, 1]], -1)
+    world = np.asarray(graph.start_frame_to_world(ovg.pos[:n], jnp.asarray(start)))
     for a, b in zip(trajectory[:-1], trajectory[1:]):
         cv2.line(img, px(a), px(b), (120, 60, 160), 2, cv2.LINE_AA)
     edges = np.asarray(ovg.edges)[:n, :n]
@@ -174,9 +166,7 @@ def view_ovg(argv: list[str]) -> Path:
         rec.log("ovg/map", rr.Image(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)), static=True)
         record.log_house(rec, prep.house)
         n = int(ovg.count)
-        c, s = math.cos(start[2]), math.sin(start[2])
-        pos = np.asarray(ovg.pos)[:n]
-        world = start[:2] + np.stack([c * pos[:, 0] - s * pos[:, 1], s * pos[:, 0] + c * pos[:, 1]], -1)
+        world = np.asarray(graph.start_frame_to_world(ovg.pos[:n], jnp.asarray(start)))
         roles = node_roles(ovg, values)
         rgb = {k: v[::-1] for k, v in COLOURS_BGR.items()}
         rec.log("ovg/nodes", rr.Points3D(np.c_[world, np.full(n, 0.3)], colors=[rgb[r] for r in roles],

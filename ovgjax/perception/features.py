@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import GOAL_CATEGORIES, OBJECT_VALUE
-from ovgjax.ovg.graph import OVG
+from ovgjax.ovg.graph import OVG, start_frame_to_world
 from ovgjax.perception.commonsense import commonsense_table
 from ovgjax.perception.text import TextTable, phrase
 from ovgjax.scene.vocab import STRUCTURAL, vocab
@@ -161,8 +161,7 @@ def object_values(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], ce
 
     Padding nodes, nodes off the grid and unreachable nodes get 0.
     """
-    c, s = jnp.cos(start_pose[2]), jnp.sin(start_pose[2])
-    world = start_pose[:2] + jnp.stack([c * ovg.pos[:, 0] - s * ovg.pos[:, 1], s * ovg.pos[:, 0] + c * ovg.pos[:, 1]], -1)
+    world = start_frame_to_world(ovg.pos, start_pose)
     col = jnp.floor((world[:, 0] - origin_xy[0]) / cell_size_m).astype(jnp.int32)
     row = jnp.floor((world[:, 1] - origin_xy[1]) / cell_size_m).astype(jnp.int32)
     h, w = field.shape
