@@ -1,0 +1,69 @@
+"""ObjectNav metrics: success, SPL, distance to success (DESIGN.md section 3).
+
+    success_i = the agent called stop inside the goal's success region
+    SPL       = (1/N) sum_i S_i * l_i / max(p_i, l_i)
+    DTS_i     = geodesic distance from where the agent stopped to the region
+
+with l_i the geodesic shortest path from the start to the success region and
+p_i the path the agent travelled. Distances come from the house's geodesic
+field of the goal category (0 inside the success region).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.config import GRID
+
+
+class EpisodeMetrics(NamedTuple):
+    """Per-episode results: success bool[E], spl float32[E], dts_m float32[E]."""
+
+    success: np.ndarray
+    spl: np.ndarray
+    dts_m: np.ndarray
+
+
+def episode_metrics(called_stop, final_dist_m, shortest_m, travelled_m,
+                    success_tolerance_m: float = GRID.cell_size_m) -> EpisodeMetrics:
+    """Metrics of a batch of episodes.
+
+    Args:
+      called_stop: bool[E] the agent chose ``stop`` (not a timeout).
+      final_dist_m: float[E] geodesic distance from the final position to the
+        success region (+inf where unreachable).
+      shortest_m: float[E] start-to-region geodesic distance (l_i).
+      travelled_m: float[E] path length travelled (p_i).
+      success_tolerance_m: distance to the region still counted as inside it
+        (the grid's rasterisation: one cell).
+    """
+    called_stop = np.asarray(called_stop, bool)
+    final = np.asarray(final_dist_m, np.float64)
+    shortest = np.asarray(shortest_m, np.float64)
+    travelled = np.asarray(travelled_m, np.float64)
+    success = called_stop & (final <= success_tolerance_m)
+    spl = np.where(success, shortest / np.maximum(np.maximum(travelled, shortest), 1e-9), 0.0)
+    return EpisodeMetrics(success, spl.astype(np.float32), final.astype(np.float32))
+
+
+def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
+    """(mean, half-width of the normal-approximation 95% confidence interval)."""
+    x = np.asarray(x, np.float64)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan"), float("nan")
+    half = z * x.std(ddof=1) / np.sqrt(x.size) if x.size > 1 else float("nan")
+    return float(x.mean()), float(half)
+
+
+def field_at(field: jnp.ndarray, xy: jnp.ndarray, origin_xy: tuple[float, float], cell_size_m: float) -> jnp.ndarray:
+    """float32[] the distance field float32[H, W] at the world point xy[2]
+    (+inf off the grid); vmap for batches."""
+    col = jnp.floor((xy[0] - origin_xy[0]) / cell_size_m).astype(jnp.int32)
+    row = jnp.floor((xy[1] - origin_xy[1]) / cell_size_m).astype(jnp.int32)
+    h, w = field.shape
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    return jnp.where(inside, field[jnp.clip(row, 0, h - 1), jnp.clip(col, 0, w - 1)], jnp.inf)

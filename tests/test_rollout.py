@@ -1,0 +1,96 @@
+"""The batched rollout with the shortest-path oracle, and the ObjectNav metrics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ovgjax.eval import episode_metrics, field_at, make_rollout, mean_ci
+from ovgjax.nav import OracleInputs, make_oracle_policy
+from ovgjax.ovg import OVGSpec
+from ovgjax.perception import make_semantic_encoder, text_table
+from ovgjax.scene import PRESETS, generate_split, scene_arrays
+from ovgjax.sim import CameraSpec, PhysicsConfig, SimConfig, SimParams, load_scenes, make_sim
+from ovgjax.sim.env import start_poses
+
+CFG = SimConfig(camera=CameraSpec(width=32, height=24), panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0),
+                render_chunk=64, physics=PhysicsConfig())
+
+
+def test_metrics_equal_hand_computed_values():
+    m = episode_metrics(called_stop=[True, True, False, True], final_dist_m=[0.0, 0.0, 0.0, 2.5],
+                        shortest_m=[4.0, 3.0, 5.0, 6.0], travelled_m=[8.0, 2.9, 7.0, 9.0])
+    np.testing.assert_array_equal(m.success, [True, True, False, False])
+    # SPL: 4/8, 3/max(2.9, 3) = 1, not stopped -> 0, failed -> 0.
+    np.testing.assert_allclose(m.spl, [0.5, 1.0, 0.0, 0.0])
+    np.testing.assert_allclose(m.dts_m, [0.0, 0.0, 0.0, 2.5])
+    mean, half = mean_ci(np.array([0.0, 1.0, 1.0, 0.0]))
+    assert mean == 0.5 and abs(half - 1.96 * np.std([0, 1, 1, 0], ddof=1) / 2) < 1e-12
+    field = jnp.arange(12.0).reshape(3, 4)
+    assert float(field_at(field, jnp.array([0.26, 0.11]), (0.0, 0.0), 0.1)) == 6.0
+    assert np.isinf(float(field_at(field, jnp.array([5.0, 0.0]), (0.0, 0.0), 0.1)))
+
+
+@pytest.fixture(scope="module")
+def tiny_val():
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    return episodes, houses
+
+
+def _batch(episodes, houses):
+    shapes = [houses[e.house_seed].grids.navigable.shape for e in episodes]
+    h, w = max(s[0] for s in shapes), max(s[1] for s in shapes)
+    t = houses[episodes[0].house_seed].grids.transform
+    assert all(houses[e.house_seed].grids.transform.origin_xy == t.origin_xy for e in episodes)
+    fields = np.full((len(episodes), h, w), np.inf, np.float32)
+    for i, e in enumerate(episodes):
+        f = houses[e.house_seed].fields.field(e.goal_category)
+        fields[i, : f.shape[0], : f.shape[1]] = f
+    scenes = load_scenes([scene_arrays(houses[e.house_seed].house, CFG.max_boxes) for e in episodes], CFG)
+    starts = jnp.asarray(start_poses(episodes))
+    return scenes, starts, jnp.asarray(fields), t
+
+
+def _clean(n):
+    return SimParams(jnp.zeros(n), jnp.zeros(n))
+
+
+def test_oracle_succeeds_on_nearly_all_tiny_episodes(tiny_val):
+    episodes, houses = tiny_val
+    scenes, starts, fields, t = _batch(episodes, houses)
+    sim = make_sim(CFG)
+    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, CFG.camera)
+    run = make_rollout(sim, policy, max_steps=160)
+    out = run(scenes, starts, _clean(len(episodes)), OracleInputs(fields, starts), jax.random.key(0))
+    final = np.asarray(jax.vmap(lambda f, p: field_at(f, p, t.origin_xy, t.cell_size_m))(fields, out.final.pose[:, :2]))
+    m = episode_metrics(np.asarray(out.stopped), final, [e.geodesic_distance_m for e in episodes],
+                        np.asarray(out.travelled_m))
+    assert m.success.mean() >= 0.9, (m.success, final)
+    assert m.spl[m.success].mean() > 0.6
+    # Travelled distance is the sum of the recorded steps.
+    steps = np.linalg.norm(np.diff(np.asarray(out.poses)[:, :, :2], axis=0), axis=-1).sum(0)
+    np.testing.assert_allclose(steps, np.asarray(out.travelled_m), rtol=1e-4, atol=1e-4)
+
+
+def test_batched_rollout_equals_single_and_grows_an_ovg(tiny_val):
+    episodes, houses = tiny_val
+    picked = episodes[:3]
+    scenes, starts, fields, t = _batch(picked, houses)
+    sim = make_sim(CFG)
+    table = text_table()
+    spec = OVGSpec(max_nodes=32, feat_dim=table.dim)
+    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, CFG.camera, make_semantic_encoder(table), spec)
+    run = make_rollout(sim, policy, max_steps=40)
+    out = run(scenes, starts, _clean(3), OracleInputs(fields, starts), jax.random.key(1))
+    ovg = out.policy_state.ovg
+    assert np.all(np.asarray(ovg.count) >= 2) and np.all(np.asarray(ovg.overflow) == 0)
+    assert np.all(np.asarray(ovg.visited).sum(1) >= 1)
+    # Visited nodes carry all 12 placeholders.
+    vis = np.asarray(ovg.visited)
+    assert np.all(np.asarray(ovg.observed)[vis].all(-1))
+    one = jax.tree_util.tree_map(lambda x: x[1:2], (scenes, starts, fields))
+    single = run(one[0], one[1], _clean(1), OracleInputs(one[2], one[1]), jax.random.key(1))
+    # The same episode alone. Its per-environment keys differ from the batch's,
+    # but with noise off nothing depends on them, so the path must be the same.
+    np.testing.assert_allclose(np.asarray(single.poses[:, 0]), np.asarray(out.poses[:, 1]), atol=1e-4)
+    np.testing.assert_array_equal(np.asarray(single.policy_state.ovg.count[0]), np.asarray(ovg.count[1]))
