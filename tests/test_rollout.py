@@ -5,13 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from ovgjax.dataset import batch_inputs
 from ovgjax.eval import episode_metrics, field_at, make_rollout, mean_ci
 from ovgjax.nav import OracleInputs, make_oracle_policy
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import make_semantic_encoder, text_table
-from ovgjax.scene import PRESETS, generate_split, scene_arrays
-from ovgjax.sim import CameraSpec, PhysicsConfig, SimConfig, SimParams, load_scenes, make_sim
-from ovgjax.sim.env import start_poses
+from ovgjax.scene import PRESETS, generate_split
+from ovgjax.sim import CameraSpec, PhysicsConfig, SimConfig, SimParams, make_sim
 
 CFG = SimConfig(camera=CameraSpec(width=32, height=24), panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0),
                 render_chunk=64, physics=PhysicsConfig())
@@ -38,17 +38,7 @@ def tiny_val():
 
 
 def _batch(episodes, houses):
-    shapes = [houses[e.house_seed].grids.navigable.shape for e in episodes]
-    h, w = max(s[0] for s in shapes), max(s[1] for s in shapes)
-    t = houses[episodes[0].house_seed].grids.transform
-    assert all(houses[e.house_seed].grids.transform.origin_xy == t.origin_xy for e in episodes)
-    fields = np.full((len(episodes), h, w), np.inf, np.float32)
-    for i, e in enumerate(episodes):
-        f = houses[e.house_seed].fields.field(e.goal_category)
-        fields[i, : f.shape[0], : f.shape[1]] = f
-    scenes = load_scenes([scene_arrays(houses[e.house_seed].house, CFG.max_boxes) for e in episodes], CFG)
-    starts = jnp.asarray(start_poses(episodes))
-    return scenes, starts, jnp.asarray(fields), t
+    return batch_inputs(episodes, houses, CFG)
 
 
 def _clean(n):

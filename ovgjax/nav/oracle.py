@@ -58,7 +58,7 @@ def make_oracle_policy(origin_xy: tuple[float, float], cell_size_m: float, camer
         moved = jnp.linalg.norm(obs.pose[:2] - state.node_xy) >= node_every_m
         ovg = state.ovg
         arrived, node = graph.add_node(ovg, xy, ovg_spec.merge_radius_m, state.t)
-        arrived = graph.visit(graph.connect(arrived, ovg.current, node, state.t), node)
+        arrived = graph.visit(graph.connect(arrived, ovg.current, node, state.t), node, state.t)
         ovg = jax.tree_util.tree_map(lambda a, b: jnp.where(moved, a, b), arrived, ovg)
         headings = panorama_headings(heading)
         feats = jax.vmap(encoder, in_axes=(0, None))(obs.panorama, key)

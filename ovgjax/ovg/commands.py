@@ -70,7 +70,7 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5, node_every_m: 
         xy, _ = graph.world_to_start_frame(pose, start)
         ovg, node = graph.add_node(ovg, xy, spec.merge_radius_m, t)
         ovg = graph.connect(ovg, ovg.current, node, t)
-        return graph.visit(ovg, node)
+        return graph.visit(ovg, node, t)
 
     ovg = graph.init(spec)
     key = jax.random.key(seed)

@@ -56,7 +56,8 @@ class OVG(NamedTuple):
       observed: bool[N, P] placeholders holding a view.
       edges: float32[N, N] symmetric edge lengths (m); 0 = no edge.
       node_time, obs_time: int32[N], int32[N, P] step a node appeared / a
-        placeholder last changed (-1 never); edge_time: int32[N, N] (-1 none).
+        placeholder last changed (-1 never); edge_time: int32[N, N] (-1 none);
+        visit_time: int32[N] step the node was first visited (-1 never).
       current: int32[] node the agent is at; count: int32[] nodes in use;
       overflow: int32[] nodes that could not be added (full graph).
     """
@@ -70,6 +71,7 @@ class OVG(NamedTuple):
     node_time: jax.Array
     obs_time: jax.Array
     edge_time: jax.Array
+    visit_time: jax.Array
     current: jax.Array
     count: jax.Array
     overflow: jax.Array
@@ -90,6 +92,7 @@ def init(spec: OVGSpec, start_xy: jax.Array | None = None) -> OVG:
         node_time=jnp.where(first, 0, -1).astype(jnp.int32),
         obs_time=jnp.full((n, p), -1, jnp.int32),
         edge_time=jnp.full((n, n), -1, jnp.int32),
+        visit_time=jnp.where(first, 0, -1).astype(jnp.int32),
         current=jnp.int32(0),
         count=jnp.int32(1),
         overflow=jnp.int32(0),
@@ -256,12 +259,14 @@ def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_h
     return ovg
 
 
-def visit(ovg: OVG, node: jax.Array) -> OVG:
-    """Mark ``node`` visited and make it the current node (no-op for -1)."""
+def visit(ovg: OVG, node: jax.Array, t: jax.Array | int = -1) -> OVG:
+    """Mark ``node`` visited at step ``t`` and make it current (no-op for -1)."""
     ok = node >= 0
     n = ovg.pos.shape[0]
     row = (jnp.arange(n) == node) & ok
-    return ovg._replace(visited=ovg.visited | row, current=jnp.where(ok, node, ovg.current).astype(jnp.int32))
+    first = row & ~ovg.visited
+    return ovg._replace(visited=ovg.visited | row, visit_time=jnp.where(first, t, ovg.visit_time),
+                        current=jnp.where(ok, node, ovg.current).astype(jnp.int32))
 
 
 def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,

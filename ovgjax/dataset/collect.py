@@ -1,0 +1,64 @@
+"""Collect OVGs along shortest paths: the rollout with the oracle acting.
+
+Data collection is the project's one rollout (``ovgjax.eval.rollout``) with
+the shortest-path oracle policy growing an OVG; nothing here steps an episode
+itself.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.dataset.snapshots import TrajectoryStore, concat, from_ovgs
+from ovgjax.eval.rollout import make_rollout
+from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
+from ovgjax.ovg.graph import OVGSpec
+from ovgjax.perception.features import make_semantic_encoder, object_values
+from ovgjax.perception.text import TextTable
+from ovgjax.scene.arrays import scene_arrays
+from ovgjax.scene.episodes import Episode, PreparedHouse
+from ovgjax.sim.env import SimConfig, SimParams, load_scenes, make_sim, start_poses
+
+
+def batch_inputs(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig):
+    """(scenes, starts float32[B, 3], fields float32[B, H, W], grid transform) of
+    a batch of episodes; fields are padded with +inf to a common shape."""
+    shapes = [houses[e.house_seed].grids.navigable.shape for e in episodes]
+    h, w = max(s[0] for s in shapes), max(s[1] for s in shapes)
+    t = houses[episodes[0].house_seed].grids.transform
+    if any(houses[e.house_seed].grids.transform.origin_xy != t.origin_xy for e in episodes):
+        raise ValueError("houses of one batch must share the grid origin")
+    fields = np.full((len(episodes), h, w), np.inf, np.float32)
+    for i, e in enumerate(episodes):
+        f = houses[e.house_seed].fields.field(e.goal_category)
+        fields[i, : f.shape[0], : f.shape[1]] = f
+    scenes = load_scenes([scene_arrays(houses[e.house_seed].house, cfg.max_boxes) for e in episodes], cfg)
+    return scenes, jnp.asarray(start_poses(episodes)), jnp.asarray(fields), t
+
+
+def collect(episodes: list[Episode], houses: dict[int, PreparedHouse], table: TextTable, cfg: SimConfig,
+            spec: OVGSpec, max_steps: int, batch: int = 16, seed: int = 0, progress=None) -> TrajectoryStore:
+    """OVGs of every episode, grown by the oracle, as a TrajectoryStore."""
+    sim = make_sim(cfg)
+    t = houses[episodes[0].house_seed].grids.transform
+    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera, make_semantic_encoder(table), spec)
+    run = make_rollout(sim, policy, max_steps)
+    values_fn = jax.jit(jax.vmap(lambda o, f, s: object_values(o, f, t.origin_xy, t.cell_size_m, s)))
+    stores = []
+    for k in range(0, len(episodes), batch):
+        chunk = episodes[k : k + batch]
+        pad = batch - len(chunk)
+        chunk_full = chunk + [chunk[-1]] * pad  # fixed batch shape: one compile
+        scenes, starts, fields, _ = batch_inputs(chunk_full, houses, cfg)
+        params = SimParams(jnp.zeros(batch), jnp.zeros(batch))
+        out = run(scenes, starts, params, OracleInputs(fields, starts), jax.random.key(seed + k))
+        ovgs = out.policy_state.ovg
+        values = values_fn(ovgs, fields, starts)
+        keep = slice(0, len(chunk))
+        stores.append(from_ovgs(jax.tree_util.tree_map(lambda x: np.asarray(x)[keep], ovgs),
+                                np.asarray(values)[keep], np.array([e.goal_category for e in chunk])))
+        if progress:
+            progress(min(k + batch, len(episodes)), len(episodes))
+    return concat(stores)

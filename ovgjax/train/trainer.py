@@ -1,0 +1,132 @@
+"""The OVGNet trainer: optax Adam with weight decay, a step schedule, and
+``lax.scan`` over steps inside one jit; vmappable over hyperparameters.
+
+The hyperparameters a sweep varies (learning rate, weight decay, loss
+weights) are a pytree of arrays (:class:`Hyper`), and the optimizer is built
+from them inside the traced step, so ``jax.vmap`` over a stack of
+:class:`TrainState`/:class:`Hyper` trains every configuration in one
+compiled program. Batches are random snapshots gathered on device from the
+store (no per-example Python).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from ovgjax.config import LOSS, TRAINING
+from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
+from ovgjax.model.ovgnet import OVGNetConfig, apply, init, loss
+from ovgjax.perception.features import GoalTables
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Static training settings.
+
+    Attributes:
+      model: OVGNet settings; batch_size: snapshots a step; total_steps: the
+      run's length (the schedule's horizon); decay_at: fractions of
+      ``total_steps`` where the learning rate is multiplied by ``lr_decay``.
+    """
+
+    model: OVGNetConfig
+    batch_size: int = TRAINING.batch_size
+    total_steps: int = 1000
+    decay_at: tuple[float, ...] = TRAINING.lr_decay_at
+    lr_decay: float = TRAINING.lr_decay
+
+
+class Hyper(NamedTuple):
+    """Traced hyperparameters (float32[] each; stack them to sweep)."""
+
+    learning_rate: jax.Array
+    weight_decay: jax.Array
+    alpha: jax.Array
+    beta: jax.Array
+
+    @staticmethod
+    def default() -> Hyper:
+        return Hyper(jnp.float32(TRAINING.learning_rate), jnp.float32(TRAINING.weight_decay),
+                     jnp.float32(LOSS.alpha), jnp.float32(LOSS.beta))
+
+
+class TrainState(NamedTuple):
+    """params (OVGNet), opt_state (optax), step int32[], key (PRNG)."""
+
+    params: dict
+    opt_state: object
+    step: jax.Array
+    key: jax.Array
+
+
+def optimizer(cfg: TrainConfig, hyper: Hyper) -> optax.GradientTransformation:
+    """Adam, decoupled weight decay, and the step-decayed learning rate."""
+    bounds = [int(f * cfg.total_steps) for f in cfg.decay_at]
+
+    def lr(count):
+        factor = jnp.prod(jnp.where(count >= jnp.asarray(bounds), cfg.lr_decay, 1.0)) if bounds else 1.0
+        return -hyper.learning_rate * factor
+
+    return optax.chain(optax.scale_by_adam(), optax.add_decayed_weights(hyper.weight_decay), optax.scale_by_schedule(lr))
+
+
+def init_state(key: jax.Array, cfg: TrainConfig, hyper: Hyper) -> TrainState:
+    k_param, k_data = jax.random.split(key)
+    params = init(k_param, cfg.model)
+    return TrainState(params, optimizer(cfg, hyper).init(params), jnp.int32(0), k_data)
+
+
+class StepMetrics(NamedTuple):
+    """Per step: loss, l2, adj (float32[]), finite bool[]."""
+
+    loss: jax.Array
+    l2: jax.Array
+    adj: jax.Array
+    finite: jax.Array
+
+
+def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int):
+    """``chunk(state, hyper, store) -> (state, StepMetrics[num_steps])``: a
+    ``lax.scan`` of ``num_steps`` optimisation steps (not jitted: wrap it in
+    ``jax.jit``, or ``jax.jit(jax.vmap(...))`` to sweep).
+
+    A step whose loss, gradients or updated parameters are not finite leaves
+    the state as it was and reports ``finite = False``.
+    """
+
+    def objective(params, batch, labels, hyper):
+        v_hat = apply(params, batch, cfg.model)
+        parts = loss(v_hat, labels, batch.edges, batch.valid, hyper.alpha, hyper.beta)
+        return parts.total, parts
+
+    def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
+        key, k_batch = jax.random.split(state.key)
+        idx = jax.random.randint(k_batch, (cfg.batch_size,), 0, store.snapshots.shape[0])
+        batch, labels = snapshot_batch(store, idx, goals)
+        (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, batch, labels, hyper)
+        opt = optimizer(cfg, hyper)
+        updates, opt_state = opt.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        # The loss, the gradients and the parameters they lead to must all be
+        # finite (a finite gradient times a NaN learning rate is not).
+        all_finite = lambda tree: jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+        finite = jnp.isfinite(parts.total) & all_finite(grads) & all_finite(params)
+        keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
+        new = TrainState(keep(params, state.params), keep(opt_state, state.opt_state), state.step + 1, key)
+        return new, StepMetrics(parts.total, parts.l2, parts.adj, finite)
+
+    def chunk(state: TrainState, hyper: Hyper, store: TrajectoryStore):
+        return jax.lax.scan(lambda s, _: one(s, hyper, store), state, None, length=num_steps)
+
+    return chunk
+
+
+def predict(params: dict, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, idx: jax.Array):
+    """(v_hat float32[B, N], labels, batch) of the snapshots ``idx``."""
+    batch, labels = snapshot_batch(store, idx, goals)
+    return apply(params, batch, cfg.model), labels, batch

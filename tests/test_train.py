@@ -1,0 +1,92 @@
+"""Collection through the rollout, snapshot storage, training, sweeps, metrics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ovgjax.dataset import collect, naive_snapshot_bytes, nbytes, snapshot_batch, to_device
+from ovgjax.model import OVGNetConfig
+from ovgjax.ovg import OVGSpec
+from ovgjax.perception import goal_tables, text_table
+from ovgjax.scene import PRESETS, generate_split
+from ovgjax.sim import CameraSpec, SimConfig
+from ovgjax.train import Hyper, TrainConfig, init_state, make_train_chunk, ovgnet_metrics, random_nrs, summarise
+
+SIM = SimConfig(camera=CameraSpec(width=32, height=24), panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0))
+TABLE = text_table()
+GOALS = goal_tables(TABLE)
+SPEC = OVGSpec(max_nodes=32, feat_dim=TABLE.dim)
+
+
+@pytest.fixture(scope="module")
+def stores():
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "train")
+    return {"train": collect(episodes, houses, TABLE, SIM, SPEC, max_steps=48, batch=24)}
+
+
+def _cfg(steps, **model):
+    m = OVGNetConfig(visual_dim=12 * TABLE.dim, psi_dim=12, mu_dim=3 + TABLE.dim, num_layers=2, width=64,
+                     head_width=32, out_hidden=32, **model)
+    return TrainConfig(model=m, batch_size=32, total_steps=steps)
+
+
+def test_store_derives_snapshots_and_is_compact(stores):
+    s = stores["train"]
+    assert s.snapshots.shape[0] >= s.pos.shape[0]  # at least the start of every trajectory
+    batch, labels = snapshot_batch(to_device(s), jnp.arange(s.snapshots.shape[0]), GOALS)
+    valid = np.asarray(batch.valid)
+    # A snapshot holds only what existed at its step: nodes, edges, placeholders.
+    for k in range(0, s.snapshots.shape[0], 7):
+        tr, t = s.snapshots[k]
+        np.testing.assert_array_equal(valid[k], (s.node_time[tr] >= 0) & (s.node_time[tr] <= t))
+        e = np.asarray(batch.edges)[k]
+        assert np.all(e[(s.edge_time[tr] > t)] == 0)
+        assert np.all((e > 0) <= (valid[k][:, None] & valid[k][None, :]))
+    assert np.all(np.asarray(labels)[~valid] == 0) and np.all(np.asarray(labels) <= 1)
+    per_snapshot = nbytes(s) / s.snapshots.shape[0]
+    assert per_snapshot < naive_snapshot_bytes(s)
+
+
+def test_sweep_member_equals_the_configuration_alone(stores):
+    train = to_device(stores["train"])
+    cfg = _cfg(40)
+    hypers = Hyper(jnp.array([1e-3, 3e-3]), jnp.array([1e-4, 0.0]), jnp.array([1.0, 1.0]), jnp.array([100.0, 10.0]))
+    keys = jax.random.split(jax.random.key(5), 2)
+    states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
+    chunk = make_train_chunk(cfg, GOALS, 20)
+    swept, _ = jax.jit(jax.vmap(chunk, in_axes=(0, 0, None)))(states, hypers, train)
+    h1 = jax.tree_util.tree_map(lambda x: x[1], hypers)
+    alone, _ = jax.jit(chunk)(init_state(keys[1], cfg, h1), h1, train)
+    for a, b in zip(jax.tree_util.tree_leaves(swept.params), jax.tree_util.tree_leaves(alone.params)):
+        np.testing.assert_allclose(np.asarray(a)[1], np.asarray(b), rtol=2e-4, atol=2e-6)
+
+
+def test_non_finite_step_keeps_the_state(stores):
+    train = to_device(stores["train"])
+    cfg = _cfg(10)
+    bad = Hyper.default()._replace(learning_rate=jnp.float32(jnp.nan))
+    state = init_state(jax.random.key(1), cfg, Hyper.default())
+    new, m = jax.jit(make_train_chunk(cfg, GOALS, 3))(state, bad, train)
+    # NaN updates are rejected: parameters stay, the step says so.
+    assert not np.any(np.asarray(m.finite))
+    for a, b in zip(jax.tree_util.tree_leaves(new.params), jax.tree_util.tree_leaves(state.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_ovgnet_metrics_on_a_constructed_snapshot():
+    from ovgjax.model import GraphBatch
+
+    # Nodes 0 (visited), 1-3 candidates with true values 0.2, 0.9, 0.5.
+    v = jnp.array([[0.1, 0.2, 0.9, 0.5]])
+    edges = jnp.zeros((1, 4, 4)).at[0, 0, 1:].set(1.0).at[0, 1:, 0].set(1.0)
+    mu = jnp.zeros((1, 4, 3)).at[0, 0, 2].set(1.0).at[0, :, 0].set(jnp.array([0.0, 1.0, 2.0, 3.0]))
+    batch = GraphBatch(jnp.zeros((1, 4, 1)), jnp.zeros((1, 4, 1)), mu, edges, jnp.ones((1, 4), bool))
+    # The model prefers node 3 (oracle rank 2 of 3): NRS = 1 - 1/3; MDT = |x3 - x2| = 1.
+    v_hat = jnp.array([[0.0, 0.1, 0.3, 0.8]])
+    m = summarise(ovgnet_metrics(v_hat, v, batch))
+    assert abs(m["nrs"] - (1 - 1 / 3)) < 1e-6 and abs(m["mdt_m"] - 1.0) < 1e-6
+    # Edge signs: v0 - vk < 0 for all k; predictions agree on all 3 (both directions): ESA = 1.
+    assert m["esa"] == 1.0
+    # A uniformly random choice ranks 1, 2, 3 equally often: expected NRS = 1 - 1/3.
+    assert abs(float(random_nrs(batch, v)[0]) - (1 - 1 / 3)) < 1e-6
