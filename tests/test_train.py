@@ -1,5 +1,7 @@
 """Collection through the rollout, snapshot storage, training, sweeps, metrics."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -90,3 +92,30 @@ def test_ovgnet_metrics_on_a_constructed_snapshot():
     assert m["esa"] == 1.0
     # A uniformly random choice ranks 1, 2, 3 equally often: expected NRS = 1 - 1/3.
     assert abs(float(random_nrs(batch, v)[0]) - (1 - 1 / 3)) < 1e-6
+
+
+def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, tmp_path):
+    from ovgjax.train.loop import CHECKPOINT, fit, load_checkpoint
+
+    train = to_device(stores["train"])
+    cfg = _cfg(30)
+    hyper = Hyper.default()
+    full, _ = fit(cfg, hyper, train, GOALS, tmp_path / "full", chunk_steps=10, quiet=True)
+    # The same run interrupted after two chunks, then started again on its folder.
+    _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True, max_chunks=2)
+    assert paused["stopped"] == "paused" and paused["step"] == 20
+    resumed, summary = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
+    assert int(resumed.step) == 30 and summary["stopped"] == "finished"
+    for a, b in zip(jax.tree_util.tree_leaves(full.params), jax.tree_util.tree_leaves(resumed.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    lines = (tmp_path / "resumed" / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(x)["step"] for x in lines] == [10, 20, 30]
+    # A NaN learning rate: the run stops, the checkpoint on disk is the last good one.
+    before = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
+    longer = TrainConfig(model=cfg.model, batch_size=cfg.batch_size, total_steps=50)
+    state, summary = fit(longer, hyper._replace(learning_rate=jnp.float32(jnp.nan)), train, GOALS,
+                         tmp_path / "full", chunk_steps=10, quiet=True)
+    assert "non-finite" in summary["stopped"] and int(state.step) == 30
+    after = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
+    for a, b in zip(jax.tree_util.tree_leaves(before.params), jax.tree_util.tree_leaves(after.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
