@@ -17,6 +17,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import optax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ovgjax.config import LOSS, TRAINING
 from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
@@ -90,13 +91,31 @@ class StepMetrics(NamedTuple):
     finite: jax.Array
 
 
-def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int):
+def data_mesh(devices=None) -> Mesh:
+    """A 1-D mesh named ``data`` over ``devices`` (default: all local devices)."""
+    import numpy as np
+
+    return Mesh(np.array(devices if devices is not None else jax.local_devices()), ("data",))
+
+
+def shard_batch(tree, mesh: Mesh | None):
+    """Constrain every array of ``tree`` to be split along axis 0 over ``mesh``."""
+    if mesh is None:
+        return tree
+    return jax.lax.with_sharding_constraint(tree, NamedSharding(mesh, PartitionSpec("data")))
+
+
+def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: Mesh | None = None):
     """``chunk(state, hyper, store) -> (state, StepMetrics[num_steps])``: a
     ``lax.scan`` of ``num_steps`` optimisation steps (not jitted: wrap it in
     ``jax.jit``, or ``jax.jit(jax.vmap(...))`` to sweep).
 
     A step whose loss, gradients or updated parameters are not finite leaves
     the state as it was and reports ``finite = False``.
+
+    With ``mesh`` (data parallelism), each step's batch is split along the
+    batch axis over the mesh's devices and the parameters stay replicated;
+    XLA all-reduces the gradients. ``batch_size`` must divide evenly.
     """
 
     def objective(params, batch, labels, hyper):
@@ -107,7 +126,7 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int):
     def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
         key, k_batch = jax.random.split(state.key)
         idx = jax.random.randint(k_batch, (cfg.batch_size,), 0, store.snapshots.shape[0])
-        batch, labels = snapshot_batch(store, idx, goals)
+        batch, labels = shard_batch(snapshot_batch(store, idx, goals), mesh)
         (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, batch, labels, hyper)
         opt = optimizer(cfg, hyper)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
@@ -119,6 +138,9 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int):
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
         new = TrainState(keep(params, state.params), keep(opt_state, state.opt_state), state.step + 1, key)
         return new, StepMetrics(parts.total, parts.l2, parts.adj, finite)
+
+    if mesh is not None and cfg.batch_size % mesh.size:
+        raise ValueError(f"batch_size={cfg.batch_size} does not split over {mesh.size} devices")
 
     def chunk(state: TrainState, hyper: Hyper, store: TrajectoryStore):
         return jax.lax.scan(lambda s, _: one(s, hyper, store), state, None, length=num_steps)

@@ -1,0 +1,45 @@
+"""Run by tests/test_sharding.py in a fresh process with forced host devices.
+
+Trains a small OVGNet on a synthetic store on 1 device and on a mesh of all
+devices, prints JSON: the largest parameter difference and the shard shapes.
+"""
+
+import json
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
+from ovgjax.model import OVGNetConfig
+from ovgjax.perception.features import GoalTables
+from ovgjax.train import Hyper, TrainConfig, data_mesh, init_state, make_train_chunk, shard_batch
+
+rng = np.random.default_rng(0)
+R, N, P, D, F = 6, 12, 4, 8, 40
+node_time = np.where(np.arange(N)[None] < rng.integers(4, N, (R, 1)), rng.integers(0, 5, (R, N)), -1).astype(np.int32)
+e = np.triu(rng.uniform(0.5, 2, (R, N, N)) * (rng.random((R, N, N)) < 0.3), 1)
+store = TrajectoryStore(
+    pos=rng.normal(size=(R, N, 2)).astype(np.float32), node_time=node_time,
+    visit_time=np.where(rng.random((R, N)) < 0.4, node_time, -1).astype(np.int32),
+    edges=(e + e.transpose(0, 2, 1)).astype(np.float32), edge_time=np.zeros((R, N, N), np.int32),
+    feat_idx=rng.integers(-1, F, (R, N, P)).astype(np.int32), obs_time=np.zeros((R, N, P), np.int32),
+    values=rng.random((R, N)).astype(np.float32), goal=rng.integers(0, 3, R).astype(np.int32),
+    table=rng.normal(size=(F, D)).astype(np.float32),
+    snapshots=np.array([(r, t) for r in range(R) for t in range(5)], np.int32))
+store = TrajectoryStore(*(jnp.asarray(x) for x in store))
+goals = GoalTables(jnp.asarray(rng.normal(size=(3, D)), jnp.float32), jnp.zeros((3, 1, D)), jnp.zeros((3, 1)),
+                   jnp.asarray(rng.normal(size=(3, D)), jnp.float32))
+cfg = TrainConfig(model=OVGNetConfig(visual_dim=P * D, psi_dim=P, mu_dim=3 + D, num_layers=2, width=16,
+                                     head_width=8, out_hidden=8), batch_size=8, total_steps=6)
+hyper = Hyper.default()
+state = init_state(jax.random.key(0), cfg, hyper)
+single, _ = jax.jit(make_train_chunk(cfg, goals, 6))(state, hyper, store)
+mesh = data_mesh()
+sharded, _ = jax.jit(make_train_chunk(cfg, goals, 6, mesh))(state, hyper, store)
+diff = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
+           for a, b in zip(jax.tree_util.tree_leaves(single.params), jax.tree_util.tree_leaves(sharded.params)))
+batch, _ = jax.jit(lambda i: shard_batch(snapshot_batch(store, i, goals), mesh))(jnp.arange(8))
+shards = [list(s.data.shape) for s in batch.visual.addressable_shards]
+json.dump({"devices": len(jax.devices()), "max_param_diff": diff, "shards": shards}, sys.stdout)
