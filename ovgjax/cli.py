@@ -3,6 +3,8 @@
     ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
     ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
     ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
+    ovgjax generate ovgs --preset P      OVGs along shortest paths, stored as shards
+    ovgjax train --data DIR              OVGNet on a stored OVG data set
     ovgjax view house --seed S           top-down PNG and rerun recording of a house
     ovgjax view episode --seed S         image strip of the simulated sensors
     ovgjax view ovg --seed S             an OVG along an oracle path over the house map
@@ -89,7 +91,8 @@ def main(argv: list[str] | None = None) -> None:
     bench = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
     bench.add_argument("what", choices=sorted(_BENCHES))
     gen = sub.add_parser("generate", help="generate data sets")
-    gen.add_argument("what", choices=["episodes"])
+    gen.add_argument("what", choices=["episodes", "ovgs"])
+    sub.add_parser("train", help="train OVGNet on a stored OVG data set")
     view = sub.add_parser("view", help="pictures and recordings")
     view.add_argument("what", choices=["house", "episode", "ovg"])
     build = sub.add_parser("build", help="rebuild a shipped table in data/")
@@ -104,10 +107,18 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {build_text_table(rest[0] if rest else None)}")
     elif args.command == "build":
         _build_commonsense(rest)
+    elif args.command == "generate" and args.what == "ovgs":
+        from ovgjax.dataset.commands import generate_ovgs
+
+        generate_ovgs(rest)
     elif args.command == "generate":
         from ovgjax.scene.commands import generate_episodes
 
         generate_episodes(rest)
+    elif args.command == "train":
+        from ovgjax.train.commands import train
+
+        train(rest)
     elif args.command == "view" and args.what == "house":
         from ovgjax.scene.commands import view_house
 

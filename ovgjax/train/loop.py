@@ -81,11 +81,12 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
 
 def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTables, out_dir: str | Path,
         chunk_steps: int = 100, checkpoint_every: int = 1, val_store: TrajectoryStore | None = None,
-        seed: int = 0, quiet: bool = False, max_chunks: int | None = None) -> tuple[TrainState, dict]:
+        seed: int = 0, quiet: bool = False, max_chunks: int | None = None, mesh=None) -> tuple[TrainState, dict]:
     """Train for ``cfg.total_steps`` steps (resuming from ``out_dir`` if it holds a checkpoint).
 
     ``max_chunks`` ends this call after that many chunks (a time-sliced run:
-    call again on the same folder to go on).
+    call again on the same folder to go on); ``mesh`` splits each batch over
+    its devices (``ovgjax.train.data_mesh``).
 
     Returns:
       (final state, summary dict with the last metrics and why it stopped).
@@ -98,7 +99,7 @@ def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTable
     ckpt = out / CHECKPOINT
     if ckpt.is_file():
         state = load_checkpoint(ckpt, state)
-    chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps))
+    chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
     n_chunks = cfg.total_steps // chunk_steps
     done = int(state.step) // chunk_steps
     bar = None if quiet else Progress(n_chunks, "train")
