@@ -119,3 +119,23 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
     after = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
     for a, b in zip(jax.tree_util.tree_leaves(before.params), jax.tree_util.tree_leaves(after.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_store_round_trips_on_disk_and_names_a_damaged_shard(stores, tmp_path):
+    from ovgjax.dataset.storage import load_store, save_store
+
+    s = stores["train"]
+    manifest = save_store(tmp_path / "train", [s], {"note": "test"})
+    assert manifest["snapshots"] == s.snapshots.shape[0] and manifest["bytes_on_disk"] > 0
+    loaded, m2 = load_store(tmp_path / "train")
+    for a, b in zip(loaded, s):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert m2["config"] == {"note": "test"}
+    shard = tmp_path / "train" / manifest["shards"][0]["file"]
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="checksum mismatch"):
+        load_store(tmp_path / "train")
+    with pytest.raises(ValueError, match="manifest"):
+        load_store(tmp_path / "nowhere")
