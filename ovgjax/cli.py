@@ -5,6 +5,7 @@
     ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
     ovgjax generate ovgs --preset P      OVGs along shortest paths, stored as shards
     ovgjax train --data DIR              OVGNet on a stored OVG data set
+    ovgjax sweep --data DIR              lr x beta x seed grid in one compiled program
     ovgjax view house --seed S           top-down PNG and rerun recording of a house
     ovgjax view episode --seed S         image strip of the simulated sensors
     ovgjax view ovg --seed S             an OVG along an oracle path over the house map
@@ -93,6 +94,7 @@ def main(argv: list[str] | None = None) -> None:
     gen = sub.add_parser("generate", help="generate data sets")
     gen.add_argument("what", choices=["episodes", "ovgs"])
     sub.add_parser("train", help="train OVGNet on a stored OVG data set")
+    sub.add_parser("sweep", help="train a grid of hyperparameters at once (jax.vmap)")
     view = sub.add_parser("view", help="pictures and recordings")
     view.add_argument("what", choices=["house", "episode", "ovg"])
     build = sub.add_parser("build", help="rebuild a shipped table in data/")
@@ -119,6 +121,10 @@ def main(argv: list[str] | None = None) -> None:
         from ovgjax.train.commands import train
 
         train(rest)
+    elif args.command == "sweep":
+        from ovgjax.train.commands import sweep
+
+        sweep(rest)
     elif args.command == "view" and args.what == "house":
         from ovgjax.scene.commands import view_house
 

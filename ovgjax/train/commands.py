@@ -69,3 +69,72 @@ def train(argv: list[str]) -> dict:
           f"val loss {val.get('loss', float('nan')):.4f}, NRS {val.get('nrs', float('nan')):.3f}, "
           f"ESA {val.get('esa', float('nan')):.3f}, MDT {val.get('mdt_m', float('nan')):.2f} m -> {out}")
     return summary
+
+
+def sweep(argv: list[str]) -> dict:
+    """``ovgjax sweep``: a grid of learning rate x beta x seed in one compiled program."""
+    parser = argparse.ArgumentParser(prog="ovgjax sweep",
+                                     description="Train a grid of configurations at once with jax.vmap.")
+    parser.add_argument("--data", default="results/ovgs/tiny")
+    parser.add_argument("--out", default=None, help="default results/sweep/<data name>")
+    parser.add_argument("--lr", default="3e-4,1e-3", help="comma-separated learning rates")
+    parser.add_argument("--beta", default="10,100", help="comma-separated adjacency-loss weights")
+    parser.add_argument("--seeds", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--chunk", type=int, default=100)
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--layers", type=int, default=2)
+    parser.add_argument("--width", type=int, default=64)
+    args = parser.parse_args(argv)
+    try:
+        lrs = [float(x) for x in args.lr.split(",")]
+        betas = [float(x) for x in args.beta.split(",")]
+    except ValueError:
+        parser.error(f"--lr and --beta take comma-separated numbers, got {args.lr!r} and {args.beta!r}")
+    if args.steps % args.chunk:
+        parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
+    from ovgjax.progress import Progress
+    from ovgjax.train.loop import evaluate
+    from ovgjax.train.trainer import init_state, make_train_chunk
+
+    data = Path(args.data)
+    try:
+        train_store, _ = load_store(data / "train")
+        val_store, _ = load_store(data / "val")
+    except ValueError as err:
+        raise SystemExit(f"ovgjax sweep: {err}") from err
+    table = text_table()
+    goals = goal_tables(table)
+    p = train_store.feat_idx.shape[2]
+    cfg = TrainConfig(OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim,
+                                   num_layers=args.layers, width=args.width), args.batch, args.steps)
+    grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
+    hypers = Hyper(jnp.array([g[0] for g in grid], jnp.float32), jnp.full(len(grid), TRAINING.weight_decay),
+                   jnp.full(len(grid), LOSS.alpha), jnp.array([g[1] for g in grid], jnp.float32))
+    keys = jax.vmap(jax.random.key)(jnp.array([g[2] for g in grid]))
+    states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
+    run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.chunk), in_axes=(0, 0, None)))
+    train_dev, val_dev = to_device(train_store), to_device(val_store)
+    bar = Progress(args.steps // args.chunk, f"sweep of {len(grid)}")
+    for k in range(args.steps // args.chunk):
+        states, m = run(states, hypers, train_dev)
+        bar.update(k + 1, f"mean loss {float(jnp.mean(m.loss)):.4f}")
+    bar.close()
+    rows = []
+    for i, (lr, beta, seed) in enumerate(grid):
+        params = jax.tree_util.tree_map(lambda x, i=i: x[i], states.params)
+        # Validation with the paper's loss weights, so configurations compare.
+        val = evaluate(params, cfg, val_dev, goals, Hyper.default())
+        rows.append({"lr": lr, "beta": beta, "seed": seed, **val})
+    best = max(rows, key=lambda r: r["nrs"])
+    from ovgjax.benchmark import markdown_table
+
+    print(markdown_table(["lr", "beta", "seed", "val loss", "NRS", "ESA", "MDT m"],
+                         [[r["lr"], r["beta"], r["seed"], r["loss"], r["nrs"], r["esa"], r["mdt_m"]] for r in rows]))
+    print(f"best by validation NRS: lr {best['lr']}, beta {best['beta']}, seed {best['seed']} "
+          f"(NRS {best['nrs']:.3f}, val loss {best['loss']:.4f})")
+    out = Path(args.out or f"results/sweep/{data.name}")
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"configs": rows, "best": best, "steps": args.steps}
+    (out / "sweep.json").write_text(json.dumps(doc, indent=1))
+    return doc
