@@ -42,8 +42,8 @@ def _run_experiment(script: str, argv: list[str]) -> None:
 def _demo(argv: list[str]) -> None:
     """The main job on the embedded defaults, for what the pipeline has so far:
     the tiny episode set, a house map and recording, an episode's sensor strip,
-    an OVG drawing and recording, and the kernel benchmark, all under
-    ``--out``."""
+    an OVG drawing and recording, OVGs collected along shortest paths, a
+    brief OVGNet training run, and the kernel benchmark, all under ``--out``."""
     parser = argparse.ArgumentParser(prog="ovgjax demo")
     parser.add_argument("--out", default="results", help="output folder")
     args = parser.parse_args(argv)
@@ -61,6 +61,14 @@ def _demo(argv: list[str]) -> None:
     from ovgjax.ovg.commands import view_ovg
 
     view_ovg(["--seed", "1000000", "--steps", "80", "--out", str(out / "view")])
+    print("== OVGs along shortest paths (tiny preset, small cameras)", flush=True)
+    from ovgjax.dataset.commands import generate_ovgs
+    from ovgjax.train.commands import train
+
+    generate_ovgs(["--preset", "tiny", "--small-cameras", "--out", str(out / "ovgs" / "tiny")])
+    print("== OVGNet, briefly (validated on unseen houses)", flush=True)
+    train(["--data", str(out / "ovgs" / "tiny"), "--out", str(out / "train" / "tiny"), "--steps", "200",
+           "--chunk", "100", "--batch", "32", "--layers", "2", "--width", "64"])
     print("== planning kernels against scikit-fmm and scipy", flush=True)
     _run_experiment("bench_kernels.py", ["--quick", "--out", str(out / "bench" / "kernels.json")])
 
