@@ -16,12 +16,23 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import runpy
 import sys
 from pathlib import Path
 
 _EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 _BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py"}
+# (command, what) -> "module:function", imported only when run.
+_COMMANDS = {
+    ("generate", "episodes"): "ovgjax.scene.commands:generate_episodes",
+    ("generate", "ovgs"): "ovgjax.dataset.commands:generate_ovgs",
+    ("view", "house"): "ovgjax.scene.commands:view_house",
+    ("view", "episode"): "ovgjax.sim.commands:view_episode",
+    ("view", "ovg"): "ovgjax.ovg.commands:view_ovg",
+    ("train", None): "ovgjax.train.commands:train",
+    ("sweep", None): "ovgjax.train.commands:sweep",
+}
 
 
 def _run_experiment(script: str, argv: list[str]) -> None:
@@ -100,53 +111,30 @@ def main(argv: list[str] | None = None) -> None:
     bench = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
     bench.add_argument("what", choices=sorted(_BENCHES))
     gen = sub.add_parser("generate", help="generate data sets")
-    gen.add_argument("what", choices=["episodes", "ovgs"])
+    gen.add_argument("what", choices=sorted(w for c, w in _COMMANDS if c == "generate"))
     sub.add_parser("train", help="train OVGNet on a stored OVG data set")
     sub.add_parser("sweep", help="train a grid of hyperparameters at once (jax.vmap)")
     view = sub.add_parser("view", help="pictures and recordings")
-    view.add_argument("what", choices=["house", "episode", "ovg"])
+    view.add_argument("what", choices=sorted(w for c, w in _COMMANDS if c == "view"))
     build = sub.add_parser("build", help="rebuild a shipped table in data/")
     build.add_argument("what", choices=["text-table", "commonsense"])
     sub.add_parser("demo", help="the main job on the embedded defaults")
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
         _run_experiment(_BENCHES[args.what], rest)
-    elif args.command == "build" and args.what == "text-table":
+        return
+    key = (args.command, getattr(args, "what", None))
+    if key == ("build", "commonsense"):
+        _build_commonsense(rest)
+    elif key == ("build", "text-table"):
         from ovgjax.perception.text import build_text_table
 
         print(f"wrote {build_text_table(rest[0] if rest else None)}")
-    elif args.command == "build":
-        _build_commonsense(rest)
-    elif args.command == "generate" and args.what == "ovgs":
-        from ovgjax.dataset.commands import generate_ovgs
-
-        generate_ovgs(rest)
-    elif args.command == "generate":
-        from ovgjax.scene.commands import generate_episodes
-
-        generate_episodes(rest)
-    elif args.command == "train":
-        from ovgjax.train.commands import train
-
-        train(rest)
-    elif args.command == "sweep":
-        from ovgjax.train.commands import sweep
-
-        sweep(rest)
-    elif args.command == "view" and args.what == "house":
-        from ovgjax.scene.commands import view_house
-
-        view_house(rest)
-    elif args.command == "view" and args.what == "episode":
-        from ovgjax.sim.commands import view_episode
-
-        view_episode(rest)
-    elif args.command == "view":
-        from ovgjax.ovg.commands import view_ovg
-
-        view_ovg(rest)
-    elif args.command == "demo":
+    elif key == ("demo", None):
         _demo(rest)
+    else:
+        module, name = _COMMANDS[key].split(":")
+        getattr(importlib.import_module(module), name)(rest)
 
 
 if __name__ == "__main__":

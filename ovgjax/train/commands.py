@@ -19,6 +19,28 @@ from ovgjax.train.loop import fit
 from ovgjax.train.trainer import Hyper, TrainConfig, data_mesh
 
 
+def _load_data(data: Path, prog: str):
+    """(train store, val store, text table) of a data folder, checked; exits
+    with a message naming the bad file or the mismatch."""
+    try:
+        train_store, manifest = load_store(data / "train")
+        val_store, _ = load_store(data / "val")
+    except ValueError as err:
+        raise SystemExit(f"{prog}: {err}") from err
+    table = text_table()
+    if manifest["config"]["text_table_dim"] != table.dim:
+        raise SystemExit(f"{prog}: {data} was built with {manifest['config']['text_table_dim']}-d text "
+                         f"embeddings, the table has {table.dim}")
+    return train_store, val_store, table
+
+
+def _model_config(store, table, layers: int, width: int, **switches) -> OVGNetConfig:
+    """OVGNet sized for the store's placeholders and the table's embeddings."""
+    p = store.feat_idx.shape[2]
+    return OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=layers,
+                        width=width, **switches)
+
+
 def train(argv: list[str]) -> dict:
     parser = argparse.ArgumentParser(prog="ovgjax train", description=__doc__.split("\n")[0].strip("`"))
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
@@ -41,19 +63,9 @@ def train(argv: list[str]) -> dict:
     if args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
     data = Path(args.data)
-    try:
-        train_store, manifest = load_store(data / "train")
-        val_store, _ = load_store(data / "val")
-    except ValueError as err:
-        raise SystemExit(f"ovgjax train: {err}") from err
-    table = text_table()
-    if manifest["config"]["text_table_dim"] != table.dim:
-        raise SystemExit(f"ovgjax train: {data} was built with {manifest['config']['text_table_dim']}-d text "
-                         f"embeddings, the table has {table.dim}")
-    p = train_store.feat_idx.shape[2]
-    model = OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=args.layers,
-                         width=args.width, use_commonsense=not args.no_commonsense, use_visual=not args.no_visual,
-                         compute_dtype="bfloat16" if args.bf16 else "float32")
+    train_store, val_store, table = _load_data(data, "ovgjax train")
+    model = _model_config(train_store, table, args.layers, args.width, use_commonsense=not args.no_commonsense,
+                          use_visual=not args.no_visual, compute_dtype="bfloat16" if args.bf16 else "float32")
     cfg = TrainConfig(model=model, batch_size=args.batch, total_steps=args.steps)
     hyper = Hyper(jnp.float32(args.lr), jnp.float32(args.weight_decay), jnp.float32(args.alpha),
                   jnp.float32(args.beta))
@@ -98,16 +110,9 @@ def sweep(argv: list[str]) -> dict:
     from ovgjax.train.trainer import init_state, make_train_chunk
 
     data = Path(args.data)
-    try:
-        train_store, _ = load_store(data / "train")
-        val_store, _ = load_store(data / "val")
-    except ValueError as err:
-        raise SystemExit(f"ovgjax sweep: {err}") from err
-    table = text_table()
+    train_store, val_store, table = _load_data(data, "ovgjax sweep")
     goals = goal_tables(table)
-    p = train_store.feat_idx.shape[2]
-    cfg = TrainConfig(OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim,
-                                   num_layers=args.layers, width=args.width), args.batch, args.steps)
+    cfg = TrainConfig(_model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
     grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
     hypers = Hyper(jnp.array([g[0] for g in grid], jnp.float32), jnp.full(len(grid), TRAINING.weight_decay),
                    jnp.full(len(grid), LOSS.alpha), jnp.array([g[1] for g in grid], jnp.float32))
