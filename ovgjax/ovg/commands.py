@@ -1,5 +1,8 @@
 """``ovgjax view ovg``: an OVG built along an oracle path, over the house map.
 
+The OVG comes from the project's one rollout with the shortest-path oracle
+acting, exactly as data collection grows it.
+
 Node colours as in the paper's figures: visited green, candidates blue,
 current red, next subgoal (the candidate of highest oracle object value)
 yellow. Writes a PNG and a rerun recording.
@@ -15,26 +18,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.config import ACTIONS, GOAL_CATEGORIES
-from ovgjax.kernels import fmm_action
+from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.dataset.collect import batch_inputs
+from ovgjax.eval.rollout import make_rollout
+from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.ovg import graph
-from ovgjax.ovg.local_map import LocalMapSpec, local_map
-from ovgjax.perception import goal_tables, make_semantic_encoder, object_values, text_table
-from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes, scene_arrays
-from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim
-from ovgjax.sim.render import panorama_headings
+from ovgjax.perception import make_semantic_encoder, object_values, text_table
+from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes
+from ovgjax.sim import SimConfig, SimParams, make_sim
 from ovgjax.viz.topdown import draw_house
 
 COLOURS_BGR = {"visited": (60, 170, 60), "candidate": (200, 110, 30), "current": (40, 40, 220),
                "subgoal": (0, 215, 255)}
 
 
-def build_along_oracle(seed: int, steps: int, max_rooms: int = 5, node_every_m: float = 1.0):
-    """Drive the agent along the oracle field and grow an OVG (ground-truth pose).
+def build_along_oracle(seed: int, steps: int, max_rooms: int = 5):
+    """Run the rollout with the oracle growing an OVG (ground-truth pose).
 
     Returns:
       (prepared house, episode, OVG, start pose float32[3], trajectory
-      float32[T, 3], oracle values float32[N]).
+      float32[T, 3] up to the stop, oracle values float32[N]).
     """
     house_cfg = HouseConfig(max_rooms=max_rooms)
     prep = prepare_house(seed, house_cfg)
@@ -45,55 +48,17 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5, node_every_m: 
     ep = eps[0]
     table = text_table()
     cfg = SimConfig()
-    sim = make_sim(cfg)
-    scene = load_scene(scene_arrays(prep.house, cfg.max_boxes), cfg)
-    start = jnp.array([*ep.start_xy, ep.start_heading_rad], jnp.float32)
-    state = jax.jit(sim.reset)(scene, start, SimParams.clean())
-    step, observe = jax.jit(sim.step), jax.jit(sim.observe)
-    encode = jax.jit(jax.vmap(make_semantic_encoder(table), in_axes=(0, None)))
-    spec = graph.OVGSpec(feat_dim=table.dim)
-    map_spec = LocalMapSpec()
-
-    @jax.jit
-    def update(ovg, obs, t, key):
-        _, heading = graph.world_to_start_frame(obs.pose, start)
-        headings = panorama_headings(heading)
-        feats = encode(obs.panorama, key)
-        ovg = graph.observe_visited(ovg, ovg.current, feats, headings, t)
-        lmap = local_map(obs.front.depth, cfg.camera, map_spec)
-        ovg, added = graph.expand(ovg, spec, lmap, map_spec, heading, t)
-        ovg = graph.observe_candidates(ovg, added, feats, headings, t)
-        return graph.panorama_links(ovg, spec, obs.panorama.depth, headings, t)
-
-    @jax.jit
-    def arrive(ovg, pose, t):
-        xy, _ = graph.world_to_start_frame(pose, start)
-        ovg, node = graph.add_node(ovg, xy, spec.merge_radius_m, t)
-        ovg = graph.connect(ovg, ovg.current, node, t)
-        return graph.visit(ovg, node, t)
-
-    ovg = graph.init(spec)
-    key = jax.random.key(seed)
-    field = prep.fields.field(ep.goal_category)
-    t_grid = prep.grids.transform
-    key, k = jax.random.split(key)
-    ovg = update(ovg, observe(state, k), jnp.int32(0), k)
-    last = np.asarray(state.pose[:2])
-    trajectory = [np.asarray(state.pose)]
-    for i in range(1, steps + 1):
-        cell = t_grid.world_to_cell(np.asarray(state.pose[:2]))
-        action = int(fmm_action(field, cell, state.pose[2], 0.0, t_grid.cell_size_m).action)
-        if action == ACTIONS.stop:
-            break
-        key, k_step, k_obs = jax.random.split(key, 3)
-        state, _ = step(state, jnp.int32(action), k_step)
-        trajectory.append(np.asarray(state.pose))
-        if np.linalg.norm(np.asarray(state.pose[:2]) - last) >= node_every_m:
-            last = np.asarray(state.pose[:2])
-            ovg = arrive(ovg, state.pose, jnp.int32(i))
-            ovg = update(ovg, observe(state, k_obs), jnp.int32(i), k_obs)
-    values = object_values(ovg, jnp.asarray(field), t_grid.origin_xy, t_grid.cell_size_m, start)
-    return prep, ep, ovg, np.asarray(start), np.stack(trajectory), np.asarray(values)
+    t = prep.grids.transform
+    scenes, starts, fields, _ = batch_inputs([ep], {seed: prep}, cfg)
+    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera, make_semantic_encoder(table),
+                                graph.OVGSpec(feat_dim=table.dim))
+    run = make_rollout(make_sim(cfg), policy, steps)
+    out = run(scenes, starts, SimParams(jnp.zeros(1), jnp.zeros(1)), OracleInputs(fields, starts),
+              jax.random.key(seed))
+    ovg = jax.tree_util.tree_map(lambda x: x[0], out.policy_state.ovg)
+    trajectory = np.asarray(out.poses[: int(out.stop_step[0]) + 1, 0])
+    values = object_values(ovg, fields[0], t.origin_xy, t.cell_size_m, starts[0])
+    return prep, ep, ovg, np.asarray(starts[0]), trajectory, np.asarray(values)
 
 
 def node_roles(ovg, values: np.ndarray) -> list[str]:

@@ -44,6 +44,7 @@ from ovgjax.sim.world import (
     house_model,
     make_template,
     physics_boxes,
+    to_device,
 )
 
 
@@ -148,7 +149,7 @@ def load_scene(scene: SceneArrays, cfg: SimConfig) -> EnvScene:
             f"max_boxes={cfg.max_boxes}"
         )
     phys = physics_boxes(scene, cfg.physics)
-    return EnvScene(render_scene(scene), PhysicsBoxes(*(jnp.asarray(x) for x in phys)))
+    return EnvScene(render_scene(scene), to_device(phys))
 
 
 def load_scenes(scenes: list[SceneArrays], cfg: SimConfig) -> EnvScene:
