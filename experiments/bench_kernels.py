@@ -50,11 +50,45 @@ def _fmm_problems(kind: str, side: int, batch: int) -> tuple[np.ndarray, np.ndar
     return np.stack(frees), np.stack(srcs)
 
 
+def _have_skfmm() -> bool:
+    try:
+        import skfmm  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _fmm_reference(num_iters: int):
+    """(name, batched solver) used as the reference of the FMM rows.
+
+    scikit-fmm where it is installed; otherwise (a GPU machine without its
+    wheel) ovgjax's own kernel on the host CPU backend, which the test suite
+    checks against scikit-fmm.
+    """
+    if _have_skfmm():
+        return ("scikit-fmm distance(order=1), Python loop",
+                lambda free, src: [skfmm_distance(free[i], src[i], CELL) for i in range(len(free))])
+    cpu = jax.devices("cpu")[0]
+    solve = jax.jit(jax.vmap(functools.partial(fmm_distance, cell_size=CELL, num_iters=num_iters)))
+
+    def run(free, src):
+        with jax.default_device(cpu):
+            return np.asarray(solve(jax.device_put(free, cpu), jax.device_put(src, cpu))[0])
+
+    return "ovgjax fmm_distance on the host CPU backend (no scikit-fmm here)", run
+
+
 def bench_fmm(kind: str, side: int, batch: int, repeats: int, budget_s: float) -> dict:
     free, src = _fmm_problems(kind, side, batch)
     # The budget covers the longest path the batch needs (module doc of
-    # ovgjax.kernels.fmm); the loop ends early at convergence.
-    ref = [skfmm_distance(free[i], src[i], CELL) for i in range(batch)]
+    # ovgjax.kernels.fmm); the loop ends early at convergence. Without
+    # scikit-fmm the proven bound (free cells + 1) is a safe budget for the
+    # reference pass, which is then checked for convergence.
+    if _have_skfmm():
+        ref = [skfmm_distance(free[i], src[i], CELL) for i in range(batch)]
+    else:
+        ref_name, ref_fn = _fmm_reference(int(free.reshape(batch, -1).sum(1).max()) + 1)
+        ref = list(ref_fn(free, src))
     longest = max(np.max(r[np.isfinite(r)]) for r in ref) / CELL
     num_iters = int(1.5 * longest + 8)
     solve = jax.jit(
@@ -68,12 +102,8 @@ def bench_fmm(kind: str, side: int, batch: int, repeats: int, budget_s: float) -
         for i, (r, f) in enumerate(zip(ref, fin))
     )
     t_jax = time_call(lambda: solve(free_d, src_d), repeats, budget_s)
-    t_ref = time_call(
-        lambda: [skfmm_distance(free[i], src[i], CELL) for i in range(batch)],
-        repeats,
-        budget_s,
-        warmup=0,
-    )
+    ref_name, ref_fn = _fmm_reference(num_iters)
+    t_ref = time_call(lambda: ref_fn(free, src), repeats, budget_s, warmup=0 if _have_skfmm() else 1)
     return {
         "kernel": "fmm",
         "case": f"{kind} {side}x{side}",
@@ -82,7 +112,7 @@ def bench_fmm(kind: str, side: int, batch: int, repeats: int, budget_s: float) -
         "converged": float(np.mean(np.asarray(converged))),
         "max_rel_err": err,
         "jax": t_jax,
-        "reference": "scikit-fmm distance(order=1), Python loop",
+        "reference": ref_name,
         "ref": t_ref,
     }
 
@@ -149,6 +179,8 @@ def main(argv: list[str] | None = None) -> dict:
             results.append(bench_fmm(kind, size, b, args.repeats, args.budget_s))
         else:
             results.append(bench_dijkstra(size, b, args.repeats, args.budget_s))
+        # Written after every case, so a run stopped at a time limit keeps what it measured.
+        write_json(args.out, {"benchmark": "kernels", "partial": True, "results": results})
     rows = []
     for r in results:
         jt, rt = r["jax"]["median_s"], r["ref"]["median_s"]
@@ -166,6 +198,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, "
           f"jax {machine['jax']} on {machine['backend']} ({', '.join(machine['devices'])})")
     print(table)
+    for name in sorted({r["reference"] for r in results}):
+        print(f"reference: {name}")
     payload = {"benchmark": "kernels", "machine": machine, "results": results, "table": table}
     path = write_json(args.out, payload)
     print(f"\nwrote {path}")

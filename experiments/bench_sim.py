@@ -99,12 +99,12 @@ def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budge
 
         fn = jax.jit(rollout)
         key = jax.random.key(0)
-        compiled = fn.lower(state0, key).compile()
-        mem = compiled.memory_analysis()
         program_bytes = None
-        if mem is not None:
-            program_bytes = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
         try:
+            compiled = fn.lower(state0, key).compile()
+            mem = compiled.memory_analysis()
+            if mem is not None:
+                program_bytes = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
             t = time_call(lambda: compiled(state0, key), repeats, budget_s)
         except Exception as err:  # an out-of-memory batch is a result, not a crash
             if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
@@ -173,6 +173,8 @@ def main(argv: list[str] | None = None) -> dict:
     for b in batches:
         print(f"batch {b}", file=sys.stderr, flush=True)
         results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s)
+        # Written after every batch, so a run stopped at a time limit keeps what it measured.
+        write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
     rays = bench_rays(sim, loaded, scenes, batches[-1], args.repeats, args.budget_s)
     rows = []
     for r in results:
