@@ -59,11 +59,20 @@ def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
     return float(x.mean()), float(half)
 
 
-def field_at(field: jnp.ndarray, xy: jnp.ndarray, origin_xy: tuple[float, float], cell_size_m: float) -> jnp.ndarray:
-    """float32[] the distance field float32[H, W] at the world point xy[2]
-    (+inf off the grid); vmap for batches."""
+def field_at(field: jnp.ndarray, xy: jnp.ndarray, origin_xy: tuple[float, float], cell_size_m: float,
+             search_cells: int = 2) -> jnp.ndarray:
+    """float32[] the distance field float32[H, W] at the world point xy[2]; vmap for batches.
+
+    The smallest value within ``search_cells`` cells of the point's cell: the
+    base's centre may stand in a cell that rasterisation marked blocked
+    (it touches a wall), and the nearest navigable cell is where it is.
+    +inf off the grid or with no navigable cell near.
+    """
     col = jnp.floor((xy[0] - origin_xy[0]) / cell_size_m).astype(jnp.int32)
     row = jnp.floor((xy[1] - origin_xy[1]) / cell_size_m).astype(jnp.int32)
     h, w = field.shape
-    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-    return jnp.where(inside, field[jnp.clip(row, 0, h - 1), jnp.clip(col, 0, w - 1)], jnp.inf)
+    offs = jnp.arange(-search_cells, search_cells + 1)
+    rr, cc = row + offs[:, None], col + offs[None, :]
+    inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    vals = jnp.where(inside, field[jnp.clip(rr, 0, h - 1), jnp.clip(cc, 0, w - 1)], jnp.inf)
+    return jnp.min(vals)

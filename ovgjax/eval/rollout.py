@@ -6,6 +6,10 @@ copies of it. One ``jax.jit`` holds a ``lax.scan`` over ``max_steps`` steps;
 each step observes, lets the policy act and steps the simulator, all vmapped
 over environments. An environment that called ``stop`` is frozen (its state
 and the policy's stay as they were) until the batch ends.
+
+The agent sees the pose its *estimator* gives: ground truth by default, or a
+``PoseEstimator`` (visual odometry) that works on the whole batch at once, so
+a host-side estimator costs one callback per step, not one per environment.
 """
 
 from __future__ import annotations
@@ -20,6 +24,19 @@ from ovgjax.nav.policy import Policy
 from ovgjax.sim.env import Sim, SimState
 
 
+class PoseEstimator(NamedTuple):
+    """Batched pose estimation for the agent.
+
+    ``init(starts float32[B, 3], obs) -> estate`` and
+    ``update(estate, obs, last_action int32[B]) -> (estate, pose float32[B, 3])``
+    where ``obs`` is the batch's Observation (leading axis B) and the pose is
+    in world coordinates (the estimate accumulated from the start pose).
+    """
+
+    init: Any
+    update: Any
+
+
 class RolloutOutput(NamedTuple):
     """Result of a batch of B episodes over T = max_steps steps.
 
@@ -29,7 +46,8 @@ class RolloutOutput(NamedTuple):
       stopped: bool[B] the policy called stop; stop_step: int32[B] actions
         taken before stopping (T if never).
       travelled_m: float32[B] path length; final: the last SimState;
-      policy_state: the policy's final state (an OVG for collection).
+      policy_state: the policy's final state (an OVG for collection);
+      est_poses: float32[T + 1, B, 3] the poses the agent was given.
     """
 
     poses: jax.Array
@@ -39,6 +57,7 @@ class RolloutOutput(NamedTuple):
     travelled_m: jax.Array
     final: SimState
     policy_state: Any
+    est_poses: jax.Array
 
 
 def _select(flag, new, old):
@@ -46,7 +65,7 @@ def _select(flag, new, old):
                                   new, old)
 
 
-def make_rollout(sim: Sim, policy: Policy, max_steps: int):
+def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseEstimator | None = None):
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
 
     Args (of ``run``, each with a leading batch axis B):
@@ -61,11 +80,19 @@ def make_rollout(sim: Sim, policy: Policy, max_steps: int):
         state = jax.vmap(sim.reset)(scenes, starts, params)
         pstate = jax.vmap(policy.init)(policy_inputs, jax.random.split(k_init, b))
         done = jnp.zeros(b, bool)
+        estate = None
+        if pose_estimator is not None:
+            obs0 = jax.vmap(sim.observe)(state, jax.random.split(k_init, b))
+            estate = pose_estimator.init(starts.astype(jnp.float32), obs0)
 
         def body(carry, key):
-            state, pstate, done, stop_step, t = carry
+            state, pstate, estate, last, done, stop_step, t = carry
             k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
             obs = jax.vmap(sim.observe)(state, k_obs)
+            if pose_estimator is not None:
+                new_e, est = pose_estimator.update(estate, obs, last)
+                estate = _select(done, estate, new_e)
+                obs = obs._replace(pose=est)
             new_p, action = jax.vmap(policy.act)(pstate, obs, k_act)
             action = jnp.where(done, ACTIONS.stop, action)
             new_state, _ = jax.vmap(sim.step)(state, action, k_step)
@@ -73,12 +100,17 @@ def make_rollout(sim: Sim, policy: Policy, max_steps: int):
             state = _select(done | stopping, state, new_state)
             pstate = _select(done, pstate, new_p)
             stop_step = jnp.where(stopping, t, stop_step)
-            return (state, pstate, done | stopping, stop_step, t + 1), (state.pose, action)
+            carry = (state, pstate, estate, action, done | stopping, stop_step, t + 1)
+            return carry, (state.pose, action, obs.pose)
 
-        init = (state, pstate, done, jnp.full(b, max_steps, jnp.int32), jnp.int32(0))
-        (state, pstate, done, stop_step, _), (poses, actions) = jax.lax.scan(
+        init = (state, pstate, estate, jnp.zeros(b, jnp.int32), done, jnp.full(b, max_steps, jnp.int32),
+                jnp.int32(0))
+        (state, pstate, _, _, done, stop_step, _), (poses, actions, seen) = jax.lax.scan(
             body, init, jax.random.split(k_loop, max_steps))
-        poses = jnp.concatenate([starts[None].astype(jnp.float32), poses])
-        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate)
+        start = starts[None].astype(jnp.float32)
+        poses = jnp.concatenate([start, poses])
+        # The pose the agent acted on at each step, and after its last one.
+        est = jnp.concatenate([seen, seen[-1:]])
+        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate, est)
 
     return run

@@ -19,10 +19,11 @@ import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS
 from ovgjax.kernels import fmm_action
+from ovgjax.nav.grow import arrive, select
 from ovgjax.nav.policy import Policy
 from ovgjax.ovg import graph
-from ovgjax.ovg.local_map import LocalMapSpec, local_map
-from ovgjax.sim.render import CameraSpec, panorama_headings
+from ovgjax.ovg.local_map import LocalMapSpec
+from ovgjax.sim.render import CameraSpec
 
 
 class OracleInputs(NamedTuple):
@@ -56,19 +57,8 @@ def make_oracle_policy(origin_xy: tuple[float, float], cell_size_m: float, camer
     def grow(state: OracleState, obs, key) -> tuple[object, jax.Array]:
         xy, heading = graph.world_to_start_frame(obs.pose, state.inputs.start)
         moved = jnp.linalg.norm(obs.pose[:2] - state.node_xy) >= node_every_m
-        ovg = state.ovg
-        arrived, node = graph.add_node(ovg, xy, ovg_spec.merge_radius_m, state.t)
-        arrived = graph.visit(graph.connect(arrived, ovg.current, node, state.t), node, state.t)
-        ovg = jax.tree_util.tree_map(lambda a, b: jnp.where(moved, a, b), arrived, ovg)
-        headings = panorama_headings(heading)
-        feats = jax.vmap(encoder, in_axes=(0, None))(obs.panorama, key)
-        upd = graph.observe_visited(ovg, ovg.current, feats, headings, state.t)
-        lmap = local_map(obs.front.depth, camera, map_spec)
-        upd, added = graph.expand(upd, ovg_spec, lmap, map_spec, heading, state.t)
-        upd = graph.observe_candidates(upd, added, feats, headings, state.t)
-        upd = graph.panorama_links(upd, ovg_spec, obs.panorama.depth, headings, state.t)
-        update = moved | (state.t == 0)
-        ovg = jax.tree_util.tree_map(lambda a, b: jnp.where(update, a, b), upd, ovg)
+        upd = arrive(state.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, key, state.t, moved)
+        ovg = select(moved | (state.t == 0), upd, state.ovg)
         return ovg, jnp.where(moved, obs.pose[:2], state.node_xy)
 
     def act(state: OracleState, obs, key: jax.Array) -> tuple[OracleState, jax.Array]:

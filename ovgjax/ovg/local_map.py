@@ -62,12 +62,23 @@ def cell_xy(spec: LocalMapSpec) -> np.ndarray:
 
 @functools.partial(jax.jit, static_argnames=("camera", "spec"))
 def local_map(depth: jax.Array, camera: CameraSpec, spec: LocalMapSpec = LocalMapSpec()) -> LocalMap:
-    """The local map of one depth image.
+    """The local map of one depth image (the agent at the map's centre, facing +x).
 
     Args:
       depth: float32[H, W] metres along the optical axis (0 = no reading).
       camera: static camera of the depth image (mounted at its height).
       spec: static map settings.
+    """
+    return observe(depth, camera, spec, jnp.zeros(3, jnp.float32))
+
+
+@functools.partial(jax.jit, static_argnames=("camera", "spec"))
+def observe(depth: jax.Array, camera: CameraSpec, spec: LocalMapSpec, pose: jax.Array) -> LocalMap:
+    """What one depth image shows, in a map frame where the camera stands at ``pose``.
+
+    The map's frame has its origin at the centre cell (column = +x, row =
+    +y); ``pose`` float32[3] is the camera's (x, y, heading) in it. Fuse
+    several views with :func:`fuse`.
     """
     h, w = camera.height, camera.width
     dirs, cos = camera_rays(camera)
@@ -84,7 +95,10 @@ def local_map(depth: jax.Array, camera: CameraSpec, spec: LocalMapSpec = LocalMa
     farthest_seen = jnp.max(jnp.where(valid, ground, 0.0), axis=0)
     clear = jnp.minimum(nearest_obstacle, farthest_seen)  # [W]
 
-    xy = jnp.asarray(cell_xy(spec))
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    # Map cells in the agent frame.
+    rel = jnp.asarray(cell_xy(spec)) - pose[:2]
+    xy = jnp.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
     # The image column each cell projects to (same pinhole model as the camera).
     f = camera.focal_px
     ahead = xy[..., 0] > 1e-6
@@ -94,12 +108,27 @@ def local_map(depth: jax.Array, camera: CameraSpec, spec: LocalMapSpec = LocalMa
     carved = in_fov & (r < clear[jnp.clip(col, 0, w - 1)])
 
     m, c0, cs = spec.map_cells, spec.centre, spec.cell_size_m
-    oc = jnp.floor(pts[..., 0] / cs + 0.5).astype(jnp.int32) + c0
-    orow = jnp.floor(pts[..., 1] / cs + 0.5).astype(jnp.int32) + c0
+    px = pose[0] + c * pts[..., 0] - s * pts[..., 1]
+    py = pose[1] + s * pts[..., 0] + c * pts[..., 1]
+    oc = jnp.floor(px / cs + 0.5).astype(jnp.int32) + c0
+    orow = jnp.floor(py / cs + 0.5).astype(jnp.int32) + c0
     inside = obstacle & (oc >= 0) & (oc < m) & (orow >= 0) & (orow < m)
     flat = jnp.where(inside, orow * m + oc, m * m)  # out-of-map points go to a spill slot
     occupied = jnp.zeros(m * m + 1, bool).at[flat.reshape(-1)].set(True)[: m * m].reshape(m, m)
     return LocalMap(free=carved & ~occupied, occupied=occupied)
+
+
+def empty(spec: LocalMapSpec) -> LocalMap:
+    """A map where nothing has been seen."""
+    z = jnp.zeros((spec.map_cells, spec.map_cells), bool)
+    return LocalMap(free=z, occupied=z)
+
+
+def fuse(old: LocalMap, new: LocalMap) -> LocalMap:
+    """Accumulate two maps: obstacles stay; a cell is free once seen free and
+    never seen occupied."""
+    occupied = old.occupied | new.occupied
+    return LocalMap(free=(old.free | new.free) & ~occupied, occupied=occupied)
 
 
 def inflate(occupied: jax.Array, radius_m: float, cell_size_m: float) -> jax.Array:

@@ -1,0 +1,140 @@
+"""Run an episode set through the rollout and score it as the paper does.
+
+:func:`run_episodes` feeds batches of episodes (fixed batch shape: one
+compile) to the project's one rollout with any policy; :func:`summarise`
+turns the per-episode results into SR, SPL and DTS with 95% confidence
+intervals, overall, per goal category and per start-to-goal distance bin;
+:func:`markdown_report` prints them shaped like the paper's Tables I and III.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.benchmark import markdown_table
+from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.dataset.collect import batch_inputs
+from ovgjax.eval.metrics import episode_metrics, field_at, mean_ci
+from ovgjax.eval.rollout import make_rollout
+from ovgjax.scene.episodes import Episode, PreparedHouse
+from ovgjax.sim.env import SimConfig, SimParams, make_sim
+
+DISTANCE_BINS = ((0.0, 5.0, "< 5 m"), (5.0, 10.0, "5-10 m"), (10.0, float("inf"), ">= 10 m"))
+
+
+def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, PreparedHouse]) -> SimConfig:
+    """``cfg`` with box slots for the largest house of ``episodes`` (rounded to the
+    render chunk): every ray tests every slot, so unused ones cost as much."""
+    most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
+    return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
+
+
+def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
+                 make_policy: Callable[[Any], Any], make_inputs: Callable[[list[Episode], Any, Any], Any],
+                 max_steps: int, batch: int, noise: float = 0.0, seed: int = 0, pose_estimator=None,
+                 keep: Callable[[Any], dict] | None = None, progress=None) -> dict[str, np.ndarray]:
+    """Per-episode results of ``episodes`` run with one policy.
+
+    Args:
+      make_policy: ``transform -> Policy`` (the grid transform of the fields);
+      make_inputs: ``(episodes, starts, fields) -> policy inputs`` of a batch;
+      noise: actuation and depth noise multiplier (0 = clean);
+      pose_estimator: passed to the rollout (None = ground-truth pose);
+      keep: ``RolloutOutput -> {name: array[B, ...]}`` extra per-episode
+        outputs to keep (trajectories for pictures and recordings).
+
+    Returns:
+      dict of arrays over episodes: called_stop, final_dist_m, shortest_m,
+      travelled_m, stop_step, goal, plus what ``keep`` returns.
+    """
+    sim = make_sim(cfg)
+    t = houses[episodes[0].house_seed].grids.transform
+    run = make_rollout(sim, make_policy(t), max_steps, pose_estimator=pose_estimator)
+    dist_at = jax.jit(jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m)))
+    parts: list[dict[str, np.ndarray]] = []
+    for k in range(0, len(episodes), batch):
+        chunk = episodes[k : k + batch]
+        full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
+        scenes, starts, fields, _ = batch_inputs(full, houses, cfg)
+        params = SimParams(jnp.full(batch, noise), jnp.full(batch, noise))
+        out = run(scenes, starts, params, make_inputs(full, starts, fields), jax.random.key(seed + k))
+        final = dist_at(fields, out.final.pose[:, :2])
+        res = {"called_stop": out.stopped, "final_dist_m": final, "travelled_m": out.travelled_m,
+               "stop_step": out.stop_step}
+        if keep is not None:
+            res.update(keep(out))
+        n = len(chunk)
+        parts.append({name: np.asarray(v)[:n] for name, v in res.items()})
+        if progress:
+            progress(min(k + batch, len(episodes)), len(episodes))
+    merged = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+    merged["shortest_m"] = np.array([e.geodesic_distance_m for e in episodes], np.float32)
+    merged["goal"] = np.array([e.goal_category for e in episodes], np.int32)
+    return merged
+
+
+def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
+    """SR, SPL, DTS (mean and 95% CI half-width) overall, per category, per distance bin."""
+    m = episode_metrics(results["called_stop"], results["final_dist_m"], results["shortest_m"],
+                        results["travelled_m"])
+    dts = np.where(np.isfinite(m.dts_m), m.dts_m, np.nan)
+
+    def block(mask: np.ndarray) -> dict[str, Any]:
+        return {"episodes": int(mask.sum()), "sr": mean_ci(m.success[mask].astype(float)),
+                "spl": mean_ci(m.spl[mask]), "dts_m": mean_ci(dts[mask])}
+
+    every = np.ones(len(m.success), bool)
+    out = {"overall": block(every), "per_category": {}, "per_distance": {},
+           "success": m.success.tolist(), "spl": m.spl.tolist()}
+    for g, name in enumerate(GOAL_CATEGORIES):
+        mask = results["goal"] == g
+        if mask.any():
+            out["per_category"][name] = block(mask)
+    for lo, hi, label in DISTANCE_BINS:
+        mask = (results["shortest_m"] >= lo) & (results["shortest_m"] < hi)
+        if mask.any():
+            out["per_distance"][label] = block(mask)
+    return out
+
+
+def _cell(stat: tuple[float, float], scale: float = 1.0) -> str:
+    mean, half = stat
+    if not np.isfinite(mean):
+        return "-"
+    if not np.isfinite(half):
+        return f"{scale * mean:.1f}"
+    return f"{scale * mean:.1f} ± {scale * half:.1f}"
+
+
+def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
+    """Tables of several agents: overall (paper Tables I / III) and by distance."""
+    rows = [[name, s["overall"]["episodes"], _cell(s["overall"]["sr"], 100), _cell(s["overall"]["spl"], 100),
+             _cell(s["overall"]["dts_m"])] for name, s in summaries.items()]
+    text = markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
+    bins = [label for _, _, label in DISTANCE_BINS]
+    drows = []
+    for name, s in summaries.items():
+        row = [name]
+        for label in bins:
+            b = s["per_distance"].get(label)
+            row.append("-" if b is None else f"{_cell(b['sr'], 100)} ({b['episodes']})")
+        drows.append(row)
+    text += "\n\nSR % by start-to-goal geodesic distance (episodes):\n\n"
+    text += markdown_table(["agent", *bins], drows)
+    cats = sorted({c for s in summaries.values() for c in s["per_category"]})
+    crows = []
+    for c in cats:
+        row = [c]
+        for s in summaries.values():
+            b = s["per_category"].get(c)
+            row.append("-" if b is None else f"{_cell(b['sr'], 100)} ({b['episodes']})")
+        crows.append(row)
+    text += "\n\nSR % per goal category (episodes):\n\n"
+    text += markdown_table(["category", *summaries], crows)
+    return text

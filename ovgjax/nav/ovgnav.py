@@ -1,0 +1,198 @@
+"""The OVG-Nav agent: global planning on the OVG, local FMM hops, last mile.
+
+One pure ``act(state, obs, key)`` per step, vmapped by the rollout; every
+branch is computed and selected, so the whole loop stays one program.
+
+* **Global** (on reaching the subgoal, or on giving a hop up): update the OVG
+  at the estimated position (``ovgjax.nav.grow.arrive``), ask the value
+  function for v̂ of every node, pick the candidate with the highest v̂ among
+  those the graph reaches, run Dijkstra on the OVG to it and take the first
+  node of the path as the next subgoal. No candidate in sight: turn and
+  look again (the front view expands candidates), and ``stop`` only after a
+  full turn finds none.
+* **Local**: a navigation map anchored where the hop began, built from
+  scratch for each hop by fusing front depth every step; FMM to the
+  subgoal; after ``hop_max_steps`` (or ``stuck_max_steps`` without a path)
+  the hop is given up and the subgoal marked unreachable.
+* **Last mile**: when the detector sees the goal, the goal point (median
+  mask depth) becomes the target on a fresh map; ``stop`` within
+  ``goal_reach_m`` of it. A last mile that finds no path is abandoned (the
+  detection is ignored for a while) and exploration resumes.
+
+The pose in ``obs.pose`` is whatever the rollout gives the agent: ground
+truth in the clean setting, visual odometry in the noisy one.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ovgjax.config import ACTIONS
+from ovgjax.kernels import dijkstra, first_hop
+from ovgjax.nav.grow import arrive, select
+from ovgjax.nav.local import NavSpec, plan_step, point_ahead
+from ovgjax.nav.policy import Policy
+from ovgjax.nav.values import ValueFn
+from ovgjax.ovg import graph
+from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe
+from ovgjax.config import PANORAMA
+from ovgjax.perception.features import Detection, detect_goal
+from ovgjax.sim.render import CameraSpec, panorama_view_spec
+
+SUPPRESS_STEPS = 30  # steps a failed last mile's detections are ignored
+FULL_TURN = 12  # turns of 30 degrees
+
+
+class NavInputs(NamedTuple):
+    """Per episode: goal int32[] category; start float32[3] world pose of the
+    start frame (the estimated pose begins there); field float32[H, W] the
+    goal's geodesic field, read only by the oracle value function."""
+
+    goal: jax.Array
+    start: jax.Array
+    field: jax.Array
+
+
+class NavState(NamedTuple):
+    """The agent's memory.
+
+    Attributes:
+      inputs: NavInputs; ovg: the OVG; blocked: bool[N] nodes given up on;
+      values: float32[N] v̂ at the last decision; target: int32[] the chosen
+      candidate; subgoal: int32[] the node of the current hop; hop_steps,
+      stuck: int32[] counters; nav_map: LocalMap; anchor: float32[2] its
+      origin (start frame); last_mile: bool[]; goal_xy: float32[2] goal
+      point (start frame); lm_steps, suppress: int32[]; redecide: bool[] a
+      decision is due without a failed hop; arrived: bool[] the last plan
+      found the agent at its target; spins: int32[] turns made
+      looking for a candidate; decisions: int32[]; t: int32[].
+    """
+
+    inputs: NavInputs
+    ovg: graph.OVG
+    blocked: jax.Array
+    values: jax.Array
+    target: jax.Array
+    subgoal: jax.Array
+    hop_steps: jax.Array
+    stuck: jax.Array
+    nav_map: LocalMap
+    anchor: jax.Array
+    last_mile: jax.Array
+    goal_xy: jax.Array
+    lm_steps: jax.Array
+    suppress: jax.Array
+    redecide: jax.Array
+    arrived: jax.Array
+    spins: jax.Array
+    decisions: jax.Array
+    t: jax.Array
+
+
+def detect_panorama(pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Array, det_kw: dict) -> Detection:
+    """The goal in the 12 panorama views: the view with the largest mask, its
+    point turned into the agent frame (view k looks 30 deg * k to the left).
+
+    The minimum mask area is the front detector's share of the image.
+    """
+    kw = dict(det_kw)
+    front_px = kw.pop("front_pixels", 160 * 120)
+    share = kw.pop("min_area_px", 20) / front_px
+    min_px = max(3, round(share * pano_camera.width * pano_camera.height))
+    dets = jax.vmap(lambda v, k: detect_goal(v, goal, pano_camera, k, min_area_px=min_px, **kw))(
+        pano, jax.random.split(key, pano.depth.shape[0]))
+    best = jnp.argmax(jnp.where(dets.found, dets.area, -1))
+    ang = jnp.radians(PANORAMA.view_deg) * best
+    p = dets.point[best]
+    c, s = jnp.cos(ang), jnp.sin(ang)
+    return Detection(dets.found[best], jnp.stack([c * p[0] - s * p[1], s * p[0] + c * p[1]]), dets.area[best])
+
+
+def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec: graph.OVGSpec,
+                       nav: NavSpec = NavSpec(), map_spec: LocalMapSpec = LocalMapSpec(),
+                       detector: dict | None = None, pano_camera: CameraSpec | None = None) -> Policy:
+    """OVG-Nav with a pluggable value function (``ovgjax.nav.values``).
+
+    Args:
+      camera: the front camera; pano_camera: one panorama view's camera
+        (default ``panorama_view_spec()``); encoder: the visual encoder of the OVG;
+      ovg_spec: OVG shape; nav: local/last-mile settings; map_spec: the
+      expansion's local map; detector: keyword arguments of ``detect_goal``.
+    """
+    det_kw = dict(detector or {})
+    det_kw.setdefault("front_pixels", camera.width * camera.height)
+    front_kw = {k: v for k, v in det_kw.items() if k != "front_pixels"}
+    pano_camera = pano_camera or panorama_view_spec()
+    n = ovg_spec.max_nodes
+
+    def init(inputs: NavInputs, key: jax.Array) -> NavState:
+        i0 = jnp.int32(0)
+        return NavState(inputs, graph.init(ovg_spec), jnp.zeros(n, bool), jnp.zeros(n, jnp.float32), i0, i0, i0,
+                        i0, empty(nav.map), jnp.zeros(2, jnp.float32), jnp.bool_(False), jnp.zeros(2, jnp.float32),
+                        i0, i0, jnp.bool_(False), jnp.bool_(False), i0, i0, i0)
+
+    def decide(s: NavState, obs, xy, heading, key):
+        """The global step: (ovg, values, target, subgoal, any candidate)."""
+        k_enc, k_val = jax.random.split(key)
+        ovg = arrive(s.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, k_enc, s.t, s.t > 0)
+        values = value_fn(ovg, s.inputs, k_val)
+        dist, pred = dijkstra(jnp.where(ovg.edges > 0, ovg.edges, jnp.inf), ovg.valid, ovg.current)
+        cand = ovg.valid & ~ovg.visited & ~s.blocked & jnp.isfinite(dist)
+        target = jnp.argmax(jnp.where(cand, values, -jnp.inf)).astype(jnp.int32)
+        hop = first_hop(pred, target)
+        return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand)
+
+    def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
+        k_dec, k_det = jax.random.split(key)
+        xy, heading = graph.world_to_start_frame(obs.pose, s.inputs.start)
+        # Hop status from where the agent now stands.
+        reached = s.arrived | (jnp.linalg.norm(xy - s.ovg.pos[s.subgoal]) <= nav.reach_m)
+        give_up = ~reached & ((s.hop_steps >= nav.hop_max_steps) | (s.stuck >= nav.stuck_max_steps))
+        due = (s.t == 0) | s.redecide | (~s.last_mile & (reached | give_up))
+        failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile
+        blocked = s.blocked | (failed & (jnp.arange(n) == s.subgoal))
+        s = s._replace(blocked=blocked)
+        ovg, values, target, hop, any_cand = decide(s, obs, xy, heading, k_dec)
+        exhausted = due & ~any_cand
+        look = exhausted & (s.spins < FULL_TURN)
+        s = select(due, s._replace(ovg=ovg, values=values, target=target, subgoal=hop, hop_steps=jnp.int32(0),
+                                   stuck=jnp.int32(0), nav_map=empty(nav.map), anchor=xy,
+                                   redecide=jnp.bool_(False), arrived=jnp.bool_(False),
+                                   decisions=s.decisions + 1), s)
+        # Last mile: the detector's goal point (front view every step; the
+        # panorama too where the agent has just looked around), on a fresh
+        # map the first time.
+        k_front, k_pano = jax.random.split(k_det)
+        det = detect_goal(obs.front, s.inputs.goal, camera, k_front, **front_kw)
+        pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, det_kw)
+        use_pano = due & ~det.found & pano.found
+        det = select(use_pano, pano, det)
+        seen = det.found & (s.suppress == 0)
+        enter = seen & ~s.last_mile
+        s = select(enter, s._replace(nav_map=empty(nav.map), anchor=xy, stuck=jnp.int32(0), lm_steps=jnp.int32(0)), s)
+        s = s._replace(last_mile=s.last_mile | seen,
+                       goal_xy=jnp.where(seen, point_ahead(xy, heading, det.point), s.goal_xy))
+        # Local planning on the fused map.
+        pose_map = jnp.concatenate([xy - s.anchor, heading[None]])
+        nav_map = fuse(s.nav_map, observe(obs.front.depth, camera, nav.map, pose_map))
+        target_xy = jnp.where(s.last_mile, s.goal_xy, s.ovg.pos[s.subgoal]) - s.anchor
+        radius = jnp.where(s.last_mile, nav.goal_reach_m, nav.reach_m)
+        plan = plan_step(nav_map, nav, pose_map, target_xy, radius)
+        stuck = jnp.where(plan.reachable | plan.at_target, 0, s.stuck + 1)
+        arrived_goal = s.last_mile & plan.at_target
+        lm_fail = s.last_mile & ~plan.at_target & ((s.lm_steps >= nav.last_mile_max_steps)
+                                                   | (stuck >= nav.stuck_max_steps))
+        stop = arrived_goal | (exhausted & ~look)
+        action = jnp.where(stop, ACTIONS.stop, jnp.where(look & ~s.last_mile, ACTIONS.turn_left, plan.action))
+        new = s._replace(
+            spins=jnp.where(look, s.spins + 1, jnp.where(due, 0, s.spins)),
+            nav_map=nav_map, stuck=jnp.where(lm_fail, 0, stuck), hop_steps=s.hop_steps + 1,
+            last_mile=s.last_mile & ~lm_fail, lm_steps=jnp.where(s.last_mile, s.lm_steps + 1, 0),
+            suppress=jnp.where(lm_fail, SUPPRESS_STEPS, jnp.maximum(s.suppress - 1, 0)),
+            redecide=lm_fail | (look & ~s.last_mile), arrived=plan.at_target & ~s.last_mile, t=s.t + 1)
+        return new, action.astype(jnp.int32)
+
+    return Policy(init, act)

@@ -1,0 +1,60 @@
+"""Value functions: what an OVG agent asks at each decision.
+
+A value function maps ``(ovg, inputs, key)`` to float32[N], one value per
+node; the agent heads for the candidate with the highest one. OVGNet is the
+method; the others are the baselines and bounds of the evaluation (paper
+Table III): random values, the oracle's true object values, and OVGNet
+trained without visual or without commonsense input (the same function with
+a model trained with those switches).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from ovgjax.model import ovgnet
+from ovgjax.model.ovgnet import GraphBatch, OVGNetConfig
+from ovgjax.ovg.graph import OVG
+from ovgjax.perception.features import GoalTables, commonsense_score, info_feature, object_values
+
+ValueFn = Callable[[OVG, object, jax.Array], jax.Array]
+
+
+def graph_batch(ovg: OVG, goals: GoalTables, goal: jax.Array) -> GraphBatch:
+    """The live OVG as OVGNet's input (a batch of one), built exactly as the
+    training snapshots are (``ovgjax.dataset.snapshot_batch``)."""
+    n = ovg.pos.shape[0]
+    visual = jnp.where(ovg.observed[..., None], ovg.feat, 0.0).reshape(1, n, -1)
+    psi = commonsense_score(ovg, goals, goal)
+    mu = jnp.where(ovg.valid[:, None], info_feature(ovg, goals, goal), 0.0)
+    return GraphBatch(visual=visual, psi=psi[None], mu=mu[None], edges=ovg.edges[None], valid=ovg.valid[None])
+
+
+def ovgnet_values(params: dict, cfg: OVGNetConfig, goals: GoalTables) -> ValueFn:
+    """OVGNet's predicted object values."""
+
+    def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
+        return ovgnet.apply(params, graph_batch(ovg, goals, inputs.goal), cfg)[0]
+
+    return values
+
+
+def random_values() -> ValueFn:
+    """Uniform random values: a random candidate each decision (Table III row 1)."""
+
+    def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
+        return jax.random.uniform(key, ovg.valid.shape)
+
+    return values
+
+
+def oracle_values(origin_xy: tuple[float, float], cell_size_m: float) -> ValueFn:
+    """The true object values from the goal's geodesic field (an upper bound)."""
+
+    def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
+        return object_values(ovg, inputs.field, origin_xy, cell_size_m, inputs.start)
+
+    return values
