@@ -32,6 +32,7 @@ _COMMANDS = {
     ("view", "ovg"): "ovgjax.ovg.commands:view_ovg",
     ("train", None): "ovgjax.train.commands:train",
     ("sweep", None): "ovgjax.train.commands:sweep",
+    ("eval", None): "ovgjax.eval.commands:evaluate_command",
 }
 
 
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     gen.add_argument("what", choices=sorted(w for c, w in _COMMANDS if c == "generate"))
     sub.add_parser("train", help="train OVGNet on a stored OVG data set")
     sub.add_parser("sweep", help="train a grid of hyperparameters at once (jax.vmap)")
+    sub.add_parser("eval", help="OVG-Nav and baselines on an episode set (SR, SPL, DTS)")
     view = sub.add_parser("view", help="pictures and recordings")
     view.add_argument("what", choices=sorted(w for c, w in _COMMANDS if c == "view"))
     build = sub.add_parser("build", help="rebuild a shipped table in data/")

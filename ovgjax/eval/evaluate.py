@@ -38,7 +38,7 @@ def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, Prepare
 def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
                  make_policy: Callable[[Any], Any], make_inputs: Callable[[list[Episode], Any, Any], Any],
                  max_steps: int, batch: int, noise: float = 0.0, seed: int = 0, pose_estimator=None,
-                 keep: Callable[[Any], dict] | None = None, progress=None) -> dict[str, np.ndarray]:
+                 keep: Callable[[Any], dict] | None = None, trace=None, progress=None) -> dict[str, np.ndarray]:
     """Per-episode results of ``episodes`` run with one policy.
 
     Args:
@@ -47,7 +47,8 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
       noise: actuation and depth noise multiplier (0 = clean);
       pose_estimator: passed to the rollout (None = ground-truth pose);
       keep: ``RolloutOutput -> {name: array[B, ...]}`` extra per-episode
-        outputs to keep (trajectories for pictures and recordings).
+        outputs to keep (trajectories for pictures and recordings);
+      trace: passed to the rollout (per-step records for ``keep`` to read).
 
     Returns:
       dict of arrays over episodes: called_stop, final_dist_m, shortest_m,
@@ -55,7 +56,7 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
     """
     sim = make_sim(cfg)
     t = houses[episodes[0].house_seed].grids.transform
-    run = make_rollout(sim, make_policy(t), max_steps, pose_estimator=pose_estimator)
+    run = make_rollout(sim, make_policy(t), max_steps, pose_estimator=pose_estimator, trace=trace)
     dist_at = jax.jit(jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m)))
     parts: list[dict[str, np.ndarray]] = []
     for k in range(0, len(episodes), batch):

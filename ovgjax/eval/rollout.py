@@ -47,7 +47,9 @@ class RolloutOutput(NamedTuple):
         taken before stopping (T if never).
       travelled_m: float32[B] path length; final: the last SimState;
       policy_state: the policy's final state (an OVG for collection);
-      est_poses: float32[T + 1, B, 3] the poses the agent was given.
+      est_poses: float32[T + 1, B, 3] the poses the agent was given;
+      trace: what ``trace(obs, policy_state)`` returned at each step (leading
+        axis T), or None.
     """
 
     poses: jax.Array
@@ -58,6 +60,7 @@ class RolloutOutput(NamedTuple):
     final: SimState
     policy_state: Any
     est_poses: jax.Array
+    trace: Any = None
 
 
 def _select(flag, new, old):
@@ -65,8 +68,12 @@ def _select(flag, new, old):
                                   new, old)
 
 
-def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseEstimator | None = None):
+def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseEstimator | None = None,
+                 trace=None):
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
+
+    ``trace(obs, policy_state)`` (batched, optional) picks what to keep of
+    every step, for recordings.
 
     Args (of ``run``, each with a leading batch axis B):
       scenes: EnvScene; starts: float32[B, 3]; params: SimParams;
@@ -101,16 +108,21 @@ def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseE
             pstate = _select(done, pstate, new_p)
             stop_step = jnp.where(stopping, t, stop_step)
             carry = (state, pstate, estate, action, done | stopping, stop_step, t + 1)
-            return carry, (state.pose, action, obs.pose)
+            return carry, (state.pose, action, obs.pose, None if trace is None else trace(obs, pstate))
 
         init = (state, pstate, estate, jnp.zeros(b, jnp.int32), done, jnp.full(b, max_steps, jnp.int32),
                 jnp.int32(0))
-        (state, pstate, _, _, done, stop_step, _), (poses, actions, seen) = jax.lax.scan(
+        (state, pstate, estate, last, done, stop_step, _), (poses, actions, seen, traced) = jax.lax.scan(
             body, init, jax.random.split(k_loop, max_steps))
         start = starts[None].astype(jnp.float32)
         poses = jnp.concatenate([start, poses])
-        # The pose the agent acted on at each step, and after its last one.
-        est = jnp.concatenate([seen, seen[-1:]])
-        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate, est)
+        # The pose the agent acted on at each step, and the estimate after its last action.
+        final_est = state.pose
+        if pose_estimator is not None:
+            obs = jax.vmap(sim.observe)(state, jax.random.split(k_init, b))
+            # A stopped environment's estimate was frozen where it stopped; stop moves nothing.
+            _, final_est = pose_estimator.update(estate, obs, jnp.where(done, ACTIONS.stop, last))
+        est = jnp.concatenate([seen, final_est[None]])
+        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate, est, traced)
 
     return run

@@ -70,27 +70,35 @@ def plan_step(nav_map: LocalMap, spec: NavSpec, pose: jax.Array, target: jax.Arr
     """Next action toward ``target`` float32[2] (map frame, m) for an agent at
     ``pose`` float32[3] (map frame); ``radius_m`` float32[] around the target
     counts as arrived."""
-    ms = spec.map
-    cs = ms.cell_size_m
-    xy = jnp.asarray(cell_xy(ms))
-    blocked = inflate(nav_map.occupied, spec.inflate_m, cs)
+    xy = jnp.asarray(cell_xy(spec.map))
+    near_target = jnp.linalg.norm(xy - target, axis=-1) <= radius_m
+    step = plan_to(nav_map, spec.map, spec.inflate_m, spec.fmm_iters, pose, near_target)
+    return step._replace(at_target=step.at_target | (jnp.linalg.norm(pose[:2] - target) <= radius_m))
+
+
+def plan_to(nav_map: LocalMap, map_spec: LocalMapSpec, inflate_m: float, fmm_iters: int, pose: jax.Array,
+            goal_cells: jax.Array) -> PlanStep:
+    """Next action toward the nearest of ``goal_cells`` bool[M, M] (the passable
+    ones seed FMM) for an agent at ``pose`` float32[3] (map frame)."""
+    cs = map_spec.cell_size_m
+    xy = jnp.asarray(cell_xy(map_spec))
+    blocked = inflate(nav_map.occupied, inflate_m, cs)
     # The agent's own cells stay passable: it may stand closer to a wall than
     # the inflation after a collision, and must still be able to leave.
     near_agent = jnp.linalg.norm(xy - pose[:2], axis=-1) <= 1.5 * cs
     passable = ~blocked | near_agent
-    src = passable & (jnp.linalg.norm(xy - target, axis=-1) <= radius_m)
-    dist, _ = fmm_distance(passable, src, cs, spec.fmm_iters)
-    cell = jnp.floor(pose[:2][::-1] / cs + 0.5).astype(jnp.int32) + ms.centre
+    src = passable & goal_cells
+    dist, _ = fmm_distance(passable, src, cs, fmm_iters)
+    cell = jnp.floor(pose[:2][::-1] / cs + 0.5).astype(jnp.int32) + map_spec.centre
     step = fmm_action(dist, cell, pose[2], 0.0, cs)
-    inside = (cell >= 0) & (cell < ms.map_cells)
-    here = dist[jnp.clip(cell[0], 0, ms.map_cells - 1), jnp.clip(cell[1], 0, ms.map_cells - 1)]
-    # Arrived when the agent's cell is a seed (what FMM calls the goal) or the
-    # agent itself is within the radius; the planner never stops on its own:
-    # the caller decides what arriving means.
-    at_target = (jnp.all(inside) & (here <= 0.0)) | (jnp.linalg.norm(pose[:2] - target) <= radius_m)
+    inside = jnp.all((cell >= 0) & (cell < map_spec.map_cells))
+    here = dist[jnp.clip(cell[0], 0, map_spec.map_cells - 1), jnp.clip(cell[1], 0, map_spec.map_cells - 1)]
+    # Arrived when the agent's cell is a seed (what FMM calls the goal); the
+    # planner never stops on its own: the caller decides what arriving means.
+    at_target = inside & (here <= 0.0)
     action = jnp.where(step.action == ACTIONS.stop, ACTIONS.turn_left, step.action)
-    reachable = step.reachable & jnp.all(inside) & jnp.any(src)
-    return PlanStep(action.astype(jnp.int32), at_target, reachable, jnp.where(jnp.all(inside), here, jnp.inf))
+    reachable = step.reachable & inside & jnp.any(src)
+    return PlanStep(action.astype(jnp.int32), at_target, reachable, jnp.where(inside, here, jnp.inf))
 
 
 def to_map(xy: jax.Array, anchor: jax.Array) -> jax.Array:

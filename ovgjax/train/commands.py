@@ -12,6 +12,7 @@ import jax.numpy as jnp
 from ovgjax.config import LOSS, OVGNET, TRAINING
 from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import load_store
+from ovgjax.model.io import save_model
 from ovgjax.model.ovgnet import OVGNetConfig
 from ovgjax.perception.features import goal_tables
 from ovgjax.perception.text import text_table
@@ -76,6 +77,7 @@ def train(argv: list[str]) -> dict:
     summary.update(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]),
                    args=vars(args))
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    save_model(out, state.params, model)
     val = summary.get("val", {})
     print(f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', float('nan')):.4f}; "
           f"val loss {val.get('loss', float('nan')):.4f}, NRS {val.get('nrs', float('nan')):.3f}, "

@@ -1,0 +1,64 @@
+"""Trained OVGNet on disk: ``model.json`` (its configuration) and ``params.npz``.
+
+Written by ``ovgjax train`` next to its checkpoint; read by ``ovgjax eval``.
+Parameters are stored by their path in the parameter tree, so a file that
+does not fit the configuration is reported by name, not loaded wrongly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.model import ovgnet
+from ovgjax.model.ovgnet import OVGNetConfig
+
+
+def _key(path) -> str:
+    return "/".join(str(getattr(p, "key", getattr(p, "idx", p))) for p in path)
+
+
+def save_model(folder: str | Path, params: dict, cfg: OVGNetConfig) -> Path:
+    """Write the model into ``folder`` (atomically per file)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    flat = {_key(p): np.asarray(x) for p, x in jax.tree_util.tree_flatten_with_path(params)[0]}
+    tmp = folder / "params.npz.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(f, **flat)
+    os.replace(tmp, folder / "params.npz")
+    (folder / "model.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
+    return folder
+
+
+def load_model(folder: str | Path) -> tuple[dict, OVGNetConfig]:
+    """(params, config) from a folder written by :func:`save_model`.
+
+    Raises:
+      ValueError: naming the file that is missing or does not match.
+    """
+    folder = Path(folder)
+    cfg_path, par_path = folder / "model.json", folder / "params.npz"
+    for p in (cfg_path, par_path):
+        if not p.is_file():
+            raise ValueError(f"{p}: missing (train a model with `ovgjax train` first)")
+    try:
+        cfg = OVGNetConfig(**json.loads(cfg_path.read_text()))
+    except (TypeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{cfg_path}: not an OVGNet configuration ({err})") from err
+    like = jax.eval_shape(lambda: ovgnet.init(jax.random.key(0), cfg))
+    leaves, _ = jax.tree_util.tree_flatten_with_path(like)
+    with np.load(par_path) as data:
+        out = []
+        for path, leaf in leaves:
+            k = _key(path)
+            if k not in data.files or data[k].shape != leaf.shape:
+                raise ValueError(f"{par_path}: parameter {k!r} missing or of the wrong shape for {cfg_path}")
+            out.append(jnp.asarray(data[k]))
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), out), cfg

@@ -1,0 +1,151 @@
+"""Visual odometry: the agent's pose from its front RGB-D camera alone.
+
+Between consecutive front frames, keypoints (SIFT by default, for its
+sub-pixel positions; ORB as an option) are matched (cross-checked); the
+previous frame's matched keypoints are lifted to 3-D with its depth
+(readings clipped at the range's ends are skipped), and
+``cv2.solvePnPRansac`` (refined with Levenberg-Marquardt on the inliers)
+finds the camera motion
+that projects them onto the current frame's keypoints. The planar part of
+that motion (forward, left, yaw) is accumulated from the start pose. When a
+pair gives too few inliers (a blank wall, a view too close to see) or a
+motion no single action can make, the step falls
+back to the nominal motion of the action taken (dead reckoning), and the
+fallback is counted.
+
+It runs on the host (OpenCV): one ``jax.pure_callback`` per rollout step
+handles the whole batch, so the rest of the loop stays one batched program.
+The time spent in it is accumulated in the returned ``stats``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.config import ACTIONS
+from ovgjax.eval.rollout import PoseEstimator
+from ovgjax.sim.render import CameraSpec
+
+MIN_INLIERS = 8
+
+
+def _nominal(action: int) -> np.ndarray:
+    if action == ACTIONS.move_forward:
+        return np.array([ACTIONS.forward_m, 0.0, 0.0])
+    if action == ACTIONS.turn_left:
+        return np.array([0.0, 0.0, ACTIONS.turn_rad])
+    if action == ACTIONS.turn_right:
+        return np.array([0.0, 0.0, -ACTIONS.turn_rad])
+    return np.zeros(3)
+
+
+class _Keypoints:
+    """Keypoint detection and PnP for one camera (OpenCV objects built once)."""
+
+    def __init__(self, camera: CameraSpec, kind: str = "sift"):
+        import cv2
+
+        self.cv2 = cv2
+        if kind == "orb":
+            small = min(camera.width, camera.height)
+            patch = int(max(7, min(31, small // 4)))
+            self.features = cv2.ORB_create(nfeatures=500, scaleFactor=1.2, nlevels=4, edgeThreshold=patch,
+                                           patchSize=patch, fastThreshold=10)
+            self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+        elif kind == "sift":
+            self.features = cv2.SIFT_create(nfeatures=500, contrastThreshold=0.02)
+            self.matcher = cv2.BFMatcher(cv2.NORM_L2, crossCheck=True)
+        else:
+            raise ValueError(f"keypoints must be 'orb' or 'sift', got {kind!r}")
+        self.near, self.far = camera.min_depth_m + 1e-3, camera.max_depth_m - 1e-3
+        f = camera.focal_px
+        # OpenCV puts pixel centres at integers; the renderer at half-integers.
+        self.k = np.array([[f, 0.0, 0.5 * camera.width - 0.5], [0.0, f, 0.5 * camera.height - 0.5], [0, 0, 1]])
+
+    def relative(self, rgb0, depth0, rgb1) -> tuple[np.ndarray, int]:
+        """(forward, left, yaw) of frame 1's camera in frame 0's, and the inlier count."""
+        cv2 = self.cv2
+        g0 = cv2.cvtColor(rgb0, cv2.COLOR_RGB2GRAY)
+        g1 = cv2.cvtColor(rgb1, cv2.COLOR_RGB2GRAY)
+        kp0, d0 = self.features.detectAndCompute(g0, None)
+        kp1, d1 = self.features.detectAndCompute(g1, None)
+        if d0 is None or d1 is None or len(kp0) < MIN_INLIERS or len(kp1) < MIN_INLIERS:
+            return np.zeros(3), 0
+        matches = self.matcher.match(d0, d1)
+        obj, img = [], []
+        h, w = depth0.shape
+        for m in matches:
+            u, v = kp0[m.queryIdx].pt
+            z = depth0[min(h - 1, int(round(v))), min(w - 1, int(round(u)))]
+            # Readings at the range's ends are clipped, not measured.
+            if not self.near < z < self.far:
+                continue
+            obj.append([(u - self.k[0, 2]) * z / self.k[0, 0], (v - self.k[1, 2]) * z / self.k[1, 1], z])
+            img.append(kp1[m.trainIdx].pt)
+        if len(obj) < MIN_INLIERS:
+            return np.zeros(3), 0
+        obj, img = np.array(obj, np.float64), np.array(img, np.float64)
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(obj, img, self.k, None, iterationsCount=500,
+                                                     reprojectionError=1.5, confidence=0.999,
+                                                     flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok or inliers is None or len(inliers) < MIN_INLIERS:
+            return np.zeros(3), 0
+        inl = inliers.reshape(-1)
+        rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.k, None, rvec, tvec)
+        rot, _ = cv2.Rodrigues(rvec)
+        # X1 = R X0 + t: camera 1 sits at -R^T t in camera 0's frame (x right, y down, z forward).
+        p = -rot.T @ tvec.reshape(3)
+        fwd = rot.T @ np.array([0.0, 0.0, 1.0])
+        rel = np.array([p[2], -p[0], math.atan2(-fwd[0], fwd[2])])
+        # One action moves at most a forward step or turns a turn: larger is a wrong fit.
+        if np.hypot(rel[0], rel[1]) > 1.6 * ACTIONS.forward_m or abs(rel[2]) > 1.5 * ACTIONS.turn_rad:
+            return np.zeros(3), 0
+        return rel, int(len(inliers))
+
+
+def make_visual_odometry(camera: CameraSpec, keypoints: str = "sift") -> tuple[PoseEstimator, dict]:
+    """(estimator for ``make_rollout``, stats dict: calls, frames, fallbacks, seconds).
+
+    Args:
+      keypoints: ``"sift"`` (sub-pixel keypoints; the default) or ``"orb"``.
+    """
+    stats = {"calls": 0, "frames": 0, "fallbacks": 0, "seconds": 0.0}
+    orb = None
+
+    def host(rgb0, depth0, rgb1, last):
+        nonlocal orb
+        t0 = time.perf_counter()
+        orb = orb or _Keypoints(camera, keypoints)
+        out = np.zeros((rgb0.shape[0], 3), np.float32)
+        for i in range(rgb0.shape[0]):
+            a = int(last[i])
+            if a == ACTIONS.stop:
+                continue
+            rel, inliers = orb.relative(np.asarray(rgb0[i]), np.asarray(depth0[i]), np.asarray(rgb1[i]))
+            if inliers < MIN_INLIERS:
+                rel = _nominal(a)
+                stats["fallbacks"] += 1
+            out[i] = rel
+            stats["frames"] += 1
+        stats["calls"] += 1
+        stats["seconds"] += time.perf_counter() - t0
+        return out
+
+    def init(starts, obs):
+        return (obs.front.rgb, obs.front.depth, starts)
+
+    def update(estate, obs, last):
+        rgb0, depth0, pose = estate
+        b = pose.shape[0]
+        rel = jax.pure_callback(host, jax.ShapeDtypeStruct((b, 3), jnp.float32), rgb0, depth0, obs.front.rgb, last)
+        c, s = jnp.cos(pose[:, 2]), jnp.sin(pose[:, 2])
+        new = jnp.stack([pose[:, 0] + c * rel[:, 0] - s * rel[:, 1], pose[:, 1] + s * rel[:, 0] + c * rel[:, 1],
+                         pose[:, 2] + rel[:, 2]], -1)
+        return (obs.front.rgb, obs.front.depth, new), new
+
+    return PoseEstimator(init, update), stats

@@ -1,0 +1,138 @@
+"""Pictures and rerun recordings of evaluated OVG-Nav episodes.
+
+Recording is a configuration of the evaluation rollout: it keeps, per step,
+the front RGB-D, the panorama and the agent's decision state
+(:func:`nav_trace`), and the final OVG, whose per-node and per-edge times
+give the graph at every earlier step. The recording shows the house, the
+true and estimated trajectories, the OVG over time with the paper's node
+colours (visited green, candidate blue, current red, subgoal yellow) and
+predicted values, and the camera images.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.ovg import graph
+from ovgjax.ovg.commands import COLOURS_BGR
+from ovgjax.viz.topdown import draw_house
+
+
+def nav_trace(obs, pstate) -> dict:
+    """Per-step record of an OVG-Nav batch (the rollout's ``trace``)."""
+    return {"rgb": obs.front.rgb, "depth": obs.front.depth, "pano": obs.panorama.rgb,
+            "current": pstate.ovg.current, "subgoal": pstate.subgoal, "target": pstate.target,
+            "values": pstate.values, "last_mile": pstate.last_mile}
+
+
+def keep_recording(out) -> dict:
+    """``keep`` for :func:`ovgjax.eval.evaluate.run_episodes`: trajectories, the
+    per-step trace and the final OVG, episode-major."""
+    swap = lambda x: np.swapaxes(np.asarray(x), 0, 1)  # noqa: E731
+    kept = {"poses": swap(out.poses), "est_poses": swap(out.est_poses), "actions": swap(out.actions)}
+    kept.update({f"trace_{k}": swap(v) for k, v in out.trace.items()})
+    kept.update({f"ovg_{k}": np.asarray(v) for k, v in out.policy_state.ovg._asdict().items()})
+    return kept
+
+
+def _ovg_of(res: dict, i: int) -> graph.OVG:
+    return graph.OVG(**{f: res[f"ovg_{f}"][i] for f in graph.OVG._fields})
+
+
+def draw_episode(prep, res: dict, i: int, px_per_m: float = 60.0) -> np.ndarray:
+    """uint8 BGR: house map, true (purple) and estimated (orange) paths, final OVG."""
+    img = draw_house(prep.house, prep.grids, px_per_m, labels=False)
+    margin, h = 0.6, img.shape[0]
+
+    def px(xy):
+        return (int((xy[0] + margin) * px_per_m), int(h - (xy[1] + margin) * px_per_m))
+
+    steps = int(min(res["stop_step"][i] + 1, res["poses"].shape[1] - 1))
+    true, est = res["poses"][i][: steps + 1], res["est_poses"][i][: steps + 1]
+    ovg = _ovg_of(res, i)
+    start = true[0]
+    n = int(np.asarray(ovg.valid).sum())
+    world = np.asarray(graph.start_frame_to_world(jnp.asarray(ovg.pos[:n]), jnp.asarray(start)))
+    edges = np.asarray(ovg.edges)[:n, :n]
+    for a, b in zip(*np.nonzero(np.triu(edges))):
+        cv2.line(img, px(world[a]), px(world[b]), (90, 90, 90), 1, cv2.LINE_AA)
+    for path, colour in ((est, (40, 140, 240)), (true, (120, 60, 160))):
+        for a, b in zip(path[:-1], path[1:]):
+            cv2.line(img, px(a), px(b), colour, 2, cv2.LINE_AA)
+    values = res["trace_values"][i][max(steps - 1, 0)]
+    current = int(res["trace_current"][i][max(steps - 1, 0)])
+    sub = int(res["trace_subgoal"][i][max(steps - 1, 0)])
+    visited = np.asarray(ovg.visited)
+    for k in range(n):
+        role = "current" if k == current else "subgoal" if k == sub else "visited" if visited[k] else "candidate"
+        cv2.circle(img, px(world[k]), 7, COLOURS_BGR[role], -1, cv2.LINE_AA)
+        cv2.circle(img, px(world[k]), 7, (30, 30, 30), 1, cv2.LINE_AA)
+        cv2.putText(img, f"{values[k]:.2f}", (px(world[k])[0] + 8, px(world[k])[1] - 6),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.circle(img, px(true[0]), 9, (0, 0, 0), 2, cv2.LINE_AA)
+    return img
+
+
+def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str) -> Path:
+    """Write the rerun recording of episode ``i`` of ``res`` (see module doc)."""
+    import rerun as rr
+
+    from ovgjax.viz import record
+
+    rec = record.new_recording(name)
+    record.log_house(rec, prep.house)
+    steps = int(min(res["stop_step"][i] + 1, res["poses"].shape[1] - 1))
+    true, est = res["poses"][i], res["est_poses"][i]
+    ovg = _ovg_of(res, i)
+    start = true[0]
+    world = np.asarray(graph.start_frame_to_world(jnp.asarray(ovg.pos), jnp.asarray(start)))
+    node_t, visit_t, edge_t = np.asarray(ovg.node_time), np.asarray(ovg.visit_time), np.asarray(ovg.edge_time)
+    edges = np.asarray(ovg.edges)
+    rgb_of = {k: v[::-1] for k, v in COLOURS_BGR.items()}
+    rec.log("episode", rr.TextDocument(f"goal {GOAL_CATEGORIES[episode.goal_category]}, geodesic "
+                                       f"{episode.geodesic_distance_m:.2f} m"), static=True)
+    for t in range(steps):
+        rec.set_time("step", sequence=t)
+        rec.log("agent/true", rr.LineStrips3D([np.c_[true[: t + 1, :2], np.full(t + 1, 0.05)]],
+                                              colors=[(160, 60, 120)]))
+        rec.log("agent/estimated", rr.LineStrips3D([np.c_[est[: t + 1, :2], np.full(t + 1, 0.07)]],
+                                                   colors=[(240, 140, 40)]))
+        alive = (node_t >= 0) & (node_t <= t)
+        idx = np.flatnonzero(alive)
+        cur, sub = int(res["trace_current"][i][t]), int(res["trace_subgoal"][i][t])
+        values = res["trace_values"][i][t]
+        roles = ["current" if k == cur else "subgoal" if k == sub else
+                 "visited" if 0 <= visit_t[k] <= t else "candidate" for k in idx]
+        rec.log("ovg/nodes", rr.Points3D(np.c_[world[idx], np.full(len(idx), 0.3)],
+                                         colors=[rgb_of[r] for r in roles], radii=0.12,
+                                         labels=[f"{values[k]:.2f}" for k in idx]))
+        live = (edge_t >= 0) & (edge_t <= t) & (edges > 0)
+        strips = [[[*world[a], 0.3], [*world[b], 0.3]] for a, b in zip(*np.nonzero(np.triu(live)))]
+        rec.log("ovg/edges", rr.LineStrips3D(strips, colors=[(90, 90, 90)]))
+        rec.log("camera/rgb", rr.Image(res["trace_rgb"][i][t]))
+        rec.log("camera/depth", rr.DepthImage(res["trace_depth"][i][t], meter=1.0))
+        rec.log("camera/panorama", rr.Image(np.concatenate(list(res["trace_pano"][i][t]), axis=1)))
+    rec.flush()
+    return record.save(rec, path)
+
+
+def record_episodes(folder: str | Path, episodes, houses, res: dict, name: str) -> list[Path]:
+    """A PNG and a recording for every episode in ``res`` (from ``keep_recording``)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for i, e in enumerate(episodes):
+        prep = houses[e.house_seed]
+        png = folder / f"{name}_{e.episode_id}.png"
+        cv2.imwrite(str(png), draw_episode(prep, res, i))
+        written += [png, record_episode(folder / f"{name}_{e.episode_id}.rrd", prep, e, res, i,
+                                        f"{name}_{e.episode_id}")]
+    return written
+
+
+__all__ = ["draw_episode", "keep_recording", "nav_trace", "record_episode", "record_episodes"]
