@@ -27,8 +27,11 @@ def test_metrics_equal_hand_computed_values():
     mean, half = mean_ci(np.array([0.0, 1.0, 1.0, 0.0]))
     assert mean == 0.5 and abs(half - 1.96 * np.std([0, 1, 1, 0], ddof=1) / 2) < 1e-12
     field = jnp.arange(12.0).reshape(3, 4)
-    assert float(field_at(field, jnp.array([0.26, 0.11]), (0.0, 0.0), 0.1)) == 6.0
+    assert float(field_at(field, jnp.array([0.26, 0.11]), (0.0, 0.0), 0.1, search_cells=0)) == 6.0
     assert np.isinf(float(field_at(field, jnp.array([5.0, 0.0]), (0.0, 0.0), 0.1)))
+    # A base touching a wall can stand in a blocked cell: the nearest navigable one counts.
+    walled = field.at[1, 2].set(jnp.inf)
+    assert float(field_at(walled, jnp.array([0.26, 0.11]), (0.0, 0.0), 0.1, search_cells=1)) == 1.0
 
 
 @pytest.fixture(scope="module")

@@ -46,6 +46,8 @@ def generate_ovgs(argv: list[str]) -> dict:
                         help="collect at most this many episodes per split (and project the full time)")
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
     parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
+    parser.add_argument("--front-candidates-only", action="store_true",
+                        help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions")
     args = parser.parse_args(argv)
     if args.batch < 1:
         parser.error(f"--batch must be positive, got {args.batch}")
@@ -53,7 +55,7 @@ def generate_ovgs(argv: list[str]) -> dict:
     out = Path(args.out or f"results/ovgs/{preset.name}")
     table = text_table()
     base_cfg = sim_config(args.small_cameras)
-    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim)
+    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     report = {"preset": preset.name, "small_cameras": args.small_cameras, "splits": {}}
     for split in ("train", "val"):
         episodes, houses, _ = generate_split(preset, split)

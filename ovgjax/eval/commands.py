@@ -73,6 +73,8 @@ def evaluate_command(argv: list[str]) -> dict:
     parser.add_argument("--max-steps", type=int, default=None, help="default: the preset's (500)")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
+    parser.add_argument("--front-candidates-only", action="store_true",
+                        help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions")
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
     parser.add_argument("--record", type=int, default=0, help="write a rerun recording of the first N episodes")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")
@@ -93,7 +95,7 @@ def evaluate_command(argv: list[str]) -> dict:
         episodes = episodes[: args.max_episodes]
     cfg = fit_boxes(sim_config(args.small_cameras), episodes, houses)
     table = text_table()
-    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim)
+    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     models = {"ovgnav": args.model, "commonsense-only": args.model_commonsense_only,
               "visual-only": args.model_visual_only}
     max_steps = args.max_steps or preset.max_steps

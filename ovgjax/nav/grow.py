@@ -41,4 +41,7 @@ def arrive(ovg: graph.OVG, spec: graph.OVGSpec, map_spec: LocalMapSpec, camera: 
     lmap = local_map(obs.front.depth, camera, map_spec)
     ovg, added = graph.expand(ovg, spec, lmap, map_spec, heading, t)
     ovg = graph.observe_candidates(ovg, added, feats, headings, t)
+    if spec.panorama_candidates:
+        ovg, around = graph.expand_panorama(ovg, spec, obs.panorama.depth, headings, t)
+        ovg = graph.observe_candidates(ovg, around, feats, headings, t)
     return graph.panorama_links(ovg, spec, obs.panorama.depth, headings, t)

@@ -8,8 +8,9 @@ branch is computed and selected, so the whole loop stays one program.
   function for v̂ of every node, pick the candidate with the highest v̂ among
   those the graph reaches, run Dijkstra on the OVG to it and take the first
   node of the path as the next subgoal. No candidate in sight: turn and
-  look again (the front view expands candidates), and ``stop`` only after a
-  full turn finds none.
+  look again (the front view expands candidates); after a full turn with
+  none, head back to a random other visited node and look from there
+  (``stop`` only when there is none: the agent is boxed in).
 * **Local**: a navigation map anchored where the hop began, built from
   scratch for each hop by fusing front depth every step; FMM to the
   subgoal; after ``hop_max_steps`` (or ``stuck_max_steps`` without a path)
@@ -142,8 +143,14 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         dist, pred = dijkstra(jnp.where(ovg.edges > 0, ovg.edges, jnp.inf), ovg.valid, ovg.current)
         cand = ovg.valid & ~ovg.visited & ~s.blocked & jnp.isfinite(dist)
         target = jnp.argmax(jnp.where(cand, values, -jnp.inf)).astype(jnp.int32)
+        # With no candidate in sight even after a full turn: go back to a
+        # random other visited node and look again from there.
+        back = ovg.valid & ovg.visited & (jnp.arange(n) != ovg.current) & jnp.isfinite(dist)
+        k_back = jax.random.fold_in(k_val, 1)
+        revisit = jnp.argmax(jnp.where(back, jax.random.uniform(k_back, (n,)), -1.0)).astype(jnp.int32)
+        target = jnp.where(jnp.any(cand), target, revisit)
         hop = first_hop(pred, target)
-        return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand)
+        return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand), jnp.any(back)
 
     def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
         k_dec, k_det = jax.random.split(key)
@@ -155,9 +162,13 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile
         blocked = s.blocked | (failed & (jnp.arange(n) == s.subgoal))
         s = s._replace(blocked=blocked)
-        ovg, values, target, hop, any_cand = decide(s, obs, xy, heading, k_dec)
+        ovg, values, target, hop, any_cand, any_back = decide(s, obs, xy, heading, k_dec)
         exhausted = due & ~any_cand
-        look = exhausted & (s.spins < FULL_TURN)
+        # A fresh arrival (not a turn of looking around) may look around again.
+        spins = jnp.where(due & reached & ~s.redecide, 0, s.spins)
+        look = exhausted & (spins < FULL_TURN)
+        go_back = exhausted & ~look & any_back
+        boxed_in = exhausted & ~look & ~any_back
         s = select(due, s._replace(ovg=ovg, values=values, target=target, subgoal=hop, hop_steps=jnp.int32(0),
                                    stuck=jnp.int32(0), nav_map=empty(nav.map), anchor=xy,
                                    redecide=jnp.bool_(False), arrived=jnp.bool_(False),
@@ -185,10 +196,10 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         arrived_goal = s.last_mile & plan.at_target
         lm_fail = s.last_mile & ~plan.at_target & ((s.lm_steps >= nav.last_mile_max_steps)
                                                    | (stuck >= nav.stuck_max_steps))
-        stop = arrived_goal | (exhausted & ~look)
+        stop = arrived_goal | boxed_in
         action = jnp.where(stop, ACTIONS.stop, jnp.where(look & ~s.last_mile, ACTIONS.turn_left, plan.action))
         new = s._replace(
-            spins=jnp.where(look, s.spins + 1, jnp.where(due, 0, s.spins)),
+            spins=jnp.where(look, spins + 1, jnp.where(due & any_cand, 0, spins)),
             nav_map=nav_map, stuck=jnp.where(lm_fail, 0, stuck), hop_steps=s.hop_steps + 1,
             last_mile=s.last_mile & ~lm_fail, lm_steps=jnp.where(s.last_mile, s.lm_steps + 1, 0),
             suppress=jnp.where(lm_fail, SUPPRESS_STEPS, jnp.maximum(s.suppress - 1, 0)),

@@ -35,6 +35,8 @@ class OVGSpec:
       max_nodes: N; feat_dim: D of a visual feature; num_placeholders: P;
       edge_length_m, candidate_headings_deg, merge_radius_m: expansion.
       link_tolerance_deg: angular window of the panoramic navigability check.
+      panorama_candidates: also add candidates in every navigable panorama
+        direction (:func:`expand_panorama`), not only ahead.
     """
 
     max_nodes: int = OVG_DEFAULTS.max_nodes
@@ -44,6 +46,7 @@ class OVGSpec:
     candidate_headings_deg: tuple[float, ...] = OVG_DEFAULTS.candidate_headings_deg
     merge_radius_m: float = OVG_DEFAULTS.merge_radius_m
     link_tolerance_deg: float = 0.5 * PANORAMA.view_deg
+    panorama_candidates: bool = False
 
 
 class OVG(NamedTuple):
@@ -269,6 +272,40 @@ def visit(ovg: OVG, node: jax.Array, t: jax.Array | int = -1) -> OVG:
                         current=jnp.where(ok, node, ovg.current).astype(jnp.int32))
 
 
+def navigable_directions(spec: OVGSpec, pano_depth: jax.Array, clearance_m: float = 0.3) -> jax.Array:
+    """bool[V]: panorama view k is clear to ``edge_length_m + clearance_m``
+    in its central band (the middle third of its columns, rows from the
+    horizon down to the image's lower quarter; 0 = no reading, skipped)."""
+    v, h, w = pano_depth.shape
+    band = pano_depth[:, h // 2 : (3 * h) // 4, w // 3 : w - w // 3]
+    band = jnp.where(band > 0, band, jnp.inf)
+    return jnp.min(band.reshape(v, -1), axis=1) >= spec.edge_length_m + clearance_m
+
+
+def expand_panorama(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,
+                    t: jax.Array) -> tuple[OVG, jax.Array]:
+    """Candidates ``edge_length_m`` away in every navigable panorama direction
+    (merged with nodes within ``merge_radius_m``, joined to the current node).
+
+    An option beside :func:`expand` (``OVGSpec.panorama_candidates``): it lets
+    an agent see openings to its sides and behind it without turning.
+
+    Returns:
+      (ovg, added int32[V]): node of each direction, -1 where not navigable.
+    """
+    clear = navigable_directions(spec, pano_depth)
+    here = ovg.pos[ovg.current]
+    idx = []
+    for k in range(pano_depth.shape[0]):  # static: one per view
+        point = here + spec.edge_length_m * jnp.stack([jnp.cos(view_headings[k]), jnp.sin(view_headings[k])])
+        grown, i = add_node(ovg, point, spec.merge_radius_m, t)
+        i = jnp.where(clear[k], i, -1)
+        grown = connect(grown, ovg.current, i, t)
+        ovg = jax.tree_util.tree_map(lambda a, b, c=clear[k]: jnp.where(c, a, b), grown, ovg)
+        idx.append(i)
+    return ovg, jnp.stack(idx)
+
+
 def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,
                    t: jax.Array, clearance_m: float = 0.3) -> OVG:
     """Extra edges from the depth-based navigability check of the 12 directions.
@@ -284,10 +321,7 @@ def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings
       pano_depth: float32[V, h, w] panorama depth (0 = no reading, skipped);
       view_headings: float32[V] global headings of the views.
     """
-    v, h, w = pano_depth.shape
-    band = pano_depth[:, h // 2 : (3 * h) // 4, w // 3 : w - w // 3]
-    band = jnp.where(band > 0, band, jnp.inf)
-    clear = jnp.min(band.reshape(v, -1), axis=1) >= spec.edge_length_m + clearance_m
+    clear = navigable_directions(spec, pano_depth, clearance_m)
     here = ovg.pos[ovg.current]
     d = ovg.pos - here
     dist = jnp.linalg.norm(d, axis=-1)

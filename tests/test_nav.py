@@ -1,0 +1,232 @@
+"""OVG-Nav: local planner, last mile, value functions in the rollout, visual
+odometry, the frontier map, the evaluator's tables and trained-model files."""
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ovgjax.config import ACTIONS
+from ovgjax.dataset import batch_inputs
+from ovgjax.eval.evaluate import fit_boxes, markdown_report, run_episodes, summarise
+from ovgjax.eval.rollout import make_rollout
+from ovgjax.model.io import load_model, save_model
+from ovgjax.model.ovgnet import OVGNetConfig, init
+from ovgjax.nav.frontier import frontiers
+from ovgjax.nav.local import NavSpec, plan_step
+from ovgjax.nav.odometry import make_visual_odometry
+from ovgjax.nav.ovgnav import make_ovgnav_policy
+from ovgjax.nav.policy import Policy
+from ovgjax.nav.values import oracle_values, random_values
+from ovgjax.ovg import OVGSpec
+from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
+from ovgjax.perception import make_semantic_encoder, text_table
+from ovgjax.scene import PRESETS, generate_split
+from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
+
+CFG = SimConfig(camera=CameraSpec(width=48, height=36), panorama_view=CameraSpec(width=12, height=18, hfov_deg=30.0))
+DETECT = {"min_area_px": 12}
+SMALL_NAV = NavSpec(map=LocalMapSpec(map_cells=64, cell_size_m=0.1))  # 6.4 m: enough in tiny houses
+
+
+def _move(pose, action):
+    x, y, h = pose
+    if action == ACTIONS.move_forward:
+        return (x + ACTIONS.forward_m * np.cos(h), y + ACTIONS.forward_m * np.sin(h), h)
+    if action == ACTIONS.turn_left:
+        return (x, y, h + ACTIONS.turn_rad)
+    if action == ACTIONS.turn_right:
+        return (x, y, h - ACTIONS.turn_rad)
+    return pose
+
+
+def test_local_planner_reaches_a_node_1m_away_around_an_obstacle():
+    spec = NavSpec()
+    xy = cell_xy(spec.map)
+    # A 0.8 m wall, 0.1 m thick, half-way between the agent and the node 1 m ahead.
+    wall = (np.abs(xy[..., 0] - 0.5) <= 0.05) & (np.abs(xy[..., 1]) <= 0.4)
+    nav_map = LocalMap(free=jnp.asarray(~wall), occupied=jnp.asarray(wall))
+    target = jnp.array([1.0, 0.0])
+    step = jax.jit(lambda p: plan_step(nav_map, spec, p, target, spec.reach_m))
+    pose, path = (0.0, 0.0, 0.0), []
+    for _ in range(30):
+        out = step(jnp.array(pose, jnp.float32))
+        if bool(out.at_target):
+            break
+        assert bool(out.reachable)
+        pose = _move(pose, int(out.action))
+        path.append(pose)
+    assert bool(out.at_target), pose
+    pts = np.array(path)[:, :2]
+    # It went round the wall, keeping clear of it: the agent's radius, less
+    # one map cell of rasterisation.
+    gap = np.hypot(np.maximum(np.abs(pts[:, 0] - 0.5) - 0.05, 0), np.maximum(np.abs(pts[:, 1]) - 0.4, 0))
+    assert gap.min() >= 0.18 - spec.map.cell_size_m, (gap.min(), pts)
+    assert np.abs(pts[:, 1]).max() > 0.4
+
+
+def test_planner_reports_an_unreachable_target():
+    spec = NavSpec()
+    xy = cell_xy(spec.map)
+    ring = np.abs(np.linalg.norm(xy - np.array([1.5, 0.0]), axis=-1) - 0.6) <= 0.06  # a closed ring round it
+    out = plan_step(LocalMap(jnp.asarray(~ring), jnp.asarray(ring)), spec, jnp.zeros(3), jnp.array([1.5, 0.0]),
+                    jnp.float32(0.3))
+    assert not bool(out.reachable) and not bool(out.at_target)
+
+
+def test_frontier_cells_border_unknown_space():
+    free = np.zeros((6, 6), bool)
+    free[1:4, 1:4] = True
+    occ = np.zeros((6, 6), bool)
+    occ[0, :] = occ[:, 0] = True
+    f = np.asarray(frontiers(LocalMap(jnp.asarray(free), jnp.asarray(occ))))
+    expected = free.copy()
+    expected[2, 2] = False  # surrounded by free cells
+    expected[1, 1] = expected[1, 2] = expected[2, 1] = False  # their outer neighbours are walls or free
+    assert (f == expected).all(), f.astype(int)
+
+
+class MixedInputs(NamedTuple):
+    """NavInputs plus a per-episode switch between the two value functions."""
+
+    goal: jax.Array
+    start: jax.Array
+    field: jax.Array
+    use_random: jax.Array
+
+
+@pytest.fixture(scope="module")
+def tiny_nav():
+    """The oracle-value agent and the random-value agent on the same tiny
+    validation episodes (the 8 longest), in one batch and one compile: the
+    value function is picked per environment."""
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    episodes = sorted(episodes, key=lambda e: -e.geodesic_distance_m)[:8]
+    table = text_table()
+    spec = OVGSpec(max_nodes=48, feat_dim=table.dim, panorama_candidates=True)
+    t = houses[episodes[0].house_seed].grids.transform
+    oracle, rand = oracle_values(t.origin_xy, t.cell_size_m), random_values()
+
+    def mixed(ovg, inputs, key):
+        return jnp.where(inputs.use_random, rand(ovg, inputs, key), oracle(ovg, inputs, key))
+
+    policy = make_ovgnav_policy(CFG.camera, make_semantic_encoder(table), mixed, spec, nav=SMALL_NAV,
+                                detector=DETECT, pano_camera=CFG.panorama_view)
+    both = episodes + episodes
+    cfg = fit_boxes(CFG, both, houses)
+    scenes, starts, fields, _ = batch_inputs(both, houses, cfg)
+    inputs = MixedInputs(jnp.array([e.goal_category for e in both]), starts, fields,
+                         jnp.arange(len(both)) >= len(episodes))
+    run = make_rollout(make_sim(cfg), policy, max_steps=300)
+    out = run(scenes, starts, SimParams(jnp.zeros(len(both)), jnp.zeros(len(both))), inputs, jax.random.key(0))
+    return episodes, houses, fields, t, out
+
+
+def _scores(episodes, fields, t, out, sl):
+    from ovgjax.eval.metrics import episode_metrics, field_at
+
+    final = np.asarray(jax.vmap(lambda f, p: field_at(f, p, t.origin_xy, t.cell_size_m))(fields, out.final.pose[:, :2]))
+    return episode_metrics(np.asarray(out.stopped)[sl], final[sl], [e.geodesic_distance_m for e in episodes],
+                           np.asarray(out.travelled_m)[sl])
+
+
+def test_oracle_value_agent_succeeds_on_nearly_all_and_random_scores_below(tiny_nav):
+    episodes, _, fields, t, out = tiny_nav
+    n = len(episodes)
+    oracle = _scores(episodes, fields, t, out, slice(0, n))
+    rand = _scores(episodes, fields, t, out, slice(n, 2 * n))
+    assert oracle.success.mean() >= 0.75, oracle
+    assert oracle.spl.mean() > rand.spl.mean(), (oracle.spl, rand.spl)
+    # Stopping is only ever a decision of the last mile near the goal or of an exhausted graph.
+    assert np.all(np.asarray(out.policy_state.decisions) >= 1)
+
+
+def test_last_mile_stops_within_1m_of_a_visible_goal(tiny_nav):
+    episodes, _, fields, t, out = tiny_nav
+    n = len(episodes)
+    seen_at_start = np.asarray(out.policy_state.decisions)[:n] == 1
+    stopped = np.asarray(out.stopped)[:n]
+    lm = np.asarray(out.policy_state.last_mile)[:n]
+    done = seen_at_start & stopped & lm
+    assert done.any(), "no episode whose goal is seen from the start"
+    m = _scores(episodes, fields, t, out, slice(0, n))
+    # Within the success region: 1 m of the goal object.
+    assert m.success[done].all(), m.dts_m[done]
+
+
+def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre():
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    cfg = SimConfig()  # the default 160x120 camera
+    eps = episodes[:2]
+    scenes, starts, _, _ = batch_inputs(eps, houses, cfg)
+    vo, stats = make_visual_odometry(cfg.camera)
+    forward = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s + 1, jnp.int32(ACTIONS.move_forward)))
+    out = make_rollout(make_sim(cfg), forward, 8, pose_estimator=vo)(
+        scenes, starts, SimParams(jnp.zeros(2), jnp.zeros(2)), jnp.zeros(2, jnp.int32), jax.random.key(0))
+    true, est = np.asarray(out.poses[-1]), np.asarray(out.est_poses[-1])
+    travelled = np.asarray(out.travelled_m)
+    assert (travelled > 0.5).all(), travelled
+    err = np.linalg.norm(true[:, :2] - est[:, :2], axis=-1)
+    assert (err <= 0.05 * travelled + 0.01).all(), (err, travelled)
+    assert stats["frames"] == 2 * 8 and stats["seconds"] > 0
+
+
+def test_summary_tables_count_episodes_by_category_and_distance():
+    res = {"called_stop": np.array([True, True, False, True]), "final_dist_m": np.array([0.0, 3.0, 0.0, 0.0]),
+           "shortest_m": np.array([2.0, 6.0, 12.0, 4.0]), "travelled_m": np.array([4.0, 8.0, 20.0, 4.0]),
+           "goal": np.array([0, 0, 1, 2])}
+    s = summarise(res)
+    assert s["overall"]["episodes"] == 4
+    assert s["overall"]["sr"][0] == pytest.approx(0.5)
+    assert s["overall"]["spl"][0] == pytest.approx((0.5 + 1.0) / 4)
+    assert s["per_distance"]["< 5 m"]["episodes"] == 2 and s["per_distance"]["< 5 m"]["sr"][0] == 1.0
+    assert s["per_distance"]["5-10 m"]["sr"][0] == 0.0 and s["per_distance"][">= 10 m"]["episodes"] == 1
+    assert s["per_category"]["chair"]["episodes"] == 2
+    text = markdown_report({"a": s})
+    assert "| a | 4 | 50.0" in text and "chair" in text
+
+
+def test_model_files_round_trip_and_name_a_mismatch(tmp_path):
+    cfg = OVGNetConfig(visual_dim=24, psi_dim=2, mu_dim=5, num_layers=2, width=8, head_width=8, out_hidden=8)
+    params = init(jax.random.key(0), cfg)
+    save_model(tmp_path / "m", params, cfg)
+    loaded, cfg2 = load_model(tmp_path / "m")
+    assert cfg2 == cfg
+    jax.tree_util.tree_map(np.testing.assert_array_equal, params, loaded)
+    (tmp_path / "m" / "model.json").write_text((tmp_path / "m" / "model.json").read_text().replace('"width": 8',
+                                                                                                 '"width": 16'))
+    with pytest.raises(ValueError, match="params.npz"):
+        load_model(tmp_path / "m")
+    with pytest.raises(ValueError, match="missing"):
+        load_model(tmp_path / "nothing")
+
+
+def test_run_episodes_keeps_batches_and_order():
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    eps = episodes[:3]
+    # A policy that stops at once: final distance = the start's, travelled 0.
+    stop = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s, jnp.int32(ACTIONS.stop)))
+    res = run_episodes(eps, houses, dataclasses.replace(CFG), lambda t: stop,
+                       lambda full, starts, fields: jnp.zeros(len(full), jnp.int32), max_steps=3, batch=2)
+    assert res["called_stop"].tolist() == [True] * 3
+    np.testing.assert_allclose(res["final_dist_m"], [e.geodesic_distance_m for e in eps], atol=0.15)
+    assert (res["travelled_m"] == 0).all() and res["goal"].tolist() == [e.goal_category for e in eps]
+
+
+def test_panorama_candidates_appear_in_open_directions_only():
+    from ovgjax.ovg import graph
+    from ovgjax.sim.render import panorama_headings
+
+    spec = OVGSpec(max_nodes=16, feat_dim=4, panorama_candidates=True)
+    depth = np.full((12, 12, 8), 0.6, np.float32)  # a wall 0.6 m away all round ...
+    depth[0] = depth[3] = 4.0  # ... but open ahead and to the left
+    heads = panorama_headings(jnp.float32(0.0))
+    ovg, added = graph.expand_panorama(graph.init(spec), spec, jnp.asarray(depth), heads, jnp.int32(1))
+    added = np.asarray(added)
+    assert (added >= 0).tolist() == [k in (0, 3) for k in range(12)]
+    np.testing.assert_allclose(np.asarray(ovg.pos)[added[0]], [1.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(ovg.pos)[added[3]], [0.0, 1.0], atol=1e-6)
+    assert float(ovg.edges[0, added[3]]) == pytest.approx(1.0) and int(ovg.count) == 3
