@@ -22,7 +22,8 @@ import sys
 from pathlib import Path
 
 _EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-_BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py"}
+_BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py", "eval": "bench_eval.py",
+            "train": "bench_train.py"}
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {
     ("generate", "episodes"): "ovgjax.scene.commands:generate_episodes",
@@ -52,37 +53,34 @@ def _run_experiment(script: str, argv: list[str]) -> None:
 
 
 def _demo(argv: list[str]) -> None:
-    """The main job on the embedded defaults, for what the pipeline has so far:
-    the tiny episode set, a house map and recording, an episode's sensor strip,
-    an OVG drawing and recording, OVGs collected along shortest paths, a
-    brief OVGNet training run, and the kernel benchmark, all under ``--out``."""
+    """The main job on the embedded defaults: the tiny episode set and a house
+    map, OVGs collected along shortest paths, a brief OVGNet training run,
+    and OVG-Nav against the random-subgoal baseline on unseen validation
+    houses (table, JSON, an episode picture and a rerun recording), all
+    under ``--out``."""
     parser = argparse.ArgumentParser(prog="ovgjax demo")
     parser.add_argument("--out", default="results", help="output folder")
     args = parser.parse_args(argv)
+    from ovgjax.dataset.commands import generate_ovgs
+    from ovgjax.eval.commands import evaluate_command
     from ovgjax.scene.commands import generate_episodes, view_house
-    from ovgjax.sim.commands import view_episode
+    from ovgjax.train.commands import train
 
     out = Path(args.out)
     print("== episodes (preset tiny)", flush=True)
     generate_episodes(["--preset", "tiny", "--out", str(out / "episodes" / "tiny")])
     print("== a validation house", flush=True)
     view_house(["--seed", "1000000", "--max-rooms", "5", "--out", str(out / "view")])
-    print("== what the simulated agent sees", flush=True)
-    view_episode(["--seed", "1000000", "--steps", "6", "--out", str(out / "view")])
-    print("== an Object Value Graph grown along an oracle path", flush=True)
-    from ovgjax.ovg.commands import view_ovg
-
-    view_ovg(["--seed", "1000000", "--steps", "80", "--out", str(out / "view")])
     print("== OVGs along shortest paths (tiny preset, small cameras)", flush=True)
-    from ovgjax.dataset.commands import generate_ovgs
-    from ovgjax.train.commands import train
-
     generate_ovgs(["--preset", "tiny", "--small-cameras", "--out", str(out / "ovgs" / "tiny")])
     print("== OVGNet, briefly (validated on unseen houses)", flush=True)
     train(["--data", str(out / "ovgs" / "tiny"), "--out", str(out / "train" / "tiny"), "--steps", "200",
-           "--chunk", "100", "--batch", "32", "--layers", "2", "--width", "64"])
-    print("== planning kernels against scikit-fmm and scipy", flush=True)
-    _run_experiment("bench_kernels.py", ["--quick", "--out", str(out / "bench" / "kernels.json")])
+           "--chunk", "100", "--batch", "32", "--layers", "2", "--width", "64", "--lr", "3e-4", "--beta", "10"])
+    print("== OVG-Nav and the random-subgoal baseline on the unseen validation houses", flush=True)
+    evaluate_command(["--preset", "tiny", "--agents", "ovgnav,random", "--model", str(out / "train" / "tiny"),
+                      "--small-cameras", "--batch", "16", "--max-nodes", "64", "--max-steps", "300",
+                      "--record", "1", "--record-agents", "ovgnav",
+                      "--out", str(out / "eval" / "tiny")])
 
 
 def _build_commonsense(argv: list[str]) -> None:

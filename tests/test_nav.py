@@ -230,3 +230,14 @@ def test_panorama_candidates_appear_in_open_directions_only():
     np.testing.assert_allclose(np.asarray(ovg.pos)[added[0]], [1.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(ovg.pos)[added[3]], [0.0, 1.0], atol=1e-6)
     assert float(ovg.edges[0, added[3]]) == pytest.approx(1.0) and int(ovg.count) == 3
+
+
+def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, capsys):
+    from ovgjax.eval.commands import evaluate_command
+
+    with pytest.raises(SystemExit):
+        evaluate_command(["--agents", "ovgnav,telepathy", "--out", str(tmp_path)])
+    assert "telepathy" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="model.json"):
+        evaluate_command(["--agents", "ovgnav", "--model", str(tmp_path / "none"), "--max-episodes", "1",
+                          "--small-cameras", "--out", str(tmp_path)])

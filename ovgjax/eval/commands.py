@@ -77,6 +77,7 @@ def evaluate_command(argv: list[str]) -> dict:
                         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions")
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
     parser.add_argument("--record", type=int, default=0, help="write a rerun recording of the first N episodes")
+    parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -87,6 +88,7 @@ def evaluate_command(argv: list[str]) -> dict:
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if any(s not in ("clean", "noisy") for s in settings):
         parser.error(f"--settings takes clean and/or noisy, got {args.settings!r}")
+    recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
     from ovgjax.dataset.commands import sim_config
 
     preset = PRESETS[args.preset]
@@ -127,7 +129,7 @@ def evaluate_command(argv: list[str]) -> dict:
                       f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action")
             summaries[name] = summarise(res)
             per_episode[name] = res
-            if args.record and agent != "frontier":
+            if args.record and agent != "frontier" and agent in recorded:
                 written = record(episodes[: args.record], houses, cfg, make_policy, make_inputs, max_steps, noise,
                                  args.seed, setting, out / "recordings", f"{agent}-{setting}")
                 print("  wrote " + ", ".join(str(p) for p in written))

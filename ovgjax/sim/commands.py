@@ -11,9 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import ACTIONS, GOAL_CATEGORIES
-from ovgjax.kernels import fmm_action
+from ovgjax.eval.rollout import make_rollout
+from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes, scene_arrays
-from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim
+from ovgjax.sim import SimConfig, SimParams, load_scenes, make_sim
 
 _ACTION_NAMES = {ACTIONS.stop: "stop", ACTIONS.move_forward: "forward",
                  ACTIONS.turn_left: "left", ACTIONS.turn_right: "right"}
@@ -75,24 +76,18 @@ def view_episode(argv: list[str]) -> Path:
         raise SystemExit(f"house {args.seed} has no valid episode")
     ep = episodes[0]
     cfg = SimConfig()
-    sim = make_sim(cfg)
-    scene = load_scene(scene_arrays(prep.house, cfg.max_boxes), cfg)
-    params = SimParams.noisy(args.noise)
-    state = jax.jit(sim.reset)(scene, jnp.array([*ep.start_xy, ep.start_heading_rad]), params)
-    step, observe = jax.jit(sim.step), jax.jit(sim.observe)
-    field = prep.fields.field(ep.goal_category)
     t = prep.grids.transform
-    key = jax.random.key(args.seed)
-    obs_list, actions = [], []
-    for _ in range(args.steps):
-        key, k_obs, k_step = jax.random.split(key, 3)
-        obs = observe(state, k_obs)
-        cell = t.world_to_cell(np.asarray(state.pose[:2]))
-        # The field is the distance to the success region: stop once inside.
-        action = int(fmm_action(field, cell, state.pose[2], 0.0, t.cell_size_m).action)
-        obs_list.append(obs)
-        actions.append(action)
-        state, _ = step(state, jnp.int32(action), k_step)
+    # The project's one rollout, with the oracle acting and every step's
+    # observation traced.
+    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera)
+    run = make_rollout(make_sim(cfg), policy, args.steps, trace=lambda obs, pstate: obs)
+    scenes = load_scenes([scene_arrays(prep.house, cfg.max_boxes)], cfg)
+    start = jnp.array([[*ep.start_xy, ep.start_heading_rad]], jnp.float32)
+    field = jnp.asarray(prep.fields.field(ep.goal_category))[None]
+    params = SimParams(jnp.full(1, args.noise), jnp.full(1, args.noise))
+    out_run = run(scenes, start, params, OracleInputs(field, start), jax.random.key(args.seed))
+    obs_list = [jax.tree_util.tree_map(lambda x, k=k: np.asarray(x[k, 0]), out_run.trace) for k in range(args.steps)]
+    actions = [int(a) for a in np.asarray(out_run.actions[:, 0])]
     img = episode_strip(obs_list, actions, cfg)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,158 @@
+"""``ovgjax bench eval``: env-steps per second of the whole OVG-Nav loop.
+
+The evaluation rollout (physics, front RGB-D and panorama, OVG update,
+OVGNet, Dijkstra, the local map and FMM planner, the detector) at each batch
+size, and the time of each stage measured on its own at the same batch
+(jitted and vmapped alone, on states taken from a short run), as shares of
+their sum. OVGNet has the paper's size (10 layers of width 512) with random
+weights: the cost does not depend on them, since every branch is computed
+every step. Batches 1 and 64 on a CPU and 256, 1024, 4096 on a GPU by
+default.
+
+    python experiments/bench_eval.py [--batches 1,64] [--scenes houses.npz]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
+
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
+from ovgjax.eval.rollout import make_rollout  # noqa: E402
+from ovgjax.kernels import dijkstra  # noqa: E402
+from ovgjax.model import ovgnet  # noqa: E402
+from ovgjax.model.ovgnet import OVGNetConfig  # noqa: E402
+from ovgjax.nav.grow import arrive  # noqa: E402
+from ovgjax.nav.local import NavSpec, plan_step  # noqa: E402
+from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy  # noqa: E402
+from ovgjax.nav.values import graph_batch, ovgnet_values  # noqa: E402
+from ovgjax.ovg.graph import OVGSpec, world_to_start_frame  # noqa: E402
+from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe  # noqa: E402
+from ovgjax.perception.features import goal_tables, make_semantic_encoder  # noqa: E402
+from ovgjax.perception.text import text_table  # noqa: E402
+from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="ovgjax bench eval", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="results/bench/eval.json")
+    parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
+    parser.add_argument("--steps", type=int, default=None, help="rollout steps timed")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--budget-s", type=float, default=30.0)
+    parser.add_argument("--houses", type=int, default=8)
+    parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
+    parser.add_argument("--layers", type=int, default=10)
+    parser.add_argument("--width", type=int, default=512)
+    parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
+    args = parser.parse_args(argv)
+    gpu = jax.default_backend() == "gpu"
+    cfg = SimConfig()
+    scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
+    batches = [int(b) for b in (args.batches or ("256,1024,4096" if gpu else "1,64")).split(",")]
+    steps = args.steps or (16 if gpu else 4)
+    table = text_table()
+    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=True)
+    goals = goal_tables(table)
+    model = OVGNetConfig(visual_dim=spec.num_placeholders * table.dim, psi_dim=spec.num_placeholders,
+                         mu_dim=3 + table.dim, num_layers=args.layers, width=args.width)
+    params = ovgnet.init(jax.random.key(0), model)
+    encoder = make_semantic_encoder(table)
+    nav = NavSpec()
+    policy = make_ovgnav_policy(cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav,
+                                pano_camera=cfg.panorama_view)
+    sim = make_sim(cfg)
+    loaded = [load_scene(s, cfg) for s in scenes]
+    results = []
+    for b in batches:
+        print(f"batch {b}", file=sys.stderr, flush=True)
+        idx = [i % len(loaded) for i in range(b)]
+        env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
+        starts = jnp.asarray(_start_poses(scenes, b))
+        inputs = NavInputs(jnp.arange(b, dtype=jnp.int32) % 21, starts, jnp.full((b, 8, 8), jnp.inf))
+        params_sim = SimParams(jnp.zeros(b), jnp.zeros(b))
+        row = {"batch": b, "steps": steps}
+        try:
+            run = make_rollout(sim, policy, steps)
+            t_loop = time_call(lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats,
+                               args.budget_s)
+        except Exception as err:  # an out-of-memory batch is a result, not a crash
+            if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
+                raise
+            results.append({**row, "error": "out of memory"})
+            continue
+        row["loop"] = t_loop
+        row["env_steps_per_s"] = b * steps / t_loop["median_s"]
+        # States a few steps in, for the stages on their own.
+        out = make_rollout(sim, policy, 3)(env, starts, params_sim, inputs, jax.random.key(2))
+        state, pstate = out.final, out.policy_state
+        keys = jax.random.split(jax.random.key(3), b)
+        obs = jax.jit(jax.vmap(sim.observe))(state, keys)
+        acts = jnp.ones(b, jnp.int32)
+
+        def arrive_one(s, o, k):
+            xy, h = world_to_start_frame(o.pose, s.inputs.start)
+            return arrive(s.ovg, spec, LocalMapSpec(), cfg.camera, encoder, o, xy, h, k, s.t, s.t > 0)
+
+        def plan_one(s, o):
+            xy, h = world_to_start_frame(o.pose, s.inputs.start)
+            pose = jnp.concatenate([xy - s.anchor, h[None]])
+            m = fuse(s.nav_map, observe(o.front.depth, cfg.camera, nav.map, pose))
+            return plan_step(m, nav, pose, s.ovg.pos[s.subgoal] - s.anchor, jnp.float32(nav.reach_m))
+
+        stages = {
+            "physics step": jax.jit(jax.vmap(sim.step)),
+            "sensors (front + panorama)": jax.jit(jax.vmap(sim.observe)),
+            "OVG update (encode, expand, link)": jax.jit(jax.vmap(arrive_one)),
+            "OVGNet": jax.jit(lambda s: ovgnet.apply(params, jax.vmap(lambda o, g: jax.tree_util.tree_map(
+                lambda x: x[0], graph_batch(o, goals, g)))(s.ovg, s.inputs.goal), model)),
+            "Dijkstra": jax.jit(jax.vmap(lambda s: dijkstra(jnp.where(s.ovg.edges > 0, s.ovg.edges, jnp.inf),
+                                                            s.ovg.valid, s.ovg.current))),
+            "local map + FMM planner": jax.jit(jax.vmap(plan_one)),
+        }
+        stage_args = {
+            "physics step": (state, acts, keys), "sensors (front + panorama)": (state, keys),
+            "OVG update (encode, expand, link)": (pstate, obs, keys), "OVGNet": (pstate,),
+            "Dijkstra": (pstate,), "local map + FMM planner": (pstate, obs),
+        }
+        row["stages"] = {name: time_call(lambda f=f, a=stage_args[name]: f(*a), args.repeats, args.budget_s)
+                         for name, f in stages.items()}
+        results.append(row)
+        print(f"  {row['env_steps_per_s']:.1f} env-steps/s", file=sys.stderr, flush=True)
+        write_json(args.out, {"benchmark": "eval", "partial": True, "results": results})
+    rows, srows = [], []
+    for r in results:
+        if "error" in r:
+            rows.append([r["batch"], r["error"], "-"])
+            continue
+        rows.append([r["batch"], r["env_steps_per_s"], 1e3 * r["loop"]["median_s"] / r["steps"]])
+        total = sum(s["median_s"] for s in r["stages"].values())
+        srows += [[r["batch"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"]
+                  for name, s in r["stages"].items()]
+    table_loop = markdown_table(["batch", "env-steps/s", "ms per batched step"], rows)
+    table_stages = markdown_table(["batch", "stage", "ms per batched step", "share"], srows)
+    machine = machine_info()
+    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
+          f"{machine['backend']} ({', '.join(machine['devices'])}); camera {cfg.camera.width}x{cfg.camera.height}, "
+          f"panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} boxes, "
+          f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}")
+    print(table_loop)
+    print("\nstages on their own:")
+    print(table_stages)
+    payload = {"benchmark": "eval", "machine": machine, "results": results, "table": table_loop,
+               "stage_table": table_stages}
+    print(f"\nwrote {write_json(args.out, payload)}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,189 @@
+"""``ovgjax bench train``: OVGNet training throughput, against PyTorch and the card.
+
+Times the jitted training chunk (``lax.scan`` of optimisation steps with the
+on-device snapshot gather, the loss of DESIGN.md and Adam) on a synthetic
+store of the data set's shapes (N = 128 nodes, 12 placeholders of 384-d
+features, a deduplicated feature table), in float32 and bfloat16, at several
+batch sizes. Reports graphs/s, the model's FLOP rate (forward + backward
+counted as 3x the forward's matrix products) against the card's peak, the
+time of one epoch over the paper's 343,294 training snapshots, and, where
+PyTorch is installed, the same model and loss trained by PyTorch on the
+same device (dense batched adjacency, ``torch.optim.AdamW``) as the
+reference ratio.
+
+    python experiments/bench_train.py [--batches 64,256] [--layers 10 --width 512]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.config import PAPER_DATASET
+from ovgjax.dataset.snapshots import TrajectoryStore
+from ovgjax.model.ovgnet import OVGNetConfig
+from ovgjax.perception.features import goal_tables
+from ovgjax.perception.text import text_table
+from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
+
+# Dense matrix peaks (FLOP/s) of the cards measured here: bf16 tensor cores, fp32 non-tensor.
+PEAK = {"H100": {"bfloat16": 989e12, "float32": 66.9e12}, "H200": {"bfloat16": 989e12, "float32": 66.9e12}}
+
+
+def synthetic_store(trajectories: int, n: int, p: int, d: int, rows: int, seed: int = 0) -> TrajectoryStore:
+    """A store with the data set's shapes: random positions, ring + chord edges,
+    placeholders indexing a random unit feature table, 8 snapshots a trajectory."""
+    rng = np.random.default_rng(seed)
+    node_time = np.tile(np.arange(n) // 4, (trajectories, 1)).astype(np.int32)
+    visit_time = np.where(np.arange(n) % 4 == 0, node_time, -1).astype(np.int32)
+    edges = np.zeros((trajectories, n, n), np.float32)
+    i = np.arange(n - 1)
+    edges[:, i, i + 1] = edges[:, i + 1, i] = 1.0
+    edges[:, i[::3], np.minimum(i[::3] + 4, n - 1)] = 1.4
+    edges = np.maximum(edges, np.swapaxes(edges, 1, 2))
+    edge_time = np.where(edges > 0, np.maximum(node_time[:, :, None], node_time[:, None, :]), -1).astype(np.int32)
+    table = rng.normal(size=(rows, d)).astype(np.float32)
+    table /= np.linalg.norm(table, axis=1, keepdims=True)
+    feat_idx = rng.integers(0, rows, (trajectories, n, p)).astype(np.int32)
+    obs_time = np.broadcast_to(node_time[:, :, None], feat_idx.shape).astype(np.int32)
+    steps = np.unique(node_time[0])[:8]
+    snaps = np.array([(r, t) for r in range(trajectories) for t in steps], np.int32)
+    return TrajectoryStore(
+        pos=rng.uniform(-10, 10, (trajectories, n, 2)).astype(np.float32), node_time=node_time,
+        visit_time=visit_time, edges=edges, edge_time=edge_time, feat_idx=feat_idx, obs_time=obs_time,
+        values=rng.uniform(0, 1, (trajectories, n)).astype(np.float32),
+        goal=rng.integers(0, 21, trajectories).astype(np.int32), table=table, snapshots=snaps)
+
+
+def forward_flops(cfg: OVGNetConfig, n: int) -> float:
+    """Matrix-product FLOPs of one forward pass on one N-node graph."""
+    side = cfg.psi_dim + cfg.mu_dim
+    f = 0.0
+    for i in range(cfg.num_layers):
+        n_in = cfg.visual_dim if i == 0 else cfg.width
+        f += 2 * n * n_in * cfg.width + 2 * n * n * cfg.width + 2 * n * (cfg.width + side) * cfg.head_width
+    f += 2 * n * cfg.num_layers * cfg.head_width * cfg.out_hidden + 2 * n * cfg.out_hidden
+    return f
+
+
+def torch_reference(cfg: OVGNetConfig, n: int, batch: int, dtype: str, steps: int, repeats: int):
+    """Seconds per training step of the same model and loss in PyTorch, or None."""
+    try:
+        import torch
+    except ImportError:
+        return None
+    dev = "cuda" if torch.cuda.is_available() else "cpu"
+    g = torch.Generator(device="cpu").manual_seed(0)
+    side = cfg.psi_dim + cfg.mu_dim
+    layers = []
+    for i in range(cfg.num_layers):
+        n_in = cfg.visual_dim if i == 0 else cfg.width
+        layers += [torch.nn.Linear(n_in, cfg.width), torch.nn.Linear(cfg.width + side, cfg.head_width)]
+    out1, out2 = torch.nn.Linear(cfg.num_layers * cfg.head_width, cfg.out_hidden), torch.nn.Linear(cfg.out_hidden, 1)
+    model = torch.nn.ModuleList(layers + [out1, out2]).to(dev)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=1e-4)
+    x = torch.randn(batch, n, cfg.visual_dim, generator=g).to(dev)
+    s = torch.randn(batch, n, side, generator=g).to(dev)
+    adj = torch.rand(batch, n, n, generator=g).to(dev)
+    adj = (adj + adj.transpose(1, 2)) / n
+    edges = (torch.rand(batch, n, n, generator=g) < 0.05).to(dev)
+    v = torch.rand(batch, n, generator=g).to(dev)
+    cast = torch.bfloat16 if dtype == "bfloat16" else None
+
+    def step():
+        with torch.autocast(dev, dtype=cast, enabled=cast is not None):
+            h, heads = x, []
+            for i in range(cfg.num_layers):
+                h = torch.relu(torch.bmm(adj, layers[2 * i](h)))
+                heads.append(torch.relu(layers[2 * i + 1](torch.cat([h, s], -1))))
+            vh = torch.sigmoid(out2(torch.relu(out1(torch.cat(heads, -1))))[..., 0]).float()
+        l2 = ((vh - v) ** 2).mean()
+        dv, dvh = v[:, :, None] - v[:, None, :], vh[:, :, None] - vh[:, None, :]
+        adj_loss = (((dv - dvh) ** 2) * edges).sum() / edges.sum().clamp(min=1)
+        loss = l2 + 100.0 * adj_loss
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    def run():
+        for _ in range(steps):
+            step()
+        if dev == "cuda":
+            torch.cuda.synchronize()
+
+    run()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)) / steps, torch.__version__, dev
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="ovgjax bench train", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="results/bench/train.json")
+    parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
+    parser.add_argument("--layers", type=int, default=None, help="default 10 on a GPU, 2 on a CPU")
+    parser.add_argument("--width", type=int, default=None, help="default 512 on a GPU, 64 on a CPU")
+    parser.add_argument("--nodes", type=int, default=128)
+    parser.add_argument("--steps", type=int, default=10, help="optimisation steps per timed chunk")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--budget-s", type=float, default=30.0)
+    parser.add_argument("--dtypes", default="float32,bfloat16")
+    parser.add_argument("--no-torch", action="store_true")
+    args = parser.parse_args(argv)
+    gpu = jax.default_backend() == "gpu"
+    layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
+    batches = [int(b) for b in (args.batches or ("256,1024" if gpu else "32,128")).split(",")]
+    table = text_table()
+    goals = goal_tables(table)
+    p, d, n = 12, table.dim, args.nodes
+    store = jax.device_put(synthetic_store(64, n, p, d, rows=4096))
+    kind = jax.devices()[0].device_kind
+    peaks = next((v for k, v in PEAK.items() if k in kind), None)
+    results = []
+    for dtype in args.dtypes.split(","):
+        model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width,
+                             compute_dtype=dtype)
+        for b in batches:
+            print(f"{dtype} batch {b}", file=sys.stderr, flush=True)
+            cfg = TrainConfig(model=model, batch_size=b, total_steps=1000)
+            hyper = Hyper.default()
+            state = init_state(jax.random.key(0), cfg, hyper)
+            chunk = jax.jit(make_train_chunk(cfg, goals, args.steps))
+            t = time_call(lambda: chunk(state, hyper, store), args.repeats, args.budget_s)
+            per_step = t["median_s"] / args.steps
+            flops = 3 * forward_flops(model, n) * b / per_step
+            row = {"dtype": dtype, "batch": b, "layers": layers, "width": width, "nodes": n,
+                   "step_s": per_step, "graphs_per_s": b / per_step, "model_flop_per_s": flops,
+                   "peak_flop_per_s": None if peaks is None else peaks[dtype],
+                   "epoch_s": PAPER_DATASET.num_snapshots / (b / per_step)}
+            ref = None if args.no_torch else torch_reference(model, n, b, dtype, args.steps, args.repeats)
+            if ref is not None:
+                row.update(torch_step_s=ref[0], torch=ref[1], torch_device=ref[2], speedup=ref[0] / per_step)
+            results.append(row)
+            write_json(args.out, {"benchmark": "train", "partial": True, "results": results})
+    rows = [[r["dtype"], r["batch"], r["graphs_per_s"], 1e3 * r["step_s"], r["model_flop_per_s"] / 1e12,
+             "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
+             r["epoch_s"] / 60, "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
+             "-" if "speedup" not in r else r["speedup"]] for r in results]
+    text = markdown_table(["compute", "batch", "graphs/s", "ms/step", "model TFLOP/s", "of peak",
+                           "epoch min (343,294)", "PyTorch ms/step", "vs PyTorch"], rows)
+    machine = machine_info()
+    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
+          f"{machine['backend']} ({', '.join(machine['devices'])}); OVGNet {layers} layers x {width}, {n} nodes")
+    print(text)
+    payload = {"benchmark": "train", "machine": machine, "results": results, "table": text}
+    print(f"\nwrote {write_json(args.out, payload)}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()
