@@ -8,8 +8,10 @@ batch sizes. Reports graphs/s, the model's FLOP rate (forward + backward
 counted as 3x the forward's matrix products) against the card's peak, the
 time of one epoch over the paper's 343,294 training snapshots, and, where
 PyTorch is installed, the same model and loss trained by PyTorch on the
-same device (dense batched adjacency, ``torch.optim.AdamW``) as the
-reference ratio.
+same device the way the reference implementation is written (one
+block-diagonal sparse adjacency per batch, ``torch.spmm``,
+``torch.optim.AdamW``) as the reference ratio. ``--sweep K`` also times K
+configurations trained at once under ``jax.vmap`` against one.
 
     python experiments/bench_train.py [--batches 64,256] [--layers 10 --width 512]
 """
@@ -88,24 +90,36 @@ def torch_reference(cfg: OVGNetConfig, n: int, batch: int, dtype: str, steps: in
     out1, out2 = torch.nn.Linear(cfg.num_layers * cfg.head_width, cfg.out_hidden), torch.nn.Linear(cfg.out_hidden, 1)
     model = torch.nn.ModuleList(layers + [out1, out2]).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=1e-4)
-    x = torch.randn(batch, n, cfg.visual_dim, generator=g).to(dev)
-    s = torch.randn(batch, n, side, generator=g).to(dev)
-    adj = torch.rand(batch, n, n, generator=g).to(dev)
-    adj = (adj + adj.transpose(1, 2)) / n
-    edges = (torch.rand(batch, n, n, generator=g) < 0.05).to(dev)
-    v = torch.rand(batch, n, generator=g).to(dev)
+    # The reference implementation's layout: the batch's graphs as one
+    # block-diagonal sparse adjacency (sigmoid(1/d) edge weights, self-loops,
+    # symmetric normalisation) and node features stacked along one axis.
+    x = torch.randn(batch * n, cfg.visual_dim, generator=g).to(dev)
+    s = torch.randn(batch * n, side, generator=g).to(dev)
+    i = torch.arange(n - 1)
+    src = torch.cat([i, i + 1, i[::3], torch.clamp(i[::3] + 4, max=n - 1)])
+    dst = torch.cat([i + 1, i, torch.clamp(i[::3] + 4, max=n - 1), i[::3]])
+    offs = (torch.arange(batch) * n)[:, None]
+    rows = torch.cat([(src[None] + offs).reshape(-1), torch.arange(batch * n)])
+    cols = torch.cat([(dst[None] + offs).reshape(-1), torch.arange(batch * n)])
+    w = torch.cat([torch.full(((rows.numel() - batch * n),), float(torch.sigmoid(torch.tensor(1.0)))),
+                   torch.ones(batch * n)])
+    deg = torch.zeros(batch * n).index_add_(0, rows, w)
+    w = w / torch.sqrt(deg[rows] * deg[cols])
+    adj = torch.sparse_coo_tensor(torch.stack([rows, cols]), w, (batch * n, batch * n)).coalesce().to(dev)
+    e_src, e_dst = (src[None] + offs).reshape(-1).to(dev), (dst[None] + offs).reshape(-1).to(dev)
+    v = torch.rand(batch * n, generator=g).to(dev)
     cast = torch.bfloat16 if dtype == "bfloat16" else None
 
     def step():
         with torch.autocast(dev, dtype=cast, enabled=cast is not None):
             h, heads = x, []
             for i in range(cfg.num_layers):
-                h = torch.relu(torch.bmm(adj, layers[2 * i](h)))
+                # torch.spmm has no bf16 sparse kernel: the product runs in f32.
+                h = torch.relu(torch.spmm(adj, layers[2 * i](h).float()))
                 heads.append(torch.relu(layers[2 * i + 1](torch.cat([h, s], -1))))
             vh = torch.sigmoid(out2(torch.relu(out1(torch.cat(heads, -1))))[..., 0]).float()
         l2 = ((vh - v) ** 2).mean()
-        dv, dvh = v[:, :, None] - v[:, None, :], vh[:, :, None] - vh[:, None, :]
-        adj_loss = (((dv - dvh) ** 2) * edges).sum() / edges.sum().clamp(min=1)
+        adj_loss = (((v[e_src] - v[e_dst]) - (vh[e_src] - vh[e_dst])) ** 2).mean()
         loss = l2 + 100.0 * adj_loss
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -138,10 +152,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--budget-s", type=float, default=30.0)
     parser.add_argument("--dtypes", default="float32,bfloat16")
     parser.add_argument("--no-torch", action="store_true")
+    parser.add_argument("--sweep", type=int, default=0, help="also time K vmapped configurations (first batch, f32)")
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
-    batches = [int(b) for b in (args.batches or ("256,1024" if gpu else "32,128")).split(",")]
+    batches = [int(b) for b in (args.batches or ("512,2048" if gpu else "32,128")).split(",")]
     table = text_table()
     goals = goal_tables(table)
     p, d, n = 12, table.dim, args.nodes
@@ -170,6 +185,21 @@ def main(argv: list[str] | None = None) -> dict:
                 row.update(torch_step_s=ref[0], torch=ref[1], torch_device=ref[2], speedup=ref[0] / per_step)
             results.append(row)
             write_json(args.out, {"benchmark": "train", "partial": True, "results": results})
+    sweep = None
+    if args.sweep > 1:
+        model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width)
+        cfg = TrainConfig(model=model, batch_size=batches[0], total_steps=1000)
+        k = args.sweep
+        hypers = Hyper(jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32), jnp.full(k, 1e-4), jnp.ones(k),
+                       jnp.full(k, 100.0))
+        states = jax.vmap(lambda key, h: init_state(key, cfg, h))(jax.random.split(jax.random.key(0), k), hypers)
+        run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.steps), in_axes=(0, 0, None)))
+        t = time_call(lambda: run(states, hypers, store), args.repeats, args.budget_s)
+        one = next(r for r in results if r["dtype"] == "float32" and r["batch"] == batches[0])
+        sweep = {"configs": k, "batch": batches[0], "step_s": t["median_s"] / args.steps,
+                 "cost_vs_one": t["median_s"] / args.steps / one["step_s"]}
+        print(f"sweep of {k} (batch {batches[0]}, f32): {1e3 * sweep['step_s']:.1f} ms a step, "
+              f"{sweep['cost_vs_one']:.2f}x one configuration's time", file=sys.stderr)
     rows = [[r["dtype"], r["batch"], r["graphs_per_s"], 1e3 * r["step_s"], r["model_flop_per_s"] / 1e12,
              "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
              r["epoch_s"] / 60, "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
@@ -180,7 +210,10 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
           f"{machine['backend']} ({', '.join(machine['devices'])}); OVGNet {layers} layers x {width}, {n} nodes")
     print(text)
-    payload = {"benchmark": "train", "machine": machine, "results": results, "table": text}
+    if sweep:
+        print(f"\nvmapped sweep: {sweep['configs']} configurations cost {sweep['cost_vs_one']:.2f}x one "
+              f"({1e3 * sweep['step_s']:.1f} ms a step)")
+    payload = {"benchmark": "train", "machine": machine, "results": results, "table": text, "sweep": sweep}
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 
