@@ -140,6 +140,47 @@ def torch_reference(cfg: OVGNetConfig, n: int, batch: int, dtype: str, steps: in
     return float(np.median(times)) / steps, torch.__version__, dev
 
 
+def scale_devices(args, layers: int, width: int, p: int, d: int, n: int, per_device: int, goals, store) -> dict:
+    """graphs/s on 1, 2, 4, ... devices (weak scaling), efficiency against
+    linear, and the gradient all-reduce: bytes per step (ring) and its time
+    measured alone, as a share of the step."""
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    from ovgjax.train.trainer import data_mesh
+
+    devices = jax.local_devices()
+    counts = [k for k in (1, 2, 4, 8, 16) if k <= len(devices)]
+    model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width)
+    hyper = Hyper.default()
+    rows, out = [], []
+    base = None
+    for k in counts:
+        mesh = data_mesh(devices[:k])
+        cfg = TrainConfig(model=model, batch_size=per_device * k, total_steps=1000)
+        state = init_state(jax.random.key(0), cfg, hyper)
+        chunk = jax.jit(make_train_chunk(cfg, goals, args.steps, mesh if k > 1 else None))
+        t = time_call(lambda: chunk(state, hyper, store), args.repeats, args.budget_s)
+        step = t["median_s"] / args.steps
+        params = sum(x.size for x in jax.tree_util.tree_leaves(state.params))
+        ring = 4 * params * 2 * (k - 1) / k
+        reduce_s = 0.0
+        if k > 1:
+            grads = jax.device_put(jnp.ones((k, params), jnp.float32), NamedSharding(mesh, PartitionSpec("data")))
+            total = jax.jit(lambda g: jnp.sum(g, 0), out_shardings=NamedSharding(mesh, PartitionSpec()))
+            reduce_s = time_call(lambda: total(grads), args.repeats, args.budget_s)["median_s"]
+        gps = cfg.batch_size / step
+        base = base or gps
+        row = {"devices": k, "batch": cfg.batch_size, "step_s": step, "graphs_per_s": gps,
+               "efficiency": gps / (k * base), "epoch_s": PAPER_DATASET.num_snapshots / gps,
+               "allreduce_bytes": ring, "allreduce_s": reduce_s, "allreduce_share": reduce_s / step}
+        out.append(row)
+        rows.append([k, cfg.batch_size, gps, f"{row['efficiency']:.0%}", row["epoch_s"] / 60, ring / 2**20,
+                     1e3 * reduce_s, f"{row['allreduce_share']:.0%}"])
+    table = markdown_table(["devices", "global batch", "graphs/s", "vs linear", "epoch min (343,294)",
+                            "all-reduce MiB/step", "all-reduce ms", "share of step"], rows)
+    return {"rows": out, "table": table}
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="ovgjax bench train", description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="results/bench/train.json")
@@ -153,6 +194,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--dtypes", default="float32,bfloat16")
     parser.add_argument("--no-torch", action="store_true")
     parser.add_argument("--sweep", type=int, default=0, help="also time K vmapped configurations (first batch, f32)")
+    parser.add_argument("--devices", default="1",
+                        help="'all': data-parallel scaling over 1, 2, 4, ... local devices (first batch per device)")
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
@@ -200,6 +243,7 @@ def main(argv: list[str] | None = None) -> dict:
                  "cost_vs_one": t["median_s"] / args.steps / one["step_s"]}
         print(f"sweep of {k} (batch {batches[0]}, f32): {1e3 * sweep['step_s']:.1f} ms a step, "
               f"{sweep['cost_vs_one']:.2f}x one configuration's time", file=sys.stderr)
+    scaling = scale_devices(args, layers, width, p, d, n, batches[0], goals, store) if args.devices == "all" else None
     rows = [[r["dtype"], r["batch"], r["graphs_per_s"], 1e3 * r["step_s"], r["model_flop_per_s"] / 1e12,
              "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
              r["epoch_s"] / 60, "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
@@ -213,7 +257,11 @@ def main(argv: list[str] | None = None) -> dict:
     if sweep:
         print(f"\nvmapped sweep: {sweep['configs']} configurations cost {sweep['cost_vs_one']:.2f}x one "
               f"({1e3 * sweep['step_s']:.1f} ms a step)")
-    payload = {"benchmark": "train", "machine": machine, "results": results, "table": text, "sweep": sweep}
+    if scaling:
+        print("\ndata parallelism (batch per device fixed, f32):")
+        print(scaling["table"])
+    payload = {"benchmark": "train", "machine": machine, "results": results, "table": text, "sweep": sweep,
+               "scaling": scaling}
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 
