@@ -34,8 +34,10 @@ from ovgjax.perception.features import goal_tables
 from ovgjax.perception.text import text_table
 from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
 
-# Dense matrix peaks (FLOP/s) of the cards measured here: bf16 tensor cores, fp32 non-tensor.
-PEAK = {"H100": {"bfloat16": 989e12, "float32": 66.9e12}, "H200": {"bfloat16": 989e12, "float32": 66.9e12}}
+# Dense tensor-core peaks (FLOP/s) of the cards measured here. XLA runs float32
+# matrix products on GPUs in TF32 by default, so float32 is held against the
+# TF32 peak.
+PEAK = {"H100": {"bfloat16": 989e12, "float32": 494e12}, "H200": {"bfloat16": 989e12, "float32": 494e12}}
 
 
 def synthetic_store(trajectories: int, n: int, p: int, d: int, rows: int, seed: int = 0) -> TrajectoryStore:
@@ -81,6 +83,9 @@ def torch_reference(cfg: OVGNetConfig, n: int, batch: int, dtype: str, steps: in
     except ImportError:
         return None
     dev = "cuda" if torch.cuda.is_available() else "cpu"
+    # Match XLA's default GPU matmul precision (TF32), which PyTorch turns off by default.
+    torch.backends.cuda.matmul.allow_tf32 = True
+    torch.backends.cudnn.allow_tf32 = True
     g = torch.Generator(device="cpu").manual_seed(0)
     side = cfg.psi_dim + cfg.mu_dim
     layers = []
@@ -114,8 +119,9 @@ def torch_reference(cfg: OVGNetConfig, n: int, batch: int, dtype: str, steps: in
         with torch.autocast(dev, dtype=cast, enabled=cast is not None):
             h, heads = x, []
             for i in range(cfg.num_layers):
-                # torch.spmm has no bf16 sparse kernel: the product runs in f32.
-                h = torch.relu(torch.spmm(adj, layers[2 * i](h).float()))
+                # torch.spmm has no bf16 CUDA kernel: the sparse product runs in f32.
+                with torch.autocast(dev, enabled=False):
+                    h = torch.relu(torch.spmm(adj, layers[2 * i](h).float()))
                 heads.append(torch.relu(layers[2 * i + 1](torch.cat([h, s], -1))))
             vh = torch.sigmoid(out2(torch.relu(out1(torch.cat(heads, -1))))[..., 0]).float()
         l2 = ((vh - v) ** 2).mean()
