@@ -11,7 +11,8 @@ import pytest
 
 from ovgjax.config import ACTIONS
 from ovgjax.dataset import batch_inputs
-from ovgjax.eval.evaluate import fit_boxes, markdown_report, run_episodes, summarise
+from ovgjax.dataset.collect import fit_boxes
+from ovgjax.eval.evaluate import markdown_report, run_episodes, summarise
 from ovgjax.eval.rollout import make_rollout
 from ovgjax.model.io import load_model, save_model
 from ovgjax.model.ovgnet import OVGNetConfig, init

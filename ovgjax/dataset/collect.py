@@ -7,6 +7,8 @@ itself.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,6 +22,13 @@ from ovgjax.perception.text import TextTable
 from ovgjax.scene.arrays import scene_arrays
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, SimParams, load_scenes, make_sim, start_poses
+
+
+def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, PreparedHouse]) -> SimConfig:
+    """``cfg`` with box slots for the largest house of ``episodes`` (rounded to the
+    render chunk): every ray tests every slot, so unused ones cost as much."""
+    most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
+    return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
 
 
 def batch_inputs(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig):

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from ovgjax.config import ACTIONS
-from ovgjax.dataset.collect import collect
+from ovgjax.dataset.collect import collect, fit_boxes
 from ovgjax.dataset.snapshots import nbytes
 from ovgjax.dataset.storage import save_store
 from ovgjax.ovg.graph import OVGSpec
@@ -63,10 +63,7 @@ def generate_ovgs(argv: list[str]) -> dict:
         if args.max_episodes is not None:
             episodes = episodes[: args.max_episodes]
         steps = step_budget(episodes, preset.max_steps)
-        # Pad scenes only to the split's largest house: every ray tests every
-        # box slot, so unused slots cost as much as real boxes.
-        most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
-        cfg = dataclasses.replace(base_cfg, max_boxes=-(-most // base_cfg.render_chunk) * base_cfg.render_chunk)
+        cfg = fit_boxes(base_cfg, episodes, houses)
         bar = Progress(len(episodes), f"{split} episodes")
         t0 = time.perf_counter()
         store = collect(episodes, houses, table, cfg, spec, steps, batch=args.batch,

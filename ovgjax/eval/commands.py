@@ -10,7 +10,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.eval.evaluate import fit_boxes, markdown_report, run_episodes, summarise
+from ovgjax.dataset.collect import fit_boxes
+from ovgjax.eval.evaluate import markdown_report, run_episodes, summarise
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import goal_tables, make_semantic_encoder
 from ovgjax.perception.text import text_table

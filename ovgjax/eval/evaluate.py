@@ -9,7 +9,6 @@ intervals, overall, per goal category and per start-to-goal distance bin;
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -26,13 +25,6 @@ from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, SimParams, make_sim
 
 DISTANCE_BINS = ((0.0, 5.0, "< 5 m"), (5.0, 10.0, "5-10 m"), (10.0, float("inf"), ">= 10 m"))
-
-
-def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, PreparedHouse]) -> SimConfig:
-    """``cfg`` with box slots for the largest house of ``episodes`` (rounded to the
-    render chunk): every ray tests every slot, so unused ones cost as much."""
-    most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
-    return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
 
 
 def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,

@@ -101,15 +101,10 @@ def plan_to(nav_map: LocalMap, map_spec: LocalMapSpec, inflate_m: float, fmm_ite
     return PlanStep(action.astype(jnp.int32), at_target, reachable, jnp.where(inside, here, jnp.inf))
 
 
-def to_map(xy: jax.Array, anchor: jax.Array) -> jax.Array:
-    """Start-frame points float32[..., 2] in the map anchored at ``anchor``."""
-    return xy - anchor
-
-
 def point_ahead(xy: jax.Array, heading: jax.Array, local: jax.Array) -> jax.Array:
     """Start-frame position of a point given in the agent frame (x forward, y left)."""
     c, s = jnp.cos(heading), jnp.sin(heading)
     return xy + jnp.stack([c * local[0] - s * local[1], s * local[0] + c * local[1]])
 
 
-__all__ = ["NavSpec", "PlanStep", "plan_step", "point_ahead", "to_map"]
+__all__ = ["NavSpec", "PlanStep", "plan_step", "plan_to", "point_ahead"]

@@ -167,7 +167,8 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         # A fresh arrival (not a turn of looking around) may look around again.
         spins = jnp.where(due & reached & ~s.redecide, 0, s.spins)
         look = exhausted & (spins < FULL_TURN)
-        go_back = exhausted & ~look & any_back
+        # After a full turn, decide() has already aimed at another visited node;
+        # with none to go back to, the agent is boxed in.
         boxed_in = exhausted & ~look & ~any_back
         s = select(due, s._replace(ovg=ovg, values=values, target=target, subgoal=hop, hop_steps=jnp.int32(0),
                                    stuck=jnp.int32(0), nav_map=empty(nav.map), anchor=xy,

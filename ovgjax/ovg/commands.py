@@ -74,8 +74,15 @@ def node_roles(ovg, values: np.ndarray) -> list[str]:
 
 
 def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.ndarray,
-             px_per_m: float = 60.0) -> np.ndarray:
-    """uint8 BGR: the house map with the trajectory and the OVG on top."""
+             px_per_m: float = 60.0, roles: list[str] | None = None,
+             extra_paths: tuple[tuple[np.ndarray, tuple[int, int, int]], ...] = ()) -> np.ndarray:
+    """uint8 BGR: the house map with the trajectory and the OVG on top.
+
+    Args:
+      roles: each valid node's role (default :func:`node_roles`: the subgoal
+        is the best-valued candidate); extra_paths: (points [T, 2+], BGR
+        colour) drawn under the trajectory (an estimated path, say).
+    """
     img = draw_house(prep.house, prep.grids, px_per_m, labels=False)
     margin, h = 0.6, img.shape[0]
 
@@ -83,13 +90,14 @@ def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.nd
         return (int((xy[0] + margin) * px_per_m), int(h - (xy[1] + margin) * px_per_m))
 
     n = int(np.asarray(ovg.valid).sum())
-    world = np.asarray(graph.start_frame_to_world(ovg.pos[:n], jnp.asarray(start)))
-    for a, b in zip(trajectory[:-1], trajectory[1:]):
-        cv2.line(img, px(a), px(b), (120, 60, 160), 2, cv2.LINE_AA)
+    world = np.asarray(graph.start_frame_to_world(jnp.asarray(ovg.pos[:n]), jnp.asarray(start)))
+    for path, colour in (*extra_paths, (trajectory, (120, 60, 160))):
+        for a, b in zip(path[:-1], path[1:]):
+            cv2.line(img, px(a), px(b), colour, 2, cv2.LINE_AA)
     edges = np.asarray(ovg.edges)[:n, :n]
     for i, j in zip(*np.nonzero(np.triu(edges))):
         cv2.line(img, px(world[i]), px(world[j]), (90, 90, 90), 1, cv2.LINE_AA)
-    for i, role in enumerate(node_roles(ovg, values)):
+    for i, role in enumerate(roles if roles is not None else node_roles(ovg, values)):
         cv2.circle(img, px(world[i]), 7, COLOURS_BGR[role], -1, cv2.LINE_AA)
         cv2.circle(img, px(world[i]), 7, (30, 30, 30), 1, cv2.LINE_AA)
         cv2.putText(img, f"{values[i]:.2f}", (px(world[i])[0] + 8, px(world[i])[1] - 6),

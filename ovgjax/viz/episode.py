@@ -6,7 +6,8 @@ the front RGB-D, the panorama and the agent's decision state
 give the graph at every earlier step. The recording shows the house, the
 true and estimated trajectories, the OVG over time with the paper's node
 colours (visited green, candidate blue, current red, subgoal yellow) and
-predicted values, and the camera images.
+predicted values, and the camera images. The picture is
+:func:`ovgjax.ovg.commands.draw_ovg` with the agent's own roles and both paths.
 """
 
 from __future__ import annotations
@@ -19,8 +20,7 @@ import numpy as np
 
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.ovg import graph
-from ovgjax.ovg.commands import COLOURS_BGR
-from ovgjax.viz.topdown import draw_house
+from ovgjax.ovg.commands import COLOURS_BGR, draw_ovg
 
 
 def nav_trace(obs, pstate) -> dict:
@@ -45,37 +45,18 @@ def _ovg_of(res: dict, i: int) -> graph.OVG:
 
 
 def draw_episode(prep, res: dict, i: int, px_per_m: float = 60.0) -> np.ndarray:
-    """uint8 BGR: house map, true (purple) and estimated (orange) paths, final OVG."""
-    img = draw_house(prep.house, prep.grids, px_per_m, labels=False)
-    margin, h = 0.6, img.shape[0]
-
-    def px(xy):
-        return (int((xy[0] + margin) * px_per_m), int(h - (xy[1] + margin) * px_per_m))
-
+    """uint8 BGR: house map, true (purple) and estimated (orange) paths, the
+    final OVG with the roles and values of the agent's last decision."""
     steps = int(min(res["stop_step"][i] + 1, res["poses"].shape[1] - 1))
     true, est = res["poses"][i][: steps + 1], res["est_poses"][i][: steps + 1]
     ovg = _ovg_of(res, i)
-    start = true[0]
-    n = int(np.asarray(ovg.valid).sum())
-    world = np.asarray(graph.start_frame_to_world(jnp.asarray(ovg.pos[:n]), jnp.asarray(start)))
-    edges = np.asarray(ovg.edges)[:n, :n]
-    for a, b in zip(*np.nonzero(np.triu(edges))):
-        cv2.line(img, px(world[a]), px(world[b]), (90, 90, 90), 1, cv2.LINE_AA)
-    for path, colour in ((est, (40, 140, 240)), (true, (120, 60, 160))):
-        for a, b in zip(path[:-1], path[1:]):
-            cv2.line(img, px(a), px(b), colour, 2, cv2.LINE_AA)
-    values = res["trace_values"][i][max(steps - 1, 0)]
-    current = int(res["trace_current"][i][max(steps - 1, 0)])
-    sub = int(res["trace_subgoal"][i][max(steps - 1, 0)])
+    last = max(steps - 1, 0)
+    current, sub = int(res["trace_current"][i][last]), int(res["trace_subgoal"][i][last])
     visited = np.asarray(ovg.visited)
-    for k in range(n):
-        role = "current" if k == current else "subgoal" if k == sub else "visited" if visited[k] else "candidate"
-        cv2.circle(img, px(world[k]), 7, COLOURS_BGR[role], -1, cv2.LINE_AA)
-        cv2.circle(img, px(world[k]), 7, (30, 30, 30), 1, cv2.LINE_AA)
-        cv2.putText(img, f"{values[k]:.2f}", (px(world[k])[0] + 8, px(world[k])[1] - 6),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.circle(img, px(true[0]), 9, (0, 0, 0), 2, cv2.LINE_AA)
-    return img
+    roles = ["current" if k == current else "subgoal" if k == sub else "visited" if visited[k] else "candidate"
+             for k in range(int(np.asarray(ovg.valid).sum()))]
+    return draw_ovg(prep, ovg, true[0], true, res["trace_values"][i][last], px_per_m, roles=roles,
+                    extra_paths=((est, (40, 140, 240)),))
 
 
 def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str) -> Path:
