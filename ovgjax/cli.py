@@ -103,8 +103,24 @@ def _build_commonsense(argv: list[str]) -> None:
     print(f"wrote {args.out}")
 
 
+def _compilation_cache() -> None:
+    """A persistent JAX compilation cache (``$OVGJAX_JAX_CACHE``, default
+    ``.jax_cache`` in the working folder; ``off`` disables it): the second
+    run of a command skips most of its compile."""
+    import os
+
+    folder = os.environ.get("OVGJAX_JAX_CACHE", ".jax_cache")
+    if folder == "off":
+        return
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", str(Path(folder).resolve()))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _compilation_cache()
     parser = argparse.ArgumentParser(prog="ovgjax", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     bench = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")

@@ -124,9 +124,11 @@ class OVGConfig:
 
 @dataclass(frozen=True)
 class ObjectValue:
-    """v(n) = max(1 - d_geo(n, goal) / d_max_m, 0)."""
+    """v(n) = max(1 - d_geo(n, goal) / d_max_m, 0), d_geo read at the
+    navigable cell nearest to n within snap_m."""
 
     d_max_m: float = 30.0
+    snap_m: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -211,7 +211,7 @@ def test_run_episodes_keeps_batches_and_order():
     # A policy that stops at once: final distance = the start's, travelled 0.
     stop = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s, jnp.int32(ACTIONS.stop)))
     res = run_episodes(eps, houses, dataclasses.replace(CFG), lambda t: stop,
-                       lambda full, starts, fields: jnp.zeros(len(full), jnp.int32), max_steps=3, batch=2)
+                       lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32), max_steps=3, batch=2)
     assert res["called_stop"].tolist() == [True] * 3
     np.testing.assert_allclose(res["final_dist_m"], [e.geodesic_distance_m for e in eps], atol=0.15)
     assert (res["travelled_m"] == 0).all() and res["goal"].tolist() == [e.goal_category for e in eps]

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.config import GOAL_CATEGORIES, OBJECT_VALUE
 from ovgjax.data import load_table
 from ovgjax.ovg import OVGSpec, add_node, init, observe_visited
 from ovgjax.perception import (
@@ -162,14 +162,22 @@ def test_node_features_shape_and_padding():
     np.testing.assert_allclose(theta[1, -d:], TABLE["cabinet"], atol=1e-6)
 
 
-def test_object_values_equal_the_geodesic_field_at_nodes():
+def test_object_values_equal_the_geodesic_field_at_the_nearest_free_cell():
     prep = prepare_house(1_000_000, PRESETS["tiny"].house)
     t = prep.grids.transform
     cat = int(prep.fields.categories[0])
     field = prep.fields.field(cat)
-    cells = np.argwhere(prep.grids.navigable)[::997][:8]
+    free = np.isfinite(field)
+    k = int(round(OBJECT_VALUE.snap_m / t.cell_size_m))
+    near_free = np.zeros_like(free)  # blocked cells with a reachable cell within snap_m
+    rows, cols = np.nonzero(free)
+    for dr in range(-k, k + 1):
+        for dc in range(-k, k + 1):
+            near_free[np.clip(rows + dr, 0, free.shape[0] - 1), np.clip(cols + dc, 0, free.shape[1] - 1)] = True
+    cells = np.concatenate([np.argwhere(free)[::997][:6], np.argwhere(near_free & ~free)[::389][:4],
+                            np.argwhere(~near_free)[:1]])
     start = np.array([*t.cell_to_world(cells[0]), 0.7], np.float32)
-    spec = OVGSpec(max_nodes=12, feat_dim=4)
+    spec = OVGSpec(max_nodes=16, feat_dim=4)
     ovg = init(spec)
     c, s = math.cos(-start[2]), math.sin(-start[2])
     for cell in cells[1:]:
@@ -177,9 +185,21 @@ def test_object_values_equal_the_geodesic_field_at_nodes():
         ovg, _ = add_node(ovg, jnp.asarray([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]], jnp.float32),
                           0.01, jnp.int32(1))
     v = np.asarray(object_values(ovg, jnp.asarray(field), t.origin_xy, t.cell_size_m, jnp.asarray(start)))
-    expected = np.maximum(1 - field[tuple(cells.T)] / 30.0, 0)
+
+    def reference(cell):  # brute force: the finite cell of the window nearest to this cell's centre
+        best = (np.inf, np.inf)
+        for dr in range(-k, k + 1):
+            for dc in range(-k, k + 1):
+                r, q = cell[0] + dr, cell[1] + dc
+                if 0 <= r < field.shape[0] and 0 <= q < field.shape[1] and free[r, q]:
+                    best = min(best, (dr * dr + dc * dc, field[r, q]))
+        return max(1 - best[1] / OBJECT_VALUE.d_max_m, 0) if np.isfinite(best[1]) else 0.0
+
     n = int(ovg.count)
-    np.testing.assert_allclose(v[:n], np.where(np.isfinite(expected), expected, 0)[:n], atol=1e-5)
+    assert n == len(cells)  # the start node and one per further cell
+    expected = [reference(cell) for cell in cells]
+    np.testing.assert_allclose(v[:n], expected, atol=1e-5)
+    assert all(e > 0 for e in expected[:-1]) and expected[-1] == 0.0  # snapped; too far from free space
     assert np.all(v[n:] == 0)
 
 

@@ -7,7 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.dataset import collect, naive_snapshot_bytes, nbytes, snapshot_batch, to_device
+from ovgjax.dataset import naive_snapshot_bytes, nbytes, snapshot_batch, to_device
+from ovgjax.dataset.collect import field_shape, fit_boxes, make_collector
 from ovgjax.model import OVGNetConfig
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import goal_tables, text_table
@@ -23,8 +24,15 @@ SPEC = OVGSpec(max_nodes=32, feat_dim=TABLE.dim)
 
 @pytest.fixture(scope="module")
 def stores():
-    episodes, houses, _ = generate_split(PRESETS["tiny"], "train")
-    return {"train": collect(episodes, houses, TABLE, SIM, SPEC, max_steps=48, batch=24)}
+    """Snapshots of the tiny preset's 3 training and 2 validation houses, by one
+    compiled collection rollout."""
+    train, houses, _ = generate_split(PRESETS["tiny"], "train")
+    val, val_houses, _ = generate_split(PRESETS["tiny"], "val")
+    houses.update(val_houses)
+    sim = fit_boxes(SIM, train + val, houses)
+    t = houses[train[0].house_seed].grids.transform
+    run = make_collector(t, TABLE, sim, SPEC, max_steps=48, batch=24, shape=field_shape(train + val, houses))
+    return {"train": run(train, houses)[0], "val": run(val, houses)[0]}
 
 
 def _cfg(steps, **model):
@@ -62,6 +70,32 @@ def test_sweep_member_equals_the_configuration_alone(stores):
     alone, _ = jax.jit(chunk)(init_state(keys[1], cfg, h1), h1, train)
     for a, b in zip(jax.tree_util.tree_leaves(swept.params), jax.tree_util.tree_leaves(alone.params)):
         np.testing.assert_allclose(np.asarray(a)[1], np.asarray(b), rtol=2e-4, atol=2e-6)
+
+
+def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(stores, tmp_path):
+    from ovgjax.train.loop import fit
+
+    hyper = Hyper.default()._replace(learning_rate=jnp.float32(3e-4))  # the paper's alpha = 1, beta = 100
+    _, summary = fit(_cfg(200), hyper, to_device(stores["train"]), GOALS, tmp_path, chunk_steps=100,
+                     val_store=to_device(stores["val"]), quiet=True)
+    val = summary["val"]
+    assert val["snapshots"] > 20
+    # Baselines on the same validation snapshots: the constant fitted to the
+    # training values, and a random pick among the candidates.
+    assert val["loss"] < val["const_loss"], val
+    assert val["nrs"] > val["random_nrs"], val
+    # That constant is the training values' mean, and its loss the paper's loss evaluated directly.
+    from ovgjax.model.ovgnet import loss
+
+    def all_of(store):
+        return snapshot_batch(to_device(store), jnp.arange(store.snapshots.shape[0]), GOALS)
+
+    tb, tv = all_of(stores["train"])
+    c = float(jnp.sum(jnp.where(tb.valid, tv, 0)) / tb.valid.sum())
+    assert val["constant"] == pytest.approx(c, rel=1e-5)
+    batch, v = all_of(stores["val"])
+    direct = loss(jnp.full_like(v, c), v, batch.edges, batch.valid, 1.0, 100.0).total
+    assert val["const_loss"] == pytest.approx(float(direct), rel=1e-4)
 
 
 def test_non_finite_step_keeps_the_state(stores):

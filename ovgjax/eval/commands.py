@@ -6,17 +6,19 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.dataset.collect import fit_boxes
+from ovgjax.dataset.collect import field_shape, fit_boxes
 from ovgjax.eval.evaluate import markdown_report, run_episodes, summarise
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import goal_tables, make_semantic_encoder
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
-from ovgjax.scene.episodes import PRESETS, generate_split
+from ovgjax.scene.episodes import PRESETS, generate_split, interleave
 
 AGENTS = ("ovgnav", "random", "oracle", "commonsense-only", "visual-only", "frontier")
 
@@ -39,26 +41,57 @@ def _value_fn(agent: str, models: dict[str, str | None], goals, transform):
     return ovgnet_values(params, cfg, goals)
 
 
-def make_agent(agent: str, cfg, table, spec: OVGSpec, models: dict[str, str | None]):
-    """``(make_policy(transform), make_inputs(episodes, starts, fields))`` of an agent."""
-    from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
+class AgentInputs(NamedTuple):
+    """NavInputs plus agent int32[], the index of the episode's agent in its
+    group (one compiled program runs several value functions side by side)."""
+
+    goal: jax.Array
+    start: jax.Array
+    field: jax.Array
+    agent: jax.Array
+
+
+def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None], per_agent: int):
+    """``(make_policy(transform), make_inputs(episodes, starts, fields, rows))``
+    of a group of agents run as one program over ``len(group) * per_agent``
+    episodes: row r belongs to agent ``r // per_agent``. The OVG agents
+    differ only in their value function, so each environment computes every
+    member's values and takes its own (OVGNet is ~3% of a GPU step); the
+    frontier explorer is a different policy and runs alone."""
+    from ovgjax.nav.ovgnav import make_ovgnav_policy
 
     encoder = make_semantic_encoder(table)
     goals = goal_tables(table)
 
-    def inputs(episodes, starts, fields):
-        return NavInputs(jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields)
+    def inputs(episodes, starts, fields, rows):
+        return AgentInputs(jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields,
+                           jnp.asarray(np.asarray(rows) // per_agent, jnp.int32))
 
-    if agent == "frontier":
+    if "frontier" in group:
+        if group != ["frontier"]:
+            raise ValueError(f"the frontier explorer runs in a group of its own, not with {group}")
         from ovgjax.nav.frontier import make_frontier_policy
 
         return (lambda t: make_frontier_policy(cfg.camera)), inputs
 
     def policy(t):
-        return make_ovgnav_policy(cfg.camera, encoder, _value_fn(agent, models, goals, t), spec,
-                                  pano_camera=cfg.panorama_view)
+        fns = [_value_fn(agent, models, goals, t) for agent in group]
+
+        def values(ovg, inputs, key):
+            if len(fns) == 1:
+                return fns[0](ovg, inputs, key)
+            return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.agent]
+
+        return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view)
 
     return policy, inputs
+
+
+def agent_groups(agents: list[str]) -> list[list[str]]:
+    """The programs an evaluation compiles: every OVG agent together, the
+    frontier explorer alone."""
+    ovg = [a for a in agents if a != "frontier"]
+    return ([ovg] if ovg else []) + ([["frontier"]] if "frontier" in agents else [])
 
 
 def evaluate_command(argv: list[str]) -> dict:
@@ -95,7 +128,7 @@ def evaluate_command(argv: list[str]) -> dict:
     preset = PRESETS[args.preset]
     episodes, houses, _ = generate_split(preset, args.split)
     if args.max_episodes is not None:
-        episodes = episodes[: args.max_episodes]
+        episodes = interleave(episodes)[: args.max_episodes]  # spread over every house
     cfg = fit_boxes(sim_config(args.small_cameras), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
@@ -104,52 +137,70 @@ def evaluate_command(argv: list[str]) -> dict:
     max_steps = args.max_steps or preset.max_steps
     out = Path(args.out or f"results/eval/{preset.name}")
     out.mkdir(parents=True, exist_ok=True)
-    summaries, timings, per_episode = {}, {}, {}
+    summaries, timings = {}, {}
+    shape = field_shape(episodes, houses)
+    n = len(episodes)
+
+    def write_report(final: bool = True) -> dict:
+        # Written after every program, so a run cut short keeps what it measured.
+        report = markdown_report(summaries)
+        header = (f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
+                  f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n")
+        if final:
+            print(header + report)
+        (out / "report.md").write_text(header + report + "\n")
+        doc = {"preset": args.preset, "split": args.split, "episodes": [e.episode_id for e in episodes],
+               "max_steps": max_steps, "settings": settings, "agents": agents, "summaries": summaries,
+               "timings": timings, "args": vars(args)}
+        (out / "eval.json").write_text(json.dumps(doc, indent=1, default=float))
+        return doc
+
     for setting in settings:
-        for agent in agents:
+        noise = 1.0 if setting == "noisy" else 0.0
+        for group in agent_groups(agents):
             estimator, vo_stats = None, None
             if setting == "noisy":
                 from ovgjax.nav.odometry import make_visual_odometry
 
                 estimator, vo_stats = make_visual_odometry(cfg.camera)
-            name = agent if len(settings) == 1 else f"{agent} ({setting})"
-            make_policy, make_inputs = make_agent(agent, cfg, table, spec, models)
-            bar = Progress(len(episodes), name)
+            names = [a if len(settings) == 1 else f"{a} ({setting})" for a in group]
+            make_policy, make_inputs = make_agents(group, cfg, table, spec, models, n)
+            jobs = [e for _ in group for e in episodes]
+            bar = Progress(len(jobs), ", ".join(names))
             t0 = time.perf_counter()
-            noise = 1.0 if setting == "noisy" else 0.0
-            res = run_episodes(episodes, houses, cfg, make_policy, make_inputs, max_steps, args.batch,
+            batch = min(args.batch, len(jobs))  # no padding beyond one batch
+            res = run_episodes(jobs, houses, cfg, make_policy, make_inputs, max_steps, batch,
                                noise=noise, seed=args.seed, pose_estimator=estimator,
-                               progress=lambda d, t: bar.update(d))
+                               progress=lambda d, t: bar.update(d), shape=shape)
             bar.close()
             dt = time.perf_counter() - t0
             steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum())
-            timings[name] = {"seconds": dt, "env_steps": steps, "env_steps_per_s": steps / dt}
+            timing = {"seconds": dt, "env_steps": steps, "env_steps_per_s": steps / dt, "batch": batch,
+                      "program": names}
             if vo_stats is not None:
-                timings[name]["visual_odometry"] = dict(vo_stats)
+                timing["visual_odometry"] = dict(vo_stats)
                 print(f"  visual odometry: {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
                       f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action")
-            summaries[name] = summarise(res)
-            per_episode[name] = res
-            if args.record and agent != "frontier" and agent in recorded:
-                written = record(episodes[: args.record], houses, cfg, make_policy, make_inputs, max_steps, noise,
-                                 args.seed, setting, out / "recordings", f"{agent}-{setting}")
-                print("  wrote " + ", ".join(str(p) for p in written))
-    report = markdown_report(summaries)
-    header = (f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
-              f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n")
-    print(header + report)
-    (out / "report.md").write_text(header + report + "\n")
-    doc = {"preset": args.preset, "split": args.split, "episodes": [e.episode_id for e in episodes],
-           "max_steps": max_steps, "settings": settings, "agents": agents, "summaries": summaries,
-           "timings": timings, "args": vars(args)}
-    (out / "eval.json").write_text(json.dumps(doc, indent=1, default=float))
-    return doc
+            print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}",
+                  flush=True)
+            for i, (agent, name) in enumerate(zip(group, names)):
+                own = {k: v[i * n : (i + 1) * n] for k, v in res.items()}
+                summaries[name] = summarise(own)
+                timings[name] = timing
+                if args.record and agent != "frontier" and agent in recorded:
+                    one = make_agents([agent], cfg, table, spec, models, args.record)
+                    written = record(episodes[: args.record], houses, cfg, *one, max_steps, noise,
+                                     args.seed, setting, out / "recordings", f"{agent}-{setting}")
+                    print("  wrote " + ", ".join(str(p) for p in written))
+            write_report(final=False)
+    return write_report()
 
 
 def record(episodes, houses, cfg, make_policy, make_inputs, max_steps: int, noise: float, seed: int, setting: str,
            folder: Path, name: str) -> list[Path]:
     """The recorded configuration of the rollout: the same episodes (and
-    seed) again, keeping every step's images and decisions."""
+    seed) again, alone in their batch, keeping every step's images and
+    decisions (an agent's random draws may differ from its scored run's)."""
     from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
 
     estimator = None

@@ -18,7 +18,7 @@ import numpy as np
 
 from ovgjax.benchmark import markdown_table
 from ovgjax.config import GOAL_CATEGORIES
-from ovgjax.dataset.collect import batch_inputs
+from ovgjax.dataset.collect import batch_inputs, field_shape
 from ovgjax.eval.metrics import episode_metrics, field_at, mean_ci
 from ovgjax.eval.rollout import make_rollout
 from ovgjax.scene.episodes import Episode, PreparedHouse
@@ -30,17 +30,22 @@ DISTANCE_BINS = ((0.0, 5.0, "< 5 m"), (5.0, 10.0, "5-10 m"), (10.0, float("inf")
 def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
                  make_policy: Callable[[Any], Any], make_inputs: Callable[[list[Episode], Any, Any], Any],
                  max_steps: int, batch: int, noise: float = 0.0, seed: int = 0, pose_estimator=None,
-                 keep: Callable[[Any], dict] | None = None, trace=None, progress=None) -> dict[str, np.ndarray]:
+                 keep: Callable[[Any], dict] | None = None, trace=None, progress=None,
+                 shape: tuple[int, int] | None = None) -> dict[str, np.ndarray]:
     """Per-episode results of ``episodes`` run with one policy.
 
     Args:
       make_policy: ``transform -> Policy`` (the grid transform of the fields);
-      make_inputs: ``(episodes, starts, fields) -> policy inputs`` of a batch;
+      make_inputs: ``(episodes, starts, fields, rows) -> policy inputs`` of a
+        batch, ``rows`` int[B] the batch's indices into ``episodes`` (the
+        padding repeats the last);
       noise: actuation and depth noise multiplier (0 = clean);
       pose_estimator: passed to the rollout (None = ground-truth pose);
       keep: ``RolloutOutput -> {name: array[B, ...]}`` extra per-episode
         outputs to keep (trajectories for pictures and recordings);
-      trace: passed to the rollout (per-step records for ``keep`` to read).
+      trace: passed to the rollout (per-step records for ``keep`` to read);
+      shape: the geodesic-field shape of every batch (default: all of
+        ``episodes``' houses), so that one compile serves every batch.
 
     Returns:
       dict of arrays over episodes: called_stop, final_dist_m, shortest_m,
@@ -49,14 +54,16 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
     sim = make_sim(cfg)
     t = houses[episodes[0].house_seed].grids.transform
     run = make_rollout(sim, make_policy(t), max_steps, pose_estimator=pose_estimator, trace=trace)
+    shape = shape or field_shape(episodes, houses)
     dist_at = jax.jit(jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m)))
     parts: list[dict[str, np.ndarray]] = []
     for k in range(0, len(episodes), batch):
         chunk = episodes[k : k + batch]
         full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
-        scenes, starts, fields, _ = batch_inputs(full, houses, cfg)
+        rows = np.minimum(np.arange(k, k + batch), len(episodes) - 1)
+        scenes, starts, fields, _ = batch_inputs(full, houses, cfg, shape)
         params = SimParams(jnp.full(batch, noise), jnp.full(batch, noise))
-        out = run(scenes, starts, params, make_inputs(full, starts, fields), jax.random.key(seed + k))
+        out = run(scenes, starts, params, make_inputs(full, starts, fields, rows), jax.random.key(seed + k))
         final = dist_at(fields, out.final.pose[:, :2])
         res = {"called_stop": out.stopped, "final_dist_m": final, "travelled_m": out.travelled_m,
                "stop_step": out.stop_step}

@@ -1,12 +1,12 @@
 """Visual odometry: the agent's pose from its front RGB-D camera alone.
 
 Between consecutive front frames, keypoints (SIFT by default, for its
-sub-pixel positions; ORB as an option) are matched (cross-checked); the
+sub-pixel positions; ORB as an option) are matched (Lowe's ratio test); the
 previous frame's matched keypoints are lifted to 3-D with its depth
 (readings clipped at the range's ends are skipped), and
-``cv2.solvePnPRansac`` (refined with Levenberg-Marquardt on the inliers)
-finds the camera motion
-that projects them onto the current frame's keypoints. The planar part of
+``cv2.solvePnPRansac`` (AP3P minimal sets, refined with Levenberg-Marquardt
+on the inliers) finds the camera motion that projects them onto the current
+frame's keypoints. The planar part of
 that motion (forward, left, yaw) is accumulated from the start pose. When a
 pair gives too few inliers (a blank wall, a view too close to see) or a
 motion no single action can make, the step falls
@@ -14,12 +14,14 @@ back to the nominal motion of the action taken (dead reckoning), and the
 fallback is counted.
 
 It runs on the host (OpenCV): one ``jax.pure_callback`` per rollout step
-handles the whole batch, so the rest of the loop stays one batched program.
+handles the whole batch, its frame pairs spread over threads, so the rest of
+the loop stays one batched program.
 The time spent in it is accumulated in the returned ``stats``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 
@@ -32,6 +34,11 @@ from ovgjax.eval.rollout import PoseEstimator
 from ovgjax.sim.render import CameraSpec
 
 MIN_INLIERS = 8
+RATIO = 0.8  # Lowe's ratio for a keypoint match
+
+
+def _digest(frame: np.ndarray) -> bytes:
+    return hashlib.blake2b(np.ascontiguousarray(frame).tobytes(), digest_size=16).digest()
 
 
 def _nominal(action: int) -> np.ndarray:
@@ -56,10 +63,10 @@ class _Keypoints:
             patch = int(max(7, min(31, small // 4)))
             self.features = cv2.ORB_create(nfeatures=500, scaleFactor=1.2, nlevels=4, edgeThreshold=patch,
                                            patchSize=patch, fastThreshold=10)
-            self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+            self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         elif kind == "sift":
             self.features = cv2.SIFT_create(nfeatures=500, contrastThreshold=0.02)
-            self.matcher = cv2.BFMatcher(cv2.NORM_L2, crossCheck=True)
+            self.matcher = cv2.BFMatcher(cv2.NORM_L2)
         else:
             raise ValueError(f"keypoints must be 'orb' or 'sift', got {kind!r}")
         self.near, self.far = camera.min_depth_m + 1e-3, camera.max_depth_m - 1e-3
@@ -67,16 +74,21 @@ class _Keypoints:
         # OpenCV puts pixel centres at integers; the renderer at half-integers.
         self.k = np.array([[f, 0.0, 0.5 * camera.width - 0.5], [0.0, f, 0.5 * camera.height - 0.5], [0, 0, 1]])
 
-    def relative(self, rgb0, depth0, rgb1) -> tuple[np.ndarray, int]:
-        """(forward, left, yaw) of frame 1's camera in frame 0's, and the inlier count."""
+    def detect(self, rgb) -> tuple:
+        """(keypoints, descriptors) of an RGB frame."""
+        return self.features.detectAndCompute(self.cv2.cvtColor(rgb, self.cv2.COLOR_RGB2GRAY), None)
+
+    def relative(self, feats0, depth0, feats1) -> tuple[np.ndarray, int]:
+        """(forward, left, yaw) of frame 1's camera in frame 0's, and the inlier
+        count, from the frames' ``detect`` results and frame 0's depth."""
         cv2 = self.cv2
-        g0 = cv2.cvtColor(rgb0, cv2.COLOR_RGB2GRAY)
-        g1 = cv2.cvtColor(rgb1, cv2.COLOR_RGB2GRAY)
-        kp0, d0 = self.features.detectAndCompute(g0, None)
-        kp1, d1 = self.features.detectAndCompute(g1, None)
+        (kp0, d0), (kp1, d1) = feats0, feats1
         if d0 is None or d1 is None or len(kp0) < MIN_INLIERS or len(kp1) < MIN_INLIERS:
             return np.zeros(3), 0
-        matches = self.matcher.match(d0, d1)
+        # Lowe's ratio test: the procedural textures repeat, and ambiguous
+        # matches would make RANSAC run its whole budget.
+        matches = [a[0] for a in self.matcher.knnMatch(d0, d1, k=2)
+                   if len(a) == 2 and a[0].distance < RATIO * a[1].distance]
         obj, img = [], []
         h, w = depth0.shape
         for m in matches:
@@ -92,7 +104,7 @@ class _Keypoints:
         obj, img = np.array(obj, np.float64), np.array(img, np.float64)
         ok, rvec, tvec, inliers = cv2.solvePnPRansac(obj, img, self.k, None, iterationsCount=500,
                                                      reprojectionError=1.5, confidence=0.999,
-                                                     flags=cv2.SOLVEPNP_ITERATIVE)
+                                                     flags=cv2.SOLVEPNP_AP3P)
         if not ok or inliers is None or len(inliers) < MIN_INLIERS:
             return np.zeros(3), 0
         inl = inliers.reshape(-1)
@@ -108,30 +120,57 @@ class _Keypoints:
         return rel, int(len(inliers))
 
 
-def make_visual_odometry(camera: CameraSpec, keypoints: str = "sift") -> tuple[PoseEstimator, dict]:
+def make_visual_odometry(camera: CameraSpec, keypoints: str = "sift",
+                         threads: int | None = None) -> tuple[PoseEstimator, dict]:
     """(estimator for ``make_rollout``, stats dict: calls, frames, fallbacks, seconds).
 
     Args:
       keypoints: ``"sift"`` (sub-pixel keypoints; the default) or ``"orb"``.
+      threads: host threads over the batch's frame pairs (OpenCV releases the
+        GIL); default: every core. Each thread has its own detector, and
+        each pair's result does not depend on the thread count.
     """
-    stats = {"calls": 0, "frames": 0, "fallbacks": 0, "seconds": 0.0}
-    orb = None
+    import os
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    stats = {"calls": 0, "frames": 0, "fallbacks": 0, "seconds": 0.0, "threads": threads or os.cpu_count() or 1}
+    local = threading.local()
+    pool = None
+    # Environment i's current frame is its previous frame at the next step:
+    # its keypoints are kept, keyed by the frame's digest (a memo, so a new
+    # episode in slot i simply misses).
+    last_feats: dict[int, tuple[bytes, tuple]] = {}
+
+    def pair(i, rgb0, depth0, rgb1):
+        if not hasattr(local, "kp"):
+            local.kp = _Keypoints(camera, keypoints)
+        kp = local.kp
+        hit = last_feats.get(i)
+        feats0 = hit[1] if hit is not None and hit[0] == _digest(rgb0) else kp.detect(rgb0)
+        feats1 = kp.detect(rgb1)
+        last_feats[i] = (_digest(rgb1), feats1)
+        return kp.relative(feats0, depth0, feats1)
 
     def host(rgb0, depth0, rgb1, last):
-        nonlocal orb
+        nonlocal pool
         t0 = time.perf_counter()
-        orb = orb or _Keypoints(camera, keypoints)
+        if pool is None:
+            if stats["threads"] > 1:
+                import cv2
+
+                cv2.setNumThreads(1)  # parallel over pairs, not inside one
+            pool = ThreadPoolExecutor(stats["threads"])
+        rgb0, depth0, rgb1, last = (np.asarray(x) for x in (rgb0, depth0, rgb1, last))
+        moving = [i for i in range(rgb0.shape[0]) if int(last[i]) != ACTIONS.stop]
+        results = pool.map(lambda i: pair(i, rgb0[i], depth0[i], rgb1[i]), moving)
         out = np.zeros((rgb0.shape[0], 3), np.float32)
-        for i in range(rgb0.shape[0]):
-            a = int(last[i])
-            if a == ACTIONS.stop:
-                continue
-            rel, inliers = orb.relative(np.asarray(rgb0[i]), np.asarray(depth0[i]), np.asarray(rgb1[i]))
+        for i, (rel, inliers) in zip(moving, results):
             if inliers < MIN_INLIERS:
-                rel = _nominal(a)
+                rel = _nominal(int(last[i]))
                 stats["fallbacks"] += 1
             out[i] = rel
-            stats["frames"] += 1
+        stats["frames"] += len(moving)
         stats["calls"] += 1
         stats["seconds"] += time.perf_counter() - t0
         return out

@@ -150,25 +150,44 @@ def node_features(ovg: OVG, goals: GoalTables, goal: jax.Array, per_phrase: bool
 
 
 def object_values(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], cell_size_m: float,
-                  start_pose: jax.Array, d_max_m: float = OBJECT_VALUE.d_max_m) -> jax.Array:
+                  start_pose: jax.Array, d_max_m: float = OBJECT_VALUE.d_max_m,
+                  snap_m: float = OBJECT_VALUE.snap_m) -> jax.Array:
     """Oracle object values v(n) = max(1 - d_geo / d_max, 0), float32[N].
 
+    d_geo is read at the navigable cell nearest to the node within ``snap_m``
+    (Chebyshev; of equally near cells, the smallest d_geo): a visited node can sit on a cell that rasterisation marked
+    blocked (the base touches a wall) and a placeholder 1 m out can fall on
+    furniture; their geodesic distance is that of the free space beside them,
+    not "unreachable".
+
     Args:
-      field: float32[H, W] geodesic distance to the goal's success region.
+      field: float32[H, W] geodesic distance to the goal's success region
+        (+inf where blocked or unreachable).
       origin_xy, cell_size_m: the field's grid transform (static).
       start_pose: float32[3] world pose of the start frame (node positions are
         relative to it).
 
-    Padding nodes, nodes off the grid and unreachable nodes get 0.
+    Padding nodes, nodes off the grid and nodes with no reachable cell within
+    ``snap_m`` get 0.
     """
     world = start_frame_to_world(ovg.pos, start_pose)
-    col = jnp.floor((world[:, 0] - origin_xy[0]) / cell_size_m).astype(jnp.int32)
-    row = jnp.floor((world[:, 1] - origin_xy[1]) / cell_size_m).astype(jnp.int32)
+    u = (world[:, 0] - origin_xy[0]) / cell_size_m  # continuous column
+    w_ = (world[:, 1] - origin_xy[1]) / cell_size_m  # continuous row
+    col, row = jnp.floor(u).astype(jnp.int32), jnp.floor(w_).astype(jnp.int32)
     h, w = field.shape
-    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-    d = field[jnp.clip(row, 0, h - 1), jnp.clip(col, 0, w - 1)]
-    v = jnp.maximum(1.0 - d / d_max_m, 0.0)
-    return jnp.where(ovg.valid & inside & jnp.isfinite(d), v, 0.0)
+    k = int(round(snap_m / cell_size_m))
+    offs = jnp.arange(-k, k + 1)
+    rr = row[:, None, None] + offs[None, :, None]  # [N, 2k+1, 1]
+    cc = col[:, None, None] + offs[None, None, :]  # [N, 1, 2k+1]
+    inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    d = jnp.where(inside, field[jnp.clip(rr, 0, h - 1), jnp.clip(cc, 0, w - 1)], jnp.inf)
+    # Squared distance from the node to each cell's centre; only finite cells count.
+    gap = (rr + 0.5 - w_[:, None, None]) ** 2 + (cc + 0.5 - u[:, None, None]) ** 2
+    gap = jnp.where(jnp.isfinite(d), gap, jnp.inf)
+    closest = gap == jnp.min(gap, axis=(1, 2), keepdims=True)
+    nearest = jnp.min(jnp.where(closest, d, jnp.inf), axis=(1, 2))  # ties: the smaller distance
+    v = jnp.maximum(1.0 - nearest / d_max_m, 0.0)
+    return jnp.where(ovg.valid & jnp.isfinite(nearest), v, 0.0)
 
 
 class Detection(NamedTuple):

@@ -257,3 +257,16 @@ def generate_split(preset: Preset, split: str, progress=None) -> tuple[list[Epis
              "houses_per_s": len(seeds) / max(t_house, 1e-9),
              "houses_per_s_with_fields": len(seeds) / max(t_house + t_field, 1e-9)}
     return episodes, houses, stats
+
+
+def interleave(episodes: list[Episode]) -> list[Episode]:
+    """``episodes`` reordered round-robin over their houses (each house's own
+    order kept), so that any prefix of the list spreads over every house."""
+    by_house: dict[int, list[Episode]] = {}
+    for e in episodes:
+        by_house.setdefault(e.house_seed, []).append(e)
+    queues = list(by_house.values())
+    out: list[Episode] = []
+    for k in range(max((len(q) for q in queues), default=0)):
+        out += [q[k] for q in queues if k < len(q)]
+    return out

@@ -80,7 +80,8 @@ def train(argv: list[str]) -> dict:
     save_model(out, state.params, model)
     val = summary.get("val", {})
     print(f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', float('nan')):.4f}; "
-          f"val loss {val.get('loss', float('nan')):.4f}, NRS {val.get('nrs', float('nan')):.3f}, "
+          f"val loss {val.get('loss', float('nan')):.4f} (a constant: {val.get('const_loss', float('nan')):.4f}), "
+          f"NRS {val.get('nrs', float('nan')):.3f} (random: {val.get('random_nrs', float('nan')):.3f}), "
           f"ESA {val.get('esa', float('nan')):.3f}, MDT {val.get('mdt_m', float('nan')):.2f} m -> {out}")
     return summary
 
@@ -108,7 +109,7 @@ def sweep(argv: list[str]) -> dict:
     if args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
     from ovgjax.progress import Progress
-    from ovgjax.train.loop import evaluate
+    from ovgjax.train.loop import evaluate, mean_value
     from ovgjax.train.trainer import init_state, make_train_chunk
 
     data = Path(args.data)
@@ -128,10 +129,11 @@ def sweep(argv: list[str]) -> dict:
         bar.update(k + 1, f"mean loss {float(jnp.mean(m.loss)):.4f}")
     bar.close()
     rows = []
+    constant = mean_value(train_dev, goals)
     for i, (lr, beta, seed) in enumerate(grid):
         params = jax.tree_util.tree_map(lambda x, i=i: x[i], states.params)
         # Validation with the paper's loss weights, so configurations compare.
-        val = evaluate(params, cfg, val_dev, goals, Hyper.default())
+        val = evaluate(params, cfg, val_dev, goals, Hyper.default(), constant=constant)
         rows.append({"lr": lr, "beta": beta, "seed": seed, **val})
     best = max(rows, key=lambda r: r["nrs"])
     from ovgjax.benchmark import markdown_table
@@ -139,7 +141,8 @@ def sweep(argv: list[str]) -> dict:
     print(markdown_table(["lr", "beta", "seed", "val loss", "NRS", "ESA", "MDT m"],
                          [[r["lr"], r["beta"], r["seed"], r["loss"], r["nrs"], r["esa"], r["mdt_m"]] for r in rows]))
     print(f"best by validation NRS: lr {best['lr']}, beta {best['beta']}, seed {best['seed']} "
-          f"(NRS {best['nrs']:.3f}, val loss {best['loss']:.4f})")
+          f"(NRS {best['nrs']:.3f}, val loss {best['loss']:.4f}); on the same snapshots a constant prediction's "
+          f"loss is {best['const_loss']:.4f} and a random choice's NRS {best['random_nrs']:.3f}")
     out = Path(args.out or f"results/sweep/{data.name}")
     out.mkdir(parents=True, exist_ok=True)
     doc = {"configs": rows, "best": best, "steps": args.steps}

@@ -22,11 +22,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.dataset.snapshots import TrajectoryStore
-from ovgjax.model.ovgnet import loss
+from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
-from ovgjax.train.metrics import ovgnet_metrics, summarise
+from ovgjax.train.metrics import ovgnet_metrics, random_nrs, summarise
 from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, make_train_chunk, predict
 
 CHECKPOINT = "checkpoint.npz"
@@ -63,19 +62,56 @@ def load_checkpoint(path: str | Path, like: TrainState) -> TrainState:
     return state._replace(key=jax.random.wrap_key_data(state.key))
 
 
-def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, hyper: Hyper,
-             batch: int = 256) -> dict[str, float]:
-    """Validation loss and NRS / ESA / MDT over every snapshot of ``store``."""
+def mean_value(store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4096) -> float:
+    """The mean object value of the valid nodes of ``store``'s snapshots (of
+    an evenly spaced subset of at most ``max_snapshots``): the prediction of
+    a constant model fitted to them."""
     n = store.snapshots.shape[0]
-    totals, parts = [], []
+    idx = jnp.asarray(np.unique(np.linspace(0, n - 1, min(n, max_snapshots)).astype(np.int64)))
+    total = count = 0.0
+    for s in range(0, idx.shape[0], 256):
+        b, v = snapshot_batch(store, idx[s : s + 256], goals)
+        total += float(jnp.where(b.valid, v, 0).sum())
+        count += float(b.valid.sum())
+    return total / max(count, 1.0)
+
+
+def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, hyper: Hyper,
+             batch: int = 256, constant: float | None = None) -> dict[str, float]:
+    """Validation loss and NRS / ESA / MDT over every snapshot of ``store``,
+    with the baselines a model must beat: ``const_loss``, the loss of the
+    constant prediction ``constant`` (default: the mean value of ``store``'s
+    own valid nodes, the best constant), and ``random_nrs``, a random
+    candidate's expected NRS. Losses are means over every valid node and
+    real edge of ``store``; a constant c scores alpha * mean (c - v)^2 plus
+    beta * the mean squared value difference across edges."""
+    n = store.snapshots.shape[0]
+    parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
+    rand, has = [], []
     for s in range(0, n, batch):
         idx = jnp.arange(s, min(s + batch, n))
         v_hat, v, b = predict(params, cfg, store, goals, idx)
-        totals.append((float(loss(v_hat, v, b.edges, b.valid, hyper.alpha, hyper.beta).total), len(idx)))
-        parts.append(ovgnet_metrics(v_hat, v, b))
+        real = (b.edges > 0) & b.valid[..., :, None] & b.valid[..., None, :]
+        dv = v[..., :, None] - v[..., None, :]
+        dh = v_hat[..., :, None] - v_hat[..., None, :]
+        sums += np.array([jnp.where(b.valid, (v_hat - v) ** 2, 0).sum(), b.valid.sum(), jnp.where(b.valid, v, 0).sum(),
+                          jnp.where(b.valid, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
+                          jnp.where(real, dv**2, 0).sum()], np.float64)
+        m = ovgnet_metrics(v_hat, v, b)
+        parts.append(m)
+        rand.append(np.asarray(random_nrs(b, v)))
+        has.append(np.asarray(m.has_candidate))
     merged = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
     out = summarise(merged)
-    out["loss"] = sum(t * k for t, k in totals) / max(n, 1)
+    err2, nodes, v1, v2, adj, edges, dv2 = sums
+    nodes, edges = max(nodes, 1.0), max(edges, 1.0)
+    alpha, beta = float(hyper.alpha), float(hyper.beta)
+    out["loss"] = alpha * err2 / nodes + beta * adj / edges
+    c = v1 / nodes if constant is None else constant
+    out["const_loss"] = alpha * (v2 / nodes - 2 * c * v1 / nodes + c * c) + beta * dv2 / edges
+    out["constant"] = c
+    rand, has = np.concatenate(rand), np.concatenate(has)
+    out["random_nrs"] = float(rand[has].mean()) if has.any() else 0.0
     return out
 
 
@@ -100,6 +136,8 @@ def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTable
     if ckpt.is_file():
         state = load_checkpoint(ckpt, state)
     chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
+    # The constant baseline of validation is fitted to the training set.
+    constant = None if val_store is None else mean_value(store, goals)
     n_chunks = cfg.total_steps // chunk_steps
     done = int(state.step) // chunk_steps
     bar = None if quiet else Progress(n_chunks, "train")
@@ -119,7 +157,7 @@ def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTable
             row = {"step": int(state.step), "loss": float(np.mean(m.loss)), "l2": float(np.mean(m.l2)),
                    "adj": float(np.mean(m.adj)), "graphs_per_s": chunk_steps * cfg.batch_size / dt}
             if val_store is not None:
-                row["val"] = evaluate(state.params, cfg, val_store, goals, hyper)
+                row["val"] = evaluate(state.params, cfg, val_store, goals, hyper, constant=constant)
             log.write(json.dumps(row) + "\n")
             log.flush()
             if (k + 1) % checkpoint_every == 0 or k + 1 == last:
