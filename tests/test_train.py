@@ -7,8 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.dataset import naive_snapshot_bytes, nbytes, snapshot_batch, to_device
-from ovgjax.dataset.collect import field_shape, fit_boxes, make_collector
+from ovgjax.dataset import fitted_collector, naive_snapshot_bytes, nbytes, snapshot_batch, to_device
 from ovgjax.model import OVGNetConfig
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import goal_tables, text_table
@@ -29,9 +28,7 @@ def stores():
     train, houses, _ = generate_split(PRESETS["tiny"], "train")
     val, val_houses, _ = generate_split(PRESETS["tiny"], "val")
     houses.update(val_houses)
-    sim = fit_boxes(SIM, train + val, houses)
-    t = houses[train[0].house_seed].grids.transform
-    run = make_collector(t, TABLE, sim, SPEC, max_steps=48, batch=24, shape=field_shape(train + val, houses))
+    run = fitted_collector(train + val, houses, TABLE, SIM, SPEC, max_steps=48, batch=24)
     return {"train": run(train, houses)[0], "val": run(val, houses)[0]}
 
 

@@ -97,9 +97,11 @@ def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, m
     return collect
 
 
-def collect(episodes: list[Episode], houses: dict[int, PreparedHouse], table: TextTable, cfg: SimConfig,
-            spec: OVGSpec, max_steps: int, batch: int = 16, seed: int = 0, progress=None) -> TrajectoryStore:
-    """OVGs of every episode, grown by the oracle, as a TrajectoryStore."""
+def fitted_collector(episodes: list[Episode], houses: dict[int, PreparedHouse], table: TextTable, cfg: SimConfig,
+                     spec: OVGSpec, max_steps: int, batch: int, seed: int = 0):
+    """:func:`make_collector` with box slots, field shape and grid transform
+    fitted to every house of ``episodes`` (pass all the splits that will be
+    collected, so that one compile serves them all)."""
     t = houses[episodes[0].house_seed].grids.transform
-    run = make_collector(t, table, cfg, spec, max_steps, batch, field_shape(episodes, houses), seed)
-    return run(episodes, houses, progress)[0]
+    return make_collector(t, table, fit_boxes(cfg, episodes, houses), spec, max_steps, batch,
+                          field_shape(episodes, houses), seed)

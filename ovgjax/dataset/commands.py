@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from ovgjax.config import ACTIONS
-from ovgjax.dataset.collect import field_shape, fit_boxes, make_collector
+from ovgjax.dataset.collect import fit_boxes, fitted_collector
 from ovgjax.dataset.snapshots import nbytes
 from ovgjax.dataset.storage import save_store
 from ovgjax.ovg.graph import OVGSpec
@@ -77,8 +77,7 @@ def generate_ovgs(argv: list[str]) -> dict:
     chosen = {k: eps[: args.max_episodes] for k, (eps, _) in splits.items()}
     cfg = fit_boxes(sim_config(args.small_cameras), every, every_house)
     steps = step_budget([e for eps in chosen.values() for e in eps], preset.max_steps)
-    transform = every_house[every[0].house_seed].grids.transform
-    collect = make_collector(transform, table, cfg, spec, steps, args.batch, field_shape(every, every_house))
+    collect = fitted_collector(every, every_house, table, cfg, spec, steps, args.batch)
     report = {"preset": preset.name, "small_cameras": args.small_cameras, "batch": args.batch,
               "rollout_steps": steps, "time_budget_s": args.time_budget, "splits": {}}
     for split, (episodes, houses) in splits.items():

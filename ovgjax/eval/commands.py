@@ -77,11 +77,10 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
     def policy(t):
         fns = [_value_fn(agent, models, goals, t) for agent in group]
 
-        def values(ovg, inputs, key):
-            if len(fns) == 1:
-                return fns[0](ovg, inputs, key)
+        def each_agents_own(ovg, inputs, key):
             return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.agent]
 
+        values = fns[0] if len(fns) == 1 else each_agents_own
         return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view)
 
     return policy, inputs

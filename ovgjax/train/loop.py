@@ -87,20 +87,20 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     beta * the mean squared value difference across edges."""
     n = store.snapshots.shape[0]
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
-    rand, has = [], []
+    rand = []
     for s in range(0, n, batch):
         idx = jnp.arange(s, min(s + batch, n))
         v_hat, v, b = predict(params, cfg, store, goals, idx)
         real = (b.edges > 0) & b.valid[..., :, None] & b.valid[..., None, :]
         dv = v[..., :, None] - v[..., None, :]
         dh = v_hat[..., :, None] - v_hat[..., None, :]
-        sums += np.array([jnp.where(b.valid, (v_hat - v) ** 2, 0).sum(), b.valid.sum(), jnp.where(b.valid, v, 0).sum(),
-                          jnp.where(b.valid, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
-                          jnp.where(real, dv**2, 0).sum()], np.float64)
+        sums += np.asarray(jnp.stack([
+            jnp.where(b.valid, (v_hat - v) ** 2, 0).sum(), b.valid.sum(), jnp.where(b.valid, v, 0).sum(),
+            jnp.where(b.valid, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
+            jnp.where(real, dv**2, 0).sum()]), np.float64)  # one transfer a batch
         m = ovgnet_metrics(v_hat, v, b)
         parts.append(m)
         rand.append(np.asarray(random_nrs(b, v)))
-        has.append(np.asarray(m.has_candidate))
     merged = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
     out = summarise(merged)
     err2, nodes, v1, v2, adj, edges, dv2 = sums
@@ -110,7 +110,7 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     c = v1 / nodes if constant is None else constant
     out["const_loss"] = alpha * (v2 / nodes - 2 * c * v1 / nodes + c * c) + beta * dv2 / edges
     out["constant"] = c
-    rand, has = np.concatenate(rand), np.concatenate(has)
+    rand, has = np.concatenate(rand), np.asarray(merged.has_candidate)
     out["random_nrs"] = float(rand[has].mean()) if has.any() else 0.0
     return out
 
