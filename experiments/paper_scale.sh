@@ -7,7 +7,8 @@
 #   experiments/paper_scale.sh DIR [generate] [train] [ablations] [eval-clean] [eval-noisy]
 #
 # Sizes come from the environment (defaults in brackets): GEN_S [300] seconds
-# of collection, GEN_BATCH [512] episodes per rollout, EPOCHS [8] passes over
+# of collection, GEN_EPISODES [all] at most this many episodes per split,
+# GEN_BATCH [512] episodes per rollout, EPOCHS [8] passes over
 # the collected snapshots (at least MIN_STEPS [500] steps of batch 512),
 # EVAL_EPISODES [110] validation episodes (spread over the houses),
 # EVAL_BATCH [275] environments per evaluation rollout, MAX_STEPS [500].
@@ -52,7 +53,7 @@ for stage in $stages; do
   case $stage in
     generate)
       ovgjax generate ovgs --preset mp3d-like --batch "${GEN_BATCH:-512}" --time-budget "${GEN_S:-300}" \
-        --out "$dir/ovgs" > "$dir/generate.log" 2>&1
+        ${GEN_EPISODES:+--max-episodes "$GEN_EPISODES"} --out "$dir/ovgs" > "$dir/generate.log" 2>&1
       echo "generate rc $?"
       grep -E "^(train|val):|^houses" "$dir/generate.log" ;;
     train) train_one ovgnet ;;
