@@ -6,6 +6,9 @@
 #
 #   experiments/paper_scale.sh DIR [generate] [train] [ablations] [eval-clean] [eval-noisy]
 #
+# (`ablations` is the stages `commonsense-only` and `visual-only`, which can
+# also be run alone, e.g. as concurrent processes on one card.)
+#
 # Sizes come from the environment (defaults in brackets): GEN_S [300] seconds
 # of collection, GEN_EPISODES [all] at most this many episodes per split,
 # GEN_BATCH [512] episodes per rollout, EPOCHS [8] passes over
@@ -60,6 +63,8 @@ for stage in $stages; do
     ablations)
       train_one commonsense-only --no-visual
       train_one visual-only --no-commonsense ;;
+    commonsense-only) train_one commonsense-only --no-visual ;;
+    visual-only) train_one visual-only --no-commonsense ;;
     eval-clean) evaluate clean ;;
     eval-noisy) evaluate noisy ;;
     *) echo "unknown stage $stage"; exit 2 ;;
