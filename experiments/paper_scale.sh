@@ -13,8 +13,8 @@
 # of collection, GEN_EPISODES [all] at most this many episodes per split,
 # GEN_BATCH [512] episodes per rollout, EPOCHS [8] passes over
 # the collected snapshots (at least MIN_STEPS [500] steps of batch 512),
-# EVAL_EPISODES [110] validation episodes (spread over the houses),
-# EVAL_BATCH [275] environments per evaluation rollout, MAX_STEPS [500].
+# EVAL_EPISODES [44] validation episodes (spread over the houses),
+# EVAL_BATCH [220] environments per evaluation rollout, MAX_STEPS [500].
 # Logs and reports stay under DIR; `ovgjax` is `python3 -m ovgjax.cli`.
 set -uo pipefail
 dir=${1:?usage: paper_scale.sh DIR STAGE...}
@@ -45,8 +45,8 @@ train_one() {  # name, extra flags
 evaluate() {  # setting
   ovgjax eval --preset mp3d-like --agents ovgnav,random,oracle,commonsense-only,visual-only,frontier \
     --model "$dir/train/ovgnet" --model-commonsense-only "$dir/train/commonsense-only" \
-    --model-visual-only "$dir/train/visual-only" --settings "$1" --max-episodes "${EVAL_EPISODES:-110}" \
-    --batch "${EVAL_BATCH:-275}" --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$1" > "$dir/eval-$1.log" 2>&1
+    --model-visual-only "$dir/train/visual-only" --settings "$1" --max-episodes "${EVAL_EPISODES:-44}" \
+    --batch "${EVAL_BATCH:-220}" --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$1" > "$dir/eval-$1.log" 2>&1
   echo "eval $1 rc $?"
   sed -n '/^mp3d-like/,$p' "$dir/eval-$1.log"
 }

@@ -210,11 +210,37 @@ def test_run_episodes_keeps_batches_and_order():
     eps = episodes[:3]
     # A policy that stops at once: final distance = the start's, travelled 0.
     stop = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s, jnp.int32(ACTIONS.stop)))
+    prefixes = []
     res = run_episodes(eps, houses, dataclasses.replace(CFG), lambda t: stop,
-                       lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32), max_steps=3, batch=2)
+                       lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32), max_steps=3, batch=2,
+                       each_batch=prefixes.append)
     assert res["called_stop"].tolist() == [True] * 3
+    # After each batch, the results so far: a prefix of the final ones.
+    assert [len(p["goal"]) for p in prefixes] == [2, 3]
+    for p in prefixes:
+        for k, v in p.items():
+            np.testing.assert_array_equal(v, res[k][: len(v)])
     np.testing.assert_allclose(res["final_dist_m"], [e.geodesic_distance_m for e in eps], atol=0.15)
     assert (res["travelled_m"] == 0).all() and res["goal"].tolist() == [e.goal_category for e in eps]
+
+
+def test_agent_groups_lay_jobs_out_episode_by_episode():
+    from ovgjax.eval.commands import agent_groups, make_agents, per_agent
+    from ovgjax.perception.text import text_table
+
+    assert agent_groups(["ovgnav", "frontier", "random"]) == [["ovgnav", "random"], ["frontier"]]
+    table = text_table()
+    episodes, _, _ = generate_split(PRESETS["tiny"], "val")
+    group = ["random", "oracle", "ovgnav"]
+    jobs = [e for e in episodes[:4] for _ in group]
+    _, inputs = make_agents(group, CFG, table, OVGSpec(max_nodes=8, feat_dim=table.dim), {"ovgnav": None})
+    agent = np.asarray(inputs(jobs, None, None, np.arange(len(jobs))).agent)
+    assert agent.tolist() == [0, 1, 2] * 4
+    # Each agent's rows are the episodes in order; a cut-short run keeps whole episodes.
+    res = {"goal": np.repeat(np.arange(4), 3), "job": np.arange(12)}
+    mine = per_agent(res, 3, 2)
+    assert [m["goal"].tolist() for m in mine] == [[0, 1]] * 3
+    assert [m["job"].tolist() for m in mine] == [[0, 3], [1, 4], [2, 5]]
 
 
 def test_panorama_candidates_appear_in_open_directions_only():

@@ -51,10 +51,11 @@ class AgentInputs(NamedTuple):
     agent: jax.Array
 
 
-def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None], per_agent: int):
+def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None]):
     """``(make_policy(transform), make_inputs(episodes, starts, fields, rows))``
-    of a group of agents run as one program over ``len(group) * per_agent``
-    episodes: row r belongs to agent ``r // per_agent``. The OVG agents
+    of a group of agents run as one program over jobs laid out episode by
+    episode: row r belongs to agent ``r % len(group)``, so every batch holds
+    all the agents on the same episodes. The OVG agents
     differ only in their value function, so each environment computes every
     member's values and takes its own (OVGNet is ~3% of a GPU step); the
     frontier explorer is a different policy and runs alone."""
@@ -65,7 +66,7 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
 
     def inputs(episodes, starts, fields, rows):
         return AgentInputs(jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields,
-                           jnp.asarray(np.asarray(rows) // per_agent, jnp.int32))
+                           jnp.asarray(np.asarray(rows) % len(group), jnp.int32))
 
     if "frontier" in group:
         if group != ["frontier"]:
@@ -84,6 +85,12 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
         return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view)
 
     return policy, inputs
+
+
+def per_agent(res: dict[str, np.ndarray], group_size: int, episodes: int) -> list[dict[str, np.ndarray]]:
+    """Each agent's results on the first ``episodes`` episodes of a group's
+    episode-major jobs (agent i has rows i, i + G, i + 2G, ...)."""
+    return [{k: v[: episodes * group_size][i::group_size] for k, v in res.items()} for i in range(group_size)]
 
 
 def agent_groups(agents: list[str]) -> list[list[str]]:
@@ -136,23 +143,34 @@ def evaluate_command(argv: list[str]) -> dict:
     max_steps = args.max_steps or preset.max_steps
     out = Path(args.out or f"results/eval/{preset.name}")
     out.mkdir(parents=True, exist_ok=True)
-    summaries, timings = {}, {}
+    summaries, timings, so_far = {}, {}, {}
     shape = field_shape(episodes, houses)
     n = len(episodes)
 
     def write_report(final: bool = True) -> dict:
-        # Written after every program, so a run cut short keeps what it measured.
+        # Written after every batch, so a run cut short keeps what it measured.
         report = markdown_report(summaries)
         header = (f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
                   f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n")
+        if so_far:
+            header += ("Incomplete (still running or cut short): " + "; ".join(f"{k}: the first {v} of {n} episodes" for k, v in so_far.items())
+                       + " (the same episodes for every agent of a program).\n\n")
         if final:
             print(header + report)
         (out / "report.md").write_text(header + report + "\n")
         doc = {"preset": args.preset, "split": args.split, "episodes": [e.episode_id for e in episodes],
                "max_steps": max_steps, "settings": settings, "agents": agents, "summaries": summaries,
-               "timings": timings, "args": vars(args)}
+               "timings": timings, "incomplete": so_far, "args": vars(args)}
         (out / "eval.json").write_text(json.dumps(doc, indent=1, default=float))
         return doc
+
+    def keep_agents(res: dict[str, np.ndarray], names: list[str], done: int) -> None:
+        for name, own in zip(names, per_agent(res, len(names), done)):
+            summaries[name] = summarise(own)
+            if done < n:
+                so_far[name] = done
+            else:
+                so_far.pop(name, None)
 
     for setting in settings:
         noise = 1.0 if setting == "noisy" else 0.0
@@ -163,14 +181,21 @@ def evaluate_command(argv: list[str]) -> dict:
 
                 estimator, vo_stats = make_visual_odometry(cfg.camera)
             names = [a if len(settings) == 1 else f"{a} ({setting})" for a in group]
-            make_policy, make_inputs = make_agents(group, cfg, table, spec, models, n)
-            jobs = [e for _ in group for e in episodes]
+            make_policy, make_inputs = make_agents(group, cfg, table, spec, models)
+            jobs = [e for e in episodes for _ in group]
             bar = Progress(len(jobs), ", ".join(names))
             t0 = time.perf_counter()
             batch = min(args.batch, len(jobs))  # no padding beyond one batch
+
+            def each_batch(res, names=names):
+                done = len(res["called_stop"]) // len(names)
+                if 0 < done < n:
+                    keep_agents(res, names, done)
+                    write_report(final=False)
+
             res = run_episodes(jobs, houses, cfg, make_policy, make_inputs, max_steps, batch,
                                noise=noise, seed=args.seed, pose_estimator=estimator,
-                               progress=lambda d, t: bar.update(d), shape=shape)
+                               progress=lambda d, t: bar.update(d), shape=shape, each_batch=each_batch)
             bar.close()
             dt = time.perf_counter() - t0
             steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum())
@@ -182,12 +207,11 @@ def evaluate_command(argv: list[str]) -> dict:
                       f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action")
             print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}",
                   flush=True)
-            for i, (agent, name) in enumerate(zip(group, names)):
-                own = {k: v[i * n : (i + 1) * n] for k, v in res.items()}
-                summaries[name] = summarise(own)
+            keep_agents(res, names, n)
+            for agent, name in zip(group, names):
                 timings[name] = timing
                 if args.record and agent != "frontier" and agent in recorded:
-                    one = make_agents([agent], cfg, table, spec, models, args.record)
+                    one = make_agents([agent], cfg, table, spec, models)
                     written = record(episodes[: args.record], houses, cfg, *one, max_steps, noise,
                                      args.seed, setting, out / "recordings", f"{agent}-{setting}")
                     print("  wrote " + ", ".join(str(p) for p in written))

@@ -31,7 +31,8 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
                  make_policy: Callable[[Any], Any], make_inputs: Callable[[list[Episode], Any, Any], Any],
                  max_steps: int, batch: int, noise: float = 0.0, seed: int = 0, pose_estimator=None,
                  keep: Callable[[Any], dict] | None = None, trace=None, progress=None,
-                 shape: tuple[int, int] | None = None) -> dict[str, np.ndarray]:
+                 shape: tuple[int, int] | None = None,
+                 each_batch: Callable[[dict[str, np.ndarray]], None] | None = None) -> dict[str, np.ndarray]:
     """Per-episode results of ``episodes`` run with one policy.
 
     Args:
@@ -45,7 +46,9 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
         outputs to keep (trajectories for pictures and recordings);
       trace: passed to the rollout (per-step records for ``keep`` to read);
       shape: the geodesic-field shape of every batch (default: all of
-        ``episodes``' houses), so that one compile serves every batch.
+        ``episodes``' houses), so that one compile serves every batch;
+      each_batch: called after every batch with the results of the episodes
+        run so far (the same dict as the return value, for a prefix).
 
     Returns:
       dict of arrays over episodes: called_stop, final_dist_m, shortest_m,
@@ -73,9 +76,16 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
         parts.append({name: np.asarray(v)[:n] for name, v in res.items()})
         if progress:
             progress(min(k + batch, len(episodes)), len(episodes))
+        if each_batch is not None:
+            each_batch(_merge(parts, episodes))
+    return _merge(parts, episodes)
+
+
+def _merge(parts: list[dict[str, np.ndarray]], episodes: list[Episode]) -> dict[str, np.ndarray]:
     merged = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
-    merged["shortest_m"] = np.array([e.geodesic_distance_m for e in episodes], np.float32)
-    merged["goal"] = np.array([e.goal_category for e in episodes], np.int32)
+    done = episodes[: len(merged["called_stop"])]
+    merged["shortest_m"] = np.array([e.geodesic_distance_m for e in done], np.float32)
+    merged["goal"] = np.array([e.goal_category for e in done], np.int32)
     return merged
 
 
