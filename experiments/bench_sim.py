@@ -14,12 +14,15 @@ the card's FP32 peak.
     python experiments/bench_sim.py [--batches 1,16,64] [--scenes houses.npz]
 
 ``--scenes`` loads pre-generated scene arrays (see ``--save-scenes``), so a
-machine without OpenCV can run it.
+machine without OpenCV can run it. ``--reference-solver IT,LS`` (default
+MuJoCo's 100,50) also times the physics step with that many constraint-solver
+and line-search iterations, against the project's own (``PhysicsConfig``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 import jax
@@ -73,13 +76,14 @@ def _start_poses(scenes: list[SceneArrays], batch: int) -> np.ndarray:
     return np.array(poses, np.float32)
 
 
-def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budget_s: float) -> list[dict]:
+def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budget_s: float,
+                modes: tuple[str, ...] = MODES, label: str = "") -> list[dict]:
     idx = [i % len(loaded) for i in range(batch)]
     env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
     params = SimParams(jnp.ones(batch), jnp.ones(batch))  # noise on: the full cost
     state0 = jax.jit(jax.vmap(sim.reset))(env, jnp.asarray(_start_poses(scenes, batch)), params)
     out = []
-    for mode in MODES:
+    for mode in modes:
         def rollout(state, key, mode=mode):
             def body(carry, k):
                 st, acc = carry
@@ -109,17 +113,17 @@ def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budge
         except Exception as err:  # an out-of-memory batch is a result, not a crash
             if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
                 raise
-            out.append({"mode": mode, "batch": batch, "steps": steps, "error": "out of memory",
+            out.append({"mode": mode + label, "batch": batch, "steps": steps, "error": "out of memory",
                         "program_bytes": program_bytes})
-            print(f"  {mode:>16} batch {batch:5d}: out of memory ({program_bytes} bytes)", file=sys.stderr)
+            print(f"  {mode + label:>16} batch {batch:5d}: out of memory ({program_bytes} bytes)", file=sys.stderr)
             continue
         stats = jax.devices()[0].memory_stats() or {}
         out.append({
-            "mode": mode, "batch": batch, "steps": steps, "time": t,
+            "mode": mode + label, "batch": batch, "steps": steps, "time": t,
             "env_steps_per_s": batch * steps / t["median_s"],
             "program_bytes": program_bytes, "device_peak_bytes": stats.get("peak_bytes_in_use"),
         })
-        print(f"  {mode:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s", file=sys.stderr, flush=True)
+        print(f"  {mode + label:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s", file=sys.stderr, flush=True)
     return out
 
 
@@ -157,6 +161,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--houses", type=int, default=8, help="distinct houses in the batch")
     parser.add_argument("--scenes", default=None, help="load scene arrays from this .npz")
     parser.add_argument("--save-scenes", default=None, help="write the generated scene arrays here and exit")
+    parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
+    parser.add_argument("--reference-solver", default="100,50",
+                        help="IT,LS: also time the physics step with this solver (MuJoCo's default); 'none' skips")
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
@@ -167,12 +174,26 @@ def main(argv: list[str] | None = None) -> dict:
     scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
     batches = [int(b) for b in (args.batches or ("256,1024,4096" if gpu else "1,16,64")).split(",")]
     steps = args.steps or (8 if gpu else 2)
+    modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
+    if any(m not in MODES for m in modes):
+        parser.error(f"--modes takes {', '.join(MODES)}, got {args.modes!r}")
+    reference = None
+    if args.reference_solver != "none":
+        try:
+            it, ls = (int(x) for x in args.reference_solver.split(","))
+        except ValueError:
+            parser.error(f"--reference-solver takes IT,LS or none, got {args.reference_solver!r}")
+        reference = (make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(
+            cfg.physics, solver_iterations=it, ls_iterations=ls))), f" [solver {it}/{ls}]")
     sim = make_sim(cfg)
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
     for b in batches:
         print(f"batch {b}", file=sys.stderr, flush=True)
-        results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s)
+        results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s, modes)
+        if reference is not None:
+            results += bench_batch(reference[0], loaded, scenes, b, steps, args.repeats, args.budget_s,
+                                   ("step",), reference[1])
         # Written after every batch, so a run stopped at a time limit keeps what it measured.
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
     rays = bench_rays(sim, loaded, scenes, batches[-1], args.repeats, args.budget_s)
@@ -188,6 +209,13 @@ def main(argv: list[str] | None = None) -> dict:
                             "program MiB", "device peak MiB"], rows)
     ray_row = [[rays["batch"], rays["rays_per_env"], rays["boxes"], rays["tests_per_s"], rays["flop_per_s"] / 1e12,
                 "-" if rays["fp32_peak_flop_per_s"] is None else f"{rays['fraction_of_peak']:.1%}"]]
+    own = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}"
+    speedups = []
+    if reference is not None:
+        for r in results:
+            ref = next((q for q in results if q["mode"] == "step" + reference[1] and q["batch"] == r["batch"]), None)
+            if r["mode"] == "step" and ref is not None and "error" not in r and "error" not in ref:
+                speedups.append({"batch": r["batch"], "speedup": r["env_steps_per_s"] / ref["env_steps_per_s"]})
     ray_table = markdown_table(["batch", "rays/env", "boxes", "ray-box tests/s", "TFLOP/s", "of FP32 peak"], ray_row)
     machine = machine_info()
     print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
@@ -195,10 +223,13 @@ def main(argv: list[str] | None = None) -> dict:
           f"{cfg.camera.width}x{cfg.camera.height}, panorama 12x{cfg.panorama_view.width}x"
           f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps")
     print(table)
+    for sp in speedups:
+        print(f"physics step, solver {own} against{reference[1]}: {sp['speedup']:.2f}x at batch {sp['batch']}")
     print("\nraw ray-box intersection rate (front camera):")
     print(ray_table)
     payload = {"benchmark": "sim", "machine": machine, "config": repr(cfg), "results": results,
-               "rays": rays, "table": table, "ray_table": ray_table}
+               "rays": rays, "table": table, "ray_table": ray_table,
+               "solver": own, "solver_speedups": speedups}
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 

@@ -103,6 +103,45 @@ def test_slides_along_a_wall(sim):
     assert float(s.pose[0]) <= 3.0 - AGENT.radius_m + 0.015
 
 
+def test_solver_settings_stay_within_the_contacts_own_sensitivity():
+    """The project's few solver iterations against MuJoCo's 100 / 50: a
+    batch wandering into walls and a pillar ends where the converged solver
+    puts it, to within what a 1 mm change of the start does to the converged
+    solver itself (sliding contact is chaotic; 6 / 6 iterations is 50x
+    further off)."""
+    import dataclasses
+
+    scene = load_scene(_room([((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)]), CFG)
+    b = 16
+    rng = np.random.default_rng(0)
+    actions = rng.choice([ACTIONS.move_forward] * 5 + [ACTIONS.turn_left, ACTIONS.turn_right], size=(30, b))
+    xy = rng.uniform(-2.5, 2.5, (4 * b, 2))
+    xy = xy[np.abs(xy - [1.0, 0.5]).max(1) > 0.7][:b]  # clear of the pillar
+    starts = np.column_stack([xy, rng.uniform(-np.pi, np.pi, b)]).astype(np.float32)
+    scenes = jax.tree_util.tree_map(lambda x: jnp.stack([x] * b), scene)
+    params = SimParams(jnp.zeros(b), jnp.zeros(b))
+
+    def final(physics, shift=0.0):
+        s = make_sim(dataclasses.replace(CFG, physics=physics))
+        state = jax.vmap(s.reset)(scenes, jnp.asarray(starts) + jnp.array([shift, 0.0, 0.0]), params)
+        step = jax.jit(jax.vmap(s.step))
+        keys = jax.random.split(jax.random.key(0), b)
+        touched = 0
+        for a in actions:
+            state, _ = step(state, jnp.asarray(a, jnp.int32), keys)
+            touched += int(state.collided.sum())
+        return np.asarray(state.pose[:, :2]), touched
+
+    converged = dataclasses.replace(CFG.physics, solver_iterations=100, ls_iterations=50)
+    ref, touched = final(converged)
+    assert touched > 60  # the batch spends much of its time in contact
+    own = np.abs(final(CFG.physics)[0] - ref).mean()
+    nudged = np.abs(final(converged, shift=1e-3)[0] - ref).mean()
+    print(f"mean |dxy|: project's solver {own * 100:.3f} cm, converged from a 1 mm shifted start {nudged * 100:.3f} cm")
+    assert own <= 2 * nudged, (own, nudged)
+    assert np.abs(ref).max() < 3.0  # still inside the room
+
+
 def test_depth_and_segmentation_match_analytic(sim):
     box = ((1.5, 0.0, 0.5), (0.25, 0.25, 0.5), 0.0, V.class_id("chair"), WALL_MAT, 77)
     scene = load_scene(_room([box]), CFG)

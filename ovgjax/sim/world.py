@@ -60,6 +60,15 @@ class PhysicsConfig:
         walls).
       solref_timeconst_s, solimp: contact softness (MuJoCo solref / solimp).
       max_geom_pairs, max_contact_points: MJX broad-phase and contact caps.
+      solver_iterations, ls_iterations: MJX's constraint solver runs at most
+        ``solver_iterations`` Newton iterations, each with a line search of
+        ``ls_iterations`` steps. Under ``vmap`` the line search (a scan of
+        conditionals) evaluates every one of its steps, so it multiplies the
+        cost of each contact step; MuJoCo's 100 / 50 are more than this
+        problem needs. With 16 / 8 the solver never reaches its iteration
+        cap, and trajectories along walls differ from the 100 / 50 ones by
+        about as much as a 1 mm change of the start pose makes them differ
+        (sliding contact is chaotic; ``tests/test_sim.py``); 6 / 6 diverges.
     """
 
     max_physics_boxes: int = 640
@@ -79,6 +88,8 @@ class PhysicsConfig:
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     max_geom_pairs: int = 16
     max_contact_points: int = 8
+    solver_iterations: int = 16
+    ls_iterations: int = 8
 
 
 class PhysicsBoxes(NamedTuple):
@@ -109,7 +120,8 @@ def template_xml(cfg: PhysicsConfig) -> str:
     f = cfg.force_limit_n
     s0, s1, s2 = cfg.solimp
     return f"""<mujoco model="ovgjax">
-  <option timestep="{cfg.timestep_s}" gravity="0 0 0" integrator="Euler"/>
+  <option timestep="{cfg.timestep_s}" gravity="0 0 0" integrator="Euler" iterations="{cfg.solver_iterations}"
+          ls_iterations="{cfg.ls_iterations}"/>
   <custom>
     <numeric name="max_geom_pairs" data="{cfg.max_geom_pairs}"/>
     <numeric name="max_contact_points" data="{cfg.max_contact_points}"/>
