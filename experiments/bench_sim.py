@@ -123,7 +123,8 @@ def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budge
             "env_steps_per_s": batch * steps / t["median_s"],
             "program_bytes": program_bytes, "device_peak_bytes": stats.get("peak_bytes_in_use"),
         })
-        print(f"  {mode + label:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s", file=sys.stderr, flush=True)
+        print(f"  {mode + label:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s",
+              file=sys.stderr, flush=True)
     return out
 
 

@@ -153,8 +153,9 @@ def evaluate_command(argv: list[str]) -> dict:
         header = (f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
                   f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n")
         if so_far:
-            header += ("Incomplete (still running or cut short): " + "; ".join(f"{k}: the first {v} of {n} episodes" for k, v in so_far.items())
-                       + " (the same episodes for every agent of a program).\n\n")
+            done = "; ".join(f"{k}: the first {v} of {n} episodes" for k, v in so_far.items())
+            header += (f"Incomplete (still running or cut short): {done} "
+                       "(the same episodes for every agent of a program).\n\n")
         if final:
             print(header + report)
         (out / "report.md").write_text(header + report + "\n")
