@@ -178,23 +178,24 @@ def main(argv: list[str] | None = None) -> dict:
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
     if any(m not in MODES for m in modes):
         parser.error(f"--modes takes {', '.join(MODES)}, got {args.modes!r}")
-    reference = None
+    ref_sim, ref_label = None, ""
     if args.reference_solver != "none":
         try:
             it, ls = (int(x) for x in args.reference_solver.split(","))
         except ValueError:
             parser.error(f"--reference-solver takes IT,LS or none, got {args.reference_solver!r}")
-        reference = (make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(
-            cfg.physics, solver_iterations=it, ls_iterations=ls))), f" [solver {it}/{ls}]")
+        ref_sim = make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(
+            cfg.physics, solver_iterations=it, ls_iterations=ls)))
+        ref_label = f" [solver {it}/{ls}]"
     sim = make_sim(cfg)
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
     for b in batches:
         print(f"batch {b}", file=sys.stderr, flush=True)
         results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s, modes)
-        if reference is not None:
-            results += bench_batch(reference[0], loaded, scenes, b, steps, args.repeats, args.budget_s,
-                                   ("step",), reference[1])
+        if ref_sim is not None:
+            results += bench_batch(ref_sim, loaded, scenes, b, steps, args.repeats, args.budget_s,
+                                   ("step",), ref_label)
         # Written after every batch, so a run stopped at a time limit keeps what it measured.
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
     rays = bench_rays(sim, loaded, scenes, batches[-1], args.repeats, args.budget_s)
@@ -211,12 +212,9 @@ def main(argv: list[str] | None = None) -> dict:
     ray_row = [[rays["batch"], rays["rays_per_env"], rays["boxes"], rays["tests_per_s"], rays["flop_per_s"] / 1e12,
                 "-" if rays["fp32_peak_flop_per_s"] is None else f"{rays['fraction_of_peak']:.1%}"]]
     own = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}"
-    speedups = []
-    if reference is not None:
-        for r in results:
-            ref = next((q for q in results if q["mode"] == "step" + reference[1] and q["batch"] == r["batch"]), None)
-            if r["mode"] == "step" and ref is not None and "error" not in r and "error" not in ref:
-                speedups.append({"batch": r["batch"], "speedup": r["env_steps_per_s"] / ref["env_steps_per_s"]})
+    rate = {(r["mode"], r["batch"]): r["env_steps_per_s"] for r in results if "error" not in r}
+    speedups = [{"batch": b, "speedup": rate[("step", b)] / rate[("step" + ref_label, b)]}
+                for b in batches if ref_sim is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()]
     ray_table = markdown_table(["batch", "rays/env", "boxes", "ray-box tests/s", "TFLOP/s", "of FP32 peak"], ray_row)
     machine = machine_info()
     print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
@@ -225,7 +223,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps")
     print(table)
     for sp in speedups:
-        print(f"physics step, solver {own} against{reference[1]}: {sp['speedup']:.2f}x at batch {sp['batch']}")
+        print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
     print("\nraw ray-box intersection rate (front camera):")
     print(ray_table)
     payload = {"benchmark": "sim", "machine": machine, "config": repr(cfg), "results": results,

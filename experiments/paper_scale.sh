@@ -20,6 +20,7 @@ set -uo pipefail
 dir=${1:?usage: paper_scale.sh DIR STAGE...}
 shift
 stages=${*:-generate train ablations eval-clean eval-noisy}
+stages=${stages//ablations/commonsense-only visual-only}
 mkdir -p "$dir"
 ovgjax() { python3 -m ovgjax.cli "$@"; }
 
@@ -60,9 +61,6 @@ for stage in $stages; do
       echo "generate rc $?"
       grep -E "^(train|val):|^houses" "$dir/generate.log" ;;
     train) train_one ovgnet ;;
-    ablations)
-      train_one commonsense-only --no-visual
-      train_one visual-only --no-commonsense ;;
     commonsense-only) train_one commonsense-only --no-visual ;;
     visual-only) train_one visual-only --no-commonsense ;;
     eval-clean) evaluate clean ;;

@@ -1,5 +1,6 @@
 """Simulator: motion, contacts, ray-cast sensors, panorama, batching, noise."""
 
+import dataclasses
 import math
 
 import jax
@@ -109,8 +110,6 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
     puts it, to within what a 1 mm change of the start does to the converged
     solver itself (sliding contact is chaotic; 6 / 6 iterations is 50x
     further off)."""
-    import dataclasses
-
     scene = load_scene(_room([((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)]), CFG)
     b = 16
     rng = np.random.default_rng(0)

@@ -143,13 +143,14 @@ def evaluate_command(argv: list[str]) -> dict:
     max_steps = args.max_steps or preset.max_steps
     out = Path(args.out or f"results/eval/{preset.name}")
     out.mkdir(parents=True, exist_ok=True)
-    summaries, timings, so_far = {}, {}, {}
+    summaries, timings = {}, {}
     shape = field_shape(episodes, houses)
     n = len(episodes)
 
     def write_report(final: bool = True) -> dict:
         # Written after every batch, so a run cut short keeps what it measured.
         report = markdown_report(summaries)
+        so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
         header = (f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
                   f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n")
         if so_far:
@@ -168,10 +169,6 @@ def evaluate_command(argv: list[str]) -> dict:
     def keep_agents(res: dict[str, np.ndarray], names: list[str], done: int) -> None:
         for name, own in zip(names, per_agent(res, len(names), done)):
             summaries[name] = summarise(own)
-            if done < n:
-                so_far[name] = done
-            else:
-                so_far.pop(name, None)
 
     for setting in settings:
         noise = 1.0 if setting == "noisy" else 0.0
