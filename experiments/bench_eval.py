@@ -91,6 +91,9 @@ def main(argv: list[str] | None = None) -> dict:
             continue
         row["loop"] = t_loop
         row["env_steps_per_s"] = b * steps / t_loop["median_s"]
+        print(f"  loop: {row['env_steps_per_s']:.1f} env-steps/s; timing the stages", file=sys.stderr, flush=True)
+        # The stages compile six more programs: keep the loop's figure if the run is stopped meanwhile.
+        write_json(args.out, {"benchmark": "eval", "partial": True, "results": results + [row]})
         # States a few steps in, for the stages on their own.
         out = make_rollout(sim, policy, 3)(env, starts, params_sim, inputs, jax.random.key(2))
         state, pstate = out.final, out.policy_state

@@ -12,7 +12,7 @@ import pytest
 from ovgjax.config import ACTIONS
 from ovgjax.dataset import batch_inputs
 from ovgjax.dataset.collect import fit_boxes
-from ovgjax.eval.evaluate import markdown_report, run_episodes, summarise
+from ovgjax.eval.evaluate import markdown_report, paired_differences, run_episodes, summarise
 from ovgjax.eval.rollout import make_rollout
 from ovgjax.model.io import load_model, save_model
 from ovgjax.model.ovgnet import OVGNetConfig, init
@@ -27,6 +27,7 @@ from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
 from ovgjax.perception import make_semantic_encoder, text_table
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
+from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
 
 CFG = SimConfig(camera=CameraSpec(width=48, height=36), panorama_view=CameraSpec(width=12, height=18, hfov_deg=30.0))
 DETECT = {"min_area_px": 12}
@@ -121,7 +122,8 @@ def tiny_nav():
     scenes, starts, fields, _ = batch_inputs(both, houses, cfg)
     inputs = MixedInputs(jnp.array([e.goal_category for e in both]), starts, fields,
                          jnp.arange(len(both)) >= len(episodes))
-    run = make_rollout(make_sim(cfg), policy, max_steps=300)
+    # Traced as a recording keeps it, so the recording test needs no compile of its own.
+    run = make_rollout(make_sim(cfg), policy, max_steps=300, trace=nav_trace)
     out = run(scenes, starts, SimParams(jnp.zeros(len(both)), jnp.zeros(len(both))), inputs, jax.random.key(0))
     return episodes, houses, fields, t, out
 
@@ -158,6 +160,67 @@ def test_last_mile_stops_within_1m_of_a_visible_goal(tiny_nav):
     assert m.success[done].all(), m.dts_m[done]
 
 
+def _rgba(colour_bgr) -> int:
+    b, g, r = colour_bgr
+    return (r << 24) | (g << 16) | (b << 8) | 255
+
+
+def test_recording_and_picture_show_the_episode_with_the_papers_node_colours(tiny_nav, tmp_path):
+    """``eval --record``'s writer on a real rollout: the rerun file holds the
+    house, both trajectories, the OVG at every step with Fig. 5's colours and
+    the values, and the cameras; the PNG shows the same roles."""
+    import cv2
+    from rerun.chunk import RrdReader
+
+    from ovgjax.ovg.commands import COLOURS_BGR
+
+    episodes, houses, _, _, out = tiny_nav
+    i = 0  # the oracle-value agent on the longest episode
+    res = {**keep_recording(out), "stop_step": np.asarray(out.stop_step)}
+    one = {k: v[i:i + 1] for k, v in res.items()}
+    png, rrd = record_episodes(tmp_path, [episodes[i]], houses, one, "oracle")
+    steps = int(min(one["stop_step"][0] + 1, one["poses"].shape[1] - 1))
+    assert steps > 10
+
+    img = cv2.imread(str(png))
+    for role in ("visited", "candidate", "current"):
+        assert (img == COLOURS_BGR[role]).all(-1).sum() > 20, role
+
+    rows: dict[str, list] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        rows.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+    for entity in ("/house/boxes", "/house/topdown", "/episode", "/agent/true", "/agent/estimated", "/ovg/nodes",
+                   "/ovg/edges", "/camera/rgb", "/camera/depth", "/camera/panorama"):
+        assert entity in rows, (entity, sorted(rows))
+
+    def column(entity, suffix):
+        return [x for rb in rows[entity] for x in rb.column(next(n for n in rb.schema.names if n.endswith(suffix))
+                                                            ).to_pylist()]
+
+    for entity in ("/camera/rgb", "/camera/depth", "/camera/panorama", "/ovg/nodes"):
+        assert sorted(column(entity, "step")) == list(range(steps)), entity
+    # The true path ends where the rollout's poses say; the estimated one is logged beside it.
+    order = np.argsort(column("/agent/true", "step"))
+    last_true = column("/agent/true", "strips")[order[-1]][0]
+    np.testing.assert_allclose(np.asarray(last_true)[-1, :2], one["poses"][0][steps - 1, :2], atol=1e-5)
+    # The graph at the last step: the nodes that exist by then, one current (red), the visited green,
+    # each labelled with its predicted value.
+    order = np.argsort(column("/ovg/nodes", "step"))
+    colours = column("/ovg/nodes", "colors")[order[-1]]
+    labels = column("/ovg/nodes", "labels")[order[-1]]
+    node_t = one["ovg_node_time"][0]
+    alive = np.flatnonzero((node_t >= 0) & (node_t <= steps - 1))
+    assert len(colours) == len(labels) == len(alive) > 3
+    assert colours.count(_rgba(COLOURS_BGR["current"])) == 1
+    visit_t = one["ovg_visit_time"][0]
+    current, subgoal = (int(one[f"trace_{k}"][0][steps - 1]) for k in ("current", "subgoal"))
+    visited = {int(k) for k in alive if 0 <= visit_t[k] <= steps - 1} - {current, subgoal}
+    assert colours.count(_rgba(COLOURS_BGR["visited"])) == len(visited) >= 2
+    assert set(colours) <= {_rgba(c) for c in COLOURS_BGR.values()}
+    values = one["trace_values"][0][steps - 1][alive]
+    np.testing.assert_allclose([float(x) for x in labels], values, atol=0.006)
+
+
 def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre():
     episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
     cfg = SimConfig()  # the default 160x120 camera
@@ -187,7 +250,20 @@ def test_summary_tables_count_episodes_by_category_and_distance():
     assert s["per_distance"]["5-10 m"]["sr"][0] == 0.0 and s["per_distance"][">= 10 m"]["episodes"] == 1
     assert s["per_category"]["chair"]["episodes"] == 2
     text = markdown_report({"a": s})
-    assert "| a | 4 | 50.0" in text and "chair" in text
+    assert "| a | 4 | 50.0" in text and "chair" in text and "same episodes" not in text
+    # A second agent on the same episodes: fails episode 0 (no stop), succeeds on episode 2 (stops there).
+    other = summarise({**res, "called_stop": np.array([False, True, True, True])})
+    d = paired_differences({"a": s, "b": other})["b"]
+    diff_sr = np.array([-1.0, 0.0, 1.0, 0.0])  # b minus a: success 0,0,1,1 against 1,0,0,1
+    assert d["episodes"] == 4 and d["sr"][0] == pytest.approx(0.0)
+    assert d["sr"][1] == pytest.approx(1.96 * diff_sr.std(ddof=1) / 2.0)
+    diff_spl = np.array([-0.5, 0.0, 0.6, 0.0])  # SPL 2/4 lost; 12 m shortest over 20 m travelled gained
+    assert d["spl"][0] == pytest.approx(diff_spl.mean())
+    assert d["spl"][1] == pytest.approx(1.96 * diff_spl.std(ddof=1) / 2.0)
+    # Cut short after two episodes: compared on those two only.
+    cut = {**other, "success": other["success"][:2], "spl": other["spl"][:2]}
+    assert paired_differences({"a": s, "b": cut})["b"]["episodes"] == 2
+    assert "| b | 4 | 0.0 ± 80.0 | 2.5 ± 44.1 |" in markdown_report({"a": s, "b": other})
 
 
 def test_model_files_round_trip_and_name_a_mismatch(tmp_path):

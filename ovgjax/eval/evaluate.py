@@ -4,7 +4,8 @@
 compile) to the project's one rollout with any policy; :func:`summarise`
 turns the per-episode results into SR, SPL and DTS with 95% confidence
 intervals, overall, per goal category and per start-to-goal distance bin;
-:func:`markdown_report` prints them shaped like the paper's Tables I and III.
+:func:`markdown_report` prints them shaped like the paper's Tables I and III,
+with :func:`paired_differences` against the first agent.
 """
 
 from __future__ import annotations
@@ -122,11 +123,41 @@ def _cell(stat: tuple[float, float], scale: float = 1.0) -> str:
     return f"{scale * mean:.1f} ± {scale * half:.1f}"
 
 
+def paired_differences(summaries: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Each agent minus the first one, episode by episode (mean and 95% CI
+    half-width of the per-episode differences in success and SPL).
+
+    Every agent runs the same episodes in the same order, so the
+    differences are paired: far tighter than comparing two agents'
+    intervals. An agent cut short is compared on the episodes both finished.
+    """
+    names = list(summaries)
+    if len(names) < 2:
+        return {}
+    ref = summaries[names[0]]
+    out = {}
+    for name in names[1:]:
+        n = min(len(ref["success"]), len(summaries[name]["success"]))
+        diff = {m: np.asarray(summaries[name][m][:n], float) - np.asarray(ref[m][:n], float)
+                for m in ("success", "spl")}
+        out[name] = {"episodes": n, "sr": mean_ci(diff["success"]), "spl": mean_ci(diff["spl"])}
+    return out
+
+
 def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
-    """Tables of several agents: overall (paper Tables I / III) and by distance."""
+    """Tables of several agents: overall (paper Tables I / III), paired
+    differences against the first agent, by distance and by category."""
     rows = [[name, s["overall"]["episodes"], _cell(s["overall"]["sr"], 100), _cell(s["overall"]["spl"], 100),
              _cell(s["overall"]["dts_m"])] for name, s in summaries.items()]
     text = markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
+    paired = paired_differences(summaries)
+    if paired:
+        first = next(iter(summaries))
+        prows = [[name, d["episodes"], _cell(d["sr"], 100), _cell(d["spl"], 100)] for name, d in paired.items()]
+        text += (f"\n\nAgainst {first} on the same episodes (agent minus {first}, per-episode differences in "
+                 "points, ± the 95% half-width; an interval that excludes 0 is a difference these episodes "
+                 "resolve):\n\n")
+        text += markdown_table(["agent", "episodes", "SR diff", "SPL diff"], prows)
     bins = [label for _, _, label in DISTANCE_BINS]
     drows = []
     for name, s in summaries.items():

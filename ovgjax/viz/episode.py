@@ -3,8 +3,8 @@
 Recording is a configuration of the evaluation rollout: it keeps, per step,
 the front RGB-D, the panorama and the agent's decision state
 (:func:`nav_trace`), and the final OVG, whose per-node and per-edge times
-give the graph at every earlier step. The recording shows the house, the
-true and estimated trajectories, the OVG over time with the paper's node
+give the graph at every earlier step. The recording shows the house (its
+boxes in 3-D and the top-down map), the true and estimated trajectories, the OVG over time with the paper's node
 colours (visited green, candidate blue, current red, subgoal yellow) and
 predicted values, and the camera images. The picture is
 :func:`ovgjax.ovg.commands.draw_ovg` with the agent's own roles and both paths.
@@ -21,6 +21,7 @@ import numpy as np
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.ovg import graph
 from ovgjax.ovg.commands import COLOURS_BGR, draw_ovg
+from ovgjax.viz.topdown import draw_house
 
 
 def nav_trace(obs, pstate) -> dict:
@@ -66,7 +67,7 @@ def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str
     from ovgjax.viz import record
 
     rec = record.new_recording(name)
-    record.log_house(rec, prep.house)
+    record.log_house(rec, prep.house, draw_house(prep.house, prep.grids))
     steps = int(min(res["stop_step"][i] + 1, res["poses"].shape[1] - 1))
     true, est = res["poses"][i], res["est_poses"][i]
     ovg = _ovg_of(res, i)
