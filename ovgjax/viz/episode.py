@@ -4,10 +4,11 @@ Recording is a configuration of the evaluation rollout: it keeps, per step,
 the front RGB-D, the panorama and the agent's decision state
 (:func:`nav_trace`), and the final OVG, whose per-node and per-edge times
 give the graph at every earlier step. The recording shows the house (its
-boxes in 3-D and the top-down map), the true and estimated trajectories, the OVG over time with the paper's node
-colours (visited green, candidate blue, current red, subgoal yellow) and
-predicted values, and the camera images. The picture is
-:func:`ovgjax.ovg.commands.draw_ovg` with the agent's own roles and both paths.
+boxes in 3-D and the top-down map), the true and estimated trajectories,
+the OVG over time with the paper's node colours (visited green, candidate
+blue, current red, subgoal yellow) and predicted values, and the camera
+images. The picture is :func:`ovgjax.ovg.commands.draw_ovg` with the
+agent's own roles and both paths.
 """
 
 from __future__ import annotations
