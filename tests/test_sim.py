@@ -120,22 +120,26 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
     scenes = jax.tree_util.tree_map(lambda x: jnp.stack([x] * b), scene)
     params = SimParams(jnp.zeros(b), jnp.zeros(b))
 
-    def final(s, shift=0.0):
-        state = jax.vmap(s.reset)(scenes, jnp.asarray(starts) + jnp.array([shift, 0.0, 0.0]), params)
+    def runner(s):  # one compiled step per simulator, for all of its runs
         step = jax.jit(jax.vmap(s.step))
         keys = jax.random.split(jax.random.key(0), b)
-        touched = 0
-        for a in actions:
-            state, _ = step(state, jnp.asarray(a, jnp.int32), keys)
-            touched += int(state.collided.sum())
-        return np.asarray(state.pose[:, :2]), touched
 
-    converged = make_sim(dataclasses.replace(CFG, physics=dataclasses.replace(
-        CFG.physics, solver_iterations=100, ls_iterations=50)))
-    ref, touched = final(converged)
+        def final(shift=0.0):
+            state = jax.vmap(s.reset)(scenes, jnp.asarray(starts) + jnp.array([shift, 0.0, 0.0]), params)
+            touched = 0
+            for a in actions:
+                state, _ = step(state, jnp.asarray(a, jnp.int32), keys)
+                touched += int(state.collided.sum())
+            return np.asarray(state.pose[:, :2]), touched
+
+        return final
+
+    converged = runner(make_sim(dataclasses.replace(CFG, physics=dataclasses.replace(
+        CFG.physics, solver_iterations=100, ls_iterations=50))))
+    ref, touched = converged()
     assert touched > 60  # the batch spends much of its time in contact
-    own = np.abs(final(make_sim(CFG))[0] - ref).mean()
-    nudged = np.abs(final(converged, shift=1e-3)[0] - ref).mean()
+    own = np.abs(runner(make_sim(CFG))()[0] - ref).mean()
+    nudged = np.abs(converged(shift=1e-3)[0] - ref).mean()
     print(f"mean |dxy|: project's solver {own * 100:.3f} cm, converged from a 1 mm shifted start {nudged * 100:.3f} cm")
     assert own <= 2 * nudged, (own, nudged)
     assert np.abs(ref).max() < 3.0  # still inside the room

@@ -77,9 +77,12 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
         parts.append({name: np.asarray(v)[:n] for name, v in res.items()})
         if progress:
             progress(min(k + batch, len(episodes)), len(episodes))
-        if each_batch is not None:
+        if each_batch is not None and k + batch < len(episodes):
             each_batch(_merge(parts, episodes))
-    return _merge(parts, episodes)
+    merged = _merge(parts, episodes)
+    if each_batch is not None:
+        each_batch(merged)  # the last batch's call: the results themselves, merged once
+    return merged
 
 
 def _merge(parts: list[dict[str, np.ndarray]], episodes: list[Episode]) -> dict[str, np.ndarray]:
