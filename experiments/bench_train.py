@@ -57,12 +57,18 @@ def synthetic_store(trajectories: int, n: int, p: int, d: int, rows: int, seed: 
     feat_idx = rng.integers(0, rows, (trajectories, n, p)).astype(np.int32)
     obs_time = np.broadcast_to(node_time[:, :, None], feat_idx.shape).astype(np.int32)
     steps = np.unique(node_time[0])[:8]
-    snaps = np.array([(r, t) for r in range(trajectories) for t in steps], np.int32)
+    snaps = np.array([(r, t, 4 * t) for r in range(trajectories) for t in steps], np.int32)
+    # One superseded value a visited node (its view as a candidate, before the visit).
+    visited = np.flatnonzero(np.arange(n) % 4 == 0)
+    hist = lambda x: np.broadcast_to(np.asarray(x, np.int32), (trajectories, len(visited))).copy()
     return TrajectoryStore(
         pos=rng.uniform(-10, 10, (trajectories, n, 2)).astype(np.float32), node_time=node_time,
         visit_time=visit_time, edges=edges, edge_time=edge_time, feat_idx=feat_idx, obs_time=obs_time,
-        values=rng.uniform(0, 1, (trajectories, n)).astype(np.float32),
-        goal=rng.integers(0, 21, trajectories).astype(np.int32), table=table, snapshots=snaps)
+        hist_idx=rng.integers(0, rows, (trajectories, len(visited))).astype(np.int32),
+        hist_slot=hist(visited * p), hist_from=hist(np.maximum(node_time[0, visited] - 1, 0)),
+        hist_until=hist(node_time[0, visited]), values=rng.uniform(0, 1, (trajectories, n)).astype(np.float32),
+        known=np.ones((trajectories, n), bool), goal=rng.integers(0, 21, trajectories).astype(np.int32),
+        source=np.zeros(trajectories, np.int32), table=table, snapshots=snaps)
 
 
 def forward_flops(cfg: OVGNetConfig, n: int) -> float:

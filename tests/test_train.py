@@ -41,11 +41,12 @@ def _cfg(steps, **model):
 def test_store_derives_snapshots_and_is_compact(stores):
     s = stores["train"]
     assert s.snapshots.shape[0] >= s.pos.shape[0]  # at least the start of every trajectory
-    batch, labels = snapshot_batch(to_device(s), jnp.arange(s.snapshots.shape[0]), GOALS)
+    snap = snapshot_batch(to_device(s), jnp.arange(s.snapshots.shape[0]), GOALS)
+    batch, labels = snap.graphs, snap.labels
     valid = np.asarray(batch.valid)
     # A snapshot holds only what existed at its step: nodes, edges, placeholders.
     for k in range(0, s.snapshots.shape[0], 7):
-        tr, t = s.snapshots[k]
+        tr, t, _ = s.snapshots[k]
         np.testing.assert_array_equal(valid[k], (s.node_time[tr] >= 0) & (s.node_time[tr] <= t))
         e = np.asarray(batch.edges)[k]
         assert np.all(e[(s.edge_time[tr] > t)] == 0)
@@ -87,12 +88,17 @@ def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(sto
     def all_of(store):
         return snapshot_batch(to_device(store), jnp.arange(store.snapshots.shape[0]), GOALS)
 
-    tb, tv = all_of(stores["train"])
-    c = float(jnp.sum(jnp.where(tb.valid, tv, 0)) / tb.valid.sum())
+    # Both are over the labelled nodes (nodes whose value fell back to 0 are left out).
+    ts = all_of(stores["train"])
+    c = float(jnp.sum(jnp.where(ts.known, ts.labels, 0)) / ts.known.sum())
     assert val["constant"] == pytest.approx(c, rel=1e-5)
-    batch, v = all_of(stores["val"])
-    direct = loss(jnp.full_like(v, c), v, batch.edges, batch.valid, 1.0, 100.0).total
+    vs = all_of(stores["val"])
+    direct = loss(jnp.full_like(vs.labels, c), vs.labels, vs.graphs.edges, vs.known, 1.0, 100.0).total
     assert val["const_loss"] == pytest.approx(float(direct), rel=1e-4)
+    # The feature-free rules were scored on the same snapshots.
+    assert set(val["rules"]) == {"random", "newest", "farthest", "nearest", "least_observed"}
+    assert val["best_rule_nrs"] == max(r["nrs"] for r in val["rules"].values())
+    assert all(r["snapshots"] == val["snapshots"] for r in val["rules"].values())
 
 
 def test_non_finite_step_keeps_the_state(stores):

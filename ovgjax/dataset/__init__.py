@@ -1,7 +1,18 @@
-"""Training data: OVGs collected along shortest paths, snapshots derived on device."""
+"""Training data: OVGs collected by a mix of policies, snapshots derived on device."""
 
-from ovgjax.dataset.collect import batch_inputs, fit_boxes, fitted_collector, make_collector
+from ovgjax.dataset.collect import (
+    POLICIES,
+    assign_policies,
+    batch_inputs,
+    collecting_policy,
+    decision_steps,
+    fit_boxes,
+    fitted_collector,
+    history_size,
+    make_collector,
+)
 from ovgjax.dataset.snapshots import (
+    Snapshots,
     TrajectoryStore,
     candidates,
     concat,
@@ -13,6 +24,7 @@ from ovgjax.dataset.snapshots import (
 )
 
 __all__ = [
-    "TrajectoryStore", "batch_inputs", "candidates", "concat", "fit_boxes", "fitted_collector", "from_ovgs",
+    "POLICIES", "Snapshots", "TrajectoryStore", "assign_policies", "batch_inputs", "candidates",
+    "collecting_policy", "concat", "decision_steps", "fit_boxes", "fitted_collector", "from_ovgs", "history_size",
     "make_collector", "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device",
 ]

@@ -1,4 +1,4 @@
-"""``ovgjax generate ovgs``: OVGs along shortest paths, stored as shards."""
+"""``ovgjax generate ovgs``: OVGs grown by a mix of policies, stored as shards."""
 
 from __future__ import annotations
 
@@ -9,9 +9,11 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ovgjax.config import ACTIONS
-from ovgjax.dataset.collect import fit_boxes, fitted_collector
-from ovgjax.dataset.snapshots import nbytes
+from ovgjax.dataset.collect import POLICIES, assign_policies, fit_boxes, fitted_collector
+from ovgjax.dataset.snapshots import concat, nbytes
 from ovgjax.dataset.storage import save_store
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
@@ -39,14 +41,61 @@ def step_budget(episodes, cap: int) -> int:
 PAPER_SNAPSHOTS = 343_294  # OVGs the paper trained on
 
 
+def parse_mix(text: str) -> dict[str, float]:
+    """``"oracle:0.5,ovgnav:0.5"`` -> {policy: share}; shares must be positive
+    (a lone name means share 1); they are normalised to sum to 1."""
+    mix: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        name, _, share = part.partition(":")
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r} in --policy {text!r}; choose from {', '.join(POLICIES)}")
+        try:
+            value = float(share) if share else 1.0
+        except ValueError:
+            raise ValueError(f"--policy {text!r}: the share of {name!r} is not a number ({share!r})") from None
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"--policy {text!r}: the share of {name!r} must be a positive number, got {share!r}")
+        mix[name] = mix.get(name, 0.0) + value
+    if not mix:
+        raise ValueError(f"--policy {text!r} names no policy")
+    total = sum(mix.values())
+    return {k: v / total for k, v in mix.items()}
+
+
+def label_stats(store) -> dict:
+    """Label hygiene of a store's final OVGs: the share of valid nodes whose
+    value fell back to 0 (no navigable cell within the snap radius) and the
+    distribution of |v_i - v_k| over edges between labelled nodes."""
+    valid = np.asarray(store.node_time) >= 0
+    known = np.asarray(store.known)
+    v = np.asarray(store.values)
+    edges = np.asarray(store.edges) > 0
+    both = edges & known[:, :, None] & known[:, None, :]
+    upper = np.triu(np.ones(both.shape[1:], bool), 1)[None]  # each undirected edge once
+    dv = np.abs(v[:, :, None] - v[:, None, :])[upper & both]
+    q = (np.percentile(dv, [50, 90, 99]).tolist() + [float(dv.max())]) if dv.size else [0.0] * 4
+    return {"nodes": int(valid.sum()), "fallback_share": float((valid & ~known).sum() / max(valid.sum(), 1)),
+            "edges": int(dv.size), "abs_dv_p50": q[0], "abs_dv_p90": q[1], "abs_dv_p99": q[2], "abs_dv_max": q[3]}
+
+
 def generate_ovgs(argv: list[str]) -> dict:
     parser = argparse.ArgumentParser(prog="ovgjax generate ovgs",
-                                     description="Collect OVGs along shortest paths and store them as shards.")
+                                     description="Collect OVGs with a mix of policies and store them as shards.")
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--out", default=None, help="folder (default results/ovgs/<preset>)")
+    parser.add_argument("--policy", default="oracle",
+                        help="collecting policies and their shares of the episodes, e.g. oracle:0.5,ovgnav:0.5 "
+                             f"(of {', '.join(POLICIES)}; random = OVG-Nav with random subgoals)")
+    parser.add_argument("--model", default=None, help="OVGNet folder for the ovgnav policy (ovgjax train --out)")
+    parser.add_argument("--append", action="store_true",
+                        help="add to the store in --out (a new round, e.g. with the latest model) instead of "
+                             "replacing it")
     parser.add_argument("--batch", type=int, default=16, help="episodes per rollout batch")
     parser.add_argument("--max-episodes", type=int, default=None,
                         help="collect at most this many episodes per split (and project the full time)")
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="step budget of the exploring policies (default: the preset's episode limit; the "
+                             "oracle's covers its longest path)")
     parser.add_argument("--time-budget", type=float, default=None,
                         help="seconds of collection in all, shared by the splits in proportion to their "
                              "episodes; each stops after the batch that overruns its share")
@@ -54,14 +103,34 @@ def generate_ovgs(argv: list[str]) -> dict:
     parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
     parser.add_argument("--front-candidates-only", action="store_true",
                         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the rollouts and the policy assignment")
     args = parser.parse_args(argv)
-    if args.batch < 1:
-        parser.error(f"--batch must be positive, got {args.batch}")
-    if args.time_budget is not None and args.time_budget <= 0:
-        parser.error(f"--time-budget must be positive, got {args.time_budget}")
+    for flag in ("batch", "max_episodes", "max_steps", "max_nodes"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
+    if args.time_budget is not None and not (math.isfinite(args.time_budget) and args.time_budget > 0):
+        parser.error(f"--time-budget must be a positive number of seconds, got {args.time_budget}")
+    try:
+        mix = parse_mix(args.policy)
+    except ValueError as err:
+        parser.error(str(err))
+    value_fn = None
+    table = text_table()
+    if "ovgnav" in mix:
+        if args.model is None:
+            parser.error("--policy ovgnav needs --model (a folder written by ovgjax train)")
+        from ovgjax.model.io import load_model
+        from ovgjax.nav.values import ovgnet_values
+        from ovgjax.perception.features import goal_tables
+
+        try:
+            params, model_cfg = load_model(args.model)
+        except (ValueError, OSError) as err:
+            parser.error(f"--model: {err}")
+        value_fn = ovgnet_values(params, model_cfg, goal_tables(table))
     preset = PRESETS[args.preset]
     out = Path(args.out or f"results/ovgs/{preset.name}")
-    table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     t0 = time.perf_counter()
     splits = {}
@@ -71,33 +140,57 @@ def generate_ovgs(argv: list[str]) -> dict:
         bar.close()
         splits[split] = (interleave(episodes), houses)
     print(f"houses and episodes in {time.perf_counter() - t0:.0f} s", flush=True)
-    # One simulator, step budget and field shape for both splits: one compile.
+    # One simulator, step budget and field shape for both splits: one compile a policy.
     every = [e for eps, _ in splits.values() for e in eps]
     every_house = {s: h for _, houses in splits.values() for s, h in houses.items()}
     chosen = {k: eps[: args.max_episodes] for k, (eps, _) in splits.items()}
     cfg = fit_boxes(sim_config(args.small_cameras), every, every_house)
-    steps = step_budget([e for eps in chosen.values() for e in eps], preset.max_steps)
-    collect = fitted_collector(every, every_house, table, cfg, spec, steps, args.batch)
+    oracle_steps = step_budget([e for eps in chosen.values() for e in eps], preset.max_steps)
+    explore_steps = args.max_steps or preset.max_steps
+    collectors = {name: fitted_collector(every, every_house, table, cfg, spec,
+                                         oracle_steps if name == "oracle" else explore_steps, args.batch,
+                                         seed=args.seed, policy=name, value_fn=value_fn) for name in mix}
     report = {"preset": preset.name, "small_cameras": args.small_cameras, "batch": args.batch,
-              "rollout_steps": steps, "time_budget_s": args.time_budget, "splits": {}}
+              "policy": mix, "model": args.model, "rollout_steps": {"oracle": oracle_steps, "explore": explore_steps},
+              "time_budget_s": args.time_budget, "splits": {}}
     for split, (episodes, houses) in splits.items():
         total = len(episodes)
         share = None if args.time_budget is None else args.time_budget * total / len(every)
-        bar = Progress(len(chosen[split]), f"{split} episodes")
+        owner = assign_policies(len(chosen[split]), mix, args.seed)
+        stores, done, counts, by_policy = [], 0, {}, {}
         t0 = time.perf_counter()
-        store, done = collect(chosen[split], houses, progress=lambda d, t: bar.update(d),
-                              deadline=None if share is None else t0 + share)
+        for name in mix:
+            mine = [e for e, o in zip(chosen[split], owner) if POLICIES[o] == name]
+            if not mine:
+                continue
+            bar = Progress(len(mine), f"{split} episodes, {name}")
+            t1 = time.perf_counter()
+            budget = None if share is None else t1 + share * mix[name]
+            store, n_done, c = collectors[name](mine, houses, progress=lambda d, t: bar.update(d), deadline=budget)
+            bar.close()
+            stores.append(store)
+            done += n_done
+            by_policy[name] = {"episodes": n_done, "snapshots": int(store.snapshots.shape[0]),
+                               "snapshots_per_episode": store.snapshots.shape[0] / max(n_done, 1),
+                               "seconds": time.perf_counter() - t1, **c}
+            for key, value in c.items():
+                counts[key] = counts.get(key, 0) + value
         dt = time.perf_counter() - t0
-        bar.close()
+        store = concat(stores)
         config = {"preset": preset.name, "split": split, "sim": repr(cfg), "ovg": dataclasses.asdict(spec),
-                  "rollout_steps": steps, "text_table_dim": table.dim}
-        manifest = save_store(out / split, [store], config)
-        n = manifest["snapshots"]
+                  "rollout_steps": report["rollout_steps"], "text_table_dim": table.dim, "policies": list(POLICIES),
+                  "rounds": [{"policy": mix, "model": args.model, "seed": args.seed}]}
+        try:
+            manifest = save_store(out / split, [store], config, append=args.append)
+        except ValueError as err:
+            raise SystemExit(f"ovgjax generate ovgs: {err}") from err
+        n = int(store.snapshots.shape[0])
         rate = n / dt
         per_episode = n / max(done, 1)
         stats = {
             "episodes": done, "episodes_in_split": total, "houses": len({e.house_seed for e in episodes[:done]}),
-            "snapshots": n, "snapshots_per_episode": per_episode,
+            "snapshots": n, "snapshots_per_episode": per_episode, "store_snapshots": manifest["snapshots"],
+            "by_policy": by_policy, "labels": label_stats(store), **counts,
             "bytes_on_disk": manifest["bytes_on_disk"], "bytes_per_snapshot": manifest["bytes_per_snapshot"],
             "bytes_per_snapshot_in_memory": nbytes(store) / max(n, 1),
             "naive_bytes_per_snapshot": manifest["naive_bytes_per_snapshot"], "seconds": dt,
@@ -107,11 +200,17 @@ def generate_ovgs(argv: list[str]) -> dict:
             "projected_seconds_for_paper_snapshots": PAPER_SNAPSHOTS / max(rate, 1e-9),
         }
         report["splits"][split] = stats
+        lab = stats["labels"]
         print(f"{split}: {done}/{total} episodes ({stats['houses']} houses) -> {n} snapshots "
-              f"({per_episode:.1f}/episode) in {dt:.0f} s ({rate:.1f}/s); "
+              f"({per_episode:.1f}/episode; " + ", ".join(f"{k} {v['snapshots']}" for k, v in by_policy.items())
+              + f") in {dt:.0f} s ({rate:.1f}/s); {counts.get('dropped', 0)} snapshots dropped after a full "
+              f"history log, {counts.get('node_overflow', 0)} graphs full; labels: "
+              f"{100 * lab['fallback_share']:.1f}% of nodes fell back to 0, |dv| over edges p50 "
+              f"{lab['abs_dv_p50']:.3f} p99 {lab['abs_dv_p99']:.3f}; "
               f"{stats['bytes_on_disk'] / 2**20:.2f} MiB on disk, {stats['bytes_per_snapshot']:.0f} B/snapshot "
               f"vs {stats['naive_bytes_per_snapshot']} B naive; projected: whole split "
               f"{stats['projected_seconds_for_split'] / 60:.1f} min, {PAPER_SNAPSHOTS:,} snapshots "
               f"{stats['projected_seconds_for_paper_snapshots'] / 60:.1f} min", flush=True)
+        out.mkdir(parents=True, exist_ok=True)
         (out / "report.json").write_text(json.dumps(report, indent=1))
     return report

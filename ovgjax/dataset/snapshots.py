@@ -2,13 +2,20 @@
 
 Snapshots along one trajectory share almost everything, so the store keeps
 each trajectory's *final* OVG with the step at which every node appeared and
-was visited, every edge appeared and every placeholder got its value, and
-the visual features in one deduplicated table addressed by index. The
-snapshot at step t is a mask of that: nodes with ``node_time <= t``, edges
-with ``edge_time <= t``, placeholders with ``obs_time <= t``, visited where
-``visit_time <= t``. A snapshot is taken at each decision point, the steps at
-which the agent reached a node. (A placeholder rewritten by a later view
-shows from its last writing on.)
+was visited and every edge appeared, every placeholder's last value with the
+step it was written, and every *earlier* value a later write replaced with
+the steps it was live (the OVG's history log, ``ovgjax.ovg.OVGSpec.history``).
+Visual features sit in one deduplicated table addressed by index.
+
+The snapshot at step t is the live OVG at t, exactly: nodes with
+``node_time <= t``, edges with ``edge_time <= t``, visited where
+``visit_time <= t``, and each placeholder's value as of t -- the last value
+when it was written at or before t, else the superseded value that was live
+at t (``hist_from <= t < hist_until``), else unobserved. Snapshots are taken
+at the trajectory's decision steps (where the agent updated its OVG and, for
+an OVG agent, asked its value function), with the node the agent stood on.
+A trajectory whose history log overflowed keeps only the snapshots before
+its first loss.
 
 The whole store sits in device memory; :func:`snapshot_batch` gathers a batch
 of snapshots inside ``jit`` with fixed shapes.
@@ -27,15 +34,24 @@ from ovgjax.perception.features import GoalTables
 
 
 class TrajectoryStore(NamedTuple):
-    """R trajectories of N-node OVGs (P placeholders, F table rows of D).
+    """R trajectories of N-node OVGs (P placeholders, L history records, F
+    table rows of D).
 
     Attributes:
       pos: float32[R, N, 2]; node_time, visit_time: int32[R, N] (-1 never);
       edges: float32[R, N, N]; edge_time: int32[R, N, N];
-      feat_idx: int32[R, N, P] row of ``table`` (-1 none); obs_time:
-      int32[R, N, P]; values: float32[R, N] oracle object values; goal:
-      int32[R] goal category; table: float32[F, D] distinct features;
-      snapshots: int32[S, 2] (trajectory, step) of every snapshot.
+      feat_idx: int32[R, N, P] row of ``table`` of the last value (-1 none);
+      obs_time: int32[R, N, P] step of the last value;
+      hist_idx: int32[R, L] row of ``table`` of a superseded value (-1 none);
+      hist_slot: int32[R, L] its placeholder, node * P + k (-1 none);
+      hist_from, hist_until: int32[R, L] it was live for from <= t < until;
+      values: float32[R, N] oracle object values; known: bool[R, N] the
+      value was read from the geodesic field (False: no navigable cell within
+      the snap radius, the value fell back to 0); goal: int32[R] goal
+      category; source: int32[R] index of the collecting policy (the
+      manifest names them); table: float32[F, D] distinct features;
+      snapshots: int32[S, 3] (trajectory, step, current node) of every
+      snapshot.
     """
 
     pos: jax.Array
@@ -45,45 +61,107 @@ class TrajectoryStore(NamedTuple):
     edge_time: jax.Array
     feat_idx: jax.Array
     obs_time: jax.Array
+    hist_idx: jax.Array
+    hist_slot: jax.Array
+    hist_from: jax.Array
+    hist_until: jax.Array
     values: jax.Array
+    known: jax.Array
     goal: jax.Array
+    source: jax.Array
     table: jax.Array
     snapshots: jax.Array
 
 
-def from_ovgs(ovgs, values: np.ndarray, goals: np.ndarray) -> TrajectoryStore:
+class Snapshots(NamedTuple):
+    """A batch of B snapshots as OVGNet sees them, with what the labels and
+    the feature-free rules need.
+
+    Attributes:
+      graphs: GraphBatch; labels: float32[B, N] oracle object values (0 on
+      padding); known: bool[B, N] valid nodes whose label was read from the
+      field; node_time: int32[B, N] step each node appeared (-1 padding);
+      current: int32[B] the node the agent stood on.
+    """
+
+    graphs: GraphBatch
+    labels: jax.Array
+    known: jax.Array
+    node_time: jax.Array
+    current: jax.Array
+
+
+def from_ovgs(ovgs, values: np.ndarray, known: np.ndarray, goals: np.ndarray, decisions: np.ndarray,
+              current: np.ndarray, source: int | np.ndarray = 0) -> tuple[TrajectoryStore, dict]:
     """Host side: a store from a batch of final OVGs (leading axis R).
 
     Args:
-      ovgs: ``ovgjax.ovg.OVG`` with a leading axis; values: float32[R, N]
-        oracle object values; goals: int32[R].
+      ovgs: ``ovgjax.ovg.OVG`` with a leading axis (kept with a history log);
+      values: float32[R, N] oracle object values; known: bool[R, N];
+      goals: int32[R]; decisions: bool[T, R] the steps at which each
+      trajectory decided; current: int32[T, R] the agent's node at each step;
+      source: the collecting policy's index (one, or int32[R]).
+
+    Returns:
+      (store, counts): counts of snapshots ``taken`` and ``dropped`` (after
+      a history overflow) and of trajectories whose log ``overflowed``.
     """
     feat = np.asarray(ovgs.feat)
     observed = np.asarray(ovgs.observed)
     r, n, p, d = feat.shape
-    rows = feat[observed]
+    hist_count = np.asarray(ovgs.hist_count)
+    width = int(hist_count.max()) if r else 0
+    hist_feat = np.asarray(ovgs.hist_feat)[:, :width]
+    in_log = np.arange(width)[None, :] < hist_count[:, None]
+    rows = np.concatenate([feat[observed], hist_feat[in_log]])
     table, inverse = np.unique(rows, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    n_obs = int(observed.sum())
     idx = np.full((r, n, p), -1, np.int32)
-    idx[observed] = inverse.reshape(-1)
-    visit_time = np.asarray(ovgs.visit_time)
-    snaps = [(i, int(t)) for i in range(r) for t in np.unique(visit_time[i][visit_time[i] >= 0])]
-    return TrajectoryStore(
-        pos=np.asarray(ovgs.pos, np.float32), node_time=np.asarray(ovgs.node_time), visit_time=visit_time,
-        edges=np.asarray(ovgs.edges, np.float32), edge_time=np.asarray(ovgs.edge_time), feat_idx=idx,
+    idx[observed] = inverse[:n_obs]
+    hist_idx = np.full((r, width), -1, np.int32)
+    hist_idx[in_log] = inverse[n_obs:]
+    lost_at = np.asarray(ovgs.hist_lost_at)
+    decisions, current = np.asarray(decisions, bool), np.asarray(current, np.int32)
+    snaps, dropped = [], 0
+    for i in range(r):
+        for t in np.flatnonzero(decisions[:, i]):
+            if 0 <= lost_at[i] <= t:
+                dropped += 1
+                continue
+            snaps.append((i, int(t), int(current[t, i])))
+    never = lambda x: np.where(in_log, np.asarray(x)[:, :width], -1).astype(np.int32)
+    store = TrajectoryStore(
+        pos=np.asarray(ovgs.pos, np.float32), node_time=np.asarray(ovgs.node_time),
+        visit_time=np.asarray(ovgs.visit_time), edges=np.asarray(ovgs.edges, np.float32),
+        edge_time=np.asarray(ovgs.edge_time), feat_idx=idx,
         obs_time=np.where(observed, np.asarray(ovgs.obs_time), -1).astype(np.int32),
-        values=np.asarray(values, np.float32), goal=np.asarray(goals, np.int32),
+        hist_idx=hist_idx, hist_slot=never(ovgs.hist_slot), hist_from=never(ovgs.hist_from),
+        hist_until=never(ovgs.hist_until), values=np.asarray(values, np.float32),
+        known=np.asarray(known, bool) & np.asarray(ovgs.valid, bool), goal=np.asarray(goals, np.int32),
+        source=np.broadcast_to(np.asarray(source, np.int32), (r,)).copy(),
         table=table.astype(np.float32) if table.size else np.zeros((1, d), np.float32),
-        snapshots=np.array(snaps, np.int32).reshape(-1, 2),
+        snapshots=np.array(snaps, np.int32).reshape(-1, 3),
     )
+    counts = {"taken": len(snaps), "dropped": dropped, "overflowed": int((lost_at >= 0).sum())}
+    return store, counts
+
+
+HISTORY_FIELDS = ("hist_idx", "hist_slot", "hist_from", "hist_until")
 
 
 def concat(stores: list[TrajectoryStore]) -> TrajectoryStore:
-    """One store from several (feature tables merged, indices shifted)."""
+    """One store from several (feature tables merged, indices shifted, history
+    logs padded to the longest)."""
+    width = max(s.hist_idx.shape[1] for s in stores)
     offset_rows, offset_traj, parts = 0, 0, []
     for s in stores:
-        idx = np.where(s.feat_idx >= 0, s.feat_idx + offset_rows, -1)
-        snaps = s.snapshots + np.array([offset_traj, 0], np.int32)
-        parts.append(s._replace(feat_idx=idx, snapshots=snaps))
+        shift = lambda x: np.where(x >= 0, x + offset_rows, -1).astype(np.int32)
+        pad = lambda x: np.pad(np.asarray(x), ((0, 0), (0, width - x.shape[1])), constant_values=-1)
+        snaps = s.snapshots + np.array([offset_traj, 0, 0], np.int32)
+        hist = {f: pad(getattr(s, f)) for f in HISTORY_FIELDS}
+        hist["hist_idx"] = shift(hist["hist_idx"])
+        parts.append(s._replace(feat_idx=shift(s.feat_idx), snapshots=snaps, **hist))
         offset_rows += s.table.shape[0]
         offset_traj += s.pos.shape[0]
     return TrajectoryStore(*(np.concatenate([getattr(p, f) for p in parts]) for f in TrajectoryStore._fields))
@@ -101,13 +179,30 @@ def naive_snapshot_bytes(store: TrajectoryStore) -> int:
     return n * p * d * 4 + n * n * 4 + n * 2 * 4 + n * 3 + n * p + n * 4
 
 
-def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) -> tuple[GraphBatch, jax.Array]:
-    """The snapshots ``store.snapshots[idx]`` as a GraphBatch and labels float32[B, N].
+def feature_rows(store: TrajectoryStore, tr: jax.Array, t: jax.Array) -> jax.Array:
+    """int32[B, N, P]: the table row of every placeholder of trajectories
+    ``tr`` int32[B] as of steps ``t`` int32[B] (-1 unobserved then)."""
+    b = tr.shape[0]
+    r, n, p = store.feat_idx.shape
+    tt = t[:, None, None]
+    ot, fi = store.obs_time[tr], store.feat_idx[tr]
+    last = jnp.where((fi >= 0) & (ot >= 0) & (ot <= tt), fi, -1).reshape(b, n * p)
+    hs = store.hist_slot[tr]
+    live = (hs >= 0) & (store.hist_from[tr] <= t[:, None]) & (t[:, None] < store.hist_until[tr])
+    # A superseded value is live only before the last write, so the two never meet.
+    earlier = jax.vmap(lambda rows, slot, row: rows.at[slot].max(row, mode="drop"))(
+        last, jnp.where(live, hs, n * p), jnp.where(live, store.hist_idx[tr], -1))
+    return earlier.reshape(b, n, p)
+
+
+def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) -> Snapshots:
+    """The snapshots ``store.snapshots[idx]`` (int32[B]) as OVGNet's input.
 
     psi is the aggregated commonsense score of each placeholder (0 where
-    unobserved); mu is (x, y, visited, goal embedding).
+    unobserved); mu is (x, y, visited, goal embedding), as
+    ``ovgjax.nav.values.graph_batch`` builds them from a live OVG.
     """
-    tr, t = store.snapshots[idx, 0], store.snapshots[idx, 1]
+    tr, t, current = store.snapshots[idx, 0], store.snapshots[idx, 1], store.snapshots[idx, 2]
     tt = t[:, None]
     node_time = store.node_time[tr]
     valid = (node_time >= 0) & (node_time <= tt)
@@ -115,9 +210,8 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     visited = valid & (vt >= 0) & (vt <= tt)
     et = store.edge_time[tr]
     edges = jnp.where((et >= 0) & (et <= t[:, None, None]), store.edges[tr], 0.0)
-    ot = store.obs_time[tr]
-    fi = store.feat_idx[tr]
-    observed = (fi >= 0) & (ot >= 0) & (ot <= t[:, None, None]) & valid[..., None]
+    fi = feature_rows(store, tr, t)
+    observed = (fi >= 0) & valid[..., None]
     feat = jnp.where(observed[..., None], store.table[jnp.maximum(fi, 0)], 0.0)  # [B, N, P, D]
     goal = store.goal[tr]
     unit = feat / jnp.maximum(jnp.linalg.norm(feat, axis=-1, keepdims=True), 1e-9)
@@ -127,9 +221,9 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     mu = jnp.concatenate([pos, visited[..., None].astype(jnp.float32),
                           jnp.broadcast_to(goals.goal_emb[goal][:, None], (b, n, goals.goal_emb.shape[1]))], -1)
     mu = jnp.where(valid[..., None], mu, 0.0)
-    batch = GraphBatch(visual=feat.reshape(b, n, -1), psi=psi, mu=mu, edges=edges, valid=valid)
+    graphs = GraphBatch(visual=feat.reshape(b, n, -1), psi=psi, mu=mu, edges=edges, valid=valid)
     labels = jnp.where(valid, store.values[tr], 0.0)
-    return batch, labels
+    return Snapshots(graphs, labels, valid & store.known[tr], jnp.where(valid, node_time, -1), current)
 
 
 def candidates(batch: GraphBatch) -> jax.Array:
@@ -141,5 +235,5 @@ def to_device(store: TrajectoryStore) -> TrajectoryStore:
     return TrajectoryStore(*(jnp.asarray(x) for x in store))
 
 
-__all__ = ["TrajectoryStore", "candidates", "concat", "from_ovgs", "naive_snapshot_bytes", "nbytes",
-           "snapshot_batch", "to_device"]
+__all__ = ["HISTORY_FIELDS", "Snapshots", "TrajectoryStore", "candidates", "concat", "feature_rows", "from_ovgs",
+           "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device"]

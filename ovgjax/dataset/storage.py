@@ -21,6 +21,7 @@ import numpy as np
 from ovgjax.dataset.snapshots import TrajectoryStore, concat, naive_snapshot_bytes, nbytes
 
 FORMAT = "ovgjax-ovg-store"
+VERSION = 2  # 2: superseded placeholder values, decision-step snapshots, label masks, sources
 
 
 def _sha256(path: Path) -> str:
@@ -49,7 +50,8 @@ def write_manifest(folder: Path, shards: list[dict[str, Any]], config: dict[str,
                    naive_bytes_per_snapshot: int) -> Path:
     snapshots = sum(s["snapshots"] for s in shards)
     on_disk = sum(s["bytes"] for s in shards)
-    doc = {"format": FORMAT, "version": 1, "shards": shards, "trajectories": sum(s["trajectories"] for s in shards),
+    doc = {"format": FORMAT, "version": VERSION, "shards": shards,
+           "trajectories": sum(s["trajectories"] for s in shards),
            "snapshots": snapshots, "bytes_on_disk": on_disk,
            "bytes_per_snapshot": on_disk / max(snapshots, 1),
            "naive_bytes_per_snapshot": naive_bytes_per_snapshot, "config": config}
@@ -59,13 +61,56 @@ def write_manifest(folder: Path, shards: list[dict[str, Any]], config: dict[str,
     return folder / "manifest.json"
 
 
-def save_store(folder: str | Path, stores: list[TrajectoryStore], config: dict[str, Any]) -> dict[str, Any]:
-    """Write ``stores`` as shards plus the manifest; returns the manifest."""
+def save_store(folder: str | Path, stores: list[TrajectoryStore], config: dict[str, Any],
+               append: bool = False) -> dict[str, Any]:
+    """Write ``stores`` as shards plus the manifest; returns the manifest.
+
+    With ``append`` the shards are added to the store already in ``folder``
+    (a new round of collection, e.g. with the latest model: DAgger); its
+    configuration must match except for the collecting policies, which
+    accumulate in ``config["rounds"]``.
+    """
     folder = Path(folder)
-    entries = [write_shard(folder, i, s) for i, s in enumerate(stores)]
+    entries, first = [], 0
+    if append and (folder / "manifest.json").is_file():
+        old = read_manifest(folder)
+        mine = {k: v for k, v in config.items() if k not in ("rounds",)}
+        theirs = {k: v for k, v in old["config"].items() if k not in ("rounds",)}
+        if mine != theirs:
+            differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+            raise ValueError(f"{folder / 'manifest.json'}: cannot append, the store was collected with other "
+                             f"settings ({', '.join(differ)}); collect into a new folder")
+        entries, first = list(old["shards"]), len(old["shards"])
+        config = {**config, "rounds": old["config"].get("rounds", []) + config.get("rounds", [])}
+    entries += [write_shard(folder, first + i, s) for i, s in enumerate(stores)]
     naive = naive_snapshot_bytes(stores[0]) if stores else 0
     write_manifest(folder, entries, config, naive)
     return json.loads((folder / "manifest.json").read_text())
+
+
+def read_manifest(folder: str | Path) -> dict[str, Any]:
+    """The manifest of a store, checked for format and version.
+
+    Raises:
+      ValueError: naming the manifest when it is missing, malformed, of
+        another format or of an older version (re-collect).
+    """
+    path = Path(folder) / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: cannot read the store's manifest ({err})") from err
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        got = manifest.get("format") if isinstance(manifest, dict) else None
+        raise ValueError(f"{path}: not an ovgjax OVG store (format={got!r})")
+    if manifest.get("version") != VERSION:
+        raise ValueError(f"{path}: store version {manifest.get('version')!r}, this ovgjax reads version {VERSION} "
+                         "(version 1 stores hid every placeholder value a later write replaced, so their "
+                         "snapshots leak the future); re-collect it with `ovgjax generate ovgs`")
+    for key in ("shards", "config"):
+        if key not in manifest:
+            raise ValueError(f"{path}: the manifest has no {key!r} entry; re-collect the store")
+    return manifest
 
 
 def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
@@ -77,24 +122,29 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
     """
     folder = Path(folder)
     path = folder / "manifest.json"
-    try:
-        manifest = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: cannot read the store's manifest ({err})") from err
-    if manifest.get("format") != FORMAT:
-        raise ValueError(f"{path}: not an ovgjax OVG store (format={manifest.get('format')!r})")
+    manifest = read_manifest(folder)
     parts = []
     for entry in manifest["shards"]:
+        missing = [k for k in ("file", "sha256", "trajectories", "snapshots") if k not in entry]
+        if missing:
+            raise ValueError(f"{path}: a shard entry lacks {', '.join(missing)}; re-collect the store")
         shard = folder / entry["file"]
         if not shard.is_file():
             raise ValueError(f"{shard}: shard listed in the manifest is missing")
         if _sha256(shard) != entry["sha256"]:
             raise ValueError(f"{shard}: checksum mismatch (the file is damaged or was changed)")
         with np.load(shard) as data:
-            parts.append(TrajectoryStore(**{f: data[f] for f in TrajectoryStore._fields}))
+            absent = [f for f in TrajectoryStore._fields if f not in data.files]
+            if absent:
+                raise ValueError(f"{shard}: the shard lacks {', '.join(absent)}; re-collect the store")
+            part = TrajectoryStore(**{f: data[f] for f in TrajectoryStore._fields})
+        if (part.pos.shape[0], part.snapshots.shape[0]) != (entry["trajectories"], entry["snapshots"]):
+            raise ValueError(f"{shard}: holds {part.pos.shape[0]} trajectories / {part.snapshots.shape[0]} "
+                             f"snapshots, the manifest says {entry['trajectories']} / {entry['snapshots']}")
+        parts.append(part)
     if not parts:
         raise ValueError(f"{path}: the store holds no shard")
     return concat(parts), manifest
 
 
-__all__ = ["load_store", "nbytes", "save_store", "write_manifest", "write_shard"]
+__all__ = ["VERSION", "load_store", "nbytes", "read_manifest", "save_store", "write_manifest", "write_shard"]

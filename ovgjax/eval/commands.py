@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.dataset.collect import field_shape, fit_boxes
-from ovgjax.eval.evaluate import markdown_report, run_episodes, summarise
+from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, run_episodes, summarise
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import goal_tables, make_semantic_encoder
 from ovgjax.perception.text import text_table
@@ -82,7 +82,8 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
             return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.agent]
 
         values = fns[0] if len(fns) == 1 else each_agents_own
-        return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view)
+        return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view,
+                                  label_grid=(t.origin_xy, t.cell_size_m))
 
     return policy, inputs
 
@@ -193,6 +194,7 @@ def evaluate_command(argv: list[str]) -> dict:
 
             res = run_episodes(jobs, houses, cfg, make_policy, make_inputs, max_steps, batch,
                                noise=noise, seed=args.seed, pose_estimator=estimator,
+                               keep=None if group == ["frontier"] else keep_ovg_agent,
                                progress=lambda d, t: bar.update(d), shape=shape, each_batch=each_batch)
             bar.close()
             dt = time.perf_counter() - t0

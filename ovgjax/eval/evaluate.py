@@ -106,6 +106,9 @@ def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
     every = np.ones(len(m.success), bool)
     out = {"overall": block(every), "per_category": {}, "per_distance": {},
            "success": m.success.tolist(), "spl": m.spl.tolist()}
+    out["episode_stats"] = episode_stats(results)
+    if "online" in results:
+        out["online"] = online_summary(results["online"])
     for g, name in enumerate(GOAL_CATEGORIES):
         mask = results["goal"] == g
         if mask.any():
@@ -115,6 +118,68 @@ def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
         if mask.any():
             out["per_distance"][label] = block(mask)
     return out
+
+
+def keep_ovg_agent(out) -> dict[str, Any]:
+    """What an OVG agent's episodes keep beyond the metrics: the online
+    scores of its decisions and its graph's bookkeeping (``NavState``)."""
+    ps = out.policy_state
+    return {"online": ps.online, "decisions": ps.decisions, "nodes": ps.ovg.count, "overflow": ps.ovg.overflow,
+            "changes": ps.changes}
+
+
+def episode_stats(results: dict[str, np.ndarray]) -> dict[str, float]:
+    """Per-episode bookkeeping: timeouts, and for OVG agents decisions, final
+    node count, overflowing graphs and target changes between decisions."""
+    stats = {"timeout_share": float(np.mean(~np.asarray(results["called_stop"], bool)))}
+    if "decisions" in results:
+        d, nodes = np.asarray(results["decisions"], float), np.asarray(results["nodes"], float)
+        stats.update(decisions_mean=float(d.mean()), nodes_mean=float(nodes.mean()), nodes_max=int(nodes.max()),
+                     overflow_share=float(np.mean(np.asarray(results["overflow"]) > 0)),
+                     target_changes_per_decision=float(np.asarray(results["changes"]).sum() / max(d.sum(), 1)))
+    return stats
+
+
+def online_summary(online: np.ndarray) -> dict[str, dict[str, float]]:
+    """Online NRS / ESA / MDT of the value function and of each rule, pooled
+    over every scored decision of the episodes (``online`` float[E, 1 + R, 5],
+    ``ovgjax.nav.ovgnav.ONLINE_FIELDS``)."""
+    from ovgjax.nav.ovgnav import ONLINE_FIELDS
+    from ovgjax.ovg.ranking import RULES
+
+    total = np.asarray(online, np.float64).sum(0)
+    col = {f: i for i, f in enumerate(ONLINE_FIELDS)}
+    out = {}
+    for i, name in enumerate(("agent", *RULES)):
+        n = total[i, col["decisions"]]
+        out[name] = {"decisions": int(n), "nrs": float(total[i, col["nrs"]] / max(n, 1)),
+                     "mdt_m": float(total[i, col["mdt_m"]] / max(n, 1)),
+                     "esa": float(total[i, col["esa_correct"]] / max(total[i, col["esa_pairs"]], 1))}
+    return out
+
+
+def online_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Online NRS of each OVG agent's own decisions, beside the feature-free
+    rules' on the same decisions; empty without OVG agents."""
+    from ovgjax.ovg.ranking import RULES
+
+    rows = []
+    for name, s in summaries.items():
+        if "online" not in s:
+            continue
+        o, e = s["online"], s["episode_stats"]
+        best = max(RULES, key=lambda r: o[r]["nrs"])
+        rows.append([name, o["agent"]["decisions"], f"{o['agent']['nrs']:.3f}", f"{o['agent']['esa']:.3f}",
+                     f"{o['agent']['mdt_m']:.2f}", *(f"{o[r]['nrs']:.3f}" for r in RULES),
+                     f"{o['agent']['nrs'] - o[best]['nrs']:+.3f} ({best})", f"{e['decisions_mean']:.1f}",
+                     f"{e['nodes_mean']:.0f} / {e['nodes_max']}", f"{100 * e['overflow_share']:.0f}",
+                     f"{100 * e['timeout_share']:.0f}", f"{e['target_changes_per_decision']:.2f}"])
+    if not rows:
+        return ""
+    head = ["agent", "decisions", "NRS", "ESA", "MDT m", *(f"{r} NRS" for r in RULES), "NRS - best rule",
+            "decisions/ep", "nodes mean / max", "overflow %", "timeout %", "target changes/decision"]
+    return ("\n\nOnline: ranking at the agent's own decisions (the true values of the candidates it chose "
+            "between), beside the feature-free rules on the same decisions:\n\n" + markdown_table(head, rows))
 
 
 def _cell(stat: tuple[float, float], scale: float = 1.0) -> str:
@@ -181,4 +246,4 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
         crows.append(row)
     text += "\n\nSR % per goal category (episodes):\n\n"
     text += markdown_table(["category", *summaries], crows)
-    return text
+    return text + online_table(summaries)

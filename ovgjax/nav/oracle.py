@@ -36,11 +36,13 @@ class OracleInputs(NamedTuple):
 
 class OracleState(NamedTuple):
     """inputs; ovg (an OVG, or None without ``build_ovg``); node_xy float32[2]
-    world position of the last node; t int32[] step."""
+    world position of the last node; decisions int32[] OVG updates made
+    (steps that arrived at a node); t int32[] step."""
 
     inputs: OracleInputs
     ovg: object
     node_xy: jax.Array
+    decisions: jax.Array
     t: jax.Array
 
 
@@ -52,20 +54,23 @@ def make_oracle_policy(origin_xy: tuple[float, float], cell_size_m: float, camer
 
     def init(inputs: OracleInputs, key: jax.Array) -> OracleState:
         ovg = graph.init(ovg_spec) if build else None
-        return OracleState(inputs, ovg, inputs.start[:2], jnp.int32(0))
+        return OracleState(inputs=inputs, ovg=ovg, node_xy=inputs.start[:2], decisions=jnp.int32(0),
+                           t=jnp.int32(0))
 
-    def grow(state: OracleState, obs, key) -> tuple[object, jax.Array]:
+    def grow(state: OracleState, obs, key) -> tuple[object, jax.Array, jax.Array]:
         xy, heading = graph.world_to_start_frame(obs.pose, state.inputs.start)
         moved = jnp.linalg.norm(obs.pose[:2] - state.node_xy) >= node_every_m
         upd = arrive(state.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, key, state.t, moved)
-        ovg = select(moved | (state.t == 0), upd, state.ovg)
-        return ovg, jnp.where(moved, obs.pose[:2], state.node_xy)
+        decide = moved | (state.t == 0)
+        ovg = select(decide, upd, state.ovg)
+        return ovg, jnp.where(moved, obs.pose[:2], state.node_xy), decide
 
     def act(state: OracleState, obs, key: jax.Array) -> tuple[OracleState, jax.Array]:
         cell = jnp.floor((obs.pose[:2][::-1] - jnp.asarray(origin_xy[::-1])) / cell_size_m).astype(jnp.int32)
         step = fmm_action(state.inputs.field, cell, obs.pose[2], 0.0, cell_size_m)
         action = jnp.where(step.reachable, step.action, ACTIONS.stop)
-        ovg, node_xy = grow(state, obs, key) if build else (state.ovg, state.node_xy)
-        return OracleState(state.inputs, ovg, node_xy, state.t + 1), action.astype(jnp.int32)
+        ovg, node_xy, decide = grow(state, obs, key) if build else (state.ovg, state.node_xy, state.t == 0)
+        return OracleState(inputs=state.inputs, ovg=ovg, node_xy=node_xy,
+                           decisions=state.decisions + decide.astype(jnp.int32), t=state.t + 1), action.astype(jnp.int32)
 
     return Policy(init, act)

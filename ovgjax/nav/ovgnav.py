@@ -37,10 +37,10 @@ from ovgjax.nav.grow import arrive, select
 from ovgjax.nav.local import NavSpec, plan_step, point_ahead
 from ovgjax.nav.policy import Policy
 from ovgjax.nav.values import ValueFn
-from ovgjax.ovg import graph
+from ovgjax.ovg import graph, ranking
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe
 from ovgjax.config import PANORAMA
-from ovgjax.perception.features import Detection, detect_goal
+from ovgjax.perception.features import Detection, detect_goal, object_value_labels
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 
 SUPPRESS_STEPS = 30  # steps a failed last mile's detections are ignored
@@ -69,7 +69,11 @@ class NavState(NamedTuple):
       point (start frame); lm_steps, suppress: int32[]; redecide: bool[] a
       decision is due without a failed hop; arrived: bool[] the last plan
       found the agent at its target; spins: int32[] turns made
-      looking for a candidate; decisions: int32[]; t: int32[].
+      looking for a candidate; decisions: int32[]; t: int32[];
+      online: float32[1 + R, 5] sums over the scored decisions (module doc)
+      of the value function's and each rule's (``ovgjax.ovg.ranking.RULES``)
+      NRS, MDT, decisions, ESA correct and ESA pairs; changes: int32[]
+      decisions that chose another target than the decision before.
     """
 
     inputs: NavInputs
@@ -91,6 +95,28 @@ class NavState(NamedTuple):
     spins: jax.Array
     decisions: jax.Array
     t: jax.Array
+    online: jax.Array
+    changes: jax.Array
+
+
+ONLINE_FIELDS = ("nrs", "mdt_m", "decisions", "esa_correct", "esa_pairs")
+
+
+def online_scores(ovg: graph.OVG, values: jax.Array, cand: jax.Array, target: jax.Array, inputs,
+                  label_grid: tuple[tuple[float, float], float], key: jax.Array) -> jax.Array:
+    """float32[1 + R, 5]: one decision's ranking (``ONLINE_FIELDS``) of the
+    value function's ``values`` and of every feature-free rule, against the
+    oracle's values of the candidates ``cand`` it chose between; all 0 when
+    the chosen ``target`` has no label (no navigable cell near it)."""
+    origin_xy, cell_size_m = label_grid
+    v, known = object_value_labels(ovg, inputs.field, origin_xy, cell_size_m, inputs.start)
+    rules = ranking.rule_scores(ovg.pos, ovg.node_time, ovg.observed.sum(-1), ovg.current, key)
+    scores = jnp.concatenate([values[None], rules])
+    scored = cand & known
+    m = jax.vmap(lambda sc: ranking.ranking(sc, v, scored, known, ovg.edges, ovg.pos))(scores)
+    ok = known[target] & cand[target]
+    rows = jnp.stack([m.nrs, m.mdt_m, m.has_candidate.astype(jnp.float32), m.esa_correct, m.esa_pairs], -1)
+    return jnp.where(ok, rows, 0.0)
 
 
 def detect_panorama(pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Array, det_kw: dict) -> Detection:
@@ -114,14 +140,18 @@ def detect_panorama(pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Arr
 
 def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec: graph.OVGSpec,
                        nav: NavSpec = NavSpec(), map_spec: LocalMapSpec = LocalMapSpec(),
-                       detector: dict | None = None, pano_camera: CameraSpec | None = None) -> Policy:
+                       detector: dict | None = None, pano_camera: CameraSpec | None = None,
+                       label_grid: tuple[tuple[float, float], float] | None = None) -> Policy:
     """OVG-Nav with a pluggable value function (``ovgjax.nav.values``).
 
     Args:
       camera: the front camera; pano_camera: one panorama view's camera
         (default ``panorama_view_spec()``); encoder: the visual encoder of the OVG;
       ovg_spec: OVG shape; nav: local/last-mile settings; map_spec: the
-      expansion's local map; detector: keyword arguments of ``detect_goal``.
+      expansion's local map; detector: keyword arguments of ``detect_goal``;
+      label_grid: (origin_xy, cell_size_m) of ``NavInputs.field``: with it,
+        every decision is scored against the oracle's values ("online NRS",
+        ``NavState.online``); without, ``online`` stays 0.
     """
     det_kw = dict(detector or {})
     det_kw.setdefault("front_pixels", camera.width * camera.height)
@@ -130,13 +160,17 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
     n = ovg_spec.max_nodes
 
     def init(inputs: NavInputs, key: jax.Array) -> NavState:
-        i0 = jnp.int32(0)
-        return NavState(inputs, graph.init(ovg_spec), jnp.zeros(n, bool), jnp.zeros(n, jnp.float32), i0, i0, i0,
-                        i0, empty(nav.map), jnp.zeros(2, jnp.float32), jnp.bool_(False), jnp.zeros(2, jnp.float32),
-                        i0, i0, jnp.bool_(False), jnp.bool_(False), i0, i0, i0)
+        i0, no = jnp.int32(0), jnp.bool_(False)
+        return NavState(inputs=inputs, ovg=graph.init(ovg_spec), blocked=jnp.zeros(n, bool),
+                        values=jnp.zeros(n, jnp.float32), target=i0, subgoal=i0, hop_steps=i0, stuck=i0,
+                        nav_map=empty(nav.map), anchor=jnp.zeros(2, jnp.float32), last_mile=no,
+                        goal_xy=jnp.zeros(2, jnp.float32), lm_steps=i0, suppress=i0, redecide=no, arrived=no,
+                        spins=i0, decisions=i0, t=i0,
+                        online=jnp.zeros((1 + len(ranking.RULES), len(ONLINE_FIELDS)), jnp.float32), changes=i0)
 
     def decide(s: NavState, obs, xy, heading, key):
-        """The global step: (ovg, values, target, subgoal, any candidate)."""
+        """The global step: (ovg, values, target, subgoal, any candidate, any
+        visited node to go back to, the decision's online scores)."""
         k_enc, k_val = jax.random.split(key)
         ovg = arrive(s.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, k_enc, s.t, s.t > 0)
         values = value_fn(ovg, s.inputs, k_val)
@@ -148,9 +182,12 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         back = ovg.valid & ovg.visited & (jnp.arange(n) != ovg.current) & jnp.isfinite(dist)
         k_back = jax.random.fold_in(k_val, 1)
         revisit = jnp.argmax(jnp.where(back, jax.random.uniform(k_back, (n,)), -1.0)).astype(jnp.int32)
+        online = jnp.zeros_like(s.online)
+        if label_grid is not None:  # static
+            online = online_scores(ovg, values, cand, target, s.inputs, label_grid, jax.random.fold_in(k_val, 2))
         target = jnp.where(jnp.any(cand), target, revisit)
         hop = first_hop(pred, target)
-        return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand), jnp.any(back)
+        return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand), jnp.any(back), online
 
     def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
         k_dec, k_det = jax.random.split(key)
@@ -162,7 +199,8 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile
         blocked = s.blocked | (failed & (jnp.arange(n) == s.subgoal))
         s = s._replace(blocked=blocked)
-        ovg, values, target, hop, any_cand, any_back = decide(s, obs, xy, heading, k_dec)
+        ovg, values, target, hop, any_cand, any_back, online = decide(s, obs, xy, heading, k_dec)
+        changed = any_cand & (s.decisions > 0) & (target != s.target)
         exhausted = due & ~any_cand
         # A fresh arrival (not a turn of looking around) may look around again.
         spins = jnp.where(due & reached & ~s.redecide, 0, s.spins)
@@ -173,7 +211,8 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         s = select(due, s._replace(ovg=ovg, values=values, target=target, subgoal=hop, hop_steps=jnp.int32(0),
                                    stuck=jnp.int32(0), nav_map=empty(nav.map), anchor=xy,
                                    redecide=jnp.bool_(False), arrived=jnp.bool_(False),
-                                   decisions=s.decisions + 1), s)
+                                   decisions=s.decisions + 1, online=s.online + online,
+                                   changes=s.changes + changed.astype(jnp.int32)), s)
         # Last mile: the detector's goal point (front view every step; the
         # panorama too where the agent has just looked around), on a fresh
         # map the first time.

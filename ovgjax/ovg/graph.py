@@ -9,8 +9,14 @@ of global heading: placeholder k holds the view looking at heading 30 deg * k.
 Every function takes and returns an :class:`OVG` of fixed shape. Adding a
 node when all ``max_nodes`` are in use changes nothing but the ``overflow``
 counter, so overflow is counted, never silent. The ``*_time`` fields record
-the step at which each node, edge and placeholder value appeared, so that a
-trajectory's final OVG also describes every earlier snapshot.
+the step at which each node, edge and placeholder value appeared. Nodes and
+edges never change once added, but a placeholder can be rewritten (a
+candidate seen from a second node, a node visited or revisited): with
+``OVGSpec.history`` > 0 the value a write replaces is kept in a log of
+superseded values (``hist_*``), so that a trajectory's final OVG describes
+every earlier snapshot exactly (``ovgjax.dataset.snapshot_batch``). A log
+that is full counts what it could not keep (``hist_lost``) and the step of
+its first loss (``hist_lost_at``): snapshots from then on are not exact.
 """
 
 from __future__ import annotations
@@ -37,6 +43,8 @@ class OVGSpec:
       link_tolerance_deg: angular window of the panoramic navigability check.
       panorama_candidates: also add candidates in every navigable panorama
         direction (:func:`expand_panorama`), not only ahead.
+      history: records of superseded placeholder values kept (0 = none, as
+        an agent needs; data collection keeps them, module doc).
     """
 
     max_nodes: int = OVG_DEFAULTS.max_nodes
@@ -47,6 +55,7 @@ class OVGSpec:
     merge_radius_m: float = OVG_DEFAULTS.merge_radius_m
     link_tolerance_deg: float = 0.5 * PANORAMA.view_deg
     panorama_candidates: bool = False
+    history: int = 0
 
 
 class OVG(NamedTuple):
@@ -63,6 +72,12 @@ class OVG(NamedTuple):
         visit_time: int32[N] step the node was first visited (-1 never).
       current: int32[] node the agent is at; count: int32[] nodes in use;
       overflow: int32[] nodes that could not be added (full graph).
+      hist_feat: float32[L, D] superseded placeholder values (L = history);
+      hist_slot: int32[L] their placeholder, node * P + k (-1 unused);
+      hist_from, hist_until: int32[L] the step the value was written and the
+        step it was replaced (it was live for hist_from <= t < hist_until);
+      hist_count: int32[] records in use; hist_lost: int32[] records that
+        did not fit; hist_lost_at: int32[] step of the first loss (-1 none).
     """
 
     pos: jax.Array
@@ -78,11 +93,18 @@ class OVG(NamedTuple):
     current: jax.Array
     count: jax.Array
     overflow: jax.Array
+    hist_feat: jax.Array
+    hist_slot: jax.Array
+    hist_from: jax.Array
+    hist_until: jax.Array
+    hist_count: jax.Array
+    hist_lost: jax.Array
+    hist_lost_at: jax.Array
 
 
 def init(spec: OVGSpec, start_xy: jax.Array | None = None) -> OVG:
     """An OVG holding the start node (visited, current)."""
-    n, p, d = spec.max_nodes, spec.num_placeholders, spec.feat_dim
+    n, p, d, h = spec.max_nodes, spec.num_placeholders, spec.feat_dim, spec.history
     start = jnp.zeros(2, jnp.float32) if start_xy is None else jnp.asarray(start_xy, jnp.float32)
     first = jnp.arange(n) == 0
     return OVG(
@@ -99,6 +121,53 @@ def init(spec: OVGSpec, start_xy: jax.Array | None = None) -> OVG:
         current=jnp.int32(0),
         count=jnp.int32(1),
         overflow=jnp.int32(0),
+        hist_feat=jnp.zeros((h, d), jnp.float32),
+        hist_slot=jnp.full(h, -1, jnp.int32),
+        hist_from=jnp.full(h, -1, jnp.int32),
+        hist_until=jnp.full(h, -1, jnp.int32),
+        hist_count=jnp.int32(0),
+        hist_lost=jnp.int32(0),
+        hist_lost_at=jnp.int32(-1),
+    )
+
+
+def write_placeholders(ovg: OVG, upd: jax.Array, feat: jax.Array, t: jax.Array) -> OVG:
+    """Write ``feat`` float32[N, P, D] into the placeholders ``upd`` bool[N, P] at step t.
+
+    A write that leaves a value as it was changes nothing (not even its
+    time). A value replaced that was written before step t goes to the
+    history log when the OVG keeps one; a value written and replaced within
+    step t was never seen at a decision and is not kept.
+    """
+    same = ovg.observed & jnp.all(feat == ovg.feat, axis=-1)
+    changed = upd & ~same
+    ovg = _keep_superseded(ovg, changed & ovg.observed & (ovg.obs_time < t), t)
+    return ovg._replace(feat=jnp.where(changed[..., None], feat, ovg.feat),
+                        observed=ovg.observed | upd,
+                        obs_time=jnp.where(changed, t, ovg.obs_time))
+
+
+def _keep_superseded(ovg: OVG, old: jax.Array, t: jax.Array) -> OVG:
+    """Append the placeholders ``old`` bool[N, P] (their current values) to the log."""
+    cap = ovg.hist_slot.shape[0]
+    if cap == 0:  # static: no log
+        return ovg
+    n, p = old.shape
+    flat = old.reshape(-1)
+    pos = ovg.hist_count + jnp.cumsum(flat) - 1
+    dest = jnp.where(flat & (pos < cap), pos, cap)  # cap is out of range: dropped
+    put = lambda buf, x: buf.at[dest].set(x, mode="drop")
+    pushed = flat.sum().astype(jnp.int32)
+    kept = jnp.minimum(pushed, jnp.maximum(cap - ovg.hist_count, 0))
+    lost = pushed - kept
+    return ovg._replace(
+        hist_feat=put(ovg.hist_feat, ovg.feat.reshape(n * p, -1)),
+        hist_slot=put(ovg.hist_slot, jnp.arange(n * p, dtype=jnp.int32)),
+        hist_from=put(ovg.hist_from, ovg.obs_time.reshape(-1)),
+        hist_until=put(ovg.hist_until, jnp.full(n * p, t, jnp.int32)),
+        hist_count=ovg.hist_count + kept,
+        hist_lost=ovg.hist_lost + lost,
+        hist_lost_at=jnp.where((lost > 0) & (ovg.hist_lost_at < 0), t, ovg.hist_lost_at).astype(jnp.int32),
     )
 
 
@@ -225,11 +294,7 @@ def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headi
     seen = counts > 0
     row = jnp.arange(ovg.pos.shape[0]) == node
     upd = row[:, None] & seen[None, :]
-    return ovg._replace(
-        feat=jnp.where(upd[..., None], pooled[None], ovg.feat),
-        observed=ovg.observed | upd,
-        obs_time=jnp.where(upd, t, ovg.obs_time),
-    )
+    return write_placeholders(ovg, upd, jnp.broadcast_to(pooled[None], ovg.feat.shape), t)
 
 
 def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_headings: jax.Array,
@@ -254,11 +319,7 @@ def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_h
         slot = placeholder_index(view_headings[v], p)
         ok = (i >= 0) & (i != ovg.current) & ~ovg.visited[ii]
         upd = ((jnp.arange(n) == ii)[:, None] & (jnp.arange(p) == slot)[None, :]) & ok
-        ovg = ovg._replace(
-            feat=jnp.where(upd[..., None], view_feats[v][None, None], ovg.feat),
-            observed=ovg.observed | upd,
-            obs_time=jnp.where(upd, t, ovg.obs_time),
-        )
+        ovg = write_placeholders(ovg, upd, jnp.broadcast_to(view_feats[v], ovg.feat.shape), t)
     return ovg
 
 

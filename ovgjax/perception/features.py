@@ -152,7 +152,15 @@ def node_features(ovg: OVG, goals: GoalTables, goal: jax.Array, per_phrase: bool
 def object_values(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], cell_size_m: float,
                   start_pose: jax.Array, d_max_m: float = OBJECT_VALUE.d_max_m,
                   snap_m: float = OBJECT_VALUE.snap_m) -> jax.Array:
-    """Oracle object values v(n) = max(1 - d_geo / d_max, 0), float32[N].
+    """Oracle object values float32[N] (:func:`object_value_labels` without the mask)."""
+    return object_value_labels(ovg, field, origin_xy, cell_size_m, start_pose, d_max_m, snap_m)[0]
+
+
+def object_value_labels(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], cell_size_m: float,
+                        start_pose: jax.Array, d_max_m: float = OBJECT_VALUE.d_max_m,
+                        snap_m: float = OBJECT_VALUE.snap_m) -> tuple[jax.Array, jax.Array]:
+    """Oracle object values v(n) = max(1 - d_geo / d_max, 0), float32[N], and
+    known bool[N]: the value was read from the field.
 
     d_geo is read at the navigable cell nearest to the node within ``snap_m``
     (Chebyshev; of equally near cells, the smallest d_geo): a visited node can sit on a cell that rasterisation marked
@@ -168,7 +176,8 @@ def object_values(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], ce
         relative to it).
 
     Padding nodes, nodes off the grid and nodes with no reachable cell within
-    ``snap_m`` get 0.
+    ``snap_m`` get 0, and ``known`` False: their 0 is a fallback, not a
+    measured value (training leaves them out by default).
     """
     world = start_frame_to_world(ovg.pos, start_pose)
     u = (world[:, 0] - origin_xy[0]) / cell_size_m  # continuous column
@@ -187,7 +196,8 @@ def object_values(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], ce
     closest = gap == jnp.min(gap, axis=(1, 2), keepdims=True)
     nearest = jnp.min(jnp.where(closest, d, jnp.inf), axis=(1, 2))  # ties: the smaller distance
     v = jnp.maximum(1.0 - nearest / d_max_m, 0.0)
-    return jnp.where(ovg.valid & jnp.isfinite(nearest), v, 0.0)
+    known = ovg.valid & jnp.isfinite(nearest)
+    return jnp.where(known, v, 0.0), known
 
 
 class Detection(NamedTuple):

@@ -25,10 +25,12 @@ import numpy as np
 from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
-from ovgjax.train.metrics import ovgnet_metrics, random_nrs, summarise
-from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, make_train_chunk, predict
+from ovgjax.ovg.ranking import RULES
+from ovgjax.train.metrics import ovgnet_metrics, random_nrs, rule_metrics, summarise
+from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, loss_mask, make_train_chunk, predict
 
 CHECKPOINT = "checkpoint.npz"
+_rule_metrics = jax.jit(rule_metrics, static_argnums=2)
 
 
 def save_checkpoint(path: str | Path, state: TrainState) -> Path:
@@ -62,17 +64,19 @@ def load_checkpoint(path: str | Path, like: TrainState) -> TrainState:
     return state._replace(key=jax.random.wrap_key_data(state.key))
 
 
-def mean_value(store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4096) -> float:
-    """The mean object value of the valid nodes of ``store``'s snapshots (of
+def mean_value(store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4096,
+               keep_unlabelled: bool = False) -> float:
+    """The mean object value of the fitted nodes of ``store``'s snapshots (of
     an evenly spaced subset of at most ``max_snapshots``): the prediction of
     a constant model fitted to them."""
     n = store.snapshots.shape[0]
     idx = jnp.asarray(np.unique(np.linspace(0, n - 1, min(n, max_snapshots)).astype(np.int64)))
     total = count = 0.0
     for s in range(0, idx.shape[0], 256):
-        b, v = snapshot_batch(store, idx[s : s + 256], goals)
-        total += float(jnp.where(b.valid, v, 0).sum())
-        count += float(b.valid.sum())
+        snap = snapshot_batch(store, idx[s : s + 256], goals)
+        mask = snap.graphs.valid if keep_unlabelled else snap.known
+        total += float(jnp.where(mask, snap.labels, 0).sum())
+        count += float(mask.sum())
     return total / max(count, 1.0)
 
 
@@ -81,28 +85,37 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     """Validation loss and NRS / ESA / MDT over every snapshot of ``store``,
     with the baselines a model must beat: ``const_loss``, the loss of the
     constant prediction ``constant`` (default: the mean value of ``store``'s
-    own valid nodes, the best constant), and ``random_nrs``, a random
-    candidate's expected NRS. Losses are means over every valid node and
-    real edge of ``store``; a constant c scores alpha * mean (c - v)^2 plus
-    beta * the mean squared value difference across edges."""
+    own fitted nodes, the best constant), ``random_nrs``, a random
+    candidate's expected NRS, and ``rules``, the metrics of every
+    feature-free rule (``ovgjax.ovg.ranking``) on the same snapshots, with
+    ``best_rule_nrs`` the best of them. Losses are means over every fitted
+    node (``TrainConfig.keep_unlabelled``) and the real edges between them;
+    a constant c scores alpha * mean (c - v)^2 plus beta * the mean squared
+    value difference across edges."""
     n = store.snapshots.shape[0]
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
-    rand = []
+    rand, rules = [], {r: [] for r in RULES}
+    known_of = lambda snap: None if cfg.keep_unlabelled else snap.known
     for s in range(0, n, batch):
         idx = jnp.arange(s, min(s + batch, n))
-        v_hat, v, b = predict(params, cfg, store, goals, idx)
-        real = (b.edges > 0) & b.valid[..., :, None] & b.valid[..., None, :]
+        v_hat, snap = predict(params, cfg, store, goals, idx)
+        b, v, mask = snap.graphs, snap.labels, loss_mask(cfg, snap)
+        real = (b.edges > 0) & mask[..., :, None] & mask[..., None, :]
         dv = v[..., :, None] - v[..., None, :]
         dh = v_hat[..., :, None] - v_hat[..., None, :]
         sums += np.asarray(jnp.stack([
-            jnp.where(b.valid, (v_hat - v) ** 2, 0).sum(), b.valid.sum(), jnp.where(b.valid, v, 0).sum(),
-            jnp.where(b.valid, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
+            jnp.where(mask, (v_hat - v) ** 2, 0).sum(), mask.sum(), jnp.where(mask, v, 0).sum(),
+            jnp.where(mask, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
             jnp.where(real, dv**2, 0).sum()]), np.float64)  # one transfer a batch
-        m = ovgnet_metrics(v_hat, v, b)
-        parts.append(m)
-        rand.append(np.asarray(random_nrs(b, v)))
-    merged = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
+        parts.append(ovgnet_metrics(v_hat, v, b, known_of(snap)))
+        rand.append(np.asarray(random_nrs(b, v, known_of(snap))))
+        for name, m in _rule_metrics(snap, jax.random.key(s), cfg.keep_unlabelled).items():
+            rules[name].append(m)
+    cat = lambda ms: jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *ms)
+    merged = cat(parts)
     out = summarise(merged)
+    out["rules"] = {name: summarise(cat(ms)) for name, ms in rules.items()}
+    out["best_rule_nrs"] = max(r["nrs"] for r in out["rules"].values())
     err2, nodes, v1, v2, adj, edges, dv2 = sums
     nodes, edges = max(nodes, 1.0), max(edges, 1.0)
     alpha, beta = float(hyper.alpha), float(hyper.beta)
@@ -137,7 +150,7 @@ def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTable
         state = load_checkpoint(ckpt, state)
     chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
     # The constant baseline of validation is fitted to the training set.
-    constant = None if val_store is None else mean_value(store, goals)
+    constant = None if val_store is None else mean_value(store, goals, keep_unlabelled=cfg.keep_unlabelled)
     n_chunks = cfg.total_steps // chunk_steps
     done = int(state.step) // chunk_steps
     bar = None if quiet else Progress(n_chunks, "train")

@@ -1,22 +1,21 @@
-"""OVGNet metrics over snapshots (DESIGN.md section 3).
+"""OVGNet metrics over snapshots (NRS, ESA, MDT: ``ovgjax.ovg.ranking``),
+and the same metrics for the feature-free rules on the same snapshots.
 
-    NRS = 1 - (rank(n_k) - 1) / |N_c|: n_k the candidate of highest predicted
-          value, rank its oracle rank among the candidates (1 = best).
-    ESA = accuracy of the sign of v_i - v_k over adjacent pairs (pairs whose
-          true values tie are skipped).
-    MDT = distance (m, Euclidean in the start frame) from n_k to the oracle
-          top-1 candidate.
-Snapshots without a candidate are skipped.
+Snapshots without a candidate are skipped. Nodes whose label fell back to 0
+(no navigable cell within the snap radius) are left out of the candidates
+and of the ESA pairs unless ``known`` is None.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
-from ovgjax.dataset.snapshots import candidates
+from ovgjax.dataset.snapshots import Snapshots, candidates
 from ovgjax.model.ovgnet import GraphBatch
+from ovgjax.ovg import ranking as rk
 
 
 class OVGNetMetrics(NamedTuple):
@@ -30,26 +29,29 @@ class OVGNetMetrics(NamedTuple):
     esa_pairs: jnp.ndarray
 
 
-def ovgnet_metrics(v_hat: jnp.ndarray, v: jnp.ndarray, batch: GraphBatch) -> OVGNetMetrics:
-    """Metrics of predictions v_hat float32[B, N] against oracle values v."""
-    cand = candidates(batch)
-    n_c = cand.sum(-1)
-    chosen = jnp.argmax(jnp.where(cand, v_hat, -jnp.inf), -1)
-    v_chosen = jnp.take_along_axis(v, chosen[:, None], 1)[:, 0]
-    rank = 1 + jnp.sum(cand & (v > v_chosen[:, None]), -1)
-    nrs = 1.0 - (rank - 1) / jnp.maximum(n_c, 1)
-    best = jnp.argmax(jnp.where(cand, v, -jnp.inf), -1)
-    pos = batch.mu[..., :2]
-    pick = lambda i: jnp.take_along_axis(pos, i[:, None, None], 1)[:, 0]
-    mdt = jnp.linalg.norm(pick(chosen) - pick(best), axis=-1)
-    real = (batch.edges > 0) & batch.valid[..., :, None] & batch.valid[..., None, :]
-    dv = v[..., :, None] - v[..., None, :]
-    dh = v_hat[..., :, None] - v_hat[..., None, :]
-    counted = real & (dv != 0)
-    correct = counted & (jnp.sign(dv) == jnp.sign(dh))
-    has = n_c > 0
-    return OVGNetMetrics(jnp.where(has, nrs, 0.0), jnp.where(has, mdt, 0.0), has,
-                         correct.sum((-1, -2)).astype(jnp.float32), counted.sum((-1, -2)).astype(jnp.float32))
+def _scored(batch: GraphBatch, known: jnp.ndarray | None) -> jnp.ndarray:
+    return batch.valid if known is None else batch.valid & known
+
+
+def ovgnet_metrics(v_hat: jnp.ndarray, v: jnp.ndarray, batch: GraphBatch,
+                   known: jnp.ndarray | None = None) -> OVGNetMetrics:
+    """Metrics of scores v_hat float32[B, N] against oracle values v; ``known``
+    bool[B, N] the labelled nodes (None: every valid node)."""
+    scored = _scored(batch, known)
+    m = jax.vmap(rk.ranking)(v_hat, v, candidates(batch) & scored, scored, batch.edges, batch.mu[..., :2])
+    return OVGNetMetrics(*m)
+
+
+def rule_metrics(snap: Snapshots, key: jnp.ndarray, keep_unlabelled: bool = False) -> dict[str, OVGNetMetrics]:
+    """The metrics of every feature-free rule (``ovgjax.ovg.ranking.RULES``) on ``snap``."""
+    g = snap.graphs
+    p = g.psi.shape[-1]
+    d = g.visual.shape[-1] // p
+    observed = jnp.any(g.visual.reshape(*g.valid.shape, p, d) != 0, -1).sum(-1)
+    keys = jax.random.split(key, g.valid.shape[0])
+    scores = jax.vmap(rk.rule_scores)(g.mu[..., :2], snap.node_time, observed, snap.current, keys)  # [B, R, N]
+    known = None if keep_unlabelled else snap.known
+    return {name: ovgnet_metrics(scores[:, i], snap.labels, g, known) for i, name in enumerate(rk.RULES)}
 
 
 def summarise(m: OVGNetMetrics) -> dict[str, float]:
@@ -61,10 +63,6 @@ def summarise(m: OVGNetMetrics) -> dict[str, float]:
             "snapshots": int(has.sum())}
 
 
-def random_nrs(batch: GraphBatch, v: jnp.ndarray) -> jnp.ndarray:
+def random_nrs(batch: GraphBatch, v: jnp.ndarray, known: jnp.ndarray | None = None) -> jnp.ndarray:
     """float32[B]: the expected NRS of a uniformly random candidate choice."""
-    cand = candidates(batch)
-    n_c = jnp.maximum(cand.sum(-1), 1)
-    ranks = 1 + jnp.sum(cand[:, None, :] & (v[:, None, :] > v[:, :, None]), -1)  # rank of each node
-    mean_rank = jnp.sum(jnp.where(cand, ranks, 0), -1) / n_c
-    return 1.0 - (mean_rank - 1) / n_c
+    return jax.vmap(rk.random_nrs)(v, candidates(batch) & _scored(batch, known))

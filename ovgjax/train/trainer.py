@@ -32,7 +32,9 @@ class TrainConfig:
     Attributes:
       model: OVGNet settings; batch_size: snapshots a step; total_steps: the
       run's length (the schedule's horizon); decay_at: fractions of
-      ``total_steps`` where the learning rate is multiplied by ``lr_decay``.
+      ``total_steps`` where the learning rate is multiplied by ``lr_decay``;
+      keep_unlabelled: also fit the nodes whose label fell back to 0 (no
+      navigable cell within the snap radius; left out by default).
     """
 
     model: OVGNetConfig
@@ -40,6 +42,12 @@ class TrainConfig:
     total_steps: int = 1000
     decay_at: tuple[float, ...] = TRAINING.lr_decay_at
     lr_decay: float = TRAINING.lr_decay
+    keep_unlabelled: bool = False
+
+
+def loss_mask(cfg: TrainConfig, snap) -> jax.Array:
+    """bool[B, N]: the nodes the loss fits (valid, and labelled unless kept)."""
+    return snap.graphs.valid if cfg.keep_unlabelled else snap.known
 
 
 class Hyper(NamedTuple):
@@ -118,16 +126,16 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
     XLA all-reduces the gradients. ``batch_size`` must divide evenly.
     """
 
-    def objective(params, batch, labels, hyper):
-        v_hat = apply(params, batch, cfg.model)
-        parts = loss(v_hat, labels, batch.edges, batch.valid, hyper.alpha, hyper.beta)
+    def objective(params, snap, hyper):
+        v_hat = apply(params, snap.graphs, cfg.model)
+        parts = loss(v_hat, snap.labels, snap.graphs.edges, loss_mask(cfg, snap), hyper.alpha, hyper.beta)
         return parts.total, parts
 
     def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
         key, k_batch = jax.random.split(state.key)
         idx = jax.random.randint(k_batch, (cfg.batch_size,), 0, store.snapshots.shape[0])
-        batch, labels = shard_batch(snapshot_batch(store, idx, goals), mesh)
-        (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, batch, labels, hyper)
+        snap = shard_batch(snapshot_batch(store, idx, goals), mesh)
+        (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, snap, hyper)
         opt = optimizer(cfg, hyper)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
@@ -149,6 +157,6 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
 
 
 def predict(params: dict, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, idx: jax.Array):
-    """(v_hat float32[B, N], labels, batch) of the snapshots ``idx``."""
-    batch, labels = snapshot_batch(store, idx, goals)
-    return apply(params, batch, cfg.model), labels, batch
+    """(v_hat float32[B, N], Snapshots) of the snapshots ``idx``."""
+    snap = snapshot_batch(store, idx, goals)
+    return apply(params, snap.graphs, cfg.model), snap
