@@ -3,7 +3,7 @@
     ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
     ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
     ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
-    ovgjax generate ovgs --preset P      OVGs along shortest paths, stored as shards
+    ovgjax generate ovgs --preset P      OVGs of the oracle and exploring agents, stored as shards
     ovgjax train --data DIR              OVGNet on a stored OVG data set
     ovgjax sweep --data DIR              lr x beta x seed grid in one compiled program
     ovgjax view house --seed S           top-down PNG and rerun recording of a house
@@ -54,7 +54,8 @@ def _run_experiment(script: str, argv: list[str]) -> None:
 
 def _demo(argv: list[str]) -> None:
     """The main job on the embedded defaults: the tiny episode set and a house
-    map, OVGs collected along shortest paths, a brief OVGNet training run,
+    map, OVGs collected by the shortest-path oracle and by an agent exploring
+    with random subgoals (half the episodes each), a brief OVGNet training run,
     and OVG-Nav against the random-subgoal baseline on unseen validation
     houses (table, JSON, an episode picture and a rerun recording), all
     under ``--out``."""
@@ -71,8 +72,9 @@ def _demo(argv: list[str]) -> None:
     generate_episodes(["--preset", "tiny", "--out", str(out / "episodes" / "tiny")])
     print("== a validation house", flush=True)
     view_house(["--seed", "1000000", "--max-rooms", "5", "--out", str(out / "view")])
-    print("== OVGs along shortest paths (tiny preset, small cameras)", flush=True)
-    generate_ovgs(["--preset", "tiny", "--small-cameras", "--out", str(out / "ovgs" / "tiny")])
+    print("== OVGs along shortest paths and from the agent's own exploration (tiny preset, small cameras)", flush=True)
+    generate_ovgs(["--preset", "tiny", "--small-cameras", "--policy", "oracle:0.5,random:0.5", "--max-steps", "150",
+                   "--out", str(out / "ovgs" / "tiny")])
     print("== OVGNet, briefly (validated on unseen houses)", flush=True)
     train(["--data", str(out / "ovgs" / "tiny"), "--out", str(out / "train" / "tiny"), "--steps", "200",
            "--chunk", "100", "--batch", "32", "--layers", "2", "--width", "64", "--lr", "3e-4", "--beta", "10"])

@@ -122,3 +122,54 @@ def test_ablation_switches_zero_their_inputs():
     a = np.asarray(apply(params, batch, no_cs))
     b = np.asarray(apply(params, batch._replace(psi=np.zeros_like(batch.psi)), CFG))
     np.testing.assert_allclose(a, b, rtol=1e-6)
+
+
+REF = OVGNetConfig(**{**CFG.__dict__, "residual": True, "norm": "layer", "head_depth": 3, "out_depth": 4,
+                      "dropout": 0.5, "edge_weight": "sigmoid_plus_i"})
+
+
+def test_reference_variant_keeps_padding_and_permutation_and_its_weights_are_sigmoid_plus_i():
+    from ovgjax.model.ovgnet import normalised_adjacency
+
+    batch, _ = _batch(6, b=1, n=9, n_valid=(7,))
+    params = init(jax.random.key(5), REF)
+    assert len(params["head_more"]) == REF.num_layers and len(params["head_more"][0]) == 2
+    assert len(params["out_more"]) == 2 and len(params["norm"]) == REF.num_layers
+    out = np.asarray(apply(params, batch, REF))
+    assert np.all(out[:, 7:] == 0) and np.all((out[:, :7] > 0) & (out[:, :7] < 1))
+    perm = np.concatenate([np.random.default_rng(1).permutation(7), np.arange(7, 9)])
+    permuted = GraphBatch(batch.visual[:, perm], batch.psi[:, perm], batch.mu[:, perm],
+                          batch.edges[:, perm][:, :, perm], batch.valid[:, perm])
+    np.testing.assert_allclose(np.asarray(apply(params, permuted, REF)), out[:, perm], rtol=1e-5, atol=1e-6)
+    e, valid = batch.edges[0], batch.valid[0]
+    real = (e > 0) & valid[:, None] & valid[None, :]
+    want = np.where(real, 1.0 / (1.0 + np.exp(-1.0 / np.where(real, e, 1.0))), 0.0) + np.diag(valid.astype(float))
+    np.testing.assert_allclose(np.asarray(normalised_adjacency(e, valid, "sigmoid_plus_i")), want, rtol=1e-6)
+
+
+def test_dropout_only_with_a_key_and_it_rescales_what_it_keeps():
+    batch, _ = _batch(7)
+    params = init(jax.random.key(6), REF)
+    a, b = (np.asarray(apply(params, batch, REF)) for _ in range(2))
+    np.testing.assert_array_equal(a, b)  # inference: no dropout
+    c = np.asarray(apply(params, batch, REF, key=jax.random.key(0)))
+    d = np.asarray(apply(params, batch, REF, key=jax.random.key(1)))
+    assert not np.allclose(c, a) and not np.allclose(c, d)
+    assert np.all(c[~batch.valid] == 0)
+
+
+def test_stop_neighbour_keeps_the_loss_and_drops_the_neighbour_gradient():
+    batch, v = _batch(8)
+    v_hat = jnp.asarray(np.random.default_rng(2).random(v.shape), jnp.float32)
+    plain = lambda x: loss(x, v, batch.edges, batch.valid, 0.0, 1.0).total
+    detached = lambda x: loss(x, v, batch.edges, batch.valid, 0.0, 1.0, stop_neighbour=True).total
+    assert float(plain(v_hat)) == pytest.approx(float(detached(v_hat)), rel=1e-6)
+    # With symmetric edges, the full gradient is twice the detached one.
+    np.testing.assert_allclose(np.asarray(jax.grad(plain)(v_hat)), 2 * np.asarray(jax.grad(detached)(v_hat)),
+                               rtol=1e-5, atol=1e-7)
+
+
+def test_bad_model_settings_are_refused():
+    for bad in ({"norm": "batch"}, {"edge_weight": "mean"}, {"out_depth": 1}, {"dropout": 1.0}):
+        with pytest.raises(ValueError, match="OVGNetConfig"):
+            OVGNetConfig(**{**CFG.__dict__, **bad})

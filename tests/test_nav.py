@@ -116,7 +116,8 @@ def tiny_nav():
         return jnp.where(inputs.use_random, rand(ovg, inputs, key), oracle(ovg, inputs, key))
 
     policy = make_ovgnav_policy(CFG.camera, make_semantic_encoder(table), mixed, spec, nav=SMALL_NAV,
-                                detector=DETECT, pano_camera=CFG.panorama_view)
+                                detector=DETECT, pano_camera=CFG.panorama_view,
+                                label_grid=(t.origin_xy, t.cell_size_m))
     both = episodes + episodes
     cfg = fit_boxes(CFG, both, houses)
     scenes, starts, fields, _ = batch_inputs(both, houses, cfg)
@@ -145,6 +146,24 @@ def test_oracle_value_agent_succeeds_on_nearly_all_and_random_scores_below(tiny_
     assert oracle.spl.mean() > rand.spl.mean(), (oracle.spl, rand.spl)
     # Stopping is only ever a decision of the last mile near the goal or of an exhausted graph.
     assert np.all(np.asarray(out.policy_state.decisions) >= 1)
+
+
+def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
+    from ovgjax.eval.evaluate import online_summary
+    from ovgjax.ovg.ranking import RULES
+
+    episodes, _, _, _, out = tiny_nav
+    n = len(episodes)
+    online = np.asarray(out.policy_state.online)
+    oracle, rand = online_summary(online[:n]), online_summary(online[n:])
+    assert set(oracle) == {"agent", *RULES}
+    # The oracle-value agent picks by the very values it is scored against.
+    assert oracle["agent"]["decisions"] >= n and oracle["agent"]["nrs"] == pytest.approx(1.0)
+    assert oracle["agent"]["mdt_m"] == pytest.approx(0.0, abs=1e-6)
+    assert rand["agent"]["decisions"] >= n and rand["agent"]["nrs"] < 0.95
+    # Every rule is scored on the same decisions as the agent.
+    assert all(rand[r]["decisions"] == rand["agent"]["decisions"] for r in RULES)
+    assert np.all(np.asarray(out.policy_state.changes) <= np.asarray(out.policy_state.decisions))
 
 
 def test_last_mile_stops_within_1m_of_a_visible_goal(tiny_nav):
@@ -310,8 +329,12 @@ def test_agent_groups_lay_jobs_out_episode_by_episode():
     group = ["random", "oracle", "ovgnav"]
     jobs = [e for e in episodes[:4] for _ in group]
     _, inputs = make_agents(group, CFG, table, OVGSpec(max_nodes=8, feat_dim=table.dim), {"ovgnav": None})
-    agent = np.asarray(inputs(jobs, None, None, np.arange(len(jobs))).agent)
-    assert agent.tolist() == [0, 1, 2] * 4
+    member = np.asarray(inputs(jobs, None, None, np.arange(len(jobs))).member)
+    assert member.tolist() == [0, 1, 2] * 4
+    # Two models (training seeds) for ovgnav: its episodes alternate between them.
+    _, inputs = make_agents(group, CFG, table, OVGSpec(max_nodes=8, feat_dim=table.dim), {"ovgnav": "a,b"})
+    member = np.asarray(inputs(jobs, None, None, np.arange(len(jobs))).member)
+    assert member.tolist() == [0, 1, 2, 0, 1, 3, 0, 1, 2, 0, 1, 3]
     # Each agent's rows are the episodes in order; a cut-short run keeps whole episodes.
     res = {"goal": np.repeat(np.arange(4), 3), "job": np.arange(12)}
     mine = per_agent(res, 3, 2)

@@ -14,7 +14,7 @@ import numpy as np
 from ovgjax.config import ACTIONS
 from ovgjax.dataset.collect import POLICIES, assign_policies, fit_boxes, fitted_collector
 from ovgjax.dataset.snapshots import concat, nbytes
-from ovgjax.dataset.storage import save_store
+from ovgjax.dataset.storage import check_append, save_store
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
@@ -150,6 +150,17 @@ def generate_ovgs(argv: list[str]) -> dict:
     collectors = {name: fitted_collector(every, every_house, table, cfg, spec,
                                          oracle_steps if name == "oracle" else explore_steps, args.batch,
                                          seed=args.seed, policy=name, value_fn=value_fn) for name in mix}
+    def store_config(split: str) -> dict:
+        return {"preset": preset.name, "split": split, "sim": repr(cfg), "ovg": dataclasses.asdict(spec),
+                "text_table_dim": table.dim, "policies": list(POLICIES)}
+
+    if args.append:  # refuse before anything compiles
+        for split in splits:
+            if (out / split / "manifest.json").is_file():
+                try:
+                    check_append(out / split, store_config(split))
+                except ValueError as err:
+                    raise SystemExit(f"ovgjax generate ovgs: {err}") from err
     report = {"preset": preset.name, "small_cameras": args.small_cameras, "batch": args.batch,
               "policy": mix, "model": args.model, "rollout_steps": {"oracle": oracle_steps, "explore": explore_steps},
               "time_budget_s": args.time_budget, "splits": {}}
@@ -177,9 +188,8 @@ def generate_ovgs(argv: list[str]) -> dict:
                 counts[key] = counts.get(key, 0) + value
         dt = time.perf_counter() - t0
         store = concat(stores)
-        config = {"preset": preset.name, "split": split, "sim": repr(cfg), "ovg": dataclasses.asdict(spec),
-                  "rollout_steps": report["rollout_steps"], "text_table_dim": table.dim, "policies": list(POLICIES),
-                  "rounds": [{"policy": mix, "model": args.model, "seed": args.seed}]}
+        config = {**store_config(split), "rounds": [{"policy": mix, "model": args.model, "seed": args.seed, "episodes": done,
+                              "snapshots": int(store.snapshots.shape[0]), "rollout_steps": report["rollout_steps"]}]}
         try:
             manifest = save_store(out / split, [store], config, append=args.append)
         except ValueError as err:

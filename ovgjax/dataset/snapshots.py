@@ -81,7 +81,8 @@ class Snapshots(NamedTuple):
       graphs: GraphBatch; labels: float32[B, N] oracle object values (0 on
       padding); known: bool[B, N] valid nodes whose label was read from the
       field; node_time: int32[B, N] step each node appeared (-1 padding);
-      current: int32[B] the node the agent stood on.
+      current: int32[B] the node the agent stood on; source: int32[B] the
+      collecting policy.
     """
 
     graphs: GraphBatch
@@ -89,6 +90,7 @@ class Snapshots(NamedTuple):
     known: jax.Array
     node_time: jax.Array
     current: jax.Array
+    source: jax.Array
 
 
 def from_ovgs(ovgs, values: np.ndarray, known: np.ndarray, goals: np.ndarray, decisions: np.ndarray,
@@ -223,7 +225,8 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     mu = jnp.where(valid[..., None], mu, 0.0)
     graphs = GraphBatch(visual=feat.reshape(b, n, -1), psi=psi, mu=mu, edges=edges, valid=valid)
     labels = jnp.where(valid, store.values[tr], 0.0)
-    return Snapshots(graphs, labels, valid & store.known[tr], jnp.where(valid, node_time, -1), current)
+    return Snapshots(graphs, labels, valid & store.known[tr], jnp.where(valid, node_time, -1), current,
+                     store.source[tr])
 
 
 def candidates(batch: GraphBatch) -> jax.Array:

@@ -73,19 +73,31 @@ def save_store(folder: str | Path, stores: list[TrajectoryStore], config: dict[s
     folder = Path(folder)
     entries, first = [], 0
     if append and (folder / "manifest.json").is_file():
-        old = read_manifest(folder)
-        mine = {k: v for k, v in config.items() if k not in ("rounds",)}
-        theirs = {k: v for k, v in old["config"].items() if k not in ("rounds",)}
-        if mine != theirs:
-            differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
-            raise ValueError(f"{folder / 'manifest.json'}: cannot append, the store was collected with other "
-                             f"settings ({', '.join(differ)}); collect into a new folder")
+        old = check_append(folder, config)
         entries, first = list(old["shards"]), len(old["shards"])
         config = {**config, "rounds": old["config"].get("rounds", []) + config.get("rounds", [])}
     entries += [write_shard(folder, first + i, s) for i, s in enumerate(stores)]
     naive = naive_snapshot_bytes(stores[0]) if stores else 0
     write_manifest(folder, entries, config, naive)
     return json.loads((folder / "manifest.json").read_text())
+
+
+def check_append(folder: str | Path, config: dict[str, Any]) -> dict[str, Any]:
+    """The manifest of the store in ``folder`` that ``config`` may be appended
+    to: every setting but the rounds must match.
+
+    Raises:
+      ValueError: naming the manifest and the settings that differ.
+    """
+    old = read_manifest(folder)
+    # Through JSON, as the manifest holds it (tuples become lists).
+    mine = {k: v for k, v in json.loads(json.dumps(config)).items() if k != "rounds"}
+    theirs = {k: v for k, v in old["config"].items() if k != "rounds"}
+    if mine != theirs:
+        differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+        raise ValueError(f"{Path(folder) / 'manifest.json'}: cannot append, the store was collected with other "
+                         f"settings ({', '.join(differ)}); collect into a new folder")
+    return old
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any]:
@@ -147,4 +159,4 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
     return concat(parts), manifest
 
 
-__all__ = ["VERSION", "load_store", "nbytes", "read_manifest", "save_store", "write_manifest", "write_shard"]
+__all__ = ["VERSION", "check_append", "load_store", "nbytes", "read_manifest", "save_store", "write_manifest", "write_shard"]

@@ -23,50 +23,69 @@ from ovgjax.scene.episodes import PRESETS, generate_split, interleave
 AGENTS = ("ovgnav", "random", "oracle", "commonsense-only", "visual-only", "frontier")
 
 
-def _value_fn(agent: str, models: dict[str, str | None], goals, transform):
+def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
+    """The model folders of an agent (comma-separated in its flag: training
+    seeds, pooled over the episodes); [None] for the agents without one."""
+    folders = models.get(agent)
+    if agent in ("random", "oracle", "frontier") or folders is None:
+        return [None]
+    return [f.strip() for f in folders.split(",") if f.strip()]
+
+
+def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> list:
+    """One value function per model of ``agent`` (one for random and oracle)."""
     from ovgjax.model.io import load_model
     from ovgjax.nav.values import oracle_values, ovgnet_values, random_values
 
     if agent == "random":
-        return random_values()
+        return [random_values()]
     if agent == "oracle":
-        return oracle_values(transform.origin_xy, transform.cell_size_m)
-    folder = models[agent]
-    if folder is None:
-        raise SystemExit(f"ovgjax eval: agent {agent!r} needs a trained model (see --help)")
-    try:
-        params, cfg = load_model(folder)
-    except ValueError as err:
-        raise SystemExit(f"ovgjax eval: {err}") from err
-    return ovgnet_values(params, cfg, goals)
+        return [oracle_values(transform.origin_xy, transform.cell_size_m)]
+    fns = []
+    for folder in model_folders(models, agent):
+        if folder is None:
+            raise SystemExit(f"ovgjax eval: agent {agent!r} needs a trained model (see --help)")
+        try:
+            params, cfg = load_model(folder)
+        except ValueError as err:
+            raise SystemExit(f"ovgjax eval: {err}") from err
+        fns.append(ovgnet_values(params, cfg, goals))
+    return fns
 
 
 class AgentInputs(NamedTuple):
-    """NavInputs plus agent int32[], the index of the episode's agent in its
-    group (one compiled program runs several value functions side by side)."""
+    """NavInputs plus member int32[], the value function of the episode's
+    agent and model in its group (one compiled program runs several value
+    functions side by side)."""
 
     goal: jax.Array
     start: jax.Array
     field: jax.Array
-    agent: jax.Array
+    member: jax.Array
 
 
 def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None]):
     """``(make_policy(transform), make_inputs(episodes, starts, fields, rows))``
     of a group of agents run as one program over jobs laid out episode by
     episode: row r belongs to agent ``r % len(group)``, so every batch holds
-    all the agents on the same episodes. The OVG agents
-    differ only in their value function, so each environment computes every
-    member's values and takes its own (OVGNet is ~3% of a GPU step); the
-    frontier explorer is a different policy and runs alone."""
+    all the agents on the same episodes; an agent with k models (training
+    seeds) runs episode e with model ``e % k``. The OVG agents differ only in
+    their value function, so each environment computes every member's values
+    and takes its own (OVGNet is ~3% of a GPU step); the frontier explorer is
+    a different policy and runs alone."""
     from ovgjax.nav.ovgnav import make_ovgnav_policy
 
     encoder = make_semantic_encoder(table)
     goals = goal_tables(table)
+    counts = np.array([len(model_folders(models, a)) for a in group])
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
 
     def inputs(episodes, starts, fields, rows):
+        rows = np.asarray(rows)
+        agent, episode = rows % len(group), rows // len(group)
+        member = offsets[agent] + episode % counts[agent]
         return AgentInputs(jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields,
-                           jnp.asarray(np.asarray(rows) % len(group), jnp.int32))
+                           jnp.asarray(member, jnp.int32))
 
     if "frontier" in group:
         if group != ["frontier"]:
@@ -76,12 +95,12 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
         return (lambda t: make_frontier_policy(cfg.camera)), inputs
 
     def policy(t):
-        fns = [_value_fn(agent, models, goals, t) for agent in group]
+        fns = [f for agent in group for f in _value_fns(agent, models, goals, t)]
 
-        def each_agents_own(ovg, inputs, key):
-            return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.agent]
+        def each_members_own(ovg, inputs, key):
+            return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.member]
 
-        values = fns[0] if len(fns) == 1 else each_agents_own
+        values = fns[0] if len(fns) == 1 else each_members_own
         return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view,
                                   label_grid=(t.origin_xy, t.cell_size_m))
 
@@ -106,9 +125,11 @@ def evaluate_command(argv: list[str]) -> dict:
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--split", default="val", choices=("train", "val"))
     parser.add_argument("--agents", default="ovgnav,random", help=f"comma-separated, of {', '.join(AGENTS)}")
-    parser.add_argument("--model", default="results/train/tiny", help="OVGNet folder (ovgjax train --out)")
-    parser.add_argument("--model-commonsense-only", default=None, help="OVGNet trained with --no-visual")
-    parser.add_argument("--model-visual-only", default=None, help="OVGNet trained with --no-commonsense")
+    parser.add_argument("--model", default="results/train/tiny",
+                        help="OVGNet folder (ovgjax train --out); comma-separated folders (training seeds) are "
+                             "pooled, episode e run with model e mod k")
+    parser.add_argument("--model-commonsense-only", default=None, help="OVGNet trained with --no-visual (or several)")
+    parser.add_argument("--model-visual-only", default=None, help="OVGNet trained with --no-commonsense (or several)")
     parser.add_argument("--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)")
     parser.add_argument("--max-episodes", type=int, default=None)
     parser.add_argument("--max-steps", type=int, default=None, help="default: the preset's (500)")
@@ -167,9 +188,14 @@ def evaluate_command(argv: list[str]) -> dict:
         (out / "eval.json").write_text(json.dumps(doc, indent=1, default=float))
         return doc
 
-    def keep_agents(res: dict[str, np.ndarray], names: list[str], done: int) -> None:
-        for name, own in zip(names, per_agent(res, len(names), done)):
+    def keep_agents(res: dict[str, np.ndarray], names: list[str], group: list[str], done: int) -> None:
+        for name, agent, own in zip(names, group, per_agent(res, len(names), done)):
             summaries[name] = summarise(own)
+            folders = model_folders(models, agent)
+            if len(folders) > 1:  # each training seed's own episodes, for the spread
+                summaries[name]["per_model"] = [
+                    {"model": f, **summarise({k: v[j :: len(folders)] for k, v in own.items()})["overall"]}
+                    for j, f in enumerate(folders)]
 
     for setting in settings:
         noise = 1.0 if setting == "noisy" else 0.0
@@ -186,10 +212,10 @@ def evaluate_command(argv: list[str]) -> dict:
             t0 = time.perf_counter()
             batch = min(args.batch, len(jobs))  # no padding beyond one batch
 
-            def each_batch(res, names=names):
+            def each_batch(res, names=names, group=group):
                 done = len(res["called_stop"]) // len(names)
                 if 0 < done < n:
-                    keep_agents(res, names, done)
+                    keep_agents(res, names, group, done)
                     write_report(final=False)
 
             res = run_episodes(jobs, houses, cfg, make_policy, make_inputs, max_steps, batch,
@@ -207,7 +233,7 @@ def evaluate_command(argv: list[str]) -> dict:
                       f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action")
             print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}",
                   flush=True)
-            keep_agents(res, names, n)
+            keep_agents(res, names, group, n)
             for agent, name in zip(group, names):
                 timings[name] = timing
                 if args.record and agent != "frontier" and agent in recorded:

@@ -191,9 +191,10 @@ def _cell(stat: tuple[float, float], scale: float = 1.0) -> str:
     return f"{scale * mean:.1f} ± {scale * half:.1f}"
 
 
-def paired_differences(summaries: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Each agent minus the first one, episode by episode (mean and 95% CI
-    half-width of the per-episode differences in success and SPL).
+def paired_differences(summaries: dict[str, dict[str, Any]], reference: str | None = None) -> dict[str, dict[str, Any]]:
+    """Each agent minus ``reference`` (default: the first agent), episode by
+    episode (mean and 95% CI half-width of the per-episode differences in
+    success and SPL).
 
     Every agent runs the same episodes in the same order, so the
     differences are paired: far tighter than comparing two agents'
@@ -202,9 +203,12 @@ def paired_differences(summaries: dict[str, dict[str, Any]]) -> dict[str, dict[s
     names = list(summaries)
     if len(names) < 2:
         return {}
-    ref = summaries[names[0]]
+    reference = names[0] if reference is None else reference
+    ref = summaries[reference]
     out = {}
-    for name in names[1:]:
+    for name in names:
+        if name == reference:
+            continue
         n = min(len(ref["success"]), len(summaries[name]["success"]))
         diff = {m: np.asarray(summaries[name][m][:n], float) - np.asarray(ref[m][:n], float)
                 for m in ("success", "spl")}
@@ -218,11 +222,23 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
     rows = [[name, s["overall"]["episodes"], _cell(s["overall"]["sr"], 100), _cell(s["overall"]["spl"], 100),
              _cell(s["overall"]["dts_m"])] for name, s in summaries.items()]
     text = markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
-    paired = paired_differences(summaries)
-    if paired:
-        first = next(iter(summaries))
+    seeds = [[name, len(s["per_model"]), " / ".join(_cell(m["sr"], 100) for m in s["per_model"]),
+              f"{100 * np.std([m['sr'][0] for m in s['per_model']], ddof=1):.1f}",
+              " / ".join(_cell(m["spl"], 100) for m in s["per_model"])]
+             for name, s in summaries.items() if len(s.get("per_model", [])) > 1]
+    if seeds:
+        text += ("\n\nTraining seeds pooled above; each model on its own share of the episodes (episode e ran "
+                 "with model e mod k):\n\n")
+        text += markdown_table(["agent", "models", "SR % per model", "SR spread (sd) %", "SPL % per model"], seeds)
+    first = next(iter(summaries))
+    # Against the first agent, and against random subgoals: the gain that carries over between houses.
+    references = [first] + [n for n in summaries if n.startswith("random") and n != first][:1]
+    for ref in references:
+        paired = paired_differences(summaries, ref)
+        if not paired:
+            continue
         prows = [[name, d["episodes"], _cell(d["sr"], 100), _cell(d["spl"], 100)] for name, d in paired.items()]
-        text += (f"\n\nAgainst {first} on the same episodes (agent minus {first}, per-episode differences in "
+        text += (f"\n\nAgainst {ref} on the same episodes (agent minus {ref}, per-episode differences in "
                  "points, ± the 95% half-width; an interval that excludes 0 is a difference these episodes "
                  "resolve):\n\n")
         text += markdown_table(["agent", "episodes", "SR diff", "SPL diff"], prows)

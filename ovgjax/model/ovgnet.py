@@ -1,17 +1,28 @@
 """OVGNet: a GCN over the OVG that predicts each node's object value.
 
     H_0 = phi (the node's 12 visual placeholders, flattened)
-    H_i = relu(A_hat H_{i-1} W_i + b_i)                 i = 1..m
-    z_i = relu(concat(H_i, psi, mu) U_i + c_i)          (the per-layer FCN)
+    H_i = relu(norm(A_hat H_{i-1} W_i + b_i)) [+ H_{i-1}]   i = 1..m
+    z_i = FCN_i(concat(H_i, psi, mu))                      (the per-layer FCN)
     v_hat = sigmoid(FCN_out(concat(z_1, ..., z_m)))
 
-Adjacency normalisation (as the reference code): edge weight sigmoid(1 / d)
-for an edge of length d metres, plus self-loops of weight 1 on valid nodes;
-A_hat = D^-1/2 (A + I) D^-1/2 with D the weighted degree. Padding nodes have
-no edges and no self-loop, so they never enter an aggregation, and their
-output is 0. Parameters are a plain dict of arrays; the static configuration
-is a frozen dataclass. With ``compute_dtype=bfloat16`` the matrix products run
-in bf16 while parameters, the normalisation and the output stay float32.
+The edge weight of an edge of length d metres is sigmoid(1 / d), plus
+self-loops of weight 1 on valid nodes. ``edge_weight="symmetric"`` (the
+default) normalises it, A_hat = D^-1/2 (A + I) D^-1/2 with D the weighted
+degree; ``"sigmoid_plus_i"`` uses A + I as it is, as the reference code
+does. Padding nodes have no edges and no self-loop, so they never enter an
+aggregation, and their output is 0.
+
+The defaults are a lean OVGNet: no normalisation or residual, a one-layer
+per-hop FCN, a two-layer output FCN. The reference code's larger variant is
+configuration: ``residual`` (H_i adds H_{i-1} from the second layer on),
+``norm="layer"`` (LayerNorm over features with a learned gain and offset: it
+needs no batch statistics, so one node's output never depends on the other
+graphs of a batch), ``head_depth`` / ``head_width``, ``out_depth`` /
+``out_hidden`` and ``dropout`` (on the output FCN's hidden layers, in
+training only: pass a key to :func:`apply`). Parameters are a plain dict of
+arrays; the static configuration is a frozen dataclass. With
+``compute_dtype=bfloat16`` the matrix products run in bf16 while parameters,
+the normalisation and the output stay float32.
 """
 
 from __future__ import annotations
@@ -34,7 +45,11 @@ class OVGNetConfig:
       and mu; num_layers: m; width: GCN width; head_width: per-layer FCN width;
       out_hidden: hidden width of the output FCN; use_visual, use_commonsense:
       ablation switches (a switched-off input is zeroed); compute_dtype:
-      ``"float32"`` or ``"bfloat16"``.
+      ``"float32"`` or ``"bfloat16"``; residual, norm (``"none"`` or
+      ``"layer"``), head_depth (layers of each per-hop FCN), out_depth
+      (layers of the output FCN, the last of width 1), dropout (rate on the
+      output FCN's hidden layers in training), edge_weight
+      (``"symmetric"`` or ``"sigmoid_plus_i"``): module doc.
     """
 
     visual_dim: int
@@ -47,6 +62,24 @@ class OVGNetConfig:
     use_visual: bool = True
     use_commonsense: bool = True
     compute_dtype: str = "float32"
+    residual: bool = False
+    norm: str = "none"
+    head_depth: int = 1
+    out_depth: int = 2
+    dropout: float = 0.0
+    edge_weight: str = "symmetric"
+
+    def __post_init__(self):
+        choices = {"norm": ("none", "layer"), "edge_weight": ("symmetric", "sigmoid_plus_i"),
+                   "compute_dtype": ("float32", "bfloat16")}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"OVGNetConfig.{name}={getattr(self, name)!r}; choose from {', '.join(allowed)}")
+        if self.head_depth < 1 or self.out_depth < 2 or self.num_layers < 1:
+            raise ValueError(f"OVGNetConfig: num_layers >= 1, head_depth >= 1 and out_depth >= 2 are needed, got "
+                             f"{self.num_layers}, {self.head_depth}, {self.out_depth}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"OVGNetConfig.dropout={self.dropout}; it must lie in [0, 1)")
 
 
 class GraphBatch(NamedTuple):
@@ -71,48 +104,87 @@ def _dense_init(key, n_in, n_out):
 
 
 def init(key: jax.Array, cfg: OVGNetConfig) -> dict:
-    """Parameters of OVGNet (a dict of dicts of float32 arrays)."""
-    keys = jax.random.split(key, 2 * cfg.num_layers + 2)
+    """Parameters of OVGNet (a dict of dicts of float32 arrays).
+
+    ``gcn``, ``head`` (each per-hop FCN's first layer), ``out1`` and
+    ``out2`` always; ``norm`` (gain, offset per layer), ``head_more`` and
+    ``out_more`` (the further layers) only where the configuration has them.
+    """
+    keys = iter(jax.random.split(key, 2 * cfg.num_layers * cfg.head_depth + cfg.out_depth + 2))
     side = cfg.psi_dim + cfg.mu_dim
     params = {"gcn": [], "head": []}
     for i in range(cfg.num_layers):
         n_in = cfg.visual_dim if i == 0 else cfg.width
-        params["gcn"].append(_dense_init(keys[2 * i], n_in, cfg.width))
-        params["head"].append(_dense_init(keys[2 * i + 1], cfg.width + side, cfg.head_width))
-    params["out1"] = _dense_init(keys[-2], cfg.num_layers * cfg.head_width, cfg.out_hidden)
-    params["out2"] = _dense_init(keys[-1], cfg.out_hidden, 1)
+        params["gcn"].append(_dense_init(next(keys), n_in, cfg.width))
+        params["head"].append(_dense_init(next(keys), cfg.width + side, cfg.head_width))
+    if cfg.head_depth > 1:
+        params["head_more"] = [[_dense_init(next(keys), cfg.head_width, cfg.head_width)
+                                for _ in range(cfg.head_depth - 1)] for _ in range(cfg.num_layers)]
+    if cfg.norm == "layer":
+        params["norm"] = [{"gain": jnp.ones(cfg.width, jnp.float32), "offset": jnp.zeros(cfg.width, jnp.float32)}
+                          for _ in range(cfg.num_layers)]
+    params["out1"] = _dense_init(next(keys), cfg.num_layers * cfg.head_width, cfg.out_hidden)
+    if cfg.out_depth > 2:
+        params["out_more"] = [_dense_init(next(keys), cfg.out_hidden, cfg.out_hidden) for _ in range(cfg.out_depth - 2)]
+    params["out2"] = _dense_init(next(keys), cfg.out_hidden, 1)
     return params
 
 
-def normalised_adjacency(edges: jax.Array, valid: jax.Array) -> jax.Array:
-    """float32[..., N, N] D^-1/2 (A + I) D^-1/2 with A = sigmoid(1/d) on edges."""
+def normalised_adjacency(edges: jax.Array, valid: jax.Array, edge_weight: str = "symmetric") -> jax.Array:
+    """float32[..., N, N] A + I with A = sigmoid(1/d) on edges, normalised to
+    D^-1/2 (A + I) D^-1/2 unless ``edge_weight == "sigmoid_plus_i"``."""
     real = (edges > 0) & valid[..., :, None] & valid[..., None, :]
     a = jnp.where(real, jax.nn.sigmoid(1.0 / jnp.where(real, edges, 1.0)), 0.0)
     eye = jnp.eye(edges.shape[-1], dtype=bool)
     a = a + jnp.where(eye & valid[..., :, None], 1.0, 0.0)
+    if edge_weight == "sigmoid_plus_i":
+        return a
     deg = a.sum(-1)
     inv = jnp.where(deg > 0, 1.0 / jnp.sqrt(jnp.maximum(deg, 1e-12)), 0.0)
     return inv[..., :, None] * a * inv[..., None, :]
 
 
-def apply(params: dict, batch: GraphBatch, cfg: OVGNetConfig) -> jax.Array:
-    """Predicted object values float32[B, N] (0 on padding nodes)."""
+def _layer_norm(x: jax.Array, p: dict) -> jax.Array:
+    x32 = x.astype(jnp.float32)
+    mean = x32.mean(-1, keepdims=True)
+    var = ((x32 - mean) ** 2).mean(-1, keepdims=True)
+    return ((x32 - mean) * jax.lax.rsqrt(var + 1e-5) * p["gain"] + p["offset"]).astype(x.dtype)
+
+
+def apply(params: dict, batch: GraphBatch, cfg: OVGNetConfig, key: jax.Array | None = None) -> jax.Array:
+    """Predicted object values float32[B, N] (0 on padding nodes).
+
+    ``key`` turns on the output FCN's dropout (training); None (inference)
+    runs without it.
+    """
     dt = jnp.bfloat16 if cfg.compute_dtype == "bfloat16" else jnp.float32
     valid = batch.valid
-    adj = normalised_adjacency(batch.edges, valid).astype(dt)
+    adj = normalised_adjacency(batch.edges, valid, cfg.edge_weight).astype(dt)
     mask = valid[..., None]
     h = jnp.where(mask, batch.visual, 0.0) * (1.0 if cfg.use_visual else 0.0)
     psi = batch.psi * (1.0 if cfg.use_commonsense else 0.0)
     side = jnp.where(mask, jnp.concatenate([psi, batch.mu], -1), 0.0).astype(dt)
     h = h.astype(dt)
+    dense = lambda x, p: x @ p["w"].astype(dt) + p["b"].astype(dt)
     heads = []
-    for layer, head in zip(params["gcn"], params["head"]):
-        h = jax.nn.relu(jnp.einsum("bij,bjf->bif", adj, h @ layer["w"].astype(dt)) + layer["b"].astype(dt))
-        h = jnp.where(mask, h, 0)
-        z = jax.nn.relu(jnp.concatenate([h, side], -1) @ head["w"].astype(dt) + head["b"].astype(dt))
+    for i, (layer, head) in enumerate(zip(params["gcn"], params["head"])):
+        z = jnp.einsum("bij,bjf->bif", adj, h @ layer["w"].astype(dt)) + layer["b"].astype(dt)
+        if cfg.norm == "layer":
+            z = _layer_norm(z, params["norm"][i])
+        z = jax.nn.relu(z)
+        h = jnp.where(mask, z + h if cfg.residual and i > 0 else z, 0)
+        z = jax.nn.relu(dense(jnp.concatenate([h, side], -1), head))
+        for extra in params.get("head_more", [[]] * cfg.num_layers)[i]:
+            z = jax.nn.relu(dense(z, extra))
         heads.append(z)
-    z = jnp.concatenate(heads, -1)
-    hidden = jax.nn.relu(z @ params["out1"]["w"].astype(dt) + params["out1"]["b"].astype(dt))
+    hidden = jnp.concatenate(heads, -1)
+    keys = [None] * (cfg.out_depth - 1) if key is None or cfg.dropout == 0 else list(
+        jax.random.split(key, cfg.out_depth - 1))
+    for p, k in zip([params["out1"], *params.get("out_more", [])], keys):
+        hidden = jax.nn.relu(dense(hidden, p))
+        if k is not None:
+            keep = jax.random.bernoulli(k, 1.0 - cfg.dropout, hidden.shape)
+            hidden = jnp.where(keep, hidden / (1.0 - cfg.dropout), 0).astype(dt)
     out = (hidden @ params["out2"]["w"].astype(dt)).astype(jnp.float32)[..., 0] + params["out2"]["b"][0]
     return jnp.where(valid, jax.nn.sigmoid(out), 0.0)
 
@@ -126,13 +198,16 @@ class LossParts(NamedTuple):
 
 
 def loss(v_hat: jax.Array, v: jax.Array, edges: jax.Array, valid: jax.Array,
-         alpha: jax.Array | float = LOSS.alpha, beta: jax.Array | float = LOSS.beta) -> LossParts:
+         alpha: jax.Array | float = LOSS.alpha, beta: jax.Array | float = LOSS.beta,
+         stop_neighbour: bool = False) -> LossParts:
     """alpha * L2 + beta * L_adj over valid nodes and real edges of a batch.
 
     L2 = mean over valid nodes of (v_hat - v)^2; L_adj = mean over ordered
     pairs (i, k) of real edges of ((v_i - v_k) - (v_hat_i - v_hat_k))^2 (each
     undirected edge counted in both directions, as the sum over k in Adj(i)
     does). ``alpha`` and ``beta`` may be traced (sweeps vmap over them).
+    ``stop_neighbour`` stops the gradient through the neighbour's v_hat_k,
+    as the reference code does (the value is the same).
 
     Args:
       v_hat, v: float32[B, N]; edges: float32[B, N, N] lengths (0 = none);
@@ -142,6 +217,7 @@ def loss(v_hat: jax.Array, v: jax.Array, edges: jax.Array, valid: jax.Array,
     l2 = sq.sum() / jnp.maximum(valid.sum(), 1)
     real = (edges > 0) & valid[..., :, None] & valid[..., None, :]
     dv = v[..., :, None] - v[..., None, :]
-    dh = v_hat[..., :, None] - v_hat[..., None, :]
+    neighbour = jax.lax.stop_gradient(v_hat) if stop_neighbour else v_hat
+    dh = v_hat[..., :, None] - neighbour[..., None, :]
     adj = jnp.where(real, (dv - dh) ** 2, 0.0).sum() / jnp.maximum(real.sum(), 1)
     return LossParts(alpha * l2 + beta * adj, l2, adj)

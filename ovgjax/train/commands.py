@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import jax
@@ -42,11 +43,26 @@ def _model_config(store, table, layers: int, width: int, **switches) -> OVGNetCo
                         width=width, **switches)
 
 
+def epoch_steps(epochs: float, snapshots: int, batch: int, chunk: int) -> int:
+    """Steps of ``epochs`` passes over ``snapshots`` at ``batch`` a step,
+    rounded up to whole chunks."""
+    steps = max(1, math.ceil(epochs * snapshots / batch))
+    return -(-steps // chunk) * chunk
+
+
+def _variant_name(args) -> str:
+    """The default run folder's suffix: each ablation gets a folder of its own."""
+    return "-".join(x for x, on in (("no-visual", args.no_visual), ("no-commonsense", args.no_commonsense)) if on)
+
+
 def train(argv: list[str]) -> dict:
     parser = argparse.ArgumentParser(prog="ovgjax train", description=__doc__.split("\n")[0].strip("`"))
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
     parser.add_argument("--out", default=None, help="run folder (default results/train/<data name>)")
     parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--epochs", type=float, default=None,
+                        help=f"train this many passes over the training snapshots instead of --steps (the paper: "
+                             f"{TRAINING.epochs}); the learning rate drops x{TRAINING.lr_decay} at 1/3 and 2/3")
     parser.add_argument("--chunk", type=int, default=100, help="steps per jitted chunk (a log line each)")
     parser.add_argument("--batch", type=int, default=TRAINING.batch_size)
     parser.add_argument("--lr", type=float, default=TRAINING.learning_rate)
@@ -55,23 +71,63 @@ def train(argv: list[str]) -> dict:
     parser.add_argument("--beta", type=float, default=LOSS.beta)
     parser.add_argument("--layers", type=int, default=OVGNET.num_layers)
     parser.add_argument("--width", type=int, default=OVGNET.width)
+    parser.add_argument("--head-width", type=int, default=OVGNetConfig.head_width, help="per-hop FCN width")
+    parser.add_argument("--head-depth", type=int, default=OVGNetConfig.head_depth, help="per-hop FCN layers")
+    parser.add_argument("--out-hidden", type=int, default=OVGNetConfig.out_hidden, help="output FCN width")
+    parser.add_argument("--out-depth", type=int, default=OVGNetConfig.out_depth, help="output FCN layers (>= 2)")
+    parser.add_argument("--dropout", type=float, default=OVGNetConfig.dropout, help="output FCN dropout in training")
+    parser.add_argument("--residual", action="store_true", help="residual GCN layers")
+    parser.add_argument("--norm", default=OVGNetConfig.norm, choices=("none", "layer"), help="per-layer normalisation")
+    parser.add_argument("--edge-weight", default=OVGNetConfig.edge_weight, choices=("symmetric", "sigmoid_plus_i"),
+                        help="GCN edge weights: symmetric normalisation, or the reference code's sigmoid(1/d) + I")
+    parser.add_argument("--reference-model", action="store_true",
+                        help="the reference code's larger OVGNet: residual, layer norm, 3-layer 512-wide per-hop "
+                             "FCNs, a 4-layer output FCN with dropout 0.5, sigmoid(1/d) + I, neighbour detached")
+    parser.add_argument("--stop-neighbour", action="store_true",
+                        help="no gradient through the neighbour's prediction in the adjacency loss")
+    parser.add_argument("--keep-unlabelled", action="store_true",
+                        help="also fit nodes whose value fell back to 0 (no navigable cell near them)")
     parser.add_argument("--no-commonsense", action="store_true", help="train without psi (Table II)")
     parser.add_argument("--no-visual", action="store_true", help="train without phi")
     parser.add_argument("--bf16", action="store_true", help="bf16 compute, f32 parameters and loss")
     parser.add_argument("--devices", default="1", help="'all' for data parallelism over local devices")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    if args.steps % args.chunk:
+    for flag in ("steps", "chunk", "batch", "layers", "width", "head_width", "head_depth", "out_hidden"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {getattr(args, flag)}")
+    if args.out_depth < 2:
+        parser.error(f"--out-depth must be at least 2, got {args.out_depth}")
+    if not 0.0 <= args.dropout < 1.0:
+        parser.error(f"--dropout must lie in [0, 1), got {args.dropout}")
+    if args.epochs is not None and not (math.isfinite(args.epochs) and args.epochs > 0):
+        parser.error(f"--epochs must be a positive number, got {args.epochs}")
+    if not (math.isfinite(args.lr) and args.lr > 0):
+        parser.error(f"--lr must be a positive number, got {args.lr}")
+    for flag in ("weight_decay", "alpha", "beta"):
+        if not (math.isfinite(getattr(args, flag)) and getattr(args, flag) >= 0):
+            parser.error(f"--{flag.replace('_', '-')} must be a number >= 0, got {getattr(args, flag)}")
+    if args.epochs is None and args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
+    if args.reference_model:
+        args.residual, args.norm, args.head_depth, args.head_width = True, "layer", 3, 512
+        args.out_depth, args.dropout, args.edge_weight, args.stop_neighbour = 4, 0.5, "sigmoid_plus_i", True
     data = Path(args.data)
     train_store, val_store, table = _load_data(data, "ovgjax train")
+    if args.epochs is not None:
+        args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
     model = _model_config(train_store, table, args.layers, args.width, use_commonsense=not args.no_commonsense,
-                          use_visual=not args.no_visual, compute_dtype="bfloat16" if args.bf16 else "float32")
-    cfg = TrainConfig(model=model, batch_size=args.batch, total_steps=args.steps)
+                          use_visual=not args.no_visual, compute_dtype="bfloat16" if args.bf16 else "float32",
+                          head_width=args.head_width, head_depth=args.head_depth, out_hidden=args.out_hidden,
+                          out_depth=args.out_depth, dropout=args.dropout, residual=args.residual, norm=args.norm,
+                          edge_weight=args.edge_weight)
+    cfg = TrainConfig(model=model, batch_size=args.batch, total_steps=args.steps,
+                      keep_unlabelled=args.keep_unlabelled, stop_neighbour=args.stop_neighbour)
     hyper = Hyper(jnp.float32(args.lr), jnp.float32(args.weight_decay), jnp.float32(args.alpha),
                   jnp.float32(args.beta))
     mesh = data_mesh() if args.devices == "all" and len(jax.local_devices()) > 1 else None
-    out = Path(args.out or f"results/train/{data.name}")
+    variant = _variant_name(args)
+    out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
     state, summary = fit(cfg, hyper, to_device(train_store), goal_tables(table), out, chunk_steps=args.chunk,
                          val_store=to_device(val_store), seed=args.seed, mesh=mesh)
     summary.update(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]),
@@ -81,8 +137,12 @@ def train(argv: list[str]) -> dict:
     val = summary.get("val", {})
     print(f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', float('nan')):.4f}; "
           f"val loss {val.get('loss', float('nan')):.4f} (a constant: {val.get('const_loss', float('nan')):.4f}), "
-          f"NRS {val.get('nrs', float('nan')):.3f} (random: {val.get('random_nrs', float('nan')):.3f}), "
+          f"NRS {val.get('nrs', float('nan')):.3f} (random: {val.get('random_nrs', float('nan')):.3f}, best "
+          f"feature-free rule: {val.get('best_rule_nrs', float('nan')):.3f}), "
           f"ESA {val.get('esa', float('nan')):.3f}, MDT {val.get('mdt_m', float('nan')):.2f} m -> {out}")
+    for source, part in val.get("by_source", {}).items():
+        print(f"  {source} snapshots ({part['snapshots']}): NRS {part['nrs']:.3f} (best feature-free rule "
+              f"{part['best_rule_nrs']:.3f}), ESA {part['esa']:.3f}, MDT {part['mdt_m']:.2f} m")
     return summary
 
 

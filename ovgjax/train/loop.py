@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.dataset.collect import POLICIES
 from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
@@ -94,7 +95,7 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     value difference across edges."""
     n = store.snapshots.shape[0]
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
-    rand, rules = [], {r: [] for r in RULES}
+    rand, rules, sources = [], {r: [] for r in RULES}, []
     known_of = lambda snap: None if cfg.keep_unlabelled else snap.known
     for s in range(0, n, batch):
         idx = jnp.arange(s, min(s + batch, n))
@@ -109,6 +110,7 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
             jnp.where(real, dv**2, 0).sum()]), np.float64)  # one transfer a batch
         parts.append(ovgnet_metrics(v_hat, v, b, known_of(snap)))
         rand.append(np.asarray(random_nrs(b, v, known_of(snap))))
+        sources.append(np.asarray(snap.source))
         for name, m in _rule_metrics(snap, jax.random.key(s), cfg.keep_unlabelled).items():
             rules[name].append(m)
     cat = lambda ms: jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *ms)
@@ -116,6 +118,16 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     out = summarise(merged)
     out["rules"] = {name: summarise(cat(ms)) for name, ms in rules.items()}
     out["best_rule_nrs"] = max(r["nrs"] for r in out["rules"].values())
+    # The same metrics on the snapshots of each collecting policy (oracle paths, the agents' own graphs).
+    source = np.concatenate(sources)
+    pick = lambda m, k: jax.tree_util.tree_map(lambda x: x[source == k], m)
+    out["by_source"] = {}
+    for k in np.unique(source):
+        name = POLICIES[int(k)] if 0 <= k < len(POLICIES) else str(int(k))
+        part = summarise(pick(merged, k))
+        part["rules"] = {r: summarise(pick(cat(ms), k)) for r, ms in rules.items()}
+        part["best_rule_nrs"] = max(r["nrs"] for r in part["rules"].values())
+        out["by_source"][name] = part
     err2, nodes, v1, v2, adj, edges, dv2 = sums
     nodes, edges = max(nodes, 1.0), max(edges, 1.0)
     alpha, beta = float(hyper.alpha), float(hyper.beta)

@@ -34,7 +34,9 @@ class TrainConfig:
       run's length (the schedule's horizon); decay_at: fractions of
       ``total_steps`` where the learning rate is multiplied by ``lr_decay``;
       keep_unlabelled: also fit the nodes whose label fell back to 0 (no
-      navigable cell within the snap radius; left out by default).
+      navigable cell within the snap radius; left out by default);
+      stop_neighbour: no gradient through the neighbour's prediction in the
+      adjacency loss (``ovgjax.model.ovgnet.loss``).
     """
 
     model: OVGNetConfig
@@ -43,6 +45,7 @@ class TrainConfig:
     decay_at: tuple[float, ...] = TRAINING.lr_decay_at
     lr_decay: float = TRAINING.lr_decay
     keep_unlabelled: bool = False
+    stop_neighbour: bool = False
 
 
 def loss_mask(cfg: TrainConfig, snap) -> jax.Array:
@@ -126,16 +129,20 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
     XLA all-reduces the gradients. ``batch_size`` must divide evenly.
     """
 
-    def objective(params, snap, hyper):
-        v_hat = apply(params, snap.graphs, cfg.model)
-        parts = loss(v_hat, snap.labels, snap.graphs.edges, loss_mask(cfg, snap), hyper.alpha, hyper.beta)
+    def objective(params, snap, hyper, k_drop):
+        v_hat = apply(params, snap.graphs, cfg.model, key=k_drop)
+        parts = loss(v_hat, snap.labels, snap.graphs.edges, loss_mask(cfg, snap), hyper.alpha, hyper.beta,
+                     cfg.stop_neighbour)
         return parts.total, parts
 
     def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
         key, k_batch = jax.random.split(state.key)
+        k_drop = None
+        if cfg.model.dropout > 0:  # static; without dropout the key sequence is the same as ever
+            key, k_drop = jax.random.split(key)
         idx = jax.random.randint(k_batch, (cfg.batch_size,), 0, store.snapshots.shape[0])
         snap = shard_batch(snapshot_batch(store, idx, goals), mesh)
-        (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, snap, hyper)
+        (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, snap, hyper, k_drop)
         opt = optimizer(cfg, hyper)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
