@@ -16,20 +16,25 @@
 #
 # Sizes come from the environment (defaults in brackets): GEN_POLICY
 # [oracle:0.75,random:0.25] the policies' shares of the episodes,
-# GEN_EPISODES [all] at most this many episodes per split, GEN_S [none]
+# GEN_EPISODES [all] at most this many episodes per split (GEN_VAL_EPISODES
+# [GEN_EPISODES] for the validation split), GEN_S [none]
 # seconds of collection, GEN_BATCH [512] episodes per rollout, GEN_STEPS
 # [500] the exploring policies' step budget, DAGGER_EPISODES [512], EPOCHS
 # [6] passes over the training snapshots, SEEDS [0 1 2], EVAL_EPISODES [440]
 # validation episodes (spread over the houses), EVAL_BATCH [1100]
-# environments per evaluation rollout, EVAL_AGENTS
+# environments per evaluation rollout, EVAL_NAME [the setting] the report's
+# folder DIR/eval-NAME, EVAL_AGENTS
 # [ovgnav,random,oracle,commonsense-only,visual-only,frontier], MAX_STEPS
-# [500]. Logs and reports stay under DIR; `ovgjax` is `python3 -m ovgjax.cli`.
+# [500]; PRESET [mp3d-like], and GEN_FLAGS, TRAIN_FLAGS, EVAL_FLAGS [none]
+# extra flags of each command (a CPU dry run: PRESET=tiny with small sizes).
+# Logs and reports stay under DIR; `ovgjax` is `python3 -m ovgjax.cli`.
 set -uo pipefail
 dir=${1:?usage: paper_scale.sh DIR STAGE...}
 shift
 stages=${*:-generate train ablations eval-clean}
 stages=${stages//ablations/commonsense-only visual-only}
 seeds=${SEEDS:-0 1 2}
+preset=${PRESET:-mp3d-like}
 mkdir -p "$dir"
 ovgjax() { python3 -m ovgjax.cli "$@"; }
 
@@ -37,8 +42,8 @@ train_one() {  # runs-folder, name, extra flags: one model per seed, the seeds o
   local runs=$1 name=$2
   shift 2
   for s in $seeds; do
-    ovgjax train --data "$dir/ovgs" --out "$runs/$name-s$s" --epochs "${EPOCHS:-6}" --chunk 50 --batch 512 \
-      --seed "$s" "$@" > "$runs/$name-s$s.log" 2>&1
+    ovgjax train --data "$dir/ovgs" --out "$runs/$name-s$s" --epochs "${EPOCHS:-6}" --chunk "${CHUNK:-150}" --batch 512 \
+      --seed "$s" ${TRAIN_FLAGS:-} "$@" > "$runs/$name-s$s.log" 2>&1
     echo "train $name seed $s rc $?: $(grep -E '^(finished|paused|non-finite)' "$runs/$name-s$s.log" | tail -1)"
     grep -E '^  (oracle|random|ovgnav) snapshots' "$runs/$name-s$s.log"
   done
@@ -61,17 +66,18 @@ models() {  # runs-folder, name: the seeds' folders, comma-separated
 evaluate() {  # setting
   local runs=$dir/train
   [[ -d $dir/train2 ]] && runs=$dir/train2
-  ovgjax eval --preset mp3d-like --agents "${EVAL_AGENTS:-ovgnav,random,oracle,commonsense-only,visual-only,frontier}" \
+  ovgjax eval --preset "$preset" ${EVAL_FLAGS:-} --agents "${EVAL_AGENTS:-ovgnav,random,oracle,commonsense-only,visual-only,frontier}" \
     --model "$(models "$runs" ovgnet)" --model-commonsense-only "$(models "$runs" commonsense-only)" \
     --model-visual-only "$(models "$runs" visual-only)" --settings "$1" --max-episodes "${EVAL_EPISODES:-440}" \
-    --batch "${EVAL_BATCH:-1100}" --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$1" > "$dir/eval-$1.log" 2>&1
+    --batch "${EVAL_BATCH:-1100}" --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-${EVAL_NAME:-$1}" \
+    > "$dir/eval-${EVAL_NAME:-$1}.log" 2>&1
   echo "eval $1 rc $?"
-  sed -n '/^mp3d-like/,$p' "$dir/eval-$1.log"
+  sed -n "/^$preset/,\$p" "$dir/eval-${EVAL_NAME:-$1}.log"
 }
 
 generate() {  # policy mix, episodes, extra flags
-  ovgjax generate ovgs --preset mp3d-like --policy "$1" --batch "${GEN_BATCH:-512}" --max-steps "${GEN_STEPS:-500}" \
-    ${2:+--max-episodes "$2"} ${GEN_S:+--time-budget "$GEN_S"} --out "$dir/ovgs" "${@:3}" >> "$dir/generate.log" 2>&1
+  ovgjax generate ovgs --preset "$preset" ${GEN_FLAGS:-} --policy "$1" --batch "${GEN_BATCH:-512}" --max-steps "${GEN_STEPS:-500}" \
+    ${2:+--max-episodes "$2"} ${GEN_VAL_EPISODES:+--max-val-episodes "$GEN_VAL_EPISODES"} ${GEN_S:+--time-budget "$GEN_S"} --out "$dir/ovgs" "${@:3}" >> "$dir/generate.log" 2>&1
   echo "generate $1 rc $?"
   grep -E "^(train|val):|^houses" "$dir/generate.log" | tail -3
 }

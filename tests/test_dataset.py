@@ -183,3 +183,17 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
         assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)
         assert doc["summaries"][agent]["episode_stats"]["decisions_mean"] >= 1
     assert "Online: ranking at the agent's own decisions" in (out / "report.md").read_text()
+
+
+def test_deduplicated_table_gives_back_every_row_exactly():
+    from ovgjax.dataset.snapshots import dedupe_rows
+
+    rng = np.random.default_rng(0)
+    base = rng.normal(size=(50, 8)).astype(np.float32)
+    rows = base[rng.integers(0, 50, 400)]
+    rows[:3] = 0.0  # unobserved-looking rows too
+    table, inverse = dedupe_rows(rows)
+    np.testing.assert_array_equal(table[inverse], rows)
+    assert len(table) == len(np.unique(rows, axis=0))
+    empty, none = dedupe_rows(np.zeros((0, 8), np.float32))
+    assert empty.shape == (0, 8) and none.shape == (0,)

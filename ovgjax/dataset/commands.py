@@ -93,6 +93,8 @@ def generate_ovgs(argv: list[str]) -> dict:
     parser.add_argument("--batch", type=int, default=16, help="episodes per rollout batch")
     parser.add_argument("--max-episodes", type=int, default=None,
                         help="collect at most this many episodes per split (and project the full time)")
+    parser.add_argument("--max-val-episodes", type=int, default=None,
+                        help="at most this many validation episodes (default: --max-episodes)")
     parser.add_argument("--max-steps", type=int, default=None,
                         help="step budget of the exploring policies (default: the preset's episode limit; the "
                              "oracle's covers its longest path)")
@@ -105,7 +107,7 @@ def generate_ovgs(argv: list[str]) -> dict:
                         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions")
     parser.add_argument("--seed", type=int, default=0, help="seed of the rollouts and the policy assignment")
     args = parser.parse_args(argv)
-    for flag in ("batch", "max_episodes", "max_steps", "max_nodes"):
+    for flag in ("batch", "max_episodes", "max_val_episodes", "max_steps", "max_nodes"):
         value = getattr(args, flag)
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
@@ -143,7 +145,9 @@ def generate_ovgs(argv: list[str]) -> dict:
     # One simulator, step budget and field shape for both splits: one compile a policy.
     every = [e for eps, _ in splits.values() for e in eps]
     every_house = {s: h for _, houses in splits.values() for s, h in houses.items()}
-    chosen = {k: eps[: args.max_episodes] for k, (eps, _) in splits.items()}
+    caps = {"train": args.max_episodes,
+            "val": args.max_episodes if args.max_val_episodes is None else args.max_val_episodes}
+    chosen = {k: eps[: caps[k]] for k, (eps, _) in splits.items()}
     cfg = fit_boxes(sim_config(args.small_cameras), every, every_house)
     oracle_steps = step_budget([e for eps in chosen.values() for e in eps], preset.max_steps)
     explore_steps = args.max_steps or preset.max_steps

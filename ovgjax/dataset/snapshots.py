@@ -116,8 +116,7 @@ def from_ovgs(ovgs, values: np.ndarray, known: np.ndarray, goals: np.ndarray, de
     hist_feat = np.asarray(ovgs.hist_feat)[:, :width]
     in_log = np.arange(width)[None, :] < hist_count[:, None]
     rows = np.concatenate([feat[observed], hist_feat[in_log]])
-    table, inverse = np.unique(rows, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    table, inverse = dedupe_rows(rows)
     n_obs = int(observed.sum())
     idx = np.full((r, n, p), -1, np.int32)
     idx[observed] = inverse[:n_obs]
@@ -147,6 +146,27 @@ def from_ovgs(ovgs, values: np.ndarray, known: np.ndarray, goals: np.ndarray, de
     )
     counts = {"taken": len(snaps), "dropped": dropped, "overflowed": int((lost_at >= 0).sum())}
     return store, counts
+
+
+def dedupe_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(table float32[F, D] of the distinct rows, inverse int[R]) of ``rows``
+    float32[R, D], with ``table[inverse] == rows`` exactly.
+
+    Rows are keyed by their projection on a fixed random direction in
+    float64 (``np.unique(axis=0)`` sorts whole rows and is ~20x slower); the
+    result is checked against the rows, and two rows that share a key but
+    differ fall back to the exact sort.
+    """
+    rows = np.ascontiguousarray(rows, np.float32)
+    if rows.shape[0] == 0:
+        return rows.reshape(0, rows.shape[1]), np.zeros(0, np.int64)
+    direction = np.random.default_rng(0x76A).normal(size=rows.shape[1])
+    key = rows.astype(np.float64) @ direction
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    table = rows[first]
+    if not np.array_equal(table[inverse.reshape(-1)], rows):
+        table, inverse = np.unique(rows, axis=0, return_inverse=True)
+    return table, inverse.reshape(-1)
 
 
 HISTORY_FIELDS = ("hist_idx", "hist_slot", "hist_from", "hist_until")
@@ -238,5 +258,5 @@ def to_device(store: TrajectoryStore) -> TrajectoryStore:
     return TrajectoryStore(*(jnp.asarray(x) for x in store))
 
 
-__all__ = ["HISTORY_FIELDS", "Snapshots", "TrajectoryStore", "candidates", "concat", "feature_rows", "from_ovgs",
+__all__ = ["HISTORY_FIELDS", "Snapshots", "TrajectoryStore", "candidates", "concat", "dedupe_rows", "feature_rows", "from_ovgs",
            "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device"]

@@ -195,7 +195,7 @@ def evaluate_command(argv: list[str]) -> dict:
             if len(folders) > 1:  # each training seed's own episodes, for the spread
                 summaries[name]["per_model"] = [
                     {"model": f, **summarise({k: v[j :: len(folders)] for k, v in own.items()})["overall"]}
-                    for j, f in enumerate(folders)]
+                    for j, f in enumerate(folders) if j < len(own["called_stop"])]
 
     for setting in settings:
         noise = 1.0 if setting == "noisy" else 0.0

@@ -131,6 +131,8 @@ def keep_ovg_agent(out) -> dict[str, Any]:
 def episode_stats(results: dict[str, np.ndarray]) -> dict[str, float]:
     """Per-episode bookkeeping: timeouts, and for OVG agents decisions, final
     node count, overflowing graphs and target changes between decisions."""
+    if len(results["called_stop"]) == 0:
+        return {}
     stats = {"timeout_share": float(np.mean(~np.asarray(results["called_stop"], bool)))}
     if "decisions" in results:
         d, nodes = np.asarray(results["decisions"], float), np.asarray(results["nodes"], float)
