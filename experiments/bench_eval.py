@@ -42,7 +42,7 @@ from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench eval", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="ovgjax bench eval", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="results/bench/eval.json")
     parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
     parser.add_argument("--steps", type=int, default=None, help="rollout steps timed")

@@ -150,7 +150,7 @@ def bench_dijkstra(n: int, batch: int, repeats: int, budget_s: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench kernels", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="ovgjax bench kernels", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="results/bench/kernels.json", help="JSON output path")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per case (median)")
     parser.add_argument("--budget-s", type=float, default=20.0, help="stop repeating a case after this")

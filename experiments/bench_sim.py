@@ -153,7 +153,7 @@ def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench sim", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="ovgjax bench sim", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="results/bench/sim.json")
     parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
     parser.add_argument("--steps", type=int, default=None, help="actions per timed rollout")

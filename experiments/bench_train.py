@@ -194,7 +194,7 @@ def scale_devices(args, layers: int, width: int, p: int, d: int, n: int, per_dev
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench train", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="ovgjax bench train", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="results/bench/train.json")
     parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
     parser.add_argument("--layers", type=int, default=None, help="default 10 on a GPU, 2 on a CPU")

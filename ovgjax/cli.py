@@ -59,8 +59,8 @@ def _demo(argv: list[str]) -> None:
     and OVG-Nav against the random-subgoal baseline on unseen validation
     houses (table, JSON, an episode picture and a rerun recording), all
     under ``--out``."""
-    parser = argparse.ArgumentParser(prog="ovgjax demo")
-    parser.add_argument("--out", default="results", help="output folder")
+    parser = argparse.ArgumentParser(prog="ovgjax demo", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=_demo.__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="results", help="output folder (default: results)")
     args = parser.parse_args(argv)
     from ovgjax.dataset.commands import generate_ovgs
     from ovgjax.eval.commands import evaluate_command
@@ -86,7 +86,7 @@ def _demo(argv: list[str]) -> None:
 
 
 def _build_commonsense(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(prog="ovgjax build commonsense",
+    parser = argparse.ArgumentParser(prog="ovgjax build commonsense", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="Commonsense table from ATOMIC-2020 / ConceptNet TSV files.")
     parser.add_argument("files", nargs="+", help="tab-separated knowledge-base files")
     parser.add_argument("--out", default="data/commonsense.json")
@@ -123,20 +123,28 @@ def _compilation_cache() -> None:
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     _compilation_cache()
-    parser = argparse.ArgumentParser(prog="ovgjax", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    bench = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
-    bench.add_argument("what", choices=sorted(_BENCHES))
-    gen = sub.add_parser("generate", help="generate data sets")
-    gen.add_argument("what", choices=sorted(w for c, w in _COMMANDS if c == "generate"))
-    sub.add_parser("train", help="train OVGNet on a stored OVG data set")
-    sub.add_parser("sweep", help="train a grid of hyperparameters at once (jax.vmap)")
-    sub.add_parser("eval", help="OVG-Nav and baselines on an episode set (SR, SPL, DTS)")
-    view = sub.add_parser("view", help="pictures and recordings")
-    view.add_argument("what", choices=sorted(w for c, w in _COMMANDS if c == "view"))
-    build = sub.add_parser("build", help="rebuild a shipped table in data/")
-    build.add_argument("what", choices=["text-table", "commonsense"])
-    sub.add_parser("demo", help="the main job on the embedded defaults")
+    parser = argparse.ArgumentParser(prog="ovgjax", description=__doc__.split("\n")[0],
+                                     epilog="Each command's own flags: ovgjax COMMAND [WHAT] --help.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    # add_help=False: a command's --help reaches the command's own parser,
+    # which lists its flags (the group parsers print their choices).
+    leaf = lambda name, text: sub.add_parser(name, help=text, add_help=False)
+    groups = {}
+    for name, text, choices in (
+        ("bench", "benchmarks (print a table, write JSON)", sorted(_BENCHES)),
+        ("generate", "generate data sets: episodes, OVGs", sorted(w for c, w in _COMMANDS if c == "generate")),
+        ("view", "pictures and recordings", sorted(w for c, w in _COMMANDS if c == "view")),
+        ("build", "rebuild a shipped table in data/", ["text-table", "commonsense"]),
+    ):
+        groups[name] = leaf(name, text)
+        groups[name].add_argument("what", choices=choices)
+    leaf("train", "train OVGNet on a stored OVG data set")
+    leaf("sweep", "train a grid of hyperparameters at once (jax.vmap)")
+    leaf("eval", "OVG-Nav and baselines on an episode set (SR, SPL, DTS, online NRS)")
+    leaf("demo", "the main job on the embedded defaults")
+    if len(argv) >= 1 and argv[0] in groups and (len(argv) == 1 or argv[1] in ("-h", "--help")):
+        groups[argv[0]].print_help()
+        sys.exit(0 if len(argv) > 1 else 2)
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
         _run_experiment(_BENCHES[args.what], rest)
@@ -145,9 +153,12 @@ def main(argv: list[str] | None = None) -> None:
     if key == ("build", "commonsense"):
         _build_commonsense(rest)
     elif key == ("build", "text-table"):
+        text = argparse.ArgumentParser(prog="ovgjax build text-table",
+                                       description="Rebuild data/text_embeddings.npz with the packaged MiniLM.")
+        text.add_argument("out", nargs="?", default=None, help="file to write (default: the shipped table)")
         from ovgjax.perception.text import build_text_table
 
-        print(f"wrote {build_text_table(rest[0] if rest else None)}")
+        print(f"wrote {build_text_table(text.parse_args(rest).out)}")
     elif key == ("demo", None):
         _demo(rest)
     else:

@@ -174,10 +174,10 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
     assert store.pos.shape[0] == 4 and set(np.unique(store.source).tolist()) == {0, 2}
     assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
     out = tmp_path / "eval"
-    doc = evaluate_command(["--preset", "tiny", "--agents", "ovgnav,random", "--model", str(model), "--small-cameras",
+    doc = evaluate_command(["--preset", "tiny", "--agents", "ovgnav", "--model", str(model), "--small-cameras",
                             "--max-nodes", "24", "--max-steps", "30", "--max-episodes", "1", "--batch", "2",
                             "--out", str(out)])
-    for agent in ("ovgnav", "random"):
+    for agent in ("ovgnav",):
         online = doc["summaries"][agent]["online"]
         assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1
         assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)

@@ -79,7 +79,7 @@ def label_stats(store) -> dict:
 
 
 def generate_ovgs(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax generate ovgs",
+    parser = argparse.ArgumentParser(prog="ovgjax generate ovgs", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="Collect OVGs with a mix of policies and store them as shards.")
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--out", default=None, help="folder (default results/ovgs/<preset>)")

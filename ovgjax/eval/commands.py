@@ -121,7 +121,7 @@ def agent_groups(agents: list[str]) -> list[list[str]]:
 
 
 def evaluate_command(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax eval", description=__doc__.split("\n")[0].strip("`"))
+    parser = argparse.ArgumentParser(prog="ovgjax eval", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0].strip("`"))
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--split", default="val", choices=("train", "val"))
     parser.add_argument("--agents", default="ovgnav,random", help=f"comma-separated, of {', '.join(AGENTS)}")

@@ -110,7 +110,7 @@ def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.nd
 
 
 def view_ovg(argv: list[str]) -> Path:
-    parser = argparse.ArgumentParser(prog="ovgjax view ovg",
+    parser = argparse.ArgumentParser(prog="ovgjax view ovg", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="An OVG grown along an oracle path, drawn over the house map.")
     parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
     parser.add_argument("--steps", type=int, default=60)

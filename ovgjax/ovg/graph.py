@@ -309,7 +309,10 @@ def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_h
     here = ovg.pos[ovg.current]
     p = ovg.observed.shape[1]
     n = ovg.pos.shape[0]
-    for j in range(nodes.shape[0]):  # static, K is small
+
+    # One loop body in the program (not K unrolled copies): the writes stay
+    # in order, so a node listed twice gets its later view.
+    def one(j, ovg):
         i = nodes[j]
         ii = jnp.maximum(i, 0)
         d = ovg.pos[ii] - here
@@ -319,7 +322,9 @@ def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_h
         slot = placeholder_index(view_headings[v], p)
         ok = (i >= 0) & (i != ovg.current) & ~ovg.visited[ii]
         upd = ((jnp.arange(n) == ii)[:, None] & (jnp.arange(p) == slot)[None, :]) & ok
-        ovg = write_placeholders(ovg, upd, jnp.broadcast_to(view_feats[v], ovg.feat.shape), t)
+        return write_placeholders(ovg, upd, jnp.broadcast_to(view_feats[v], ovg.feat.shape), t)
+
+    ovg = jax.lax.fori_loop(0, nodes.shape[0], one, ovg)
     return ovg
 
 
@@ -356,15 +361,17 @@ def expand_panorama(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_heading
     """
     clear = navigable_directions(spec, pano_depth)
     here = ovg.pos[ovg.current]
-    idx = []
-    for k in range(pano_depth.shape[0]):  # static: one per view
+
+    def one(k, carry):  # one loop body in the program, the views in order
+        ovg, idx = carry
         point = here + spec.edge_length_m * jnp.stack([jnp.cos(view_headings[k]), jnp.sin(view_headings[k])])
         grown, i = add_node(ovg, point, spec.merge_radius_m, t)
         i = jnp.where(clear[k], i, -1)
         grown = connect(grown, ovg.current, i, t)
-        ovg = jax.tree_util.tree_map(lambda a, b, c=clear[k]: jnp.where(c, a, b), grown, ovg)
-        idx.append(i)
-    return ovg, jnp.stack(idx)
+        ovg = jax.tree_util.tree_map(lambda a, b: jnp.where(clear[k], a, b), grown, ovg)
+        return ovg, idx.at[k].set(i)
+
+    return jax.lax.fori_loop(0, pano_depth.shape[0], one, (ovg, jnp.full(pano_depth.shape[0], -1, jnp.int32)))
 
 
 def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,

@@ -18,7 +18,7 @@ from ovgjax.scene.house import HouseConfig, generate_house
 
 
 def generate_episodes(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax generate episodes",
+    parser = argparse.ArgumentParser(prog="ovgjax generate episodes", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="Generate the houses and ObjectNav episodes of a preset.")
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--out", default=None, help="folder (default results/episodes/<preset>)")
@@ -46,7 +46,7 @@ def generate_episodes(argv: list[str]) -> dict:
 
 
 def view_house(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(prog="ovgjax view house",
+    parser = argparse.ArgumentParser(prog="ovgjax view house", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="Top-down PNG and rerun recording of one house.")
     parser.add_argument("--seed", type=int, required=True)
     parser.add_argument("--out", default="results/view", help="output folder")

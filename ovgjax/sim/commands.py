@@ -58,7 +58,7 @@ def episode_strip(obs_list, actions, cfg: SimConfig, scale: int = 2) -> np.ndarr
 
 
 def view_episode(argv: list[str]) -> Path:
-    parser = argparse.ArgumentParser(prog="ovgjax view episode",
+    parser = argparse.ArgumentParser(prog="ovgjax view episode", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="Image strip of an agent following the oracle field.")
     parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
     parser.add_argument("--steps", type=int, default=6)

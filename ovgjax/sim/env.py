@@ -22,7 +22,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
+from ovgjax.sim._mjx import mjx
 
 from ovgjax.config import ACTIONS
 from ovgjax.kernels import wrap_angle

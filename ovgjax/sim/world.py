@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from ovgjax.sim._mjx import mjx
 
 from ovgjax.config import AGENT
 from ovgjax.scene.arrays import SceneArrays

@@ -56,7 +56,7 @@ def _variant_name(args) -> str:
 
 
 def train(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax train", description=__doc__.split("\n")[0].strip("`"))
+    parser = argparse.ArgumentParser(prog="ovgjax train", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0].strip("`"))
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
     parser.add_argument("--out", default=None, help="run folder (default results/train/<data name>)")
     parser.add_argument("--steps", type=int, default=600)
@@ -148,7 +148,7 @@ def train(argv: list[str]) -> dict:
 
 def sweep(argv: list[str]) -> dict:
     """``ovgjax sweep``: a grid of learning rate x beta x seed in one compiled program."""
-    parser = argparse.ArgumentParser(prog="ovgjax sweep",
+    parser = argparse.ArgumentParser(prog="ovgjax sweep", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                      description="Train a grid of configurations at once with jax.vmap.")
     parser.add_argument("--data", default="results/ovgs/tiny")
     parser.add_argument("--out", default=None, help="default results/sweep/<data name>")
