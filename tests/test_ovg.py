@@ -116,7 +116,9 @@ def test_vmapped_expansion_equals_single():
         single, added = one(jnp.asarray(poses[i]))
         np.testing.assert_array_equal(np.asarray(added_b[i]), np.asarray(added))
         np.testing.assert_allclose(np.asarray(batched.pos[i]), np.asarray(single.pos), atol=1e-6)
-        np.testing.assert_array_equal(np.asarray(batched.edges[i]), np.asarray(single.edges))
+        # The same edges; their lengths to float rounding (the two are compiled differently).
+        np.testing.assert_array_equal(np.asarray(batched.edges[i]) > 0, np.asarray(single.edges) > 0)
+        np.testing.assert_allclose(np.asarray(batched.edges[i]), np.asarray(single.edges), atol=1e-6)
 
 
 @settings(max_examples=30, deadline=None)

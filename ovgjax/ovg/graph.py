@@ -267,15 +267,18 @@ def expand(ovg: OVG, spec: OVGSpec, lmap: LocalMap, map_spec: LocalMapSpec, head
     offs = jnp.radians(jnp.asarray(spec.candidate_headings_deg, jnp.float32))
     local = spec.edge_length_m * jnp.stack([jnp.cos(offs), jnp.sin(offs)], -1)  # agent frame
     points = candidate_points(spec, here, heading_rad)
-    idx = []
-    for k in range(len(spec.candidate_headings_deg)):  # static: one per heading
-        free = segment_clear(lmap, local[k], map_spec)
-        grown, i = add_node(ovg, points[k], spec.merge_radius_m, t)
+    k = len(spec.candidate_headings_deg)
+
+    def one(j, carry):  # one loop body in the program, the headings in order
+        ovg, idx = carry
+        free = segment_clear(lmap, local[j], map_spec)
+        grown, i = add_node(ovg, points[j], spec.merge_radius_m, t)
         i = jnp.where(free, i, -1)
         grown = connect(grown, ovg.current, i, t)
         ovg = jax.tree_util.tree_map(lambda a, b: jnp.where(free, a, b), grown, ovg)
-        idx.append(i)
-    return ovg, jnp.stack(idx)
+        return ovg, idx.at[j].set(i)
+
+    return jax.lax.fori_loop(0, k, one, (ovg, jnp.full(k, -1, jnp.int32)))
 
 
 def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headings: jax.Array,
