@@ -249,6 +249,12 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
                      store.source[tr])
 
 
+def fitted(snap: Snapshots, keep_unlabelled: bool = False) -> jax.Array:
+    """bool[B, N]: the nodes a loss fits and the metrics score: the labelled
+    ones, or every valid one with ``keep_unlabelled``."""
+    return snap.graphs.valid if keep_unlabelled else snap.known
+
+
 def candidates(batch: GraphBatch) -> jax.Array:
     """bool[B, N]: candidate (valid, not visited) nodes of a snapshot batch."""
     return batch.valid & (batch.mu[..., 2] < 0.5)
@@ -258,5 +264,5 @@ def to_device(store: TrajectoryStore) -> TrajectoryStore:
     return TrajectoryStore(*(jnp.asarray(x) for x in store))
 
 
-__all__ = ["HISTORY_FIELDS", "Snapshots", "TrajectoryStore", "candidates", "concat", "dedupe_rows", "feature_rows", "from_ovgs",
+__all__ = ["HISTORY_FIELDS", "Snapshots", "TrajectoryStore", "candidates", "concat", "dedupe_rows", "feature_rows", "fitted", "from_ovgs",
            "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device"]

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.dataset.collect import POLICIES
-from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
+from ovgjax.dataset.snapshots import TrajectoryStore, fitted, snapshot_batch
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
 from ovgjax.ovg.ranking import RULES
@@ -75,7 +75,7 @@ def mean_value(store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4
     total = count = 0.0
     for s in range(0, idx.shape[0], 256):
         snap = snapshot_batch(store, idx[s : s + 256], goals)
-        mask = snap.graphs.valid if keep_unlabelled else snap.known
+        mask = fitted(snap, keep_unlabelled)
         total += float(jnp.where(mask, snap.labels, 0).sum())
         count += float(mask.sum())
     return total / max(count, 1.0)
@@ -96,7 +96,6 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     n = store.snapshots.shape[0]
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
     rand, rules, sources = [], {r: [] for r in RULES}, []
-    known_of = lambda snap: None if cfg.keep_unlabelled else snap.known
     for s in range(0, n, batch):
         idx = jnp.arange(s, min(s + batch, n))
         v_hat, snap = predict(params, cfg, store, goals, idx)
@@ -108,8 +107,8 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
             jnp.where(mask, (v_hat - v) ** 2, 0).sum(), mask.sum(), jnp.where(mask, v, 0).sum(),
             jnp.where(mask, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
             jnp.where(real, dv**2, 0).sum()]), np.float64)  # one transfer a batch
-        parts.append(ovgnet_metrics(v_hat, v, b, known_of(snap)))
-        rand.append(np.asarray(random_nrs(b, v, known_of(snap))))
+        parts.append(ovgnet_metrics(v_hat, v, b, mask))
+        rand.append(np.asarray(random_nrs(b, v, mask)))
         sources.append(np.asarray(snap.source))
         for name, m in _rule_metrics(snap, jax.random.key(s), cfg.keep_unlabelled).items():
             rules[name].append(m)

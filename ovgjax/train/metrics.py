@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ovgjax.dataset.snapshots import Snapshots, candidates
+from ovgjax.dataset.snapshots import Snapshots, candidates, fitted
 from ovgjax.model.ovgnet import GraphBatch
 from ovgjax.ovg import ranking as rk
 
@@ -50,8 +50,8 @@ def rule_metrics(snap: Snapshots, key: jnp.ndarray, keep_unlabelled: bool = Fals
     observed = jnp.any(g.visual.reshape(*g.valid.shape, p, d) != 0, -1).sum(-1)
     keys = jax.random.split(key, g.valid.shape[0])
     scores = jax.vmap(rk.rule_scores)(g.mu[..., :2], snap.node_time, observed, snap.current, keys)  # [B, R, N]
-    known = None if keep_unlabelled else snap.known
-    return {name: ovgnet_metrics(scores[:, i], snap.labels, g, known) for i, name in enumerate(rk.RULES)}
+    scored = fitted(snap, keep_unlabelled)
+    return {name: ovgnet_metrics(scores[:, i], snap.labels, g, scored) for i, name in enumerate(rk.RULES)}
 
 
 def summarise(m: OVGNetMetrics) -> dict[str, float]:

@@ -20,7 +20,7 @@ import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ovgjax.config import LOSS, TRAINING
-from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
+from ovgjax.dataset.snapshots import TrajectoryStore, fitted, snapshot_batch
 from ovgjax.model.ovgnet import OVGNetConfig, apply, init, loss
 from ovgjax.perception.features import GoalTables
 
@@ -50,7 +50,7 @@ class TrainConfig:
 
 def loss_mask(cfg: TrainConfig, snap) -> jax.Array:
     """bool[B, N]: the nodes the loss fits (valid, and labelled unless kept)."""
-    return snap.graphs.valid if cfg.keep_unlabelled else snap.known
+    return fitted(snap, cfg.keep_unlabelled)
 
 
 class Hyper(NamedTuple):
