@@ -364,6 +364,29 @@ def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, cap
     with pytest.raises(SystemExit):
         evaluate_command(["--agents", "ovgnav,telepathy", "--out", str(tmp_path)])
     assert "telepathy" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="model.json"):
+    with pytest.raises(SystemExit):
         evaluate_command(["--agents", "ovgnav", "--model", str(tmp_path / "none"), "--max-episodes", "1",
                           "--small-cameras", "--out", str(tmp_path)])
+    assert f"{tmp_path / 'none' / 'model.json'} is missing" in capsys.readouterr().err
+    for bad, says in (("ovgnav=x", "is taken"), ("no-equals", "NAME=MODELS"), ("a b=x", "letters, digits")):
+        with pytest.raises(SystemExit):
+            evaluate_command(["--agents", "random", "--variant", bad, "--out", str(tmp_path)])
+        assert says in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a variant's models are checked before anything compiles, too
+        evaluate_command(["--agents", "random", "--variant", f"big={tmp_path / 'gone'}", "--out", str(tmp_path)])
+    assert "agent 'big'" in capsys.readouterr().err
+
+
+def test_a_seeds_folder_stands_for_its_seeds_in_order(tmp_path):
+    from ovgjax.eval.commands import model_folders
+
+    for s in (10, 2, 0):
+        (tmp_path / "runs" / f"seed-{s}").mkdir(parents=True)
+        (tmp_path / "runs" / f"seed-{s}" / "model.json").write_text("{}")
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "model.json").write_text("{}")
+    models = {"ovgnav": f"{tmp_path / 'runs'},{tmp_path / 'one'}", "big": str(tmp_path / "runs" / "seed-2")}
+    assert model_folders(models, "ovgnav") == [str(tmp_path / "runs" / f"seed-{s}") for s in (0, 2, 10)] + [
+        str(tmp_path / "one")]
+    assert model_folders(models, "big") == [str(tmp_path / "runs" / "seed-2")]
+    assert model_folders(models, "random") == [None]

@@ -176,3 +176,23 @@ def test_store_round_trips_on_disk_and_names_a_damaged_shard(stores, tmp_path):
         load_store(tmp_path / "train")
     with pytest.raises(ValueError, match="manifest"):
         load_store(tmp_path / "nowhere")
+
+
+def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
+    from ovgjax.train.loop import fit
+
+    train = to_device(stores["train"])
+    cfg, hyper = _cfg(20), Hyper.default()
+    both, summary = fit(cfg, hyper, train, GOALS, tmp_path / "both", chunk_steps=10, seed=[3, 4], quiet=True)
+    alone, _ = fit(cfg, hyper, train, GOALS, tmp_path / "alone", chunk_steps=10, seed=4, quiet=True)
+    # Seed 4 in the vmapped pair starts from, and draws, what it does alone.
+    for a, b in zip(jax.tree_util.tree_leaves(both.params), jax.tree_util.tree_leaves(alone.params)):
+        np.testing.assert_allclose(np.asarray(a)[1], np.asarray(b), rtol=2e-4, atol=2e-6)
+    first = jax.tree_util.tree_leaves(both.params)[0]
+    assert not np.allclose(np.asarray(first)[0], np.asarray(first)[1])  # seed 3 is a model of its own
+    assert summary["stopped"] == "finished" and [r["seed"] for r in summary["runs"]] == [3, 4]
+    for s in (3, 4):
+        lines = (tmp_path / "both" / f"seed-{s}" / "metrics.jsonl").read_text().splitlines()
+        assert [json.loads(x)["step"] for x in lines] == [10, 20]
+    with pytest.raises(ValueError, match="distinct"):
+        fit(cfg, hyper, train, GOALS, tmp_path / "bad", chunk_steps=10, seed=[1, 1], quiet=True)

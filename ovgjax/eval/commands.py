@@ -25,11 +25,44 @@ AGENTS = ("ovgnav", "random", "oracle", "commonsense-only", "visual-only", "fron
 
 def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
     """The model folders of an agent (comma-separated in its flag: training
-    seeds, pooled over the episodes); [None] for the agents without one."""
+    seeds, pooled over the episodes; a folder of ``ovgjax train --seeds``,
+    which holds ``seed-<s>/`` models and no model of its own, stands for its
+    seeds in order); [None] for the agents without one."""
     folders = models.get(agent)
     if agent in ("random", "oracle", "frontier") or folders is None:
         return [None]
-    return [f.strip() for f in folders.split(",") if f.strip()]
+    out = []
+    for f in (f.strip() for f in folders.split(",")):
+        if not f:
+            continue
+        seeds = sorted(Path(f).glob("seed-*/model.json"), key=lambda p: _seed_of(p.parent.name))
+        if seeds and not (Path(f) / "model.json").is_file():
+            out += [str(p.parent) for p in seeds]
+        else:
+            out.append(f)
+    return out
+
+
+def _seed_of(name: str) -> tuple[int, str]:
+    tail = name.removeprefix("seed-")
+    return (int(tail), "") if tail.lstrip("-").isdigit() else (1 << 30, tail)
+
+
+def parse_variants(specs: list[str], taken: list[str]) -> dict[str, str]:
+    """``NAME=MODELS`` flags (more OVG-Nav agents, each with its own models)
+    as {name: models}; raises ValueError naming the bad one."""
+    out = {}
+    for spec in specs:
+        name, sep, folders = spec.partition("=")
+        name = name.strip()
+        if not sep or not name or not folders.strip():
+            raise ValueError(f"--variant takes NAME=MODELS, got {spec!r}")
+        if not all(c.isalnum() or c in "-_" for c in name):
+            raise ValueError(f"--variant name {name!r}: use letters, digits, '-' and '_'")
+        if name in AGENTS or name in out or name in taken:
+            raise ValueError(f"--variant name {name!r} is taken (agents: {', '.join(AGENTS)})")
+        out[name] = folders.strip()
+    return out
 
 
 def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> list:
@@ -130,6 +163,9 @@ def evaluate_command(argv: list[str]) -> dict:
                              "pooled, episode e run with model e mod k")
     parser.add_argument("--model-commonsense-only", default=None, help="OVGNet trained with --no-visual (or several)")
     parser.add_argument("--model-visual-only", default=None, help="OVGNet trained with --no-commonsense (or several)")
+    parser.add_argument("--variant", action="append", default=[], metavar="NAME=MODELS",
+                        help="one more OVG-Nav agent called NAME with its own OVGNet folder(s), run on the same "
+                             "episodes in the same program (repeatable), e.g. a model option compared on online NRS")
     parser.add_argument("--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)")
     parser.add_argument("--max-episodes", type=int, default=None)
     parser.add_argument("--max-steps", type=int, default=None, help="default: the preset's (500)")
@@ -147,9 +183,27 @@ def evaluate_command(argv: list[str]) -> dict:
     bad = [a for a in agents if a not in AGENTS]
     if bad:
         parser.error(f"unknown agent(s) {bad}; choose from {', '.join(AGENTS)}")
+    try:
+        variants = parse_variants(args.variant, agents)
+    except ValueError as err:
+        parser.error(str(err))
+    agents += list(variants)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if any(s not in ("clean", "noisy") for s in settings):
         parser.error(f"--settings takes clean and/or noisy, got {args.settings!r}")
+    models = {"ovgnav": args.model, "commonsense-only": args.model_commonsense_only,
+              "visual-only": args.model_visual_only, **variants}
+    for agent in agents:  # every model is found before anything is built or compiled
+        for folder in model_folders(models, agent):
+            if agent in ("random", "oracle", "frontier"):
+                continue
+            flag = {"ovgnav": "--model", "commonsense-only": "--model-commonsense-only",
+                    "visual-only": "--model-visual-only"}.get(agent, f"--variant {agent}=...")
+            if folder is None:
+                parser.error(f"agent {agent!r} needs a trained model: pass {flag} (ovgjax train --out)")
+            if not (Path(folder) / "model.json").is_file():
+                parser.error(f"agent {agent!r}: {Path(folder) / 'model.json'} is missing (train a model with "
+                             f"`ovgjax train --out {folder}` first, or pass another folder with {flag})")
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
     from ovgjax.dataset.commands import sim_config
 
@@ -160,8 +214,6 @@ def evaluate_command(argv: list[str]) -> dict:
     cfg = fit_boxes(sim_config(args.small_cameras), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
-    models = {"ovgnav": args.model, "commonsense-only": args.model_commonsense_only,
-              "visual-only": args.model_visual_only}
     max_steps = args.max_steps or preset.max_steps
     out = Path(args.out or f"results/eval/{preset.name}")
     out.mkdir(parents=True, exist_ok=True)

@@ -92,7 +92,20 @@ def train(argv: list[str]) -> dict:
     parser.add_argument("--bf16", action="store_true", help="bf16 compute, f32 parameters and loss")
     parser.add_argument("--devices", default="1", help="'all' for data parallelism over local devices")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", default=None,
+                        help="comma-separated seeds trained side by side in one compiled program (jax.vmap), "
+                             "each model in OUT/seed-S (pass the folder OUT to `ovgjax eval --model` to pool them)")
     args = parser.parse_args(argv)
+    seeds = None
+    if args.seeds is not None:
+        try:
+            seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
+        except ValueError:
+            parser.error(f"--seeds takes comma-separated integers, got {args.seeds!r}")
+        if not seeds or len(set(seeds)) != len(seeds):
+            parser.error(f"--seeds needs distinct integers, got {args.seeds!r}")
+        if args.devices == "all":
+            parser.error("--seeds and --devices all together are not supported")
     for flag in ("steps", "chunk", "batch", "layers", "width", "head_width", "head_depth", "out_hidden"):
         if getattr(args, flag) < 1:
             parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {getattr(args, flag)}")
@@ -129,21 +142,36 @@ def train(argv: list[str]) -> dict:
     variant = _variant_name(args)
     out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
     state, summary = fit(cfg, hyper, to_device(train_store), goal_tables(table), out, chunk_steps=args.chunk,
-                         val_store=to_device(val_store), seed=args.seed, mesh=mesh)
-    summary.update(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]),
-                   args=vars(args))
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
-    save_model(out, state.params, model)
+                         val_store=to_device(val_store), seed=args.seed if seeds is None else seeds, mesh=mesh)
+    sizes = dict(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]))
+    if seeds is None:
+        runs = [(out, state.params, summary)]
+    else:
+        runs = [(out / f"seed-{s}", jax.tree_util.tree_map(lambda x, i=i: x[i], state.params),
+                 {"stopped": summary["stopped"], **(summary["runs"][i] if "runs" in summary else {"step": summary["step"]})})
+                for i, s in enumerate(seeds)]
+    for folder, params, part in runs:
+        part.update(sizes, args={**vars(args), "seed": part.get("seed", args.seed)})
+        (folder / "summary.json").write_text(json.dumps(part, indent=1, default=float))
+        save_model(folder, params, model)
+        _print_summary(part, folder)
+    summary.update(sizes, args=vars(args))
+    if seeds is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    return summary
+
+
+def _print_summary(summary: dict, folder: Path) -> None:
     val = summary.get("val", {})
-    print(f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', float('nan')):.4f}; "
-          f"val loss {val.get('loss', float('nan')):.4f} (a constant: {val.get('const_loss', float('nan')):.4f}), "
-          f"NRS {val.get('nrs', float('nan')):.3f} (random: {val.get('random_nrs', float('nan')):.3f}, best "
-          f"feature-free rule: {val.get('best_rule_nrs', float('nan')):.3f}), "
-          f"ESA {val.get('esa', float('nan')):.3f}, MDT {val.get('mdt_m', float('nan')):.2f} m -> {out}")
+    nan = float("nan")
+    print(f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', nan):.4f}; "
+          f"val loss {val.get('loss', nan):.4f} (a constant: {val.get('const_loss', nan):.4f}), "
+          f"NRS {val.get('nrs', nan):.3f} (random: {val.get('random_nrs', nan):.3f}, best "
+          f"feature-free rule: {val.get('best_rule_nrs', nan):.3f}), "
+          f"ESA {val.get('esa', nan):.3f}, MDT {val.get('mdt_m', nan):.2f} m -> {folder}")
     for source, part in val.get("by_source", {}).items():
         print(f"  {source} snapshots ({part['snapshots']}): NRS {part['nrs']:.3f} (best feature-free rule "
               f"{part['best_rule_nrs']:.3f}), ESA {part['esa']:.3f}, MDT {part['mdt_m']:.2f} m")
-    return summary
 
 
 def sweep(argv: list[str]) -> dict:

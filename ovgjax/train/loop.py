@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import jax
@@ -141,54 +142,90 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
 
 def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTables, out_dir: str | Path,
         chunk_steps: int = 100, checkpoint_every: int = 1, val_store: TrajectoryStore | None = None,
-        seed: int = 0, quiet: bool = False, max_chunks: int | None = None, mesh=None) -> tuple[TrainState, dict]:
+        seed: int | Sequence[int] = 0, quiet: bool = False, max_chunks: int | None = None,
+        mesh=None) -> tuple[TrainState, dict]:
     """Train for ``cfg.total_steps`` steps (resuming from ``out_dir`` if it holds a checkpoint).
 
-    ``max_chunks`` ends this call after that many chunks (a time-sliced run:
-    call again on the same folder to go on); ``mesh`` splits each batch over
-    its devices (``ovgjax.train.data_mesh``).
+    ``seed`` a sequence of seeds trains one model per seed in one compiled
+    program (``jax.vmap`` over the stacked states; each seed starts from the
+    parameters and draws the batches of its run alone); each seed's log then
+    goes to ``out_dir/seed-<s>/metrics.jsonl`` and the returned state is
+    stacked along axis 0. ``max_chunks`` ends this call after that many
+    chunks (a time-sliced run: call again on the same folder to go on);
+    ``mesh`` splits each batch over its devices (``ovgjax.train.data_mesh``;
+    one seed only).
 
     Returns:
-      (final state, summary dict with the last metrics and why it stopped).
+      (final state, summary dict with the last metrics and why it stopped;
+      with several seeds, ``runs`` holds each seed's metrics).
     """
     if cfg.total_steps % chunk_steps:
         raise ValueError(f"total_steps={cfg.total_steps} must be a multiple of chunk_steps={chunk_steps}")
+    many = not isinstance(seed, int)
+    seeds = [int(s) for s in seed] if many else [seed]
+    if many and (not seeds or len(set(seeds)) != len(seeds)):
+        raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
+    if many and mesh is not None:
+        raise ValueError("several seeds and a device mesh together are not supported: train the seeds one by one")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    state = init_state(jax.random.key(seed), cfg, hyper)
+    folders = [out / f"seed-{s}" for s in seeds] if many else [out]
+    for f in folders:
+        f.mkdir(parents=True, exist_ok=True)
+    if many:
+        keys = jax.vmap(jax.random.key)(jnp.asarray(seeds))
+        state = jax.vmap(lambda k: init_state(k, cfg, hyper))(keys)
+        chunk = jax.jit(jax.vmap(make_train_chunk(cfg, goals, chunk_steps), in_axes=(0, None, None)))
+    else:
+        state = init_state(jax.random.key(seed), cfg, hyper)
+        chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
     ckpt = out / CHECKPOINT
     if ckpt.is_file():
         state = load_checkpoint(ckpt, state)
-    chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
     # The constant baseline of validation is fitted to the training set.
     constant = None if val_store is None else mean_value(store, goals, keep_unlabelled=cfg.keep_unlabelled)
     n_chunks = cfg.total_steps // chunk_steps
-    done = int(state.step) // chunk_steps
-    bar = None if quiet else Progress(n_chunks, "train")
-    summary = {"stopped": "finished", "step": int(state.step)}
+    step_of = lambda st: int(np.max(np.asarray(st.step)))
+    done = step_of(state) // chunk_steps
+    bar = None if quiet else Progress(n_chunks, "train" if not many else f"train {len(seeds)} seeds")
+    summary = {"stopped": "finished", "step": step_of(state)}
     last = n_chunks if max_chunks is None else min(n_chunks, done + max_chunks)
-    with open(out / "metrics.jsonl", "a") as log:
+    logs = [open(f / "metrics.jsonl", "a") for f in folders]
+    try:
         for k in range(done, last):
             t0 = time.perf_counter()
             new, m = chunk(state, hyper, store)
             m = jax.device_get(m)
             dt = time.perf_counter() - t0
-            if not np.all(m.finite):
-                summary = {"stopped": f"non-finite loss in the chunk ending at step {int(new.step)}",
-                           "step": int(state.step)}
+            finite = np.asarray(m.finite).reshape(len(seeds), -1).all(axis=1)
+            if not finite.all():
+                which = "" if not many else f" (seed {', '.join(str(s) for s, ok in zip(seeds, finite) if not ok)})"
+                summary = {"stopped": f"non-finite loss in the chunk ending at step {step_of(new)}{which}",
+                           "step": step_of(state)}
                 break
             state = new
-            row = {"step": int(state.step), "loss": float(np.mean(m.loss)), "l2": float(np.mean(m.l2)),
-                   "adj": float(np.mean(m.adj)), "graphs_per_s": chunk_steps * cfg.batch_size / dt}
-            if val_store is not None:
-                row["val"] = evaluate(state.params, cfg, val_store, goals, hyper, constant=constant)
-            log.write(json.dumps(row) + "\n")
-            log.flush()
+            rows = []
+            for i, log in enumerate(logs):
+                pick = (lambda x, i=i: x[i]) if many else (lambda x: x)
+                mi = jax.tree_util.tree_map(pick, m)
+                row = {"step": step_of(state), "loss": float(np.mean(mi.loss)), "l2": float(np.mean(mi.l2)),
+                       "adj": float(np.mean(mi.adj)), "graphs_per_s": len(seeds) * chunk_steps * cfg.batch_size / dt}
+                if val_store is not None:
+                    params = jax.tree_util.tree_map(pick, state.params)
+                    row["val"] = evaluate(params, cfg, val_store, goals, hyper, constant=constant)
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+                rows.append(row)
             if (k + 1) % checkpoint_every == 0 or k + 1 == last:
                 save_checkpoint(ckpt, state)
-            summary = {"stopped": "finished" if k + 1 == n_chunks else "paused", **row}
+            stopped = "finished" if k + 1 == n_chunks else "paused"
+            summary = ({"stopped": stopped, **rows[0]} if not many else
+                       {"stopped": stopped, "step": step_of(state), "runs": [{"seed": s, **r} for s, r in zip(seeds, rows)]})
             if bar:
-                bar.update(k + 1, f"loss {row['loss']:.4f} {row['graphs_per_s']:.0f} graphs/s")
+                losses = " ".join(f"{r['loss']:.4f}" for r in rows)
+                bar.update(k + 1, f"loss {losses} {rows[0]['graphs_per_s']:.0f} graphs/s")
+    finally:
+        for log in logs:
+            log.close()
     if bar:
         bar.close()
     return state, summary
