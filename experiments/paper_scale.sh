@@ -8,17 +8,16 @@
 #   experiments/paper_scale.sh DIR STAGE...
 #
 # Stages: generate (round 1: GEN_POLICY), train (the method), train-all (the
-# method and both ablations of Table III as concurrent processes),
-# train-both (that, then the same three with --reference-model, the reference
-# code's larger OVGNet, into reference-*), eval-options (OVG-Nav with each
-# family's method on the same episodes beside random subgoals; the family
-# with the higher online NRS is written to DIR/chosen and is the one the
-# later stages use), dagger (round 2: collect with OVG-Nav and the chosen
-# family's first-seed model, appended to the store, then the chosen family
-# trained again on the grown set into DIR/train2), eval-clean, eval-noisy
-# (every agent of EVAL_AGENTS, the models of every seed pooled). Each name is
-# one folder DIR/train/NAME of seed-S models, every seed trained in one
-# vmapped program (`ovgjax train --seeds`).
+# method and both ablations of Table III as concurrent processes), reference
+# (the method with --reference-model, the reference code's larger OVGNet, in
+# reference-ovgnet), train-options (train-all and reference at once), dagger
+# (round 2: collect with OVG-Nav and the first seed's model, appended to the
+# store, then train-all again on the grown set into DIR/train2), eval-clean,
+# eval-noisy (every agent of EVAL_AGENTS, the models of every seed pooled;
+# where reference-ovgnet exists it runs as the agent "reference" on the same
+# episodes, so the two model options compare on online NRS). Each name is one
+# folder DIR/train/NAME of seed-S models, every seed trained in one vmapped
+# program (`ovgjax train --seeds`).
 #
 # Sizes come from the environment (defaults in brackets): GEN_POLICY
 # [oracle:0.75,random:0.25] the policies' shares of the episodes,
@@ -52,41 +51,27 @@ train_one() {  # runs-folder, name, extra flags: one model per seed, all seeds i
   grep -E '^(finished|paused|non-finite)|^  (oracle|random|ovgnav) snapshots' "$runs/$name.log"
 }
 
-train_all() {  # runs-folder, name prefix, extra flags: the method and both ablations as concurrent processes
+train_all() {  # runs-folder: the method and both ablations as concurrent processes
   mkdir -p "$1"
-  train_one "$1" "${2}ovgnet" "${@:3}" &
-  train_one "$1" "${2}commonsense-only" --no-visual "${@:3}" &
-  train_one "$1" "${2}visual-only" --no-commonsense "${@:3}" &
+  train_one "$1" ovgnet &
+  train_one "$1" commonsense-only --no-visual &
+  train_one "$1" visual-only --no-commonsense &
   wait
 }
 
 runs_folder() { if [[ -d $dir/train2 ]]; then echo "$dir/train2"; else echo "$dir/train"; fi; }
 
-chosen() {  # the model family eval-clean/eval-noisy use: "" (the defaults) or "reference-" (after eval-options)
-  [[ -f $dir/chosen ]] && cat "$dir/chosen"
-}
-
-evaluate() {  # setting, report name, extra flags
-  local runs family
+evaluate() {  # setting, report name
+  local runs variant=()
   runs=$(runs_folder)
-  family=$(chosen)
+  # The reference code's OVGNet, where trained, runs as one more OVG-Nav agent on the same episodes.
+  [[ -d $runs/reference-ovgnet && ${EVAL_AGENTS:-ovgnav} == *ovgnav* ]] && variant=(--variant "reference=$runs/reference-ovgnet")
   ovgjax eval --preset "$preset" ${EVAL_FLAGS:-} --agents "${EVAL_AGENTS:-ovgnav,random,oracle,commonsense-only,visual-only,frontier}" \
-    --model "$runs/${family}ovgnet" --model-commonsense-only "$runs/${family}commonsense-only" \
-    --model-visual-only "$runs/${family}visual-only" --settings "$1" --max-episodes "${EVAL_EPISODES:-440}" \
-    --batch "${EVAL_BATCH:-1100}" --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$2" "${@:3}" > "$dir/eval-$2.log" 2>&1
-  echo "eval $2 (${family:-default} models) rc $?"
+    --model "$runs/ovgnet" --model-commonsense-only "$runs/commonsense-only" --model-visual-only "$runs/visual-only" \
+    "${variant[@]}" --settings "$1" --max-episodes "${EVAL_EPISODES:-440}" --batch "${EVAL_BATCH:-1100}" \
+    --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$2" > "$dir/eval-$2.log" 2>&1
+  echo "eval $2 rc $?"
   sed -n "/^$preset/,\$p" "$dir/eval-$2.log"
-}
-
-choose() {  # the family with the higher online NRS in eval-options becomes the one evaluated
-  python3 - "$dir/eval-options/eval.json" > "$dir/chosen" <<'PY'
-import json, sys
-s = json.load(open(sys.argv[1]))["summaries"]
-nrs = {name: s[name]["online"]["agent"]["nrs"] for name in ("ovgnav", "reference")}
-print("reference-" if nrs["reference"] > nrs["ovgnav"] else "", end="")
-print(f"online NRS: default {nrs['ovgnav']:.3f}, reference {nrs['reference']:.3f}", file=sys.stderr)
-PY
-  echo "chosen: $(chosen)"
 }
 
 generate() {  # policy mix, episodes, extra flags
@@ -101,16 +86,12 @@ for stage in $stages; do
   case $stage in
     generate) generate "${GEN_POLICY:-oracle:0.75,random:0.25}" "${GEN_EPISODES:-}" ;;
     train) mkdir -p "$dir/train"; train_one "$dir/train" ovgnet ;;
-    options) train_all "$dir/train" reference- --reference-model ;;
-    train-both) train_all "$dir/train" ""; train_all "$dir/train" reference- --reference-model ;;
-    eval-options)
-      rm -f "$dir/chosen"
-      EVAL_AGENTS=ovgnav,random evaluate clean options --variant "reference=$(runs_folder)/reference-ovgnet"
-      choose ;;
+    reference) mkdir -p "$dir/train"; train_one "$dir/train" reference-ovgnet --reference-model ;;
+    train-options) train_all "$dir/train" & (mkdir -p "$dir/train"; train_one "$dir/train" reference-ovgnet --reference-model) & wait ;;
     train-all) train_all "$dir/train" ;;
     dagger)
-      generate ovgnav:1 "${DAGGER_EPISODES:-512}" --append --model "$dir/train/$(chosen)ovgnet/seed-${seeds%% *}" --seed 1
-      train_all "$dir/train2" "$(chosen)" $([[ $(chosen) == reference- ]] && echo --reference-model) ;;
+      generate ovgnav:1 "${DAGGER_EPISODES:-512}" --append --model "$dir/train/ovgnet/seed-${seeds%% *}" --seed 1
+      train_all "$dir/train2" ;;
     eval-clean) evaluate clean "${EVAL_NAME:-clean}" ;;
     eval-noisy) evaluate noisy "${EVAL_NAME:-noisy}" ;;
     *) echo "unknown stage $stage"; exit 2 ;;
