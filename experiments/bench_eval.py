@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.eval.rollout import make_rollout  # noqa: E402
+from ovgjax.rollout import make_rollout  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
 from ovgjax.model import ovgnet  # noqa: E402
 from ovgjax.model.ovgnet import OVGNetConfig  # noqa: E402

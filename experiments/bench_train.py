@@ -1,7 +1,7 @@
 """``ovgjax bench train``: OVGNet training throughput, against PyTorch and the card.
 
 Times the jitted training chunk (``lax.scan`` of optimisation steps with the
-on-device snapshot gather, the loss of DESIGN.md and Adam) on a synthetic
+on-device snapshot gather, the paper's loss and Adam) on a synthetic
 store of the data set's shapes (N = 128 nodes, 12 placeholders of 384-d
 features, a deduplicated feature table), in float32 and bfloat16, at several
 batch sizes. Reports graphs/s, the model's FLOP rate (forward + backward

@@ -1,6 +1,6 @@
 """The numbers OVG-Nav fixes, in one place.
 
-Every constant of the method (DESIGN.md §3) lives here; kernels, tests and
+Every constant of the method (the paper's numbers; docs/design.md) lives here; kernels, tests and
 experiments read them from this module and never repeat a literal. Each group
 is a frozen dataclass so it can be closed over by ``make_*`` factories (static
 configuration); values that a sweep varies are passed to jitted code as arrays

@@ -11,18 +11,16 @@ import pytest
 
 from ovgjax.dataset import (
     assign_policies,
-    batch_inputs,
     candidates,
     collecting_policy,
     decision_steps,
-    fit_boxes,
     from_ovgs,
     history_size,
     snapshot_batch,
     to_device,
 )
 from ovgjax.dataset.storage import load_store, save_store
-from ovgjax.eval.rollout import make_rollout
+from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.nav.values import graph_batch
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import goal_tables, text_table
@@ -139,7 +137,7 @@ def test_policy_assignment_keeps_the_proportions():
 
 
 def test_generate_ovgs_rejects_a_bad_mix_before_compiling(capsys):
-    from ovgjax.dataset.commands import generate_ovgs
+    from ovgjax.cli.dataset import generate_ovgs
 
     for bad, said in (("oracle:0.5,telepathy:0.5", "unknown policy"), ("oracle:-1", "positive"),
                       ("ovgnav:1", "needs --model")):
@@ -154,9 +152,9 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
     the oracle and OVG-Nav with that model and appended (DAgger), and an
     evaluation that reports the online ranking of the agents' own decisions.
     (Exploration with random subgoals is collected above, by the library.)"""
-    from ovgjax.dataset.commands import generate_ovgs
-    from ovgjax.eval.commands import evaluate_command
-    from ovgjax.train.commands import train
+    from ovgjax.cli.dataset import generate_ovgs
+    from ovgjax.cli.eval import evaluate_command
+    from ovgjax.cli.train import train
 
     data, model = tmp_path / "ovgs", tmp_path / "model"
     small = ["--preset", "tiny", "--small-cameras", "--max-nodes", "24", "--max-steps", "30", "--batch", "2",

@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 
 from ovgjax.config import ACTIONS
-from ovgjax.dataset import batch_inputs
-from ovgjax.dataset.collect import fit_boxes
+from ovgjax.rollout import batch_inputs
+from ovgjax.rollout import fit_boxes
 from ovgjax.eval.evaluate import markdown_report, paired_differences, run_episodes, summarise
-from ovgjax.eval.rollout import make_rollout
+from ovgjax.rollout import make_rollout
 from ovgjax.model.io import load_model, save_model
 from ovgjax.model.ovgnet import OVGNetConfig, init
 from ovgjax.nav.frontier import frontiers
 from ovgjax.nav.local import NavSpec, plan_step
 from ovgjax.nav.odometry import make_visual_odometry
 from ovgjax.nav.ovgnav import make_ovgnav_policy
-from ovgjax.nav.policy import Policy
+from ovgjax.rollout.base import Policy
 from ovgjax.nav.values import oracle_values, random_values
 from ovgjax.ovg import OVGSpec
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
@@ -191,7 +191,7 @@ def test_recording_and_picture_show_the_episode_with_the_papers_node_colours(tin
     import cv2
     from rerun.chunk import RrdReader
 
-    from ovgjax.ovg.commands import COLOURS_BGR
+    from ovgjax.viz.ovg import COLOURS_BGR
 
     episodes, houses, _, _, out = tiny_nav
     i = 0  # the oracle-value agent on the longest episode
@@ -320,7 +320,7 @@ def test_run_episodes_keeps_batches_and_order():
 
 
 def test_agent_groups_lay_jobs_out_episode_by_episode():
-    from ovgjax.eval.commands import agent_groups, make_agents, per_agent
+    from ovgjax.eval.agents import agent_groups, make_agents, per_agent
     from ovgjax.perception.text import text_table
 
     assert agent_groups(["ovgnav", "frontier", "random"]) == [["ovgnav", "random"], ["frontier"]]
@@ -359,7 +359,7 @@ def test_panorama_candidates_appear_in_open_directions_only():
 
 
 def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, capsys):
-    from ovgjax.eval.commands import evaluate_command
+    from ovgjax.cli.eval import evaluate_command
 
     with pytest.raises(SystemExit):
         evaluate_command(["--agents", "ovgnav,telepathy", "--out", str(tmp_path)])
@@ -378,7 +378,7 @@ def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, cap
 
 
 def test_a_seeds_folder_stands_for_its_seeds_in_order(tmp_path):
-    from ovgjax.eval.commands import model_folders
+    from ovgjax.eval.agents import model_folders
 
     for s in (10, 2, 0):
         (tmp_path / "runs" / f"seed-{s}").mkdir(parents=True)

@@ -5,8 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.dataset import batch_inputs
-from ovgjax.eval import episode_metrics, field_at, make_rollout, mean_ci
+from ovgjax.rollout import batch_inputs
+from ovgjax.eval import episode_metrics, field_at, mean_ci
+from ovgjax.rollout import make_rollout
 from ovgjax.nav import OracleInputs, make_oracle_policy
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import make_semantic_encoder, text_table

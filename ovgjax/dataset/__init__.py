@@ -3,10 +3,8 @@
 from ovgjax.dataset.collect import (
     POLICIES,
     assign_policies,
-    batch_inputs,
     collecting_policy,
     decision_steps,
-    fit_boxes,
     fitted_collector,
     history_size,
     make_collector,
@@ -24,7 +22,7 @@ from ovgjax.dataset.snapshots import (
 )
 
 __all__ = [
-    "POLICIES", "Snapshots", "TrajectoryStore", "assign_policies", "batch_inputs", "candidates",
-    "collecting_policy", "concat", "decision_steps", "fit_boxes", "fitted_collector", "from_ovgs", "history_size",
+    "POLICIES", "Snapshots", "TrajectoryStore", "assign_policies", "candidates",
+    "collecting_policy", "concat", "decision_steps", "fitted_collector", "from_ovgs", "history_size",
     "make_collector", "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device",
 ]

@@ -1,6 +1,6 @@
 """Collect OVGs: the rollout with a collecting policy acting.
 
-Data collection is the project's one rollout (``ovgjax.eval.rollout``) with
+Data collection is the project's one rollout (``ovgjax.rollout``) with
 a policy growing an OVG -- the shortest-path oracle (graphs along shortest
 paths) or an OVG agent exploring on its own (random subgoals or OVG-Nav with
 a trained model: long graphs with backtracking, the graphs an agent sees),
@@ -11,6 +11,7 @@ oracle's geodesic fields. Nothing here steps an episode itself.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 
@@ -18,51 +19,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.config import ACTIONS
 from ovgjax.dataset.snapshots import TrajectoryStore, concat, from_ovgs
-from ovgjax.eval.rollout import make_rollout
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
-from ovgjax.nav.policy import Policy
 from ovgjax.nav.values import random_values
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import make_semantic_encoder, object_value_labels
 from ovgjax.perception.text import TextTable
-from ovgjax.scene.arrays import scene_arrays
+from ovgjax.rollout import Policy, field_shape, fit_boxes, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
-from ovgjax.sim.env import SimConfig, SimParams, load_scenes, make_sim, start_poses
-
-
-def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, PreparedHouse]) -> SimConfig:
-    """``cfg`` with box slots for the largest house of ``episodes`` (rounded to the
-    render chunk): every ray tests every slot, so unused ones cost as much."""
-    most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
-    return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
-
-
-def field_shape(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> tuple[int, int]:
-    """The geodesic-field shape that holds every house of ``episodes``: pad
-    every batch to it and one compiled rollout serves them all."""
-    shapes = [houses[e.house_seed].grids.navigable.shape for e in episodes]
-    return max(s[0] for s in shapes), max(s[1] for s in shapes)
-
-
-def batch_inputs(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
-                 shape: tuple[int, int] | None = None):
-    """(scenes, starts float32[B, 3], fields float32[B, H, W], grid transform) of
-    a batch of episodes; fields are padded with +inf to ``shape`` (default:
-    the batch's own largest house)."""
-    h, w = shape or field_shape(episodes, houses)
-    t = houses[episodes[0].house_seed].grids.transform
-    if any(houses[e.house_seed].grids.transform.origin_xy != t.origin_xy for e in episodes):
-        raise ValueError("houses of one batch must share the grid origin")
-    fields = np.full((len(episodes), h, w), np.inf, np.float32)
-    for i, e in enumerate(episodes):
-        f = houses[e.house_seed].fields.field(e.goal_category)
-        if f.shape[0] > h or f.shape[1] > w:
-            raise ValueError(f"house {e.house_seed}'s field {f.shape} does not fit the padded shape {(h, w)}")
-        fields[i, : f.shape[0], : f.shape[1]] = f
-    scenes = load_scenes([scene_arrays(houses[e.house_seed].house, cfg.max_boxes) for e in episodes], cfg)
-    return scenes, jnp.asarray(start_poses(episodes)), jnp.asarray(fields), t
+from ovgjax.sim.env import SimConfig, make_sim
 
 
 POLICIES = ("oracle", "random", "ovgnav")
@@ -125,18 +92,13 @@ def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, m
     def collect(episodes: list[Episode], houses: dict[int, PreparedHouse], progress=None,
                 deadline: float | None = None) -> tuple[TrajectoryStore, int, dict]:
         stores, done, counts = [], 0, {"taken": 0, "dropped": 0, "overflowed": 0, "node_overflow": 0}
-        for k in range(0, len(episodes), batch):
-            if deadline is not None and stores and time.perf_counter() > deadline:
-                break
-            chunk = episodes[k : k + batch]
-            chunk_full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
-            scenes, starts, fields, _ = batch_inputs(chunk_full, houses, cfg, shape)
-            params = SimParams(jnp.zeros(batch), jnp.zeros(batch))
-            goals = jnp.array([e.goal_category for e in chunk_full], jnp.int32)
-            out = run(scenes, starts, params, make_inputs(goals, starts, fields), jax.random.key(seed + k))
+        goals_of = lambda eps: jnp.array([e.goal_category for e in eps], jnp.int32)
+        inputs = lambda eps, starts, fields, rows: make_inputs(goals_of(eps), starts, fields)
+        for part in run_batches(run, episodes, houses, cfg, inputs, batch, shape, seed=seed):
+            out, n = part.out, part.count
             ovgs = out.policy_state.ovg
-            values, known = labels_fn(ovgs, fields, starts)
-            n = len(chunk)
+            goals = goals_of(part.episodes)
+            values, known = labels_fn(ovgs, part.fields, part.starts)
             decisions, current = (np.asarray(x)[:, :n] for x in out.trace)
             store, c = from_ovgs(jax.tree_util.tree_map(lambda x: np.asarray(x)[:n], ovgs), np.asarray(values)[:n],
                                  np.asarray(known)[:n], np.asarray(goals)[:n], decision_steps(decisions), current,
@@ -145,9 +107,11 @@ def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, m
             for name in ("taken", "dropped", "overflowed"):
                 counts[name] += c[name]
             counts["node_overflow"] += int((np.asarray(ovgs.overflow)[:n] > 0).sum())
-            done = k + n
+            done = part.start + n
             if progress:
                 progress(done, len(episodes))
+            if deadline is not None and done < len(episodes) and time.perf_counter() > deadline:
+                break
         return concat(stores), done, counts
 
     return collect
@@ -177,3 +141,47 @@ def assign_policies(n: int, mix: dict[str, float], seed: int = 0) -> np.ndarray:
         count[i] += 1
     labels = np.concatenate([np.full(c, POLICIES.index(k)) for k, c in zip(names, count)]).astype(int)
     return np.random.default_rng(seed).permutation(labels)
+
+
+def step_budget(episodes, cap: int) -> int:
+    """Rollout steps that cover the longest episode of the oracle: its path
+    in forward steps, 60% more for turns and detours, plus a margin."""
+    longest = max(e.geodesic_distance_m for e in episodes)
+    return min(cap, int(math.ceil(1.6 * longest / ACTIONS.forward_m)) + 24)
+
+
+def parse_mix(text: str) -> dict[str, float]:
+    """``"oracle:0.5,ovgnav:0.5"`` -> {policy: share}; shares must be positive
+    (a lone name means share 1); they are normalised to sum to 1."""
+    mix: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        name, _, share = part.partition(":")
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r} in --policy {text!r}; choose from {', '.join(POLICIES)}")
+        try:
+            value = float(share) if share else 1.0
+        except ValueError:
+            raise ValueError(f"--policy {text!r}: the share of {name!r} is not a number ({share!r})") from None
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"--policy {text!r}: the share of {name!r} must be a positive number, got {share!r}")
+        mix[name] = mix.get(name, 0.0) + value
+    if not mix:
+        raise ValueError(f"--policy {text!r} names no policy")
+    total = sum(mix.values())
+    return {k: v / total for k, v in mix.items()}
+
+
+def label_stats(store) -> dict:
+    """Label hygiene of a store's final OVGs: the share of valid nodes whose
+    value fell back to 0 (no navigable cell within the snap radius) and the
+    distribution of |v_i - v_k| over edges between labelled nodes."""
+    valid = np.asarray(store.node_time) >= 0
+    known = np.asarray(store.known)
+    v = np.asarray(store.values)
+    edges = np.asarray(store.edges) > 0
+    both = edges & known[:, :, None] & known[:, None, :]
+    upper = np.triu(np.ones(both.shape[1:], bool), 1)[None]  # each undirected edge once
+    dv = np.abs(v[:, :, None] - v[:, None, :])[upper & both]
+    q = (np.percentile(dv, [50, 90, 99]).tolist() + [float(dv.max())]) if dv.size else [0.0] * 4
+    return {"nodes": int(valid.sum()), "fallback_share": float((valid & ~known).sum() / max(valid.sum(), 1)),
+            "edges": int(dv.size), "abs_dv_p50": q[0], "abs_dv_p90": q[1], "abs_dv_p99": q[2], "abs_dv_max": q[3]}

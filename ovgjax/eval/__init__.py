@@ -1,6 +1,17 @@
-"""Evaluation: the one batched rollout and the ObjectNav metrics."""
+"""Evaluation: episode sets run through the rollout, scored with the ObjectNav metrics."""
 
+from ovgjax.eval.evaluate import (
+    episode_stats,
+    keep_ovg_agent,
+    markdown_report,
+    online_summary,
+    paired_differences,
+    run_episodes,
+    summarise,
+)
 from ovgjax.eval.metrics import EpisodeMetrics, episode_metrics, field_at, mean_ci
-from ovgjax.eval.rollout import RolloutOutput, make_rollout
 
-__all__ = ["EpisodeMetrics", "RolloutOutput", "episode_metrics", "field_at", "make_rollout", "mean_ci"]
+__all__ = [
+    "EpisodeMetrics", "episode_metrics", "episode_stats", "field_at", "keep_ovg_agent", "markdown_report", "mean_ci",
+    "online_summary", "paired_differences", "run_episodes", "summarise",
+]

@@ -14,16 +14,14 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import markdown_table
 from ovgjax.config import GOAL_CATEGORIES
-from ovgjax.dataset.collect import batch_inputs, field_shape
 from ovgjax.eval.metrics import episode_metrics, field_at, mean_ci
-from ovgjax.eval.rollout import make_rollout
+from ovgjax.rollout import field_shape, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
-from ovgjax.sim.env import SimConfig, SimParams, make_sim
+from ovgjax.sim.env import SimConfig, make_sim
 
 DISTANCE_BINS = ((0.0, 5.0, "< 5 m"), (5.0, 10.0, "5-10 m"), (10.0, float("inf"), ">= 10 m"))
 
@@ -61,23 +59,16 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
     shape = shape or field_shape(episodes, houses)
     dist_at = jax.jit(jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m)))
     parts: list[dict[str, np.ndarray]] = []
-    for k in range(0, len(episodes), batch):
-        chunk = episodes[k : k + batch]
-        full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
-        rows = np.minimum(np.arange(k, k + batch), len(episodes) - 1)
-        scenes, starts, fields, _ = batch_inputs(full, houses, cfg, shape)
-        params = SimParams(jnp.full(batch, noise), jnp.full(batch, noise))
-        out = run(scenes, starts, params, make_inputs(full, starts, fields, rows), jax.random.key(seed + k))
-        final = dist_at(fields, out.final.pose[:, :2])
-        res = {"called_stop": out.stopped, "final_dist_m": final, "travelled_m": out.travelled_m,
-               "stop_step": out.stop_step}
+    for part in run_batches(run, episodes, houses, cfg, make_inputs, batch, shape, noise=noise, seed=seed):
+        out, n = part.out, part.count
+        res = {"called_stop": out.stopped, "final_dist_m": dist_at(part.fields, out.final.pose[:, :2]),
+               "travelled_m": out.travelled_m, "stop_step": out.stop_step}
         if keep is not None:
             res.update(keep(out))
-        n = len(chunk)
         parts.append({name: np.asarray(v)[:n] for name, v in res.items()})
         if progress:
-            progress(min(k + batch, len(episodes)), len(episodes))
-        if each_batch is not None and k + batch < len(episodes):
+            progress(part.start + n, len(episodes))
+        if each_batch is not None and part.start + n < len(episodes):
             each_batch(_merge(parts, episodes))
     merged = _merge(parts, episodes)
     if each_batch is not None:

@@ -1,4 +1,4 @@
-"""ObjectNav metrics: success, SPL, distance to success (DESIGN.md section 3).
+"""ObjectNav metrics: success, SPL, distance to success (as the paper defines them; docs/design.md).
 
     success_i = the agent called stop inside the goal's success region
     SPL       = (1/N) sum_i S_i * l_i / max(p_i, l_i)

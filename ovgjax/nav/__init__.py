@@ -1,6 +1,5 @@
-"""Navigation policies behind one interface (``ovgjax.nav.policy.Policy``)."""
+"""Navigation policies behind one interface (``ovgjax.rollout.Policy``)."""
 
 from ovgjax.nav.oracle import OracleInputs, OracleState, make_oracle_policy
-from ovgjax.nav.policy import Policy
 
-__all__ = ["OracleInputs", "OracleState", "Policy", "make_oracle_policy"]
+__all__ = ["OracleInputs", "OracleState", "make_oracle_policy"]

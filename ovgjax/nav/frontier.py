@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS, AGENT
 from ovgjax.nav.local import plan_to, point_ahead
-from ovgjax.nav.policy import Policy
+from ovgjax.rollout.base import Policy
 from ovgjax.ovg import graph
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, empty, fuse, observe
 from ovgjax.perception.features import detect_goal

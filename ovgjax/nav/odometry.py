@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import ACTIONS
-from ovgjax.eval.rollout import PoseEstimator
+from ovgjax.rollout.base import PoseEstimator
 from ovgjax.sim.render import CameraSpec
 
 MIN_INLIERS = 8

@@ -1,6 +1,6 @@
 """The shortest-path oracle: follows the goal's geodesic field, grows an OVG.
 
-It drives data collection (OVGs along shortest paths, DESIGN.md section 1)
+It drives data collection (OVGs along shortest paths, docs/design.md)
 and serves as the upper bound in evaluation. Each step it takes the FMM
 action rule's action on the oracle distance field at its true cell and stops
 inside the success region. With ``build_ovg`` it also grows the OVG from its
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from ovgjax.config import ACTIONS
 from ovgjax.kernels import fmm_action
 from ovgjax.nav.grow import arrive, select
-from ovgjax.nav.policy import Policy
+from ovgjax.rollout.base import Policy
 from ovgjax.ovg import graph
 from ovgjax.ovg.local_map import LocalMapSpec
 from ovgjax.sim.render import CameraSpec

@@ -35,7 +35,7 @@ from ovgjax.config import ACTIONS
 from ovgjax.kernels import dijkstra, first_hop
 from ovgjax.nav.grow import arrive, select
 from ovgjax.nav.local import NavSpec, plan_step, point_ahead
-from ovgjax.nav.policy import Policy
+from ovgjax.rollout.base import Policy
 from ovgjax.nav.values import ValueFn
 from ovgjax.ovg import graph, ranking
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe

@@ -11,6 +11,7 @@ from ovgjax.sim.env import (
     load_scene,
     load_scenes,
     make_sim,
+    sim_config,
     start_poses,
 )
 from ovgjax.sim.render import (
@@ -33,5 +34,5 @@ __all__ = [
     "PhysicsConfig", "RenderScene", "Sim", "SimConfig", "SimParams", "SimState", "StepInfo",
     "View", "camera_rays", "cast_rays", "load_scene", "load_scenes", "make_sim", "make_template",
     "panorama_headings", "panorama_view_spec", "physics_boxes", "render_panorama",
-    "render_scene", "render_view", "start_poses",
+    "render_scene", "render_view", "sim_config", "start_poses",
 ]

@@ -17,6 +17,7 @@ Everything is a pure function of arrays; static settings are closed over.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -135,10 +136,10 @@ class Sim(NamedTuple):
 
     config: SimConfig
     template: mjx.Model
-    reset: object
-    step: object
-    observe: object
-    observe_front: object
+    reset: Callable[[EnvScene, jax.Array, SimParams], SimState]  # (scene, start pose [3], params)
+    step: Callable[[SimState, jax.Array, jax.Array], tuple[SimState, StepInfo]]  # (state, action, key)
+    observe: Callable[[SimState, jax.Array], Observation]  # (state, key): front view, panorama, pose
+    observe_front: Callable[[SimState, jax.Array], View]  # the front view alone
 
 
 def load_scene(scene: SceneArrays, cfg: SimConfig) -> EnvScene:
@@ -235,3 +236,12 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
 def start_poses(episodes) -> np.ndarray:
     """float32[N, 3] (x, y, heading) start poses of ``ovgjax.scene.Episode``s."""
     return np.array([[*e.start_xy, e.start_heading_rad] for e in episodes], np.float32)
+
+
+def sim_config(small: bool) -> SimConfig:
+    """The simulator of collection and evaluation; ``small`` shrinks the
+    cameras to 64x48 front and 16x24 panorama views (CPU runs)."""
+    if not small:
+        return SimConfig()
+    return SimConfig(camera=CameraSpec(width=64, height=48),
+                     panorama_view=CameraSpec(width=16, height=24, hfov_deg=30.0))

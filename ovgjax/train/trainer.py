@@ -11,6 +11,7 @@ store (no per-example Python).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -167,3 +168,18 @@ def predict(params: dict, cfg: TrainConfig, store: TrajectoryStore, goals: GoalT
     """(v_hat float32[B, N], Snapshots) of the snapshots ``idx``."""
     snap = snapshot_batch(store, idx, goals)
     return apply(params, snap.graphs, cfg.model), snap
+
+
+def model_config(store: TrajectoryStore, table, layers: int, width: int, **switches) -> OVGNetConfig:
+    """OVGNet sized for ``store``'s placeholders and ``table``'s text
+    embeddings (``switches``: the other ``OVGNetConfig`` fields)."""
+    p = store.feat_idx.shape[2]
+    return OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=layers,
+                        width=width, **switches)
+
+
+def epoch_steps(epochs: float, snapshots: int, batch: int, chunk: int) -> int:
+    """Steps of ``epochs`` passes over ``snapshots`` at ``batch`` a step,
+    rounded up to whole chunks."""
+    steps = max(1, math.ceil(epochs * snapshots / batch))
+    return -(-steps // chunk) * chunk

@@ -7,7 +7,7 @@ give the graph at every earlier step. The recording shows the house (its
 boxes in 3-D and the top-down map), the true and estimated trajectories,
 the OVG over time with the paper's node colours (visited green, candidate
 blue, current red, subgoal yellow) and predicted values, and the camera
-images. The picture is :func:`ovgjax.ovg.commands.draw_ovg` with the
+images. The picture is :func:`ovgjax.viz.ovg.draw_ovg` with the
 agent's own roles and both paths.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.ovg import graph
-from ovgjax.ovg.commands import COLOURS_BGR, draw_ovg
+from ovgjax.viz.ovg import COLOURS_BGR, draw_ovg
 from ovgjax.viz.topdown import draw_house
 
 

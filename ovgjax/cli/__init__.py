@@ -21,19 +21,19 @@ import runpy
 import sys
 from pathlib import Path
 
-_EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+_EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 _BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py", "eval": "bench_eval.py",
             "train": "bench_train.py"}
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {
-    ("generate", "episodes"): "ovgjax.scene.commands:generate_episodes",
-    ("generate", "ovgs"): "ovgjax.dataset.commands:generate_ovgs",
-    ("view", "house"): "ovgjax.scene.commands:view_house",
-    ("view", "episode"): "ovgjax.sim.commands:view_episode",
-    ("view", "ovg"): "ovgjax.ovg.commands:view_ovg",
-    ("train", None): "ovgjax.train.commands:train",
-    ("sweep", None): "ovgjax.train.commands:sweep",
-    ("eval", None): "ovgjax.eval.commands:evaluate_command",
+    ("generate", "episodes"): "ovgjax.cli.scene:generate_episodes",
+    ("generate", "ovgs"): "ovgjax.cli.dataset:generate_ovgs",
+    ("view", "house"): "ovgjax.cli.scene:view_house",
+    ("view", "episode"): "ovgjax.cli.sim:view_episode",
+    ("view", "ovg"): "ovgjax.cli.ovg:view_ovg",
+    ("train", None): "ovgjax.cli.train:train",
+    ("sweep", None): "ovgjax.cli.train:sweep",
+    ("eval", None): "ovgjax.cli.eval:evaluate_command",
 }
 
 
@@ -62,10 +62,10 @@ def _demo(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="ovgjax demo", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=_demo.__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="results", help="output folder (default: results)")
     args = parser.parse_args(argv)
-    from ovgjax.dataset.commands import generate_ovgs
-    from ovgjax.eval.commands import evaluate_command
-    from ovgjax.scene.commands import generate_episodes, view_house
-    from ovgjax.train.commands import train
+    from ovgjax.cli.dataset import generate_ovgs
+    from ovgjax.cli.eval import evaluate_command
+    from ovgjax.cli.scene import generate_episodes, view_house
+    from ovgjax.cli.train import train
 
     out = Path(args.out)
     print("== episodes (preset tiny)", flush=True)

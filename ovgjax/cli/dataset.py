@@ -9,73 +9,17 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
 
-from ovgjax.config import ACTIONS
-from ovgjax.dataset.collect import POLICIES, assign_policies, fit_boxes, fitted_collector
+from ovgjax.config import PAPER_DATASET
+from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, label_stats, parse_mix, step_budget
 from ovgjax.dataset.snapshots import concat, nbytes
 from ovgjax.dataset.storage import check_append, save_store
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
 from ovgjax.scene.episodes import PRESETS, generate_split, house_seeds, interleave
-from ovgjax.sim.env import SimConfig
-from ovgjax.sim.render import CameraSpec
-
-
-def sim_config(small: bool) -> SimConfig:
-    """The simulator of collection; ``small`` shrinks the cameras (CPU runs)."""
-    if not small:
-        return SimConfig()
-    return SimConfig(camera=CameraSpec(width=64, height=48),
-                     panorama_view=CameraSpec(width=16, height=24, hfov_deg=30.0))
-
-
-def step_budget(episodes, cap: int) -> int:
-    """Rollout steps that cover the longest episode of the oracle: its path
-    in forward steps, 60% more for turns and detours, plus a margin."""
-    longest = max(e.geodesic_distance_m for e in episodes)
-    return min(cap, int(math.ceil(1.6 * longest / ACTIONS.forward_m)) + 24)
-
-
-PAPER_SNAPSHOTS = 343_294  # OVGs the paper trained on
-
-
-def parse_mix(text: str) -> dict[str, float]:
-    """``"oracle:0.5,ovgnav:0.5"`` -> {policy: share}; shares must be positive
-    (a lone name means share 1); they are normalised to sum to 1."""
-    mix: dict[str, float] = {}
-    for part in (p.strip() for p in text.split(",") if p.strip()):
-        name, _, share = part.partition(":")
-        if name not in POLICIES:
-            raise ValueError(f"unknown policy {name!r} in --policy {text!r}; choose from {', '.join(POLICIES)}")
-        try:
-            value = float(share) if share else 1.0
-        except ValueError:
-            raise ValueError(f"--policy {text!r}: the share of {name!r} is not a number ({share!r})") from None
-        if not math.isfinite(value) or value <= 0:
-            raise ValueError(f"--policy {text!r}: the share of {name!r} must be a positive number, got {share!r}")
-        mix[name] = mix.get(name, 0.0) + value
-    if not mix:
-        raise ValueError(f"--policy {text!r} names no policy")
-    total = sum(mix.values())
-    return {k: v / total for k, v in mix.items()}
-
-
-def label_stats(store) -> dict:
-    """Label hygiene of a store's final OVGs: the share of valid nodes whose
-    value fell back to 0 (no navigable cell within the snap radius) and the
-    distribution of |v_i - v_k| over edges between labelled nodes."""
-    valid = np.asarray(store.node_time) >= 0
-    known = np.asarray(store.known)
-    v = np.asarray(store.values)
-    edges = np.asarray(store.edges) > 0
-    both = edges & known[:, :, None] & known[:, None, :]
-    upper = np.triu(np.ones(both.shape[1:], bool), 1)[None]  # each undirected edge once
-    dv = np.abs(v[:, :, None] - v[:, None, :])[upper & both]
-    q = (np.percentile(dv, [50, 90, 99]).tolist() + [float(dv.max())]) if dv.size else [0.0] * 4
-    return {"nodes": int(valid.sum()), "fallback_share": float((valid & ~known).sum() / max(valid.sum(), 1)),
-            "edges": int(dv.size), "abs_dv_p50": q[0], "abs_dv_p90": q[1], "abs_dv_p99": q[2], "abs_dv_max": q[3]}
+from ovgjax.rollout import fit_boxes
+from ovgjax.sim.env import sim_config
 
 
 def generate_ovgs(argv: list[str]) -> dict:
@@ -211,7 +155,7 @@ def generate_ovgs(argv: list[str]) -> dict:
             "snapshots_per_s": rate, "episodes_per_s": done / dt,
             "projected_seconds_for_split": dt * total / max(done, 1),
             # The first batch carries the compile, so these projections are upper bounds.
-            "projected_seconds_for_paper_snapshots": PAPER_SNAPSHOTS / max(rate, 1e-9),
+            "projected_seconds_for_paper_snapshots": PAPER_DATASET.num_snapshots / max(rate, 1e-9),
         }
         report["splits"][split] = stats
         lab = stats["labels"]
@@ -223,7 +167,7 @@ def generate_ovgs(argv: list[str]) -> dict:
               f"{lab['abs_dv_p50']:.3f} p99 {lab['abs_dv_p99']:.3f}; "
               f"{stats['bytes_on_disk'] / 2**20:.2f} MiB on disk, {stats['bytes_per_snapshot']:.0f} B/snapshot "
               f"vs {stats['naive_bytes_per_snapshot']} B naive; projected: whole split "
-              f"{stats['projected_seconds_for_split'] / 60:.1f} min, {PAPER_SNAPSHOTS:,} snapshots "
+              f"{stats['projected_seconds_for_split'] / 60:.1f} min, {PAPER_DATASET.num_snapshots:,} snapshots "
               f"{stats['projected_seconds_for_paper_snapshots'] / 60:.1f} min", flush=True)
         out.mkdir(parents=True, exist_ok=True)
         (out / "report.json").write_text(json.dumps(report, indent=1))

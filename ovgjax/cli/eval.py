@@ -6,152 +6,16 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.dataset.collect import field_shape, fit_boxes
+from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, run_episodes, summarise
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.features import goal_tables, make_semantic_encoder
 from ovgjax.perception.text import text_table
+from ovgjax.rollout import field_shape, fit_boxes
 from ovgjax.progress import Progress
 from ovgjax.scene.episodes import PRESETS, generate_split, interleave
-
-AGENTS = ("ovgnav", "random", "oracle", "commonsense-only", "visual-only", "frontier")
-
-
-def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
-    """The model folders of an agent (comma-separated in its flag: training
-    seeds, pooled over the episodes; a folder of ``ovgjax train --seeds``,
-    which holds ``seed-<s>/`` models and no model of its own, stands for its
-    seeds in order); [None] for the agents without one."""
-    folders = models.get(agent)
-    if agent in ("random", "oracle", "frontier") or folders is None:
-        return [None]
-    out = []
-    for f in (f.strip() for f in folders.split(",")):
-        if not f:
-            continue
-        seeds = sorted(Path(f).glob("seed-*/model.json"), key=lambda p: _seed_of(p.parent.name))
-        if seeds and not (Path(f) / "model.json").is_file():
-            out += [str(p.parent) for p in seeds]
-        else:
-            out.append(f)
-    return out
-
-
-def _seed_of(name: str) -> tuple[int, str]:
-    tail = name.removeprefix("seed-")
-    return (int(tail), "") if tail.lstrip("-").isdigit() else (1 << 30, tail)
-
-
-def parse_variants(specs: list[str], taken: list[str]) -> dict[str, str]:
-    """``NAME=MODELS`` flags (more OVG-Nav agents, each with its own models)
-    as {name: models}; raises ValueError naming the bad one."""
-    out = {}
-    for spec in specs:
-        name, sep, folders = spec.partition("=")
-        name = name.strip()
-        if not sep or not name or not folders.strip():
-            raise ValueError(f"--variant takes NAME=MODELS, got {spec!r}")
-        if not all(c.isalnum() or c in "-_" for c in name):
-            raise ValueError(f"--variant name {name!r}: use letters, digits, '-' and '_'")
-        if name in AGENTS or name in out or name in taken:
-            raise ValueError(f"--variant name {name!r} is taken (agents: {', '.join(AGENTS)})")
-        out[name] = folders.strip()
-    return out
-
-
-def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> list:
-    """One value function per model of ``agent`` (one for random and oracle)."""
-    from ovgjax.model.io import load_model
-    from ovgjax.nav.values import oracle_values, ovgnet_values, random_values
-
-    if agent == "random":
-        return [random_values()]
-    if agent == "oracle":
-        return [oracle_values(transform.origin_xy, transform.cell_size_m)]
-    fns = []
-    for folder in model_folders(models, agent):
-        if folder is None:
-            raise SystemExit(f"ovgjax eval: agent {agent!r} needs a trained model (see --help)")
-        try:
-            params, cfg = load_model(folder)
-        except ValueError as err:
-            raise SystemExit(f"ovgjax eval: {err}") from err
-        fns.append(ovgnet_values(params, cfg, goals))
-    return fns
-
-
-class AgentInputs(NamedTuple):
-    """NavInputs plus member int32[], the value function of the episode's
-    agent and model in its group (one compiled program runs several value
-    functions side by side)."""
-
-    goal: jax.Array
-    start: jax.Array
-    field: jax.Array
-    member: jax.Array
-
-
-def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None]):
-    """``(make_policy(transform), make_inputs(episodes, starts, fields, rows))``
-    of a group of agents run as one program over jobs laid out episode by
-    episode: row r belongs to agent ``r % len(group)``, so every batch holds
-    all the agents on the same episodes; an agent with k models (training
-    seeds) runs episode e with model ``e % k``. The OVG agents differ only in
-    their value function, so each environment computes every member's values
-    and takes its own (OVGNet is ~3% of a GPU step); the frontier explorer is
-    a different policy and runs alone."""
-    from ovgjax.nav.ovgnav import make_ovgnav_policy
-
-    encoder = make_semantic_encoder(table)
-    goals = goal_tables(table)
-    counts = np.array([len(model_folders(models, a)) for a in group])
-    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
-
-    def inputs(episodes, starts, fields, rows):
-        rows = np.asarray(rows)
-        agent, episode = rows % len(group), rows // len(group)
-        member = offsets[agent] + episode % counts[agent]
-        return AgentInputs(jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields,
-                           jnp.asarray(member, jnp.int32))
-
-    if "frontier" in group:
-        if group != ["frontier"]:
-            raise ValueError(f"the frontier explorer runs in a group of its own, not with {group}")
-        from ovgjax.nav.frontier import make_frontier_policy
-
-        return (lambda t: make_frontier_policy(cfg.camera)), inputs
-
-    def policy(t):
-        fns = [f for agent in group for f in _value_fns(agent, models, goals, t)]
-
-        def each_members_own(ovg, inputs, key):
-            return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.member]
-
-        values = fns[0] if len(fns) == 1 else each_members_own
-        return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view,
-                                  label_grid=(t.origin_xy, t.cell_size_m))
-
-    return policy, inputs
-
-
-def per_agent(res: dict[str, np.ndarray], group_size: int, episodes: int) -> list[dict[str, np.ndarray]]:
-    """Each agent's results on the first ``episodes`` episodes of a group's
-    episode-major jobs (agent i has rows i, i + G, i + 2G, ...)."""
-    return [{k: v[: episodes * group_size][i::group_size] for k, v in res.items()} for i in range(group_size)]
-
-
-def agent_groups(agents: list[str]) -> list[list[str]]:
-    """The programs an evaluation compiles: every OVG agent together, the
-    frontier explorer alone."""
-    ovg = [a for a in agents if a != "frontier"]
-    return ([ovg] if ovg else []) + ([["frontier"]] if "frontier" in agents else [])
-
 
 def evaluate_command(argv: list[str]) -> dict:
     parser = argparse.ArgumentParser(prog="ovgjax eval", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0].strip("`"))
@@ -205,7 +69,7 @@ def evaluate_command(argv: list[str]) -> dict:
                 parser.error(f"agent {agent!r}: {Path(folder) / 'model.json'} is missing (train a model with "
                              f"`ovgjax train --out {folder}` first, or pass another folder with {flag})")
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
-    from ovgjax.dataset.commands import sim_config
+    from ovgjax.sim.env import sim_config
 
     preset = PRESETS[args.preset]
     episodes, houses, _ = generate_split(preset, args.split)

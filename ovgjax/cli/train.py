@@ -18,7 +18,7 @@ from ovgjax.model.ovgnet import OVGNetConfig
 from ovgjax.perception.features import goal_tables
 from ovgjax.perception.text import text_table
 from ovgjax.train.loop import fit
-from ovgjax.train.trainer import Hyper, TrainConfig, data_mesh
+from ovgjax.train.trainer import Hyper, TrainConfig, data_mesh, epoch_steps, model_config
 
 
 def _load_data(data: Path, prog: str):
@@ -34,20 +34,6 @@ def _load_data(data: Path, prog: str):
         raise SystemExit(f"{prog}: {data} was built with {manifest['config']['text_table_dim']}-d text "
                          f"embeddings, the table has {table.dim}")
     return train_store, val_store, table
-
-
-def _model_config(store, table, layers: int, width: int, **switches) -> OVGNetConfig:
-    """OVGNet sized for the store's placeholders and the table's embeddings."""
-    p = store.feat_idx.shape[2]
-    return OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=layers,
-                        width=width, **switches)
-
-
-def epoch_steps(epochs: float, snapshots: int, batch: int, chunk: int) -> int:
-    """Steps of ``epochs`` passes over ``snapshots`` at ``batch`` a step,
-    rounded up to whole chunks."""
-    steps = max(1, math.ceil(epochs * snapshots / batch))
-    return -(-steps // chunk) * chunk
 
 
 def _variant_name(args) -> str:
@@ -129,7 +115,7 @@ def train(argv: list[str]) -> dict:
     train_store, val_store, table = _load_data(data, "ovgjax train")
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
-    model = _model_config(train_store, table, args.layers, args.width, use_commonsense=not args.no_commonsense,
+    model = model_config(train_store, table, args.layers, args.width, use_commonsense=not args.no_commonsense,
                           use_visual=not args.no_visual, compute_dtype="bfloat16" if args.bf16 else "float32",
                           head_width=args.head_width, head_depth=args.head_depth, out_hidden=args.out_hidden,
                           out_depth=args.out_depth, dropout=args.dropout, residual=args.residual, norm=args.norm,
@@ -203,7 +189,7 @@ def sweep(argv: list[str]) -> dict:
     data = Path(args.data)
     train_store, val_store, table = _load_data(data, "ovgjax sweep")
     goals = goal_tables(table)
-    cfg = TrainConfig(_model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
+    cfg = TrainConfig(model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
     grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
     hypers = Hyper(jnp.array([g[0] for g in grid], jnp.float32), jnp.full(len(grid), TRAINING.weight_decay),
                    jnp.full(len(grid), LOSS.alpha), jnp.array([g[1] for g in grid], jnp.float32))

@@ -20,21 +20,8 @@ import jax
 import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS
-from ovgjax.nav.policy import Policy
+from ovgjax.rollout.base import Policy, PoseEstimator
 from ovgjax.sim.env import Sim, SimState
-
-
-class PoseEstimator(NamedTuple):
-    """Batched pose estimation for the agent.
-
-    ``init(starts float32[B, 3], obs) -> estate`` and
-    ``update(estate, obs, last_action int32[B]) -> (estate, pose float32[B, 3])``
-    where ``obs`` is the batch's Observation (leading axis B) and the pose is
-    in world coordinates (the estimate accumulated from the start pose).
-    """
-
-    init: Any
-    update: Any
 
 
 class RolloutOutput(NamedTuple):

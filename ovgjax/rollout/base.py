@@ -1,0 +1,41 @@
+"""The interfaces the rollout runs: a policy, a pose estimator, a simulator.
+
+A policy is a pair of pure functions closed over its static settings:
+
+    pstate = policy.init(inputs, key)                 # per episode
+    pstate, action = policy.act(pstate, obs, key)     # per step
+
+``inputs`` is a pytree of per-episode arrays (the goal, the start pose, an
+oracle field, ...); ``obs`` is the simulator's ``Observation``. Both are
+vmapped over environments by the rollout. A pose estimator works on the
+whole batch at once; the simulator is ``ovgjax.sim.Sim`` (``make_sim``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+from ovgjax.sim.env import Observation, Sim, SimState
+
+__all__ = ["Observation", "Policy", "PoseEstimator", "Sim", "SimState"]
+
+
+class Policy(NamedTuple):
+    """``init(inputs, key) -> pstate`` and ``act(pstate, obs, key) -> (pstate, action)``."""
+
+    init: Callable[[Any, Any], Any]
+    act: Callable[[Any, Any, Any], tuple[Any, Any]]
+
+
+class PoseEstimator(NamedTuple):
+    """Batched pose estimation for the agent.
+
+    ``init(starts float32[B, 3], obs) -> estate`` and
+    ``update(estate, obs, last_action int32[B]) -> (estate, pose float32[B, 3])``
+    where ``obs`` is the batch's Observation (leading axis B) and the pose is
+    in world coordinates (the estimate accumulated from the start pose).
+    """
+
+    init: Callable[[Any, Any], Any]
+    update: Callable[[Any, Any, Any], tuple[Any, Any]]

@@ -1,0 +1,99 @@
+"""The host side of the rollout: episodes in fixed-size batches.
+
+Collection and evaluation both run their episodes through
+:func:`run_batches`: every batch is padded to the same size (the last
+episode repeated) with geodesic fields padded to one shape, so one compiled
+rollout serves every batch; each batch's results come back with how many of
+its rows are real.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ovgjax.rollout.loop import RolloutOutput
+from ovgjax.scene.arrays import scene_arrays
+from ovgjax.scene.episodes import Episode, PreparedHouse
+from ovgjax.sim.env import SimConfig, SimParams, load_scenes, start_poses
+
+
+def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, PreparedHouse]) -> SimConfig:
+    """``cfg`` with box slots for the largest house of ``episodes`` (rounded to the
+    render chunk): every ray tests every slot, so unused ones cost as much."""
+    most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
+    return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
+
+
+def field_shape(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> tuple[int, int]:
+    """The geodesic-field shape that holds every house of ``episodes``: pad
+    every batch to it and one compiled rollout serves them all."""
+    shapes = [houses[e.house_seed].grids.navigable.shape for e in episodes]
+    return max(s[0] for s in shapes), max(s[1] for s in shapes)
+
+
+def batch_inputs(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
+                 shape: tuple[int, int] | None = None):
+    """(scenes, starts float32[B, 3], fields float32[B, H, W], grid transform) of
+    a batch of episodes; fields are padded with +inf to ``shape`` (default:
+    the batch's own largest house)."""
+    h, w = shape or field_shape(episodes, houses)
+    t = houses[episodes[0].house_seed].grids.transform
+    if any(houses[e.house_seed].grids.transform.origin_xy != t.origin_xy for e in episodes):
+        raise ValueError("houses of one batch must share the grid origin")
+    fields = np.full((len(episodes), h, w), np.inf, np.float32)
+    for i, e in enumerate(episodes):
+        f = houses[e.house_seed].fields.field(e.goal_category)
+        if f.shape[0] > h or f.shape[1] > w:
+            raise ValueError(f"house {e.house_seed}'s field {f.shape} does not fit the padded shape {(h, w)}")
+        fields[i, : f.shape[0], : f.shape[1]] = f
+    scenes = load_scenes([scene_arrays(houses[e.house_seed].house, cfg.max_boxes) for e in episodes], cfg)
+    return scenes, jnp.asarray(start_poses(episodes)), jnp.asarray(fields), t
+
+
+class Batch(NamedTuple):
+    """One batch run by :func:`run_batches`.
+
+    Attributes:
+      start: index of its first episode; count: its real episodes (the rest
+      of the ``B`` rows repeat the last); episodes: the B episodes run;
+      starts: float32[B, 3]; fields: float32[B, H, W] the goals' geodesic
+      fields; out: the rollout's output.
+    """
+
+    start: int
+    count: int
+    episodes: list[Episode]
+    starts: jax.Array
+    fields: jax.Array
+    out: RolloutOutput
+
+
+def run_batches(run: Callable[..., RolloutOutput], episodes: list[Episode], houses: dict[int, PreparedHouse],
+                cfg: SimConfig, make_inputs: Callable[[list[Episode], Any, Any, np.ndarray], Any], batch: int,
+                shape: tuple[int, int], noise: float = 0.0, seed: int = 0) -> Iterator[Batch]:
+    """Run ``episodes`` through ``run`` (``ovgjax.rollout.make_rollout``)
+    ``batch`` at a time, yielding each :class:`Batch` as it finishes (stop
+    iterating to stop early).
+
+    Args:
+      make_inputs: ``(episodes, starts, fields, rows) -> policy inputs`` of a
+        batch, ``rows`` int[B] the batch's indices into ``episodes``;
+      shape: the field shape of every batch (:func:`field_shape` of all
+        the episodes, so that one compile serves every batch);
+      noise: actuation and depth noise multiplier (0 = clean);
+      seed: batch k's rollout key is ``jax.random.key(seed + k)``.
+    """
+    for k in range(0, len(episodes), batch):
+        chunk = episodes[k : k + batch]
+        full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
+        rows = np.minimum(np.arange(k, k + batch), len(episodes) - 1)
+        scenes, starts, fields, _ = batch_inputs(full, houses, cfg, shape)
+        params = SimParams(jnp.full(batch, noise), jnp.full(batch, noise))
+        out = run(scenes, starts, params, make_inputs(full, starts, fields, rows), jax.random.key(seed + k))
+        yield Batch(k, len(chunk), full, starts, fields, out)

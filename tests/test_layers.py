@@ -1,0 +1,72 @@
+"""The package imports only downward: each module may import its own layer
+and the layers below it, never one above (read from the source with ast)."""
+
+import ast
+from pathlib import Path
+
+import ovgjax
+
+# Bottom to top; packages on one line are one layer and do not import each other.
+LAYERS = [
+    ("config", "data", "progress", "benchmark"),
+    ("kernels", "model"),
+    ("scene",),
+    ("sim",),
+    ("rollout",),
+    ("ovg",),
+    ("perception",),
+    ("nav",),
+    ("viz",),
+    ("dataset", "eval"),
+    ("train",),
+    ("testing",),
+    ("cli",),
+]
+LEVEL = {name: i for i, names in enumerate(LAYERS) for name in names}
+ROOT = Path(ovgjax.__file__).parent
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    """(line, ovgjax package) of every import in ``path``, at any depth."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names if node.module == "ovgjax"]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            continue
+        for name in names:
+            parts = name.split(".")
+            if parts[0] == "ovgjax" and len(parts) > 1:
+                found.append((node.lineno, parts[1]))
+    return found
+
+
+def _package(path: Path) -> str:
+    return path.relative_to(ROOT).parts[0].removesuffix(".py")
+
+
+def test_every_package_has_a_layer():
+    packages = {_package(p) for p in ROOT.rglob("*.py") if p.name != "__init__.py" or p.parent != ROOT}
+    assert packages <= set(LEVEL), f"place {sorted(packages - set(LEVEL))} in LAYERS"
+
+
+def test_no_import_goes_up_a_layer():
+    bad = []
+    for path in sorted(ROOT.rglob("*.py")):
+        if path.parent == ROOT and path.name == "__init__.py":
+            continue
+        own = _package(path)
+        for line, target in _imports(path):
+            if target == own or target not in LEVEL:
+                continue
+            if LEVEL[target] > LEVEL[own] or (LEVEL[target] == LEVEL[own]):
+                bad.append(f"{path.relative_to(ROOT.parent)}:{line} ({own}) imports ovgjax.{target}")
+    assert not bad, "imports that go up (or across) a layer:\n" + "\n".join(bad)
+
+
+def test_the_checker_sees_an_upward_import(tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text("def f():\n    from ovgjax.cli.eval import evaluate_command\n")
+    assert _imports(probe) == [(2, "cli")]
