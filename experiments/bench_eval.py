@@ -26,7 +26,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.rollout import make_rollout  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
 from ovgjax.model import ovgnet  # noqa: E402
 from ovgjax.model.ovgnet import OVGNetConfig  # noqa: E402
@@ -38,11 +37,16 @@ from ovgjax.ovg.graph import OVGSpec, world_to_start_frame  # noqa: E402
 from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe  # noqa: E402
 from ovgjax.perception.features import goal_tables, make_semantic_encoder  # noqa: E402
 from ovgjax.perception.text import text_table  # noqa: E402
+from ovgjax.rollout import make_rollout  # noqa: E402
 from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench eval", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="ovgjax bench eval",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0],
+    )
     parser.add_argument("--out", default="results/bench/eval.json")
     parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
     parser.add_argument("--steps", type=int, default=None, help="rollout steps timed")
@@ -62,13 +66,19 @@ def main(argv: list[str] | None = None) -> dict:
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=True)
     goals = goal_tables(table)
-    model = OVGNetConfig(visual_dim=spec.num_placeholders * table.dim, psi_dim=spec.num_placeholders,
-                         mu_dim=3 + table.dim, num_layers=args.layers, width=args.width)
+    model = OVGNetConfig(
+        visual_dim=spec.num_placeholders * table.dim,
+        psi_dim=spec.num_placeholders,
+        mu_dim=3 + table.dim,
+        num_layers=args.layers,
+        width=args.width,
+    )
     params = ovgnet.init(jax.random.key(0), model)
     encoder = make_semantic_encoder(table)
     nav = NavSpec()
-    policy = make_ovgnav_policy(cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav,
-                                pano_camera=cfg.panorama_view)
+    policy = make_ovgnav_policy(
+        cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav, pano_camera=cfg.panorama_view
+    )
     sim = make_sim(cfg)
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
@@ -82,8 +92,9 @@ def main(argv: list[str] | None = None) -> dict:
         row = {"batch": b, "steps": steps}
         try:
             run = make_rollout(sim, policy, steps)
-            t_loop = time_call(lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats,
-                               args.budget_s)
+            t_loop = time_call(
+                lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
+            )
         except Exception as err:  # an out-of-memory batch is a result, not a crash
             if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
                 raise
@@ -115,19 +126,34 @@ def main(argv: list[str] | None = None) -> dict:
             "physics step": jax.jit(jax.vmap(sim.step)),
             "sensors (front + panorama)": jax.jit(jax.vmap(sim.observe)),
             "OVG update (encode, expand, link)": jax.jit(jax.vmap(arrive_one)),
-            "OVGNet": jax.jit(lambda s: ovgnet.apply(params, jax.vmap(lambda o, g: jax.tree_util.tree_map(
-                lambda x: x[0], graph_batch(o, goals, g)))(s.ovg, s.inputs.goal), model)),
-            "Dijkstra": jax.jit(jax.vmap(lambda s: dijkstra(jnp.where(s.ovg.edges > 0, s.ovg.edges, jnp.inf),
-                                                            s.ovg.valid, s.ovg.current))),
+            "OVGNet": jax.jit(
+                lambda s: ovgnet.apply(
+                    params,
+                    jax.vmap(lambda o, g: jax.tree_util.tree_map(lambda x: x[0], graph_batch(o, goals, g)))(
+                        s.ovg, s.inputs.goal
+                    ),
+                    model,
+                )
+            ),
+            "Dijkstra": jax.jit(
+                jax.vmap(
+                    lambda s: dijkstra(jnp.where(s.ovg.edges > 0, s.ovg.edges, jnp.inf), s.ovg.valid, s.ovg.current)
+                )
+            ),
             "local map + FMM planner": jax.jit(jax.vmap(plan_one)),
         }
         stage_args = {
-            "physics step": (state, acts, keys), "sensors (front + panorama)": (state, keys),
-            "OVG update (encode, expand, link)": (pstate, obs, keys), "OVGNet": (pstate,),
-            "Dijkstra": (pstate,), "local map + FMM planner": (pstate, obs),
+            "physics step": (state, acts, keys),
+            "sensors (front + panorama)": (state, keys),
+            "OVG update (encode, expand, link)": (pstate, obs, keys),
+            "OVGNet": (pstate,),
+            "Dijkstra": (pstate,),
+            "local map + FMM planner": (pstate, obs),
         }
-        row["stages"] = {name: time_call(lambda f=f, a=stage_args[name]: f(*a), args.repeats, args.budget_s)
-                         for name, f in stages.items()}
+        row["stages"] = {
+            name: time_call(lambda f=f, a=stage_args[name]: f(*a), args.repeats, args.budget_s)
+            for name, f in stages.items()
+        }
         results.append(row)
         print(f"  {row['env_steps_per_s']:.1f} env-steps/s", file=sys.stderr, flush=True)
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results})
@@ -138,20 +164,28 @@ def main(argv: list[str] | None = None) -> dict:
             continue
         rows.append([r["batch"], r["env_steps_per_s"], 1e3 * r["loop"]["median_s"] / r["steps"]])
         total = sum(s["median_s"] for s in r["stages"].values())
-        srows += [[r["batch"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"]
-                  for name, s in r["stages"].items()]
+        srows += [
+            [r["batch"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"] for name, s in r["stages"].items()
+        ]
     table_loop = markdown_table(["batch", "env-steps/s", "ms per batched step"], rows)
     table_stages = markdown_table(["batch", "stage", "ms per batched step", "share"], srows)
     machine = machine_info()
-    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
-          f"{machine['backend']} ({', '.join(machine['devices'])}); camera {cfg.camera.width}x{cfg.camera.height}, "
-          f"panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} boxes, "
-          f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}")
+    print(
+        f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
+        f"{machine['backend']} ({', '.join(machine['devices'])}); camera {cfg.camera.width}x{cfg.camera.height}, "
+        f"panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} boxes, "
+        f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}"
+    )
     print(table_loop)
     print("\nstages on their own:")
     print(table_stages)
-    payload = {"benchmark": "eval", "machine": machine, "results": results, "table": table_loop,
-               "stage_table": table_stages}
+    payload = {
+        "benchmark": "eval",
+        "machine": machine,
+        "results": results,
+        "table": table_loop,
+        "stage_table": table_stages,
+    }
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 

@@ -66,8 +66,10 @@ def _fmm_reference(num_iters: int):
     checks against scikit-fmm.
     """
     if _have_skfmm():
-        return ("scikit-fmm distance(order=1), Python loop",
-                lambda free, src: [skfmm_distance(free[i], src[i], CELL) for i in range(len(free))])
+        return (
+            "scikit-fmm distance(order=1), Python loop",
+            lambda free, src: [skfmm_distance(free[i], src[i], CELL) for i in range(len(free))],
+        )
     cpu = jax.devices("cpu")[0]
     solve = jax.jit(jax.vmap(functools.partial(fmm_distance, cell_size=CELL, num_iters=num_iters)))
 
@@ -91,9 +93,7 @@ def bench_fmm(kind: str, side: int, batch: int, repeats: int, budget_s: float) -
         ref = list(ref_fn(free, src))
     longest = max(np.max(r[np.isfinite(r)]) for r in ref) / CELL
     num_iters = int(1.5 * longest + 8)
-    solve = jax.jit(
-        jax.vmap(functools.partial(fmm_distance, cell_size=CELL, num_iters=num_iters))
-    )
+    solve = jax.jit(jax.vmap(functools.partial(fmm_distance, cell_size=CELL, num_iters=num_iters)))
     free_d, src_d = jax.device_put(free), jax.device_put(src)
     dist, converged = solve(free_d, src_d)
     fin = [np.isfinite(r) for r in ref]
@@ -150,7 +150,11 @@ def bench_dijkstra(n: int, batch: int, repeats: int, budget_s: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench kernels", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="ovgjax bench kernels",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0],
+    )
     parser.add_argument("--out", default="results/bench/kernels.json", help="JSON output path")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per case (median)")
     parser.add_argument("--budget-s", type=float, default=20.0, help="stop repeating a case after this")
@@ -184,19 +188,40 @@ def main(argv: list[str] | None = None) -> dict:
     rows = []
     for r in results:
         jt, rt = r["jax"]["median_s"], r["ref"]["median_s"]
-        rows.append([
-            r["kernel"], r["case"], r["batch"], r.get("num_iters_budget", "-"),
-            1e3 * jt, 1e3 * rt, r["batch"] / jt, r["batch"] / rt, rt / jt,
-            r["max_rel_err"], f"{r['converged']:.0%}",
-        ])
+        rows.append(
+            [
+                r["kernel"],
+                r["case"],
+                r["batch"],
+                r.get("num_iters_budget", "-"),
+                1e3 * jt,
+                1e3 * rt,
+                r["batch"] / jt,
+                r["batch"] / rt,
+                rt / jt,
+                r["max_rel_err"],
+                f"{r['converged']:.0%}",
+            ]
+        )
     headers = [
-        "kernel", "case", "batch", "iter budget", "ovgjax ms", "reference ms",
-        "ovgjax items/s", "reference items/s", "speed-up", "max rel err", "converged",
+        "kernel",
+        "case",
+        "batch",
+        "iter budget",
+        "ovgjax ms",
+        "reference ms",
+        "ovgjax items/s",
+        "reference items/s",
+        "speed-up",
+        "max rel err",
+        "converged",
     ]
     table = markdown_table(headers, rows)
     machine = machine_info()
-    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, "
-          f"jax {machine['jax']} on {machine['backend']} ({', '.join(machine['devices'])})")
+    print(
+        f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, "
+        f"jax {machine['jax']} on {machine['backend']} ({', '.join(machine['devices'])})"
+    )
     print(table)
     for name in sorted({r["reference"] for r in results}):
         print(f"reference: {name}")

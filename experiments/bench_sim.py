@@ -76,14 +76,24 @@ def _start_poses(scenes: list[SceneArrays], batch: int) -> np.ndarray:
     return np.array(poses, np.float32)
 
 
-def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budget_s: float,
-                modes: tuple[str, ...] = MODES, label: str = "") -> list[dict]:
+def bench_batch(
+    sim,
+    loaded,
+    scenes,
+    batch: int,
+    steps: int,
+    repeats: int,
+    budget_s: float,
+    modes: tuple[str, ...] = MODES,
+    label: str = "",
+) -> list[dict]:
     idx = [i % len(loaded) for i in range(batch)]
     env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
     params = SimParams(jnp.ones(batch), jnp.ones(batch))  # noise on: the full cost
     state0 = jax.jit(jax.vmap(sim.reset))(env, jnp.asarray(_start_poses(scenes, batch)), params)
     out = []
     for mode in modes:
+
         def rollout(state, key, mode=mode):
             def body(carry, k):
                 st, acc = carry
@@ -113,18 +123,34 @@ def bench_batch(sim, loaded, scenes, batch: int, steps: int, repeats: int, budge
         except Exception as err:  # an out-of-memory batch is a result, not a crash
             if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
                 raise
-            out.append({"mode": mode + label, "batch": batch, "steps": steps, "error": "out of memory",
-                        "program_bytes": program_bytes})
+            out.append(
+                {
+                    "mode": mode + label,
+                    "batch": batch,
+                    "steps": steps,
+                    "error": "out of memory",
+                    "program_bytes": program_bytes,
+                }
+            )
             print(f"  {mode + label:>16} batch {batch:5d}: out of memory ({program_bytes} bytes)", file=sys.stderr)
             continue
         stats = jax.devices()[0].memory_stats() or {}
-        out.append({
-            "mode": mode + label, "batch": batch, "steps": steps, "time": t,
-            "env_steps_per_s": batch * steps / t["median_s"],
-            "program_bytes": program_bytes, "device_peak_bytes": stats.get("peak_bytes_in_use"),
-        })
-        print(f"  {mode + label:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s",
-              file=sys.stderr, flush=True)
+        out.append(
+            {
+                "mode": mode + label,
+                "batch": batch,
+                "steps": steps,
+                "time": t,
+                "env_steps_per_s": batch * steps / t["median_s"],
+                "program_bytes": program_bytes,
+                "device_peak_bytes": stats.get("peak_bytes_in_use"),
+            }
+        )
+        print(
+            f"  {mode + label:>16} batch {batch:5d}: {out[-1]['env_steps_per_s']:10.1f} env-steps/s",
+            file=sys.stderr,
+            flush=True,
+        )
     return out
 
 
@@ -146,14 +172,25 @@ def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -
     tests = batch * dirs_cam.shape[0] * cfg.max_boxes
     rate = tests / t["median_s"]
     peak = _card_peak()
-    return {"batch": batch, "rays_per_env": int(dirs_cam.shape[0]), "boxes": cfg.max_boxes,
-            "tests_per_s": rate, "flops_per_test": FLOPS_PER_RAY_BOX, "flop_per_s": rate * FLOPS_PER_RAY_BOX,
-            "fp32_peak_flop_per_s": peak,
-            "fraction_of_peak": None if peak is None else rate * FLOPS_PER_RAY_BOX / peak, "time": t}
+    return {
+        "batch": batch,
+        "rays_per_env": int(dirs_cam.shape[0]),
+        "boxes": cfg.max_boxes,
+        "tests_per_s": rate,
+        "flops_per_test": FLOPS_PER_RAY_BOX,
+        "flop_per_s": rate * FLOPS_PER_RAY_BOX,
+        "fp32_peak_flop_per_s": peak,
+        "fraction_of_peak": None if peak is None else rate * FLOPS_PER_RAY_BOX / peak,
+        "time": t,
+    }
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench sim", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="ovgjax bench sim",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0],
+    )
     parser.add_argument("--out", default="results/bench/sim.json")
     parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
     parser.add_argument("--steps", type=int, default=None, help="actions per timed rollout")
@@ -163,8 +200,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--scenes", default=None, help="load scene arrays from this .npz")
     parser.add_argument("--save-scenes", default=None, help="write the generated scene arrays here and exit")
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
-    parser.add_argument("--reference-solver", default="100,50",
-                        help="IT,LS: also time the physics step with this solver (MuJoCo's default); 'none' skips")
+    parser.add_argument(
+        "--reference-solver",
+        default="100,50",
+        help="IT,LS: also time the physics step with this solver (MuJoCo's default); 'none' skips",
+    )
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
@@ -184,8 +224,9 @@ def main(argv: list[str] | None = None) -> dict:
             it, ls = (int(x) for x in args.reference_solver.split(","))
         except ValueError:
             parser.error(f"--reference-solver takes IT,LS or none, got {args.reference_solver!r}")
-        ref_sim = make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(
-            cfg.physics, solver_iterations=it, ls_iterations=ls)))
+        ref_sim = make_sim(
+            dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, solver_iterations=it, ls_iterations=ls))
+        )
         ref_label = f" [solver {it}/{ls}]"
     sim = make_sim(cfg)
     loaded = [load_scene(s, cfg) for s in scenes]
@@ -194,8 +235,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"batch {b}", file=sys.stderr, flush=True)
         results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s, modes)
         if ref_sim is not None:
-            results += bench_batch(ref_sim, loaded, scenes, b, steps, args.repeats, args.budget_s,
-                                   ("step",), ref_label)
+            results += bench_batch(ref_sim, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step",), ref_label)
         # Written after every batch, so a run stopped at a time limit keeps what it measured.
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
     rays = bench_rays(sim, loaded, scenes, batches[-1], args.repeats, args.budget_s)
@@ -205,30 +245,60 @@ def main(argv: list[str] | None = None) -> dict:
         if "error" in r:
             rows.append([r["mode"], r["batch"], r["error"], "-", mib, "-"])
             continue
-        rows.append([r["mode"], r["batch"], r["env_steps_per_s"], 1e3 * r["time"]["median_s"] / r["steps"], mib,
-                     "-" if r["device_peak_bytes"] is None else r["device_peak_bytes"] / 2**20])
-    table = markdown_table(["workload", "batch", "env-steps/s", "ms per batched step",
-                            "program MiB", "device peak MiB"], rows)
-    ray_row = [[rays["batch"], rays["rays_per_env"], rays["boxes"], rays["tests_per_s"], rays["flop_per_s"] / 1e12,
-                "-" if rays["fp32_peak_flop_per_s"] is None else f"{rays['fraction_of_peak']:.1%}"]]
+        rows.append(
+            [
+                r["mode"],
+                r["batch"],
+                r["env_steps_per_s"],
+                1e3 * r["time"]["median_s"] / r["steps"],
+                mib,
+                "-" if r["device_peak_bytes"] is None else r["device_peak_bytes"] / 2**20,
+            ]
+        )
+    table = markdown_table(
+        ["workload", "batch", "env-steps/s", "ms per batched step", "program MiB", "device peak MiB"], rows
+    )
+    ray_row = [
+        [
+            rays["batch"],
+            rays["rays_per_env"],
+            rays["boxes"],
+            rays["tests_per_s"],
+            rays["flop_per_s"] / 1e12,
+            "-" if rays["fp32_peak_flop_per_s"] is None else f"{rays['fraction_of_peak']:.1%}",
+        ]
+    ]
     own = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}"
     rate = {(r["mode"], r["batch"]): r["env_steps_per_s"] for r in results if "error" not in r}
-    speedups = [{"batch": b, "speedup": rate[("step", b)] / rate[("step" + ref_label, b)]}
-                for b in batches if ref_sim is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()]
+    speedups = [
+        {"batch": b, "speedup": rate[("step", b)] / rate[("step" + ref_label, b)]}
+        for b in batches
+        if ref_sim is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()
+    ]
     ray_table = markdown_table(["batch", "rays/env", "boxes", "ray-box tests/s", "TFLOP/s", "of FP32 peak"], ray_row)
     machine = machine_info()
-    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
-          f"on {machine['backend']} ({', '.join(machine['devices'])}); camera "
-          f"{cfg.camera.width}x{cfg.camera.height}, panorama 12x{cfg.panorama_view.width}x"
-          f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps")
+    print(
+        f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
+        f"on {machine['backend']} ({', '.join(machine['devices'])}); camera "
+        f"{cfg.camera.width}x{cfg.camera.height}, panorama 12x{cfg.panorama_view.width}x"
+        f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps"
+    )
     print(table)
     for sp in speedups:
         print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
     print("\nraw ray-box intersection rate (front camera):")
     print(ray_table)
-    payload = {"benchmark": "sim", "machine": machine, "config": repr(cfg), "results": results,
-               "rays": rays, "table": table, "ray_table": ray_table,
-               "solver": own, "solver_speedups": speedups}
+    payload = {
+        "benchmark": "sim",
+        "machine": machine,
+        "config": repr(cfg),
+        "results": results,
+        "rays": rays,
+        "table": table,
+        "ray_table": ray_table,
+        "solver": own,
+        "solver_speedups": speedups,
+    }
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 

@@ -62,13 +62,24 @@ def synthetic_store(trajectories: int, n: int, p: int, d: int, rows: int, seed: 
     visited = np.flatnonzero(np.arange(n) % 4 == 0)
     hist = lambda x: np.broadcast_to(np.asarray(x, np.int32), (trajectories, len(visited))).copy()
     return TrajectoryStore(
-        pos=rng.uniform(-10, 10, (trajectories, n, 2)).astype(np.float32), node_time=node_time,
-        visit_time=visit_time, edges=edges, edge_time=edge_time, feat_idx=feat_idx, obs_time=obs_time,
+        pos=rng.uniform(-10, 10, (trajectories, n, 2)).astype(np.float32),
+        node_time=node_time,
+        visit_time=visit_time,
+        edges=edges,
+        edge_time=edge_time,
+        feat_idx=feat_idx,
+        obs_time=obs_time,
         hist_idx=rng.integers(0, rows, (trajectories, len(visited))).astype(np.int32),
-        hist_slot=hist(visited * p), hist_from=hist(np.maximum(node_time[0, visited] - 1, 0)),
-        hist_until=hist(node_time[0, visited]), values=rng.uniform(0, 1, (trajectories, n)).astype(np.float32),
-        known=np.ones((trajectories, n), bool), goal=rng.integers(0, 21, trajectories).astype(np.int32),
-        source=np.zeros(trajectories, np.int32), table=table, snapshots=snaps)
+        hist_slot=hist(visited * p),
+        hist_from=hist(np.maximum(node_time[0, visited] - 1, 0)),
+        hist_until=hist(node_time[0, visited]),
+        values=rng.uniform(0, 1, (trajectories, n)).astype(np.float32),
+        known=np.ones((trajectories, n), bool),
+        goal=rng.integers(0, 21, trajectories).astype(np.int32),
+        source=np.zeros(trajectories, np.int32),
+        table=table,
+        snapshots=snaps,
+    )
 
 
 def forward_flops(cfg: OVGNetConfig, n: int) -> float:
@@ -112,8 +123,9 @@ def torch_reference(cfg: OVGNetConfig, n: int, batch: int, dtype: str, steps: in
     offs = (torch.arange(batch) * n)[:, None]
     rows = torch.cat([(src[None] + offs).reshape(-1), torch.arange(batch * n)])
     cols = torch.cat([(dst[None] + offs).reshape(-1), torch.arange(batch * n)])
-    w = torch.cat([torch.full(((rows.numel() - batch * n),), float(torch.sigmoid(torch.tensor(1.0)))),
-                   torch.ones(batch * n)])
+    w = torch.cat(
+        [torch.full(((rows.numel() - batch * n),), float(torch.sigmoid(torch.tensor(1.0)))), torch.ones(batch * n)]
+    )
     deg = torch.zeros(batch * n).index_add_(0, rows, w)
     w = w / torch.sqrt(deg[rows] * deg[cols])
     adj = torch.sparse_coo_tensor(torch.stack([rows, cols]), w, (batch * n, batch * n)).coalesce().to(dev)
@@ -182,19 +194,52 @@ def scale_devices(args, layers: int, width: int, p: int, d: int, n: int, per_dev
             reduce_s = time_call(lambda: total(grads), args.repeats, args.budget_s)["median_s"]
         gps = cfg.batch_size / step
         base = base or gps
-        row = {"devices": k, "batch": cfg.batch_size, "step_s": step, "graphs_per_s": gps,
-               "efficiency": gps / (k * base), "epoch_s": PAPER_DATASET.num_snapshots / gps,
-               "allreduce_bytes": ring, "allreduce_s": reduce_s, "allreduce_share": reduce_s / step}
+        row = {
+            "devices": k,
+            "batch": cfg.batch_size,
+            "step_s": step,
+            "graphs_per_s": gps,
+            "efficiency": gps / (k * base),
+            "epoch_s": PAPER_DATASET.num_snapshots / gps,
+            "allreduce_bytes": ring,
+            "allreduce_s": reduce_s,
+            "allreduce_share": reduce_s / step,
+        }
         out.append(row)
-        rows.append([k, cfg.batch_size, gps, f"{row['efficiency']:.0%}", row["epoch_s"] / 60, ring / 2**20,
-                     1e3 * reduce_s, f"{row['allreduce_share']:.0%}"])
-    table = markdown_table(["devices", "global batch", "graphs/s", "vs linear", "epoch min (343,294)",
-                            "all-reduce MiB/step", "all-reduce ms", "share of step"], rows)
+        rows.append(
+            [
+                k,
+                cfg.batch_size,
+                gps,
+                f"{row['efficiency']:.0%}",
+                row["epoch_s"] / 60,
+                ring / 2**20,
+                1e3 * reduce_s,
+                f"{row['allreduce_share']:.0%}",
+            ]
+        )
+    table = markdown_table(
+        [
+            "devices",
+            "global batch",
+            "graphs/s",
+            "vs linear",
+            "epoch min (343,294)",
+            "all-reduce MiB/step",
+            "all-reduce ms",
+            "share of step",
+        ],
+        rows,
+    )
     return {"rows": out, "table": table}
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax bench train", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="ovgjax bench train",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0],
+    )
     parser.add_argument("--out", default="results/bench/train.json")
     parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
     parser.add_argument("--layers", type=int, default=None, help="default 10 on a GPU, 2 on a CPU")
@@ -206,8 +251,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--dtypes", default="float32,bfloat16")
     parser.add_argument("--no-torch", action="store_true")
     parser.add_argument("--sweep", type=int, default=0, help="also time K vmapped configurations (first batch, f32)")
-    parser.add_argument("--devices", default="1",
-                        help="'all': data-parallel scaling over 1, 2, 4, ... local devices (first batch per device)")
+    parser.add_argument(
+        "--devices",
+        default="1",
+        help="'all': data-parallel scaling over 1, 2, 4, ... local devices (first batch per device)",
+    )
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
@@ -220,8 +268,9 @@ def main(argv: list[str] | None = None) -> dict:
     peaks = next((v for k, v in PEAK.items() if k in kind), None)
     results = []
     for dtype in args.dtypes.split(","):
-        model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width,
-                             compute_dtype=dtype)
+        model = OVGNetConfig(
+            visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width, compute_dtype=dtype
+        )
         for b in batches:
             print(f"{dtype} batch {b}", file=sys.stderr, flush=True)
             cfg = TrainConfig(model=model, batch_size=b, total_steps=1000)
@@ -231,10 +280,18 @@ def main(argv: list[str] | None = None) -> dict:
             t = time_call(lambda: chunk(state, hyper, store), args.repeats, args.budget_s)
             per_step = t["median_s"] / args.steps
             flops = 3 * forward_flops(model, n) * b / per_step
-            row = {"dtype": dtype, "batch": b, "layers": layers, "width": width, "nodes": n,
-                   "step_s": per_step, "graphs_per_s": b / per_step, "model_flop_per_s": flops,
-                   "peak_flop_per_s": None if peaks is None else peaks[dtype],
-                   "epoch_s": PAPER_DATASET.num_snapshots / (b / per_step)}
+            row = {
+                "dtype": dtype,
+                "batch": b,
+                "layers": layers,
+                "width": width,
+                "nodes": n,
+                "step_s": per_step,
+                "graphs_per_s": b / per_step,
+                "model_flop_per_s": flops,
+                "peak_flop_per_s": None if peaks is None else peaks[dtype],
+                "epoch_s": PAPER_DATASET.num_snapshots / (b / per_step),
+            }
             ref = None if args.no_torch else torch_reference(model, n, b, dtype, args.steps, args.repeats)
             if ref is not None:
                 row.update(torch_step_s=ref[0], torch=ref[1], torch_device=ref[2], speedup=ref[0] / per_step)
@@ -245,35 +302,75 @@ def main(argv: list[str] | None = None) -> dict:
         model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width)
         cfg = TrainConfig(model=model, batch_size=batches[0], total_steps=1000)
         k = args.sweep
-        hypers = Hyper(jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32), jnp.full(k, 1e-4), jnp.ones(k),
-                       jnp.full(k, 100.0))
+        hypers = Hyper(
+            jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32), jnp.full(k, 1e-4), jnp.ones(k), jnp.full(k, 100.0)
+        )
         states = jax.vmap(lambda key, h: init_state(key, cfg, h))(jax.random.split(jax.random.key(0), k), hypers)
         run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.steps), in_axes=(0, 0, None)))
         t = time_call(lambda: run(states, hypers, store), args.repeats, args.budget_s)
         one = next(r for r in results if r["dtype"] == "float32" and r["batch"] == batches[0])
-        sweep = {"configs": k, "batch": batches[0], "step_s": t["median_s"] / args.steps,
-                 "cost_vs_one": t["median_s"] / args.steps / one["step_s"]}
-        print(f"sweep of {k} (batch {batches[0]}, f32): {1e3 * sweep['step_s']:.1f} ms a step, "
-              f"{sweep['cost_vs_one']:.2f}x one configuration's time", file=sys.stderr)
+        sweep = {
+            "configs": k,
+            "batch": batches[0],
+            "step_s": t["median_s"] / args.steps,
+            "cost_vs_one": t["median_s"] / args.steps / one["step_s"],
+        }
+        print(
+            f"sweep of {k} (batch {batches[0]}, f32): {1e3 * sweep['step_s']:.1f} ms a step, "
+            f"{sweep['cost_vs_one']:.2f}x one configuration's time",
+            file=sys.stderr,
+        )
     scaling = scale_devices(args, layers, width, p, d, n, batches[0], goals, store) if args.devices == "all" else None
-    rows = [[r["dtype"], r["batch"], r["graphs_per_s"], 1e3 * r["step_s"], r["model_flop_per_s"] / 1e12,
-             "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
-             r["epoch_s"] / 60, "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
-             "-" if "speedup" not in r else r["speedup"]] for r in results]
-    text = markdown_table(["compute", "batch", "graphs/s", "ms/step", "model TFLOP/s", "of peak",
-                           "epoch min (343,294)", "PyTorch ms/step", "vs PyTorch"], rows)
+    rows = [
+        [
+            r["dtype"],
+            r["batch"],
+            r["graphs_per_s"],
+            1e3 * r["step_s"],
+            r["model_flop_per_s"] / 1e12,
+            "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
+            r["epoch_s"] / 60,
+            "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
+            "-" if "speedup" not in r else r["speedup"],
+        ]
+        for r in results
+    ]
+    text = markdown_table(
+        [
+            "compute",
+            "batch",
+            "graphs/s",
+            "ms/step",
+            "model TFLOP/s",
+            "of peak",
+            "epoch min (343,294)",
+            "PyTorch ms/step",
+            "vs PyTorch",
+        ],
+        rows,
+    )
     machine = machine_info()
-    print(f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
-          f"{machine['backend']} ({', '.join(machine['devices'])}); OVGNet {layers} layers x {width}, {n} nodes")
+    print(
+        f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
+        f"{machine['backend']} ({', '.join(machine['devices'])}); OVGNet {layers} layers x {width}, {n} nodes"
+    )
     print(text)
     if sweep:
-        print(f"\nvmapped sweep: {sweep['configs']} configurations cost {sweep['cost_vs_one']:.2f}x one "
-              f"({1e3 * sweep['step_s']:.1f} ms a step)")
+        print(
+            f"\nvmapped sweep: {sweep['configs']} configurations cost {sweep['cost_vs_one']:.2f}x one "
+            f"({1e3 * sweep['step_s']:.1f} ms a step)"
+        )
     if scaling:
         print("\ndata parallelism (batch per device fixed, f32):")
         print(scaling["table"])
-    payload = {"benchmark": "train", "machine": machine, "results": results, "table": text, "sweep": sweep,
-               "scaling": scaling}
+    payload = {
+        "benchmark": "train",
+        "machine": machine,
+        "results": results,
+        "table": text,
+        "sweep": sweep,
+        "scaling": scaling,
+    }
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 

@@ -24,11 +24,29 @@ from ovgjax.perception.commonsense import import_files
 # Knowledge-base heads that name each goal category (ovgjax's choice: exact
 # names, synonyms and kinds of the object; no merely related objects).
 SURFACE_FORMS = {
-    "chair": ["chair", "armchair", "rocking chair", "office chair", "desk chair", "dining chair", "easy chair",
-              "recliner", "swivel chair", "folding chair"],
+    "chair": [
+        "chair",
+        "armchair",
+        "rocking chair",
+        "office chair",
+        "desk chair",
+        "dining chair",
+        "easy chair",
+        "recliner",
+        "swivel chair",
+        "folding chair",
+    ],
     "table": ["table", "coffee table", "kitchen table", "dining table", "dinner table", "side table", "end table"],
-    "picture": ["picture", "painting", "picture frame", "photo", "photograph", "family photograph", "poster",
-                "portrait"],
+    "picture": [
+        "picture",
+        "painting",
+        "picture frame",
+        "photo",
+        "photograph",
+        "family photograph",
+        "poster",
+        "portrait",
+    ],
     "cabinet": ["cabinet", "cupboard", "kitchen cabinet", "bathroom cabinet", "medicine cabinet", "file cabinet"],
     "cushion": ["cushion", "pillow", "throw pillow"],
     "sofa": ["sofa", "couch", "love seat", "loveseat", "sofa bed"],
@@ -44,8 +62,16 @@ SURFACE_FORMS = {
     "bathtub": ["bathtub", "tub", "bath tub"],
     "counter": ["counter", "countertop", "counter top", "kitchen counter", "kitchen island"],
     "fireplace": ["fireplace", "mantel", "mantle"],
-    "gym_equipment": ["gym equipment", "exercise equipment", "exercise machine", "treadmill", "weight bench",
-                      "exercise bike", "stationary bike", "dumbbell"],
+    "gym_equipment": [
+        "gym equipment",
+        "exercise equipment",
+        "exercise machine",
+        "treadmill",
+        "weight bench",
+        "exercise bike",
+        "stationary bike",
+        "dumbbell",
+    ],
     "seating": ["seating", "seat", "bench"],
     "clothes": ["clothes", "clothe", "clothing"],
 }
@@ -58,7 +84,9 @@ def raw_lines(extract: dict) -> dict[str, list[str]]:
         for r in rows:
             src = r["source_row"]
             if r["kb"] == "ATOMIC2020":
-                m = re.search(r'Head: (.*)<sep>Tail: (.*)" ->', src) or re.search(r"^[^:]*: (.*) @@ AtLocation\t(.*)$", src)
+                m = re.search(r'Head: (.*)<sep>Tail: (.*)" ->', src) or re.search(
+                    r"^[^:]*: (.*) @@ AtLocation\t(.*)$", src
+                )
                 if m:
                     out["atomic"].append(f"{m.group(1)}\tAtLocation\t{m.group(2)}")
                 else:  # system_eval rows: "<file> Ln: head @@ AtLocation<TAB>tail"
@@ -70,7 +98,8 @@ def raw_lines(extract: dict) -> dict[str, list[str]]:
                 if m:
                     out["assertions"].append(
                         f"/a/[/r/AtLocation/,{m.group(1)}/,{m.group(2)}/]\t/r/AtLocation\t{m.group(1)}\t{m.group(2)}"
-                        f"\t{json.dumps({'weight': float(m.group(3))})}")
+                        f"\t{json.dumps({'weight': float(m.group(3))})}"
+                    )
     return out
 
 
@@ -94,11 +123,11 @@ def main(argv: list[str] | None = None) -> None:
         table[c] = [(c.replace("_", " "), 1.0)]
     doc = {
         "about": "ovgjax commonsense prior: for each goal category, AtLocation place phrases inside a home with "
-                 "weights summing to 1 (ovgjax.perception.commonsense).",
+        "weights summing to 1 (ovgjax.perception.commonsense).",
         "source": "Built by experiments/build_commonsense.py with ovgjax's importer from real AtLocation rows of "
-                  "ATOMIC-2020 (allenai, CC BY 4.0; via the natural-instructions task1207 and comet-atomic-2020 "
-                  "system_eval extracts) and ConceptNet 5 (CN-100K, Li et al. 2016; ConceptNet API edges; CC BY-SA "
-                  "4.0). Weights are ovgjax's aggregation (supporting rows, ConceptNet weight as a tie-breaker).",
+        "ATOMIC-2020 (allenai, CC BY 4.0; via the natural-instructions task1207 and comet-atomic-2020 "
+        "system_eval extracts) and ConceptNet 5 (CN-100K, Li et al. 2016; ConceptNet API edges; CC BY-SA "
+        "4.0). Weights are ovgjax's aggregation (supporting rows, ConceptNet weight as a tie-breaker).",
         "fallback_to_name": empty,
         "surface_forms": SURFACE_FORMS,
         "locations": table,

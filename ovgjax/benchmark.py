@@ -23,9 +23,7 @@ def block(tree: Any) -> Any:
     return jax.block_until_ready(tree)
 
 
-def time_call(
-    fn: Callable[[], Any], repeats: int = 5, budget_s: float = 20.0, warmup: int = 1
-) -> dict[str, float]:
+def time_call(fn: Callable[[], Any], repeats: int = 5, budget_s: float = 20.0, warmup: int = 1) -> dict[str, float]:
     """Median wall time of ``fn()`` in seconds.
 
     Runs ``warmup`` untimed calls, then up to ``repeats`` timed ones, stopping

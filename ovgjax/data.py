@@ -23,10 +23,7 @@ def load_table(name: str) -> dict[str, Any]:
     """Parse ``data/<name>`` (JSON); a clear error names a missing or bad file."""
     path = data_dir() / name
     if not path.is_file():
-        raise FileNotFoundError(
-            f"ovgjax data table {path} is missing (set OVGJAX_DATA to the folder "
-            "that holds it)"
-        )
+        raise FileNotFoundError(f"ovgjax data table {path} is missing (set OVGJAX_DATA to the folder that holds it)")
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as err:

@@ -18,8 +18,10 @@ class Progress:
         bar = "#" * int(frac * self.width)
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / frac - elapsed if frac > 0 else 0.0
-        sys.stderr.write(f"\r{self.label} [{bar:<{self.width}}] {done}/{self.total} "
-                         f"{elapsed:5.1f}s eta {eta:5.1f}s {message[:50]:<50}")
+        sys.stderr.write(
+            f"\r{self.label} [{bar:<{self.width}}] {done}/{self.total} "
+            f"{elapsed:5.1f}s eta {eta:5.1f}s {message[:50]:<50}"
+        )
         sys.stderr.flush()
 
     def close(self) -> None:

@@ -130,9 +130,7 @@ def rooms_grid(side: int, rooms: int, seed: int) -> np.ndarray:
     return free
 
 
-def random_graph(
-    n: int, n_valid: int, density: float, seed: int
-) -> tuple[np.ndarray, np.ndarray]:
+def random_graph(n: int, n_valid: int, density: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """A padded directed graph: (weights float32[n, n] with +inf = no edge, valid).
 
     Asymmetric weights in [0, 2) including exact zeros and self-loops; padding

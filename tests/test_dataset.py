@@ -20,11 +20,11 @@ from ovgjax.dataset import (
     to_device,
 )
 from ovgjax.dataset.storage import load_store, save_store
-from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.nav.values import graph_batch
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import goal_tables, text_table
 from ovgjax.perception.features import object_value_labels
+from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
 
@@ -46,14 +46,22 @@ def _live_run(policy_name: str, max_steps: int, n: int):
     run = make_rollout(make_sim(cfg), policy, max_steps, trace=lambda obs, ps: (ps.decisions, ps.ovg))
     scenes, starts, fields, _ = batch_inputs(episodes, houses, cfg)
     goals = jnp.array([e.goal_category for e in episodes], jnp.int32)
-    out = run(scenes, starts, SimParams(jnp.zeros(n), jnp.zeros(n)), make_inputs(goals, starts, fields),
-              jax.random.key(3))
+    out = run(
+        scenes, starts, SimParams(jnp.zeros(n), jnp.zeros(n)), make_inputs(goals, starts, fields), jax.random.key(3)
+    )
     decisions, live = out.trace
     final = jax.tree_util.tree_map(np.asarray, out.policy_state.ovg)
     values, known = jax.vmap(lambda o, f, s: object_value_labels(o, f, t.origin_xy, t.cell_size_m, s))(
-        out.policy_state.ovg, fields, starts)
-    store, counts = from_ovgs(final, np.asarray(values), np.asarray(known), np.asarray(goals),
-                              decision_steps(np.asarray(decisions)), np.asarray(live.current))
+        out.policy_state.ovg, fields, starts
+    )
+    store, counts = from_ovgs(
+        final,
+        np.asarray(values),
+        np.asarray(known),
+        np.asarray(goals),
+        decision_steps(np.asarray(decisions)),
+        np.asarray(live.current),
+    )
     return episodes, store, counts, live
 
 
@@ -76,8 +84,11 @@ def test_every_snapshot_equals_the_live_ovg_at_its_step(live_run):
         want = graph_batch(ovg, GOALS, store.goal[tr])
         got = jax.tree_util.tree_map(lambda x, k=k: x[k : k + 1], derived.graphs)
         for field in ("valid", "edges", "mu", "visual"):
-            np.testing.assert_array_equal(np.asarray(getattr(got, field)), np.asarray(getattr(want, field)),
-                                          err_msg=f"{name}: {field} of snapshot {k} (trajectory {tr}, step {t})")
+            np.testing.assert_array_equal(
+                np.asarray(getattr(got, field)),
+                np.asarray(getattr(want, field)),
+                err_msg=f"{name}: {field} of snapshot {k} (trajectory {tr}, step {t})",
+            )
         np.testing.assert_allclose(np.asarray(got.psi), np.asarray(want.psi), atol=1e-6, err_msg=f"{name}: psi")
         assert current == int(ovg.current)
         # A placeholder that shows another value now than at the end of the trajectory.
@@ -139,8 +150,11 @@ def test_policy_assignment_keeps_the_proportions():
 def test_generate_ovgs_rejects_a_bad_mix_before_compiling(capsys):
     from ovgjax.cli.dataset import generate_ovgs
 
-    for bad, said in (("oracle:0.5,telepathy:0.5", "unknown policy"), ("oracle:-1", "positive"),
-                      ("ovgnav:1", "needs --model")):
+    for bad, said in (
+        ("oracle:0.5,telepathy:0.5", "unknown policy"),
+        ("oracle:-1", "positive"),
+        ("ovgnav:1", "needs --model"),
+    ):
         with pytest.raises(SystemExit) as err:
             generate_ovgs(["--policy", bad])
         assert err.value.code == 2 and said in capsys.readouterr().err
@@ -157,12 +171,45 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
     from ovgjax.cli.train import train
 
     data, model = tmp_path / "ovgs", tmp_path / "model"
-    small = ["--preset", "tiny", "--small-cameras", "--max-nodes", "24", "--max-steps", "30", "--batch", "2",
-             "--max-episodes", "2", "--out", str(data)]
+    small = [
+        "--preset",
+        "tiny",
+        "--small-cameras",
+        "--max-nodes",
+        "24",
+        "--max-steps",
+        "30",
+        "--batch",
+        "2",
+        "--max-episodes",
+        "2",
+        "--out",
+        str(data),
+    ]
     first = generate_ovgs(["--policy", "oracle", *small])
     assert first["splits"]["train"]["by_policy"]["oracle"]["episodes"] == 2
-    train(["--data", str(data), "--out", str(model), "--steps", "2", "--chunk", "2", "--batch", "4", "--layers", "1",
-           "--width", "8", "--head-width", "8", "--out-hidden", "8"])
+    train(
+        [
+            "--data",
+            str(data),
+            "--out",
+            str(model),
+            "--steps",
+            "2",
+            "--chunk",
+            "2",
+            "--batch",
+            "4",
+            "--layers",
+            "1",
+            "--width",
+            "8",
+            "--head-width",
+            "8",
+            "--out-hidden",
+            "8",
+        ]
+    )
     second = generate_ovgs(["--policy", "oracle:0.5,ovgnav:0.5", "--model", str(model), "--append", *small])
     by_policy = second["splits"]["train"]["by_policy"]
     assert set(by_policy) == {"oracle", "ovgnav"} and all(p["episodes"] == 1 for p in by_policy.values())
@@ -172,9 +219,27 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
     assert store.pos.shape[0] == 4 and set(np.unique(store.source).tolist()) == {0, 2}
     assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
     out = tmp_path / "eval"
-    doc = evaluate_command(["--preset", "tiny", "--agents", "ovgnav", "--model", str(model), "--small-cameras",
-                            "--max-nodes", "24", "--max-steps", "30", "--max-episodes", "1", "--batch", "2",
-                            "--out", str(out)])
+    doc = evaluate_command(
+        [
+            "--preset",
+            "tiny",
+            "--agents",
+            "ovgnav",
+            "--model",
+            str(model),
+            "--small-cameras",
+            "--max-nodes",
+            "24",
+            "--max-steps",
+            "30",
+            "--max-episodes",
+            "1",
+            "--batch",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
     for agent in ("ovgnav",):
         online = doc["summaries"][agent]["online"]
         assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1

@@ -19,8 +19,7 @@ def _path_cost(weights, path):
 
 @pytest.mark.parametrize(
     "n,n_valid,density,seed",
-    [(16, 16, 0.3, 0), (32, 20, 0.15, 1), (64, 50, 0.05, 2), (128, 128, 0.03, 3),
-     (128, 90, 0.02, 4), (8, 1, 0.5, 5)],
+    [(16, 16, 0.3, 0), (32, 20, 0.15, 1), (64, 50, 0.05, 2), (128, 128, 0.03, 3), (128, 90, 0.02, 4), (8, 1, 0.5, 5)],
 )
 def test_matches_scipy(n, n_valid, density, seed):
     w, valid = random_graph(n, n_valid, density, seed)

@@ -95,9 +95,7 @@ def test_unreachable_and_blocked_are_inf():
 def test_vmap_batch_equals_single():
     frees = np.stack([random_obstacles((40, 40), 0.3, s) for s in range(5)])
     srcs = np.stack([_seed_cell(f, s) for s, f in enumerate(frees)])
-    batched, conv = jax.vmap(fmm_distance, in_axes=(0, 0, None, None))(
-        frees, srcs, CELL, 200
-    )
+    batched, conv = jax.vmap(fmm_distance, in_axes=(0, 0, None, None))(frees, srcs, CELL, 200)
     assert bool(jnp.all(conv))
     for f, s, d in zip(frees, srcs, batched):
         single, _ = fmm_distance(f, s, CELL, 200)

@@ -22,7 +22,8 @@ def _batch(seed, b=3, n=10, n_valid=(10, 7, 4)):
         visual=rng.normal(size=(b, n, CFG.visual_dim)).astype(np.float32),
         psi=rng.uniform(-1, 1, (b, n, CFG.psi_dim)).astype(np.float32),
         mu=rng.normal(size=(b, n, CFG.mu_dim)).astype(np.float32),
-        edges=e, valid=valid,
+        edges=e,
+        valid=valid,
     ), rng.random((b, n)).astype(np.float32)
 
 
@@ -57,7 +58,8 @@ def test_loss_equals_numpy_formula_and_ignores_padding(seed):
     np.testing.assert_allclose(float(loss(vh2, v2, e2, batch.valid, 1.0, 100.0).total), ref, rtol=1e-5)
     # alpha and beta are traced: vmap over a grid of them.
     totals = jax.vmap(lambda a, b: loss(v_hat, v, batch.edges, batch.valid, a, b).total)(
-        jnp.array([1.0, 2.0]), jnp.array([100.0, 0.0]))
+        jnp.array([1.0, 2.0]), jnp.array([100.0, 0.0])
+    )
     np.testing.assert_allclose(np.asarray(totals), [ref, 2 * float(parts.l2)], rtol=1e-5)
 
 
@@ -83,8 +85,13 @@ def test_permutation_equivariance():
     batch, _ = _batch(2, b=1, n=9, n_valid=(9,))
     params = init(jax.random.key(1), CFG)
     perm = np.random.default_rng(0).permutation(9)
-    permuted = GraphBatch(batch.visual[:, perm], batch.psi[:, perm], batch.mu[:, perm],
-                          batch.edges[:, perm][:, :, perm], batch.valid[:, perm])
+    permuted = GraphBatch(
+        batch.visual[:, perm],
+        batch.psi[:, perm],
+        batch.mu[:, perm],
+        batch.edges[:, perm][:, :, perm],
+        batch.valid[:, perm],
+    )
     out = np.asarray(apply(params, batch, CFG))
     out_p = np.asarray(apply(params, permuted, CFG))
     np.testing.assert_allclose(out_p, out[:, perm], rtol=1e-5, atol=1e-6)
@@ -98,9 +105,11 @@ def test_padding_does_not_change_real_outputs():
     rng = np.random.default_rng(5)
     big = GraphBatch(
         np.concatenate([batch.visual, rng.normal(size=(1, 4, CFG.visual_dim)).astype(np.float32)], 1),
-        pad(batch.psi, ((0, 0), (0, 4), (0, 0))), pad(batch.mu, ((0, 0), (0, 4), (0, 0))),
+        pad(batch.psi, ((0, 0), (0, 4), (0, 0))),
+        pad(batch.mu, ((0, 0), (0, 4), (0, 0))),
         pad(batch.edges, ((0, 0), (0, 4), (0, 4))) + np.pad(np.ones((1, 4, 4), np.float32), ((0, 0), (6, 0), (6, 0))),
-        pad(batch.valid, ((0, 0), (0, 4))))
+        pad(batch.valid, ((0, 0), (0, 4))),
+    )
     out_big = np.asarray(apply(params, big, CFG))
     np.testing.assert_allclose(out_big[:, :6], out, rtol=1e-5, atol=1e-6)
     assert np.all(out_big[:, 6:] == 0)
@@ -124,8 +133,17 @@ def test_ablation_switches_zero_their_inputs():
     np.testing.assert_allclose(a, b, rtol=1e-6)
 
 
-REF = OVGNetConfig(**{**CFG.__dict__, "residual": True, "norm": "layer", "head_depth": 3, "out_depth": 4,
-                      "dropout": 0.5, "edge_weight": "sigmoid_plus_i"})
+REF = OVGNetConfig(
+    **{
+        **CFG.__dict__,
+        "residual": True,
+        "norm": "layer",
+        "head_depth": 3,
+        "out_depth": 4,
+        "dropout": 0.5,
+        "edge_weight": "sigmoid_plus_i",
+    }
+)
 
 
 def test_reference_variant_keeps_padding_and_permutation_and_its_weights_are_sigmoid_plus_i():
@@ -138,8 +156,13 @@ def test_reference_variant_keeps_padding_and_permutation_and_its_weights_are_sig
     out = np.asarray(apply(params, batch, REF))
     assert np.all(out[:, 7:] == 0) and np.all((out[:, :7] > 0) & (out[:, :7] < 1))
     perm = np.concatenate([np.random.default_rng(1).permutation(7), np.arange(7, 9)])
-    permuted = GraphBatch(batch.visual[:, perm], batch.psi[:, perm], batch.mu[:, perm],
-                          batch.edges[:, perm][:, :, perm], batch.valid[:, perm])
+    permuted = GraphBatch(
+        batch.visual[:, perm],
+        batch.psi[:, perm],
+        batch.mu[:, perm],
+        batch.edges[:, perm][:, :, perm],
+        batch.valid[:, perm],
+    )
     np.testing.assert_allclose(np.asarray(apply(params, permuted, REF)), out[:, perm], rtol=1e-5, atol=1e-6)
     e, valid = batch.edges[0], batch.valid[0]
     real = (e > 0) & valid[:, None] & valid[None, :]
@@ -165,8 +188,9 @@ def test_stop_neighbour_keeps_the_loss_and_drops_the_neighbour_gradient():
     detached = lambda x: loss(x, v, batch.edges, batch.valid, 0.0, 1.0, stop_neighbour=True).total
     assert float(plain(v_hat)) == pytest.approx(float(detached(v_hat)), rel=1e-6)
     # With symmetric edges, the full gradient is twice the detached one.
-    np.testing.assert_allclose(np.asarray(jax.grad(plain)(v_hat)), 2 * np.asarray(jax.grad(detached)(v_hat)),
-                               rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(
+        np.asarray(jax.grad(plain)(v_hat)), 2 * np.asarray(jax.grad(detached)(v_hat)), rtol=1e-5, atol=1e-7
+    )
 
 
 def test_bad_model_settings_are_refused():

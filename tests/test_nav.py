@@ -10,21 +10,19 @@ import numpy as np
 import pytest
 
 from ovgjax.config import ACTIONS
-from ovgjax.rollout import batch_inputs
-from ovgjax.rollout import fit_boxes
 from ovgjax.eval.evaluate import markdown_report, paired_differences, run_episodes, summarise
-from ovgjax.rollout import make_rollout
 from ovgjax.model.io import load_model, save_model
 from ovgjax.model.ovgnet import OVGNetConfig, init
 from ovgjax.nav.frontier import frontiers
 from ovgjax.nav.local import NavSpec, plan_step
 from ovgjax.nav.odometry import make_visual_odometry
 from ovgjax.nav.ovgnav import make_ovgnav_policy
-from ovgjax.rollout.base import Policy
 from ovgjax.nav.values import oracle_values, random_values
 from ovgjax.ovg import OVGSpec
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
 from ovgjax.perception import make_semantic_encoder, text_table
+from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
+from ovgjax.rollout.base import Policy
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
 from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
@@ -74,8 +72,9 @@ def test_planner_reports_an_unreachable_target():
     spec = NavSpec()
     xy = cell_xy(spec.map)
     ring = np.abs(np.linalg.norm(xy - np.array([1.5, 0.0]), axis=-1) - 0.6) <= 0.06  # a closed ring round it
-    out = plan_step(LocalMap(jnp.asarray(~ring), jnp.asarray(ring)), spec, jnp.zeros(3), jnp.array([1.5, 0.0]),
-                    jnp.float32(0.3))
+    out = plan_step(
+        LocalMap(jnp.asarray(~ring), jnp.asarray(ring)), spec, jnp.zeros(3), jnp.array([1.5, 0.0]), jnp.float32(0.3)
+    )
     assert not bool(out.reachable) and not bool(out.at_target)
 
 
@@ -115,14 +114,22 @@ def tiny_nav():
     def mixed(ovg, inputs, key):
         return jnp.where(inputs.use_random, rand(ovg, inputs, key), oracle(ovg, inputs, key))
 
-    policy = make_ovgnav_policy(CFG.camera, make_semantic_encoder(table), mixed, spec, nav=SMALL_NAV,
-                                detector=DETECT, pano_camera=CFG.panorama_view,
-                                label_grid=(t.origin_xy, t.cell_size_m))
+    policy = make_ovgnav_policy(
+        CFG.camera,
+        make_semantic_encoder(table),
+        mixed,
+        spec,
+        nav=SMALL_NAV,
+        detector=DETECT,
+        pano_camera=CFG.panorama_view,
+        label_grid=(t.origin_xy, t.cell_size_m),
+    )
     both = episodes + episodes
     cfg = fit_boxes(CFG, both, houses)
     scenes, starts, fields, _ = batch_inputs(both, houses, cfg)
-    inputs = MixedInputs(jnp.array([e.goal_category for e in both]), starts, fields,
-                         jnp.arange(len(both)) >= len(episodes))
+    inputs = MixedInputs(
+        jnp.array([e.goal_category for e in both]), starts, fields, jnp.arange(len(both)) >= len(episodes)
+    )
     # Traced as a recording keeps it, so the recording test needs no compile of its own.
     run = make_rollout(make_sim(cfg), policy, max_steps=300, trace=nav_trace)
     out = run(scenes, starts, SimParams(jnp.zeros(len(both)), jnp.zeros(len(both))), inputs, jax.random.key(0))
@@ -133,8 +140,12 @@ def _scores(episodes, fields, t, out, sl):
     from ovgjax.eval.metrics import episode_metrics, field_at
 
     final = np.asarray(jax.vmap(lambda f, p: field_at(f, p, t.origin_xy, t.cell_size_m))(fields, out.final.pose[:, :2]))
-    return episode_metrics(np.asarray(out.stopped)[sl], final[sl], [e.geodesic_distance_m for e in episodes],
-                           np.asarray(out.travelled_m)[sl])
+    return episode_metrics(
+        np.asarray(out.stopped)[sl],
+        final[sl],
+        [e.geodesic_distance_m for e in episodes],
+        np.asarray(out.travelled_m)[sl],
+    )
 
 
 def test_oracle_value_agent_succeeds_on_nearly_all_and_random_scores_below(tiny_nav):
@@ -196,7 +207,7 @@ def test_recording_and_picture_show_the_episode_with_the_papers_node_colours(tin
     episodes, houses, _, _, out = tiny_nav
     i = 0  # the oracle-value agent on the longest episode
     res = {**keep_recording(out), "stop_step": np.asarray(out.stop_step)}
-    one = {k: v[i:i + 1] for k, v in res.items()}
+    one = {k: v[i : i + 1] for k, v in res.items()}
     png, rrd = record_episodes(tmp_path, [episodes[i]], houses, one, "oracle")
     steps = int(min(one["stop_step"][0] + 1, one["poses"].shape[1] - 1))
     assert steps > 10
@@ -208,13 +219,26 @@ def test_recording_and_picture_show_the_episode_with_the_papers_node_colours(tin
     rows: dict[str, list] = {}
     for chunk in RrdReader(rrd).stream().to_chunks():
         rows.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
-    for entity in ("/house/boxes", "/house/topdown", "/episode", "/agent/true", "/agent/estimated", "/ovg/nodes",
-                   "/ovg/edges", "/camera/rgb", "/camera/depth", "/camera/panorama"):
+    for entity in (
+        "/house/boxes",
+        "/house/topdown",
+        "/episode",
+        "/agent/true",
+        "/agent/estimated",
+        "/ovg/nodes",
+        "/ovg/edges",
+        "/camera/rgb",
+        "/camera/depth",
+        "/camera/panorama",
+    ):
         assert entity in rows, (entity, sorted(rows))
 
     def column(entity, suffix):
-        return [x for rb in rows[entity] for x in rb.column(next(n for n in rb.schema.names if n.endswith(suffix))
-                                                            ).to_pylist()]
+        return [
+            x
+            for rb in rows[entity]
+            for x in rb.column(next(n for n in rb.schema.names if n.endswith(suffix))).to_pylist()
+        ]
 
     for entity in ("/camera/rgb", "/camera/depth", "/camera/panorama", "/ovg/nodes"):
         assert sorted(column(entity, "step")) == list(range(steps)), entity
@@ -248,7 +272,8 @@ def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre():
     vo, stats = make_visual_odometry(cfg.camera)
     forward = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s + 1, jnp.int32(ACTIONS.move_forward)))
     out = make_rollout(make_sim(cfg), forward, 8, pose_estimator=vo)(
-        scenes, starts, SimParams(jnp.zeros(2), jnp.zeros(2)), jnp.zeros(2, jnp.int32), jax.random.key(0))
+        scenes, starts, SimParams(jnp.zeros(2), jnp.zeros(2)), jnp.zeros(2, jnp.int32), jax.random.key(0)
+    )
     true, est = np.asarray(out.poses[-1]), np.asarray(out.est_poses[-1])
     travelled = np.asarray(out.travelled_m)
     assert (travelled > 0.5).all(), travelled
@@ -258,9 +283,13 @@ def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre():
 
 
 def test_summary_tables_count_episodes_by_category_and_distance():
-    res = {"called_stop": np.array([True, True, False, True]), "final_dist_m": np.array([0.0, 3.0, 0.0, 0.0]),
-           "shortest_m": np.array([2.0, 6.0, 12.0, 4.0]), "travelled_m": np.array([4.0, 8.0, 20.0, 4.0]),
-           "goal": np.array([0, 0, 1, 2])}
+    res = {
+        "called_stop": np.array([True, True, False, True]),
+        "final_dist_m": np.array([0.0, 3.0, 0.0, 0.0]),
+        "shortest_m": np.array([2.0, 6.0, 12.0, 4.0]),
+        "travelled_m": np.array([4.0, 8.0, 20.0, 4.0]),
+        "goal": np.array([0, 0, 1, 2]),
+    }
     s = summarise(res)
     assert s["overall"]["episodes"] == 4
     assert s["overall"]["sr"][0] == pytest.approx(0.5)
@@ -292,8 +321,9 @@ def test_model_files_round_trip_and_name_a_mismatch(tmp_path):
     loaded, cfg2 = load_model(tmp_path / "m")
     assert cfg2 == cfg
     jax.tree_util.tree_map(np.testing.assert_array_equal, params, loaded)
-    (tmp_path / "m" / "model.json").write_text((tmp_path / "m" / "model.json").read_text().replace('"width": 8',
-                                                                                                 '"width": 16'))
+    (tmp_path / "m" / "model.json").write_text(
+        (tmp_path / "m" / "model.json").read_text().replace('"width": 8', '"width": 16')
+    )
     with pytest.raises(ValueError, match="params.npz"):
         load_model(tmp_path / "m")
     with pytest.raises(ValueError, match="missing"):
@@ -306,9 +336,16 @@ def test_run_episodes_keeps_batches_and_order():
     # A policy that stops at once: final distance = the start's, travelled 0.
     stop = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s, jnp.int32(ACTIONS.stop)))
     prefixes = []
-    res = run_episodes(eps, houses, dataclasses.replace(CFG), lambda t: stop,
-                       lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32), max_steps=3, batch=2,
-                       each_batch=prefixes.append)
+    res = run_episodes(
+        eps,
+        houses,
+        dataclasses.replace(CFG),
+        lambda t: stop,
+        lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32),
+        max_steps=3,
+        batch=2,
+        each_batch=prefixes.append,
+    )
     assert res["called_stop"].tolist() == [True] * 3
     # After each batch, the results so far: a prefix of the final ones.
     assert [len(p["goal"]) for p in prefixes] == [2, 3]
@@ -365,8 +402,19 @@ def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, cap
         evaluate_command(["--agents", "ovgnav,telepathy", "--out", str(tmp_path)])
     assert "telepathy" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        evaluate_command(["--agents", "ovgnav", "--model", str(tmp_path / "none"), "--max-episodes", "1",
-                          "--small-cameras", "--out", str(tmp_path)])
+        evaluate_command(
+            [
+                "--agents",
+                "ovgnav",
+                "--model",
+                str(tmp_path / "none"),
+                "--max-episodes",
+                "1",
+                "--small-cameras",
+                "--out",
+                str(tmp_path),
+            ]
+        )
     assert f"{tmp_path / 'none' / 'model.json'} is missing" in capsys.readouterr().err
     for bad, says in (("ovgnav=x", "is taken"), ("no-equals", "NAME=MODELS"), ("a b=x", "letters, digits")):
         with pytest.raises(SystemExit):
@@ -387,6 +435,7 @@ def test_a_seeds_folder_stands_for_its_seeds_in_order(tmp_path):
     (tmp_path / "one" / "model.json").write_text("{}")
     models = {"ovgnav": f"{tmp_path / 'runs'},{tmp_path / 'one'}", "big": str(tmp_path / "runs" / "seed-2")}
     assert model_folders(models, "ovgnav") == [str(tmp_path / "runs" / f"seed-{s}") for s in (0, 2, 10)] + [
-        str(tmp_path / "one")]
+        str(tmp_path / "one")
+    ]
     assert model_folders(models, "big") == [str(tmp_path / "runs" / "seed-2")]
     assert model_folders(models, "random") == [None]

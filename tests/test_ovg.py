@@ -47,8 +47,13 @@ def _house(obstacles):
     ]
     for i, (c, h) in enumerate(obstacles):
         boxes.append(Box((c[0], c[1], 0.6), (h[0], h[1], 0.6), 0.0, V.wall_id, MAT, 10 + i, 0))
-    house = House(seed=0, size_m=(6.0, 6.0), rooms=[Room("office", (-w, -w, w, w), "grey carpet", "white paint")],
-                  doors=[], boxes=boxes)
+    house = House(
+        seed=0,
+        size_m=(6.0, 6.0),
+        rooms=[Room("office", (-w, -w, w, w), "grey carpet", "white paint")],
+        doors=[],
+        boxes=boxes,
+    )
     return house
 
 
@@ -161,7 +166,7 @@ def test_visited_placeholders_follow_global_heading():
 
 def test_candidate_gets_only_the_view_looking_at_it():
     ovg = init(SPEC)
-    ovg, a = add_node(ovg, jnp.array([0.0, 1.0]), 0.5, jnp.int32(1))   # due 90 deg
+    ovg, a = add_node(ovg, jnp.array([0.0, 1.0]), 0.5, jnp.int32(1))  # due 90 deg
     ovg, b = add_node(ovg, jnp.array([-1.0, 0.0]), 0.5, jnp.int32(1))  # due 180 deg
     feats = jnp.asarray(np.random.default_rng(2).normal(size=(12, SPEC.feat_dim)), jnp.float32)
     headings = jnp.arange(12) * math.radians(30)

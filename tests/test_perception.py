@@ -68,10 +68,15 @@ def test_parse_line_layouts(tmp_path):
 
 def test_importer_keeps_home_places_and_normalises_weights(tmp_path):
     kb = tmp_path / "atomic.tsv"
-    kb.write_text("toilet\tAtLocation\tbathroom\ntoilet\tAtLocation\ta bathroom\ntoilet\tAtLocation\tstadium\n"
-                  "toilet\tAtLocation\tmotel room\ncommode\tAtLocation\tpost office\n")
+    kb.write_text(
+        "toilet\tAtLocation\tbathroom\ntoilet\tAtLocation\ta bathroom\ntoilet\tAtLocation\tstadium\n"
+        "toilet\tAtLocation\tmotel room\ncommode\tAtLocation\tpost office\n"
+    )
     table = import_files([kb], {"toilet": "toilet", "commode": "toilet"})
-    assert table["toilet"] == [("bathroom", pytest.approx(2 / 3, abs=1e-4)), ("motel room", pytest.approx(1 / 3, abs=1e-4))]
+    assert table["toilet"] == [
+        ("bathroom", pytest.approx(2 / 3, abs=1e-4)),
+        ("motel room", pytest.approx(1 / 3, abs=1e-4)),
+    ]
     assert table["bed"] == []
 
 
@@ -118,12 +123,14 @@ def _room_house(kind):
         floor, wall = "terracotta tiles", "cream paint"
         objs = [("refrigerator", (1.1, 0.0)), ("oven", (0.0, 1.1)), ("counter", (-1.1, 0.0)), ("cabinet", (0.0, -1.2))]
     m = V.material_id
-    boxes = [Box((w + 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, m(wall), 1, 0),
-             Box((-w - 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, m(wall), 2, 0),
-             Box((0, w + 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, m(wall), 3, 0),
-             Box((0, -w - 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, m(wall), 4, 0),
-             Box((0, 0, -0.025), (w, w, 0.025), 0.0, V.floor_id, m(floor), 5, 0),
-             Box((0, 0, 2.525), (w, w, 0.025), 0.0, V.ceiling_id, m("white paint"), 6, 0)]
+    boxes = [
+        Box((w + 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, m(wall), 1, 0),
+        Box((-w - 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, m(wall), 2, 0),
+        Box((0, w + 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, m(wall), 3, 0),
+        Box((0, -w - 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, m(wall), 4, 0),
+        Box((0, 0, -0.025), (w, w, 0.025), 0.0, V.floor_id, m(floor), 5, 0),
+        Box((0, 0, 2.525), (w, w, 0.025), 0.0, V.ceiling_id, m("white paint"), 6, 0),
+    ]
     for i, (name, (x, y)) in enumerate(objs):
         spec = V.objects[name]
         boxes.append(Box((x, y, 0.45), (0.3, 0.3, 0.45), 0.0, spec.class_id, m(spec.material), 10 + i, 0))
@@ -174,16 +181,18 @@ def test_object_values_equal_the_geodesic_field_at_the_nearest_free_cell():
     for dr in range(-k, k + 1):
         for dc in range(-k, k + 1):
             near_free[np.clip(rows + dr, 0, free.shape[0] - 1), np.clip(cols + dc, 0, free.shape[1] - 1)] = True
-    cells = np.concatenate([np.argwhere(free)[::997][:6], np.argwhere(near_free & ~free)[::389][:4],
-                            np.argwhere(~near_free)[:1]])
+    cells = np.concatenate(
+        [np.argwhere(free)[::997][:6], np.argwhere(near_free & ~free)[::389][:4], np.argwhere(~near_free)[:1]]
+    )
     start = np.array([*t.cell_to_world(cells[0]), 0.7], np.float32)
     spec = OVGSpec(max_nodes=16, feat_dim=4)
     ovg = init(spec)
     c, s = math.cos(-start[2]), math.sin(-start[2])
     for cell in cells[1:]:
         rel = t.cell_to_world(cell) - start[:2]
-        ovg, _ = add_node(ovg, jnp.asarray([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]], jnp.float32),
-                          0.01, jnp.int32(1))
+        ovg, _ = add_node(
+            ovg, jnp.asarray([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]], jnp.float32), 0.01, jnp.int32(1)
+        )
     v = np.asarray(object_values(ovg, jnp.asarray(field), t.origin_xy, t.cell_size_m, jnp.asarray(start)))
 
     def reference(cell):  # brute force: the finite cell of the window nearest to this cell's centre

@@ -80,9 +80,7 @@ def test_vmap_equals_single():
     dist = _open_field()
     cells = np.array([[20, 5], [5, 5], [35, 30], [20, 34]])
     heads = np.array([0.0, 1.0, -2.0, 0.3], np.float32)
-    batched = jax.vmap(fmm_action, in_axes=(None, 0, 0, None, None))(
-        dist, cells, heads, 0.1, CELL
-    )
+    batched = jax.vmap(fmm_action, in_axes=(None, 0, 0, None, None))(dist, cells, heads, 0.1, CELL)
     for i in range(4):
         one = fmm_action(dist, cells[i], heads[i], 0.1, CELL)
         assert int(batched.action[i]) == int(one.action)

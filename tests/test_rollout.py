@@ -5,22 +5,29 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.rollout import batch_inputs
 from ovgjax.eval import episode_metrics, field_at, mean_ci
-from ovgjax.rollout import make_rollout
 from ovgjax.nav import OracleInputs, make_oracle_policy
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import make_semantic_encoder, text_table
+from ovgjax.rollout import batch_inputs, make_rollout
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, PhysicsConfig, SimConfig, SimParams, make_sim
 
-CFG = SimConfig(camera=CameraSpec(width=32, height=24), panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0),
-                render_chunk=64, physics=PhysicsConfig())
+CFG = SimConfig(
+    camera=CameraSpec(width=32, height=24),
+    panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0),
+    render_chunk=64,
+    physics=PhysicsConfig(),
+)
 
 
 def test_metrics_equal_hand_computed_values():
-    m = episode_metrics(called_stop=[True, True, False, True], final_dist_m=[0.0, 0.0, 0.0, 2.5],
-                        shortest_m=[4.0, 3.0, 5.0, 6.0], travelled_m=[8.0, 2.9, 7.0, 9.0])
+    m = episode_metrics(
+        called_stop=[True, True, False, True],
+        final_dist_m=[0.0, 0.0, 0.0, 2.5],
+        shortest_m=[4.0, 3.0, 5.0, 6.0],
+        travelled_m=[8.0, 2.9, 7.0, 9.0],
+    )
     np.testing.assert_array_equal(m.success, [True, True, False, False])
     # SPL: 4/8, 3/max(2.9, 3) = 1, not stopped -> 0, failed -> 0.
     np.testing.assert_allclose(m.spl, [0.5, 1.0, 0.0, 0.0])
@@ -57,8 +64,9 @@ def test_oracle_succeeds_on_nearly_all_tiny_episodes(tiny_val):
     run = make_rollout(sim, policy, max_steps=160)
     out = run(scenes, starts, _clean(len(episodes)), OracleInputs(fields, starts), jax.random.key(0))
     final = np.asarray(jax.vmap(lambda f, p: field_at(f, p, t.origin_xy, t.cell_size_m))(fields, out.final.pose[:, :2]))
-    m = episode_metrics(np.asarray(out.stopped), final, [e.geodesic_distance_m for e in episodes],
-                        np.asarray(out.travelled_m))
+    m = episode_metrics(
+        np.asarray(out.stopped), final, [e.geodesic_distance_m for e in episodes], np.asarray(out.travelled_m)
+    )
     assert m.success.mean() >= 0.9, (m.success, final)
     assert m.spl[m.success].mean() > 0.6
     # Travelled distance is the sum of the recorded steps.

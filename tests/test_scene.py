@@ -185,8 +185,7 @@ def test_episode_json_round_trip(tiny_split, tmp_path):
     assert loaded == episodes
     assert cfg == TINY.house
     row = raw["episodes"][0]
-    for key in ("episode_id", "scene_id", "start_position", "start_rotation", "object_category",
-                "info", "goals"):
+    for key in ("episode_id", "scene_id", "start_position", "start_rotation", "object_category", "info", "goals"):
         assert key in row
     assert row["goals"] and all(g["object_category"] == row["object_category"] for g in row["goals"])
     # Habitat frame: y up, quaternion of unit norm.

@@ -39,9 +39,9 @@ def _room(extra=()):
     """A 6 x 6 m room centred on the origin (walls 0.1 m thick) plus boxes."""
     w, hz = 3.0, 1.25
     boxes = [
-        ((w + 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, WALL_MAT, 1),   # east, face x = 3
+        ((w + 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, WALL_MAT, 1),  # east, face x = 3
         ((-w - 0.05, 0, hz), (0.05, w, hz), 0.0, V.wall_id, WALL_MAT, 2),  # west
-        ((0, w + 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, WALL_MAT, 3),   # north
+        ((0, w + 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, WALL_MAT, 3),  # north
         ((0, -w - 0.05, hz), (w, 0.05, hz), 0.0, V.wall_id, WALL_MAT, 4),  # south
         ((0, 0, -0.025), (w, w, 0.025), 0.0, V.floor_id, WALL_MAT, 5),
         ((0, 0, 2.525), (w, w, 0.025), 0.0, V.ceiling_id, WALL_MAT, 6),
@@ -134,8 +134,11 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
 
         return final
 
-    converged = runner(make_sim(dataclasses.replace(CFG, physics=dataclasses.replace(
-        CFG.physics, solver_iterations=100, ls_iterations=50))))
+    converged = runner(
+        make_sim(
+            dataclasses.replace(CFG, physics=dataclasses.replace(CFG.physics, solver_iterations=100, ls_iterations=50))
+        )
+    )
     ref, touched = converged()
     assert touched > 60  # the batch spends much of its time in contact
     own = np.abs(runner(make_sim(CFG))()[0] - ref).mean()
@@ -188,8 +191,11 @@ def test_panorama_view_k_looks_at_heading_30k(sim, offset_deg):
 
 def test_batched_equals_single(sim):
     s, reset, step, observe = sim
-    extra = [[((1.0, 1.0, 0.4), (0.3, 0.2, 0.4), 0.3, V.class_id("table"), WALL_MAT, 9)],
-             [((-1.0, 0.5, 0.4), (0.5, 0.2, 0.4), 1.0, V.class_id("sofa"), WALL_MAT, 9)], []]
+    extra = [
+        [((1.0, 1.0, 0.4), (0.3, 0.2, 0.4), 0.3, V.class_id("table"), WALL_MAT, 9)],
+        [((-1.0, 0.5, 0.4), (0.5, 0.2, 0.4), 1.0, V.class_id("sofa"), WALL_MAT, 9)],
+        [],
+    ]
     arrays = [_room(e) for e in extra]
     scenes = load_scenes(arrays, CFG)
     poses = jnp.array([[0.0, 0.0, 0.7], [0.5, 0.0, 2.0], [2.5, 2.5, 0.8]])
@@ -230,9 +236,11 @@ def test_actuation_noise_statistics():
     keys = jax.random.split(jax.random.key(0), n)
     sample = jax.jit(jax.vmap(actuation_noise, in_axes=(0, None, None)))
     cfg = ACTUATION_NOISE
-    for action, model, sign in ((ACTIONS.move_forward, cfg.forward, 1.0),
-                                (ACTIONS.turn_left, cfg.turn, 1.0),
-                                (ACTIONS.turn_right, cfg.turn, -1.0)):
+    for action, model, sign in (
+        (ACTIONS.move_forward, cfg.forward, 1.0),
+        (ACTIONS.turn_left, cfg.turn, 1.0),
+        (ACTIONS.turn_right, cfg.turn, -1.0),
+    ):
         trans, rot = map(np.asarray, sample(keys, jnp.int32(action), jnp.float32(1.0)))
         for axis in range(2):
             m, v = _truncnorm_moments(model.trans_mean_m[axis], model.trans_var_m2[axis])
@@ -262,8 +270,9 @@ def test_noisy_forward_through_physics_matches_the_model(sim):
     fwd = np.asarray(st.pose[:, 0])
     assert abs(fwd.mean() - (0.25 + m)) < 4 * math.sqrt(v / n)
     # Each environment moved exactly what its own key's noise says.
-    expected = np.asarray(jax.vmap(actuation_noise, in_axes=(0, None, None))(
-        keys, jnp.int32(ACTIONS.move_forward), jnp.float32(1.0))[0])
+    expected = np.asarray(
+        jax.vmap(actuation_noise, in_axes=(0, None, None))(keys, jnp.int32(ACTIONS.move_forward), jnp.float32(1.0))[0]
+    )
     np.testing.assert_allclose(fwd, 0.25 + expected[:, 0], atol=2e-3)
 
 

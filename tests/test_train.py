@@ -33,8 +33,16 @@ def stores():
 
 
 def _cfg(steps, **model):
-    m = OVGNetConfig(visual_dim=12 * TABLE.dim, psi_dim=12, mu_dim=3 + TABLE.dim, num_layers=2, width=64,
-                     head_width=32, out_hidden=32, **model)
+    m = OVGNetConfig(
+        visual_dim=12 * TABLE.dim,
+        psi_dim=12,
+        mu_dim=3 + TABLE.dim,
+        num_layers=2,
+        width=64,
+        head_width=32,
+        out_hidden=32,
+        **model,
+    )
     return TrainConfig(model=m, batch_size=32, total_steps=steps)
 
 
@@ -74,8 +82,16 @@ def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(sto
     from ovgjax.train.loop import fit
 
     hyper = Hyper.default()._replace(learning_rate=jnp.float32(3e-4))  # the paper's alpha = 1, beta = 100
-    _, summary = fit(_cfg(200), hyper, to_device(stores["train"]), GOALS, tmp_path, chunk_steps=100,
-                     val_store=to_device(stores["val"]), quiet=True)
+    _, summary = fit(
+        _cfg(200),
+        hyper,
+        to_device(stores["train"]),
+        GOALS,
+        tmp_path,
+        chunk_steps=100,
+        val_store=to_device(stores["val"]),
+        quiet=True,
+    )
     val = summary["val"]
     assert val["snapshots"] > 20
     # Baselines on the same validation snapshots: the constant fitted to the
@@ -150,8 +166,15 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
     # A NaN learning rate: the run stops, the checkpoint on disk is the last good one.
     before = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
     longer = TrainConfig(model=cfg.model, batch_size=cfg.batch_size, total_steps=50)
-    state, summary = fit(longer, hyper._replace(learning_rate=jnp.float32(jnp.nan)), train, GOALS,
-                         tmp_path / "full", chunk_steps=10, quiet=True)
+    state, summary = fit(
+        longer,
+        hyper._replace(learning_rate=jnp.float32(jnp.nan)),
+        train,
+        GOALS,
+        tmp_path / "full",
+        chunk_steps=10,
+        quiet=True,
+    )
     assert "non-finite" in summary["stopped"] and int(state.step) == 30
     after = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
     for a, b in zip(jax.tree_util.tree_leaves(before.params), jax.tree_util.tree_leaves(after.params)):

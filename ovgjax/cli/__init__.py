@@ -1,16 +1,16 @@
 """The ``ovgjax`` command.
 
-    ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
-    ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
-    ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
-    ovgjax generate ovgs --preset P      OVGs of the oracle and exploring agents, stored as shards
-    ovgjax train --data DIR              OVGNet on a stored OVG data set
-    ovgjax sweep --data DIR              lr x beta x seed grid in one compiled program
-    ovgjax view house --seed S           top-down PNG and rerun recording of a house
-    ovgjax view episode --seed S         image strip of the simulated sensors
-    ovgjax view ovg --seed S             an OVG along an oracle path over the house map
-    ovgjax build text-table | commonsense FILES   rebuild a table in data/
-    ovgjax demo                          the main job on the embedded defaults
+ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
+ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
+ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
+ovgjax generate ovgs --preset P      OVGs of the oracle and exploring agents, stored as shards
+ovgjax train --data DIR              OVGNet on a stored OVG data set
+ovgjax sweep --data DIR              lr x beta x seed grid in one compiled program
+ovgjax view house --seed S           top-down PNG and rerun recording of a house
+ovgjax view episode --seed S         image strip of the simulated sensors
+ovgjax view ovg --seed S             an OVG along an oracle path over the house map
+ovgjax build text-table | commonsense FILES   rebuild a table in data/
+ovgjax demo                          the main job on the embedded defaults
 """
 
 from __future__ import annotations
@@ -22,8 +22,7 @@ import sys
 from pathlib import Path
 
 _EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
-_BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py", "eval": "bench_eval.py",
-            "train": "bench_train.py"}
+_BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py", "eval": "bench_eval.py", "train": "bench_train.py"}
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {
     ("generate", "episodes"): "ovgjax.cli.scene:generate_episodes",
@@ -59,7 +58,11 @@ def _demo(argv: list[str]) -> None:
     and OVG-Nav against the random-subgoal baseline on unseen validation
     houses (table, JSON, an episode picture and a rerun recording), all
     under ``--out``."""
-    parser = argparse.ArgumentParser(prog="ovgjax demo", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=_demo.__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="ovgjax demo",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=_demo.__doc__.split("\n\n")[0],
+    )
     parser.add_argument("--out", default="results", help="output folder (default: results)")
     args = parser.parse_args(argv)
     from ovgjax.cli.dataset import generate_ovgs
@@ -73,21 +76,74 @@ def _demo(argv: list[str]) -> None:
     print("== a validation house", flush=True)
     view_house(["--seed", "1000000", "--max-rooms", "5", "--out", str(out / "view")])
     print("== OVGs along shortest paths and from the agent's own exploration (tiny preset, small cameras)", flush=True)
-    generate_ovgs(["--preset", "tiny", "--small-cameras", "--policy", "oracle:0.5,random:0.5", "--max-steps", "150",
-                   "--out", str(out / "ovgs" / "tiny")])
+    generate_ovgs(
+        [
+            "--preset",
+            "tiny",
+            "--small-cameras",
+            "--policy",
+            "oracle:0.5,random:0.5",
+            "--max-steps",
+            "150",
+            "--out",
+            str(out / "ovgs" / "tiny"),
+        ]
+    )
     print("== OVGNet, briefly (validated on unseen houses)", flush=True)
-    train(["--data", str(out / "ovgs" / "tiny"), "--out", str(out / "train" / "tiny"), "--steps", "200",
-           "--chunk", "100", "--batch", "32", "--layers", "2", "--width", "64", "--lr", "3e-4", "--beta", "10"])
+    train(
+        [
+            "--data",
+            str(out / "ovgs" / "tiny"),
+            "--out",
+            str(out / "train" / "tiny"),
+            "--steps",
+            "200",
+            "--chunk",
+            "100",
+            "--batch",
+            "32",
+            "--layers",
+            "2",
+            "--width",
+            "64",
+            "--lr",
+            "3e-4",
+            "--beta",
+            "10",
+        ]
+    )
     print("== OVG-Nav and the random-subgoal baseline on the unseen validation houses", flush=True)
-    evaluate_command(["--preset", "tiny", "--agents", "ovgnav,random", "--model", str(out / "train" / "tiny"),
-                      "--small-cameras", "--batch", "16", "--max-nodes", "64", "--max-steps", "300",
-                      "--record", "1", "--record-agents", "ovgnav",
-                      "--out", str(out / "eval" / "tiny")])
+    evaluate_command(
+        [
+            "--preset",
+            "tiny",
+            "--agents",
+            "ovgnav,random",
+            "--model",
+            str(out / "train" / "tiny"),
+            "--small-cameras",
+            "--batch",
+            "16",
+            "--max-nodes",
+            "64",
+            "--max-steps",
+            "300",
+            "--record",
+            "1",
+            "--record-agents",
+            "ovgnav",
+            "--out",
+            str(out / "eval" / "tiny"),
+        ]
+    )
 
 
 def _build_commonsense(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(prog="ovgjax build commonsense", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                     description="Commonsense table from ATOMIC-2020 / ConceptNet TSV files.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax build commonsense",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Commonsense table from ATOMIC-2020 / ConceptNet TSV files.",
+    )
     parser.add_argument("files", nargs="+", help="tab-separated knowledge-base files")
     parser.add_argument("--out", default="data/commonsense.json")
     parser.add_argument("--top-k", type=int, default=6)
@@ -123,8 +179,11 @@ def _compilation_cache() -> None:
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     _compilation_cache()
-    parser = argparse.ArgumentParser(prog="ovgjax", description=__doc__.split("\n")[0],
-                                     epilog="Each command's own flags: ovgjax COMMAND [WHAT] --help.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax",
+        description=__doc__.split("\n")[0],
+        epilog="Each command's own flags: ovgjax COMMAND [WHAT] --help.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     # add_help=False: a command's --help reaches the command's own parser,
     # which lists its flags (the group parsers print their choices).
@@ -153,8 +212,9 @@ def main(argv: list[str] | None = None) -> None:
     if key == ("build", "commonsense"):
         _build_commonsense(rest)
     elif key == ("build", "text-table"):
-        text = argparse.ArgumentParser(prog="ovgjax build text-table",
-                                       description="Rebuild data/text_embeddings.npz with the packaged MiniLM.")
+        text = argparse.ArgumentParser(
+            prog="ovgjax build text-table", description="Rebuild data/text_embeddings.npz with the packaged MiniLM."
+        )
         text.add_argument("out", nargs="?", default=None, help="file to write (default: the shipped table)")
         from ovgjax.perception.text import build_text_table
 

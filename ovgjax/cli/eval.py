@@ -13,30 +13,48 @@ from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders,
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, run_episodes, summarise
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
-from ovgjax.rollout import field_shape, fit_boxes
 from ovgjax.progress import Progress
+from ovgjax.rollout import field_shape, fit_boxes
 from ovgjax.scene.episodes import PRESETS, generate_split, interleave
 
+
 def evaluate_command(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax eval", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0].strip("`"))
+    parser = argparse.ArgumentParser(
+        prog="ovgjax eval",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0].strip("`"),
+    )
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--split", default="val", choices=("train", "val"))
     parser.add_argument("--agents", default="ovgnav,random", help=f"comma-separated, of {', '.join(AGENTS)}")
-    parser.add_argument("--model", default="results/train/tiny",
-                        help="OVGNet folder (ovgjax train --out); comma-separated folders (training seeds) are "
-                             "pooled, episode e run with model e mod k")
+    parser.add_argument(
+        "--model",
+        default="results/train/tiny",
+        help="OVGNet folder (ovgjax train --out); comma-separated folders (training seeds) are "
+        "pooled, episode e run with model e mod k",
+    )
     parser.add_argument("--model-commonsense-only", default=None, help="OVGNet trained with --no-visual (or several)")
     parser.add_argument("--model-visual-only", default=None, help="OVGNet trained with --no-commonsense (or several)")
-    parser.add_argument("--variant", action="append", default=[], metavar="NAME=MODELS",
-                        help="one more OVG-Nav agent called NAME with its own OVGNet folder(s), run on the same "
-                             "episodes in the same program (repeatable), e.g. a model option compared on online NRS")
-    parser.add_argument("--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)")
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME=MODELS",
+        help="one more OVG-Nav agent called NAME with its own OVGNet folder(s), run on the same "
+        "episodes in the same program (repeatable), e.g. a model option compared on online NRS",
+    )
+    parser.add_argument(
+        "--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)"
+    )
     parser.add_argument("--max-episodes", type=int, default=None)
     parser.add_argument("--max-steps", type=int, default=None, help="default: the preset's (500)")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
-    parser.add_argument("--front-candidates-only", action="store_true",
-                        help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions")
+    parser.add_argument(
+        "--front-candidates-only",
+        action="store_true",
+        help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
+    )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
     parser.add_argument("--record", type=int, default=0, help="write a rerun recording of the first N episodes")
     parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
@@ -55,19 +73,28 @@ def evaluate_command(argv: list[str]) -> dict:
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if any(s not in ("clean", "noisy") for s in settings):
         parser.error(f"--settings takes clean and/or noisy, got {args.settings!r}")
-    models = {"ovgnav": args.model, "commonsense-only": args.model_commonsense_only,
-              "visual-only": args.model_visual_only, **variants}
+    models = {
+        "ovgnav": args.model,
+        "commonsense-only": args.model_commonsense_only,
+        "visual-only": args.model_visual_only,
+        **variants,
+    }
     for agent in agents:  # every model is found before anything is built or compiled
         for folder in model_folders(models, agent):
             if agent in ("random", "oracle", "frontier"):
                 continue
-            flag = {"ovgnav": "--model", "commonsense-only": "--model-commonsense-only",
-                    "visual-only": "--model-visual-only"}.get(agent, f"--variant {agent}=...")
+            flag = {
+                "ovgnav": "--model",
+                "commonsense-only": "--model-commonsense-only",
+                "visual-only": "--model-visual-only",
+            }.get(agent, f"--variant {agent}=...")
             if folder is None:
                 parser.error(f"agent {agent!r} needs a trained model: pass {flag} (ovgjax train --out)")
             if not (Path(folder) / "model.json").is_file():
-                parser.error(f"agent {agent!r}: {Path(folder) / 'model.json'} is missing (train a model with "
-                             f"`ovgjax train --out {folder}` first, or pass another folder with {flag})")
+                parser.error(
+                    f"agent {agent!r}: {Path(folder) / 'model.json'} is missing (train a model with "
+                    f"`ovgjax train --out {folder}` first, or pass another folder with {flag})"
+                )
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
     from ovgjax.sim.env import sim_config
 
@@ -89,18 +116,30 @@ def evaluate_command(argv: list[str]) -> dict:
         # Written after every batch, so a run cut short keeps what it measured.
         report = markdown_report(summaries)
         so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
-        header = (f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
-                  f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n")
+        header = (
+            f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
+            f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n"
+        )
         if so_far:
             done = "; ".join(f"{k}: the first {v} of {n} episodes" for k, v in so_far.items())
-            header += (f"Incomplete (still running or cut short): {done} "
-                       "(the same episodes for every agent of a program).\n\n")
+            header += (
+                f"Incomplete (still running or cut short): {done} (the same episodes for every agent of a program).\n\n"
+            )
         if final:
             print(header + report)
         (out / "report.md").write_text(header + report + "\n")
-        doc = {"preset": args.preset, "split": args.split, "episodes": [e.episode_id for e in episodes],
-               "max_steps": max_steps, "settings": settings, "agents": agents, "summaries": summaries,
-               "timings": timings, "incomplete": so_far, "args": vars(args)}
+        doc = {
+            "preset": args.preset,
+            "split": args.split,
+            "episodes": [e.episode_id for e in episodes],
+            "max_steps": max_steps,
+            "settings": settings,
+            "agents": agents,
+            "summaries": summaries,
+            "timings": timings,
+            "incomplete": so_far,
+            "args": vars(args),
+        }
         (out / "eval.json").write_text(json.dumps(doc, indent=1, default=float))
         return doc
 
@@ -111,7 +150,9 @@ def evaluate_command(argv: list[str]) -> dict:
             if len(folders) > 1:  # each training seed's own episodes, for the spread
                 summaries[name]["per_model"] = [
                     {"model": f, **summarise({k: v[j :: len(folders)] for k, v in own.items()})["overall"]}
-                    for j, f in enumerate(folders) if j < len(own["called_stop"])]
+                    for j, f in enumerate(folders)
+                    if j < len(own["called_stop"])
+                ]
 
     for setting in settings:
         noise = 1.0 if setting == "noisy" else 0.0
@@ -134,35 +175,77 @@ def evaluate_command(argv: list[str]) -> dict:
                     keep_agents(res, names, group, done)
                     write_report(final=False)
 
-            res = run_episodes(jobs, houses, cfg, make_policy, make_inputs, max_steps, batch,
-                               noise=noise, seed=args.seed, pose_estimator=estimator,
-                               keep=None if group == ["frontier"] else keep_ovg_agent,
-                               progress=lambda d, t: bar.update(d), shape=shape, each_batch=each_batch)
+            res = run_episodes(
+                jobs,
+                houses,
+                cfg,
+                make_policy,
+                make_inputs,
+                max_steps,
+                batch,
+                noise=noise,
+                seed=args.seed,
+                pose_estimator=estimator,
+                keep=None if group == ["frontier"] else keep_ovg_agent,
+                progress=lambda d, t: bar.update(d),
+                shape=shape,
+                each_batch=each_batch,
+            )
             bar.close()
             dt = time.perf_counter() - t0
             steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum())
-            timing = {"seconds": dt, "env_steps": steps, "env_steps_per_s": steps / dt, "batch": batch,
-                      "program": names}
+            timing = {
+                "seconds": dt,
+                "env_steps": steps,
+                "env_steps_per_s": steps / dt,
+                "batch": batch,
+                "program": names,
+            }
             if vo_stats is not None:
                 timing["visual_odometry"] = dict(vo_stats)
-                print(f"  visual odometry: {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
-                      f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action")
-            print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}",
-                  flush=True)
+                print(
+                    f"  visual odometry: {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
+                    f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action"
+                )
+            print(
+                f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}",
+                flush=True,
+            )
             keep_agents(res, names, group, n)
             for agent, name in zip(group, names):
                 timings[name] = timing
                 if args.record and agent != "frontier" and agent in recorded:
                     one = make_agents([agent], cfg, table, spec, models)
-                    written = record(episodes[: args.record], houses, cfg, *one, max_steps, noise,
-                                     args.seed, setting, out / "recordings", f"{agent}-{setting}")
+                    written = record(
+                        episodes[: args.record],
+                        houses,
+                        cfg,
+                        *one,
+                        max_steps,
+                        noise,
+                        args.seed,
+                        setting,
+                        out / "recordings",
+                        f"{agent}-{setting}",
+                    )
                     print("  wrote " + ", ".join(str(p) for p in written))
             write_report(final=False)
     return write_report()
 
 
-def record(episodes, houses, cfg, make_policy, make_inputs, max_steps: int, noise: float, seed: int, setting: str,
-           folder: Path, name: str) -> list[Path]:
+def record(
+    episodes,
+    houses,
+    cfg,
+    make_policy,
+    make_inputs,
+    max_steps: int,
+    noise: float,
+    seed: int,
+    setting: str,
+    folder: Path,
+    name: str,
+) -> list[Path]:
     """The recorded configuration of the rollout: the same episodes (and
     seed) again, alone in their batch, keeping every step's images and
     decisions (an agent's random draws may differ from its scored run's)."""
@@ -173,6 +256,18 @@ def record(episodes, houses, cfg, make_policy, make_inputs, max_steps: int, nois
         from ovgjax.nav.odometry import make_visual_odometry
 
         estimator, _ = make_visual_odometry(cfg.camera)
-    res = run_episodes(episodes, houses, cfg, make_policy, make_inputs, max_steps, len(episodes), noise=noise,
-                       seed=seed, pose_estimator=estimator, keep=keep_recording, trace=nav_trace)
+    res = run_episodes(
+        episodes,
+        houses,
+        cfg,
+        make_policy,
+        make_inputs,
+        max_steps,
+        len(episodes),
+        noise=noise,
+        seed=seed,
+        pose_estimator=estimator,
+        keep=keep_recording,
+        trace=nav_trace,
+    )
     return record_episodes(folder, episodes, houses, res, name)

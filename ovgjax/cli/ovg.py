@@ -15,8 +15,11 @@ from ovgjax.viz.ovg import COLOURS_BGR, build_along_oracle, draw_ovg, node_roles
 
 
 def view_ovg(argv: list[str]) -> Path:
-    parser = argparse.ArgumentParser(prog="ovgjax view ovg", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                     description="An OVG grown along an oracle path, drawn over the house map.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax view ovg",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="An OVG grown along an oracle path, drawn over the house map.",
+    )
     parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--max-rooms", type=int, default=5)
@@ -31,9 +34,11 @@ def view_ovg(argv: list[str]) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"ovg_{args.seed}.png"
     cv2.imwrite(str(png), img)
-    print(f"goal {GOAL_CATEGORIES[ep.goal_category]}: {int(ovg.count)} nodes "
-          f"({int(np.asarray(ovg.visited).sum())} visited), {int((np.asarray(ovg.edges) > 0).sum()) // 2} edges, "
-          f"overflow {int(ovg.overflow)}; wrote {png}")
+    print(
+        f"goal {GOAL_CATEGORIES[ep.goal_category]}: {int(ovg.count)} nodes "
+        f"({int(np.asarray(ovg.visited).sum())} visited), {int((np.asarray(ovg.edges) > 0).sum()) // 2} edges, "
+        f"overflow {int(ovg.overflow)}; wrote {png}"
+    )
     if not args.no_rrd:
         import rerun as rr
 
@@ -47,13 +52,24 @@ def view_ovg(argv: list[str]) -> Path:
         world = np.asarray(graph.start_frame_to_world(ovg.pos[:n], jnp.asarray(start)))
         roles = node_roles(ovg, values)
         rgb = {k: v[::-1] for k, v in COLOURS_BGR.items()}
-        rec.log("ovg/nodes", rr.Points3D(np.c_[world, np.full(n, 0.3)], colors=[rgb[r] for r in roles],
-                                         radii=0.12, labels=[f"{values[i]:.2f}" for i in range(n)]), static=True)
+        rec.log(
+            "ovg/nodes",
+            rr.Points3D(
+                np.c_[world, np.full(n, 0.3)],
+                colors=[rgb[r] for r in roles],
+                radii=0.12,
+                labels=[f"{values[i]:.2f}" for i in range(n)],
+            ),
+            static=True,
+        )
         e = np.asarray(ovg.edges)[:n, :n]
         strips = [[[*world[i], 0.3], [*world[j], 0.3]] for i, j in zip(*np.nonzero(np.triu(e)))]
         rec.log("ovg/edges", rr.LineStrips3D(strips, colors=[(90, 90, 90)]), static=True)
-        rec.log("ovg/trajectory", rr.LineStrips3D([np.c_[traj[:, :2], np.full(len(traj), 0.05)]],
-                                                  colors=[(160, 60, 120)]), static=True)
+        rec.log(
+            "ovg/trajectory",
+            rr.LineStrips3D([np.c_[traj[:, :2], np.full(len(traj), 0.05)]], colors=[(160, 60, 120)]),
+            static=True,
+        )
         rec.flush()
         print(f"wrote {path}")
     return png

@@ -18,8 +18,11 @@ from ovgjax.scene.house import HouseConfig, generate_house
 
 
 def generate_episodes(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax generate episodes", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                     description="Generate the houses and ObjectNav episodes of a preset.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax generate episodes",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Generate the houses and ObjectNav episodes of a preset.",
+    )
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--out", default=None, help="folder (default results/episodes/<preset>)")
     args = parser.parse_args(argv)
@@ -36,18 +39,25 @@ def generate_episodes(argv: list[str]) -> dict:
         stats.update(episodes=len(episodes), per_category=dict(sorted(per_cat.items())), file=str(path))
         report["splits"][split] = stats
         print(f"{split}: {stats['houses']} houses, {len(episodes)} episodes -> {path}")
-        print(f"  {stats['houses_per_s']:.2f} houses/s generated+rasterised, "
-              f"{stats['houses_per_s_with_fields']:.2f} houses/s with oracle geodesic fields")
-    rows = [[c, report["splits"]["train"]["per_category"].get(c, 0),
-             report["splits"]["val"]["per_category"].get(c, 0)] for c in GOAL_CATEGORIES]
+        print(
+            f"  {stats['houses_per_s']:.2f} houses/s generated+rasterised, "
+            f"{stats['houses_per_s_with_fields']:.2f} houses/s with oracle geodesic fields"
+        )
+    rows = [
+        [c, report["splits"]["train"]["per_category"].get(c, 0), report["splits"]["val"]["per_category"].get(c, 0)]
+        for c in GOAL_CATEGORIES
+    ]
     print(markdown_table(["category", "train episodes", "val episodes"], rows))
     (out / "report.json").write_text(json.dumps(report, indent=1))
     return report
 
 
 def view_house(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(prog="ovgjax view house", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                     description="Top-down PNG and rerun recording of one house.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax view house",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Top-down PNG and rerun recording of one house.",
+    )
     parser.add_argument("--seed", type=int, required=True)
     parser.add_argument("--out", default="results/view", help="output folder")
     parser.add_argument("--min-rooms", type=int, default=HouseConfig.min_rooms)

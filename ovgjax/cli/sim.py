@@ -11,16 +11,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import GOAL_CATEGORIES
-from ovgjax.rollout import make_rollout
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
+from ovgjax.rollout import make_rollout
 from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes, scene_arrays
 from ovgjax.sim import SimConfig, SimParams, load_scenes, make_sim
 from ovgjax.viz.sensors import episode_strip
 
 
 def view_episode(argv: list[str]) -> Path:
-    parser = argparse.ArgumentParser(prog="ovgjax view episode", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                     description="Image strip of an agent following the oracle field.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax view episode",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Image strip of an agent following the oracle field.",
+    )
     parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
     parser.add_argument("--steps", type=int, default=6)
     parser.add_argument("--noise", type=float, default=0.0, help="actuation and depth noise multiplier")
@@ -54,6 +57,8 @@ def view_episode(argv: list[str]) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"episode_{args.seed}.png"
     cv2.imwrite(str(path), img)
-    print(f"house {args.seed}, goal {GOAL_CATEGORIES[ep.goal_category]}, "
-          f"{ep.geodesic_distance_m:.1f} m away; wrote {path}")
+    print(
+        f"house {args.seed}, goal {GOAL_CATEGORIES[ep.goal_category]}, "
+        f"{ep.geodesic_distance_m:.1f} m away; wrote {path}"
+    )
     return path

@@ -31,8 +31,10 @@ def _load_data(data: Path, prog: str):
         raise SystemExit(f"{prog}: {err}") from err
     table = text_table()
     if manifest["config"]["text_table_dim"] != table.dim:
-        raise SystemExit(f"{prog}: {data} was built with {manifest['config']['text_table_dim']}-d text "
-                         f"embeddings, the table has {table.dim}")
+        raise SystemExit(
+            f"{prog}: {data} was built with {manifest['config']['text_table_dim']}-d text "
+            f"embeddings, the table has {table.dim}"
+        )
     return train_store, val_store, table
 
 
@@ -42,13 +44,21 @@ def _variant_name(args) -> str:
 
 
 def train(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(prog="ovgjax train", formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0].strip("`"))
+    parser = argparse.ArgumentParser(
+        prog="ovgjax train",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0].strip("`"),
+    )
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
     parser.add_argument("--out", default=None, help="run folder (default results/train/<data name>)")
     parser.add_argument("--steps", type=int, default=600)
-    parser.add_argument("--epochs", type=float, default=None,
-                        help=f"train this many passes over the training snapshots instead of --steps (the paper: "
-                             f"{TRAINING.epochs}); the learning rate drops x{TRAINING.lr_decay} at 1/3 and 2/3")
+    parser.add_argument(
+        "--epochs",
+        type=float,
+        default=None,
+        help=f"train this many passes over the training snapshots instead of --steps (the paper: "
+        f"{TRAINING.epochs}); the learning rate drops x{TRAINING.lr_decay} at 1/3 and 2/3",
+    )
     parser.add_argument("--chunk", type=int, default=100, help="steps per jitted chunk (a log line each)")
     parser.add_argument("--batch", type=int, default=TRAINING.batch_size)
     parser.add_argument("--lr", type=float, default=TRAINING.learning_rate)
@@ -64,23 +74,39 @@ def train(argv: list[str]) -> dict:
     parser.add_argument("--dropout", type=float, default=OVGNetConfig.dropout, help="output FCN dropout in training")
     parser.add_argument("--residual", action="store_true", help="residual GCN layers")
     parser.add_argument("--norm", default=OVGNetConfig.norm, choices=("none", "layer"), help="per-layer normalisation")
-    parser.add_argument("--edge-weight", default=OVGNetConfig.edge_weight, choices=("symmetric", "sigmoid_plus_i"),
-                        help="GCN edge weights: symmetric normalisation, or the reference code's sigmoid(1/d) + I")
-    parser.add_argument("--reference-model", action="store_true",
-                        help="the reference code's larger OVGNet: residual, layer norm, 3-layer 512-wide per-hop "
-                             "FCNs, a 4-layer output FCN with dropout 0.5, sigmoid(1/d) + I, neighbour detached")
-    parser.add_argument("--stop-neighbour", action="store_true",
-                        help="no gradient through the neighbour's prediction in the adjacency loss")
-    parser.add_argument("--keep-unlabelled", action="store_true",
-                        help="also fit nodes whose value fell back to 0 (no navigable cell near them)")
+    parser.add_argument(
+        "--edge-weight",
+        default=OVGNetConfig.edge_weight,
+        choices=("symmetric", "sigmoid_plus_i"),
+        help="GCN edge weights: symmetric normalisation, or the reference code's sigmoid(1/d) + I",
+    )
+    parser.add_argument(
+        "--reference-model",
+        action="store_true",
+        help="the reference code's larger OVGNet: residual, layer norm, 3-layer 512-wide per-hop "
+        "FCNs, a 4-layer output FCN with dropout 0.5, sigmoid(1/d) + I, neighbour detached",
+    )
+    parser.add_argument(
+        "--stop-neighbour",
+        action="store_true",
+        help="no gradient through the neighbour's prediction in the adjacency loss",
+    )
+    parser.add_argument(
+        "--keep-unlabelled",
+        action="store_true",
+        help="also fit nodes whose value fell back to 0 (no navigable cell near them)",
+    )
     parser.add_argument("--no-commonsense", action="store_true", help="train without psi (Table II)")
     parser.add_argument("--no-visual", action="store_true", help="train without phi")
     parser.add_argument("--bf16", action="store_true", help="bf16 compute, f32 parameters and loss")
     parser.add_argument("--devices", default="1", help="'all' for data parallelism over local devices")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--seeds", default=None,
-                        help="comma-separated seeds trained side by side in one compiled program (jax.vmap), "
-                             "each model in OUT/seed-S (pass the folder OUT to `ovgjax eval --model` to pool them)")
+    parser.add_argument(
+        "--seeds",
+        default=None,
+        help="comma-separated seeds trained side by side in one compiled program (jax.vmap), "
+        "each model in OUT/seed-S (pass the folder OUT to `ovgjax eval --model` to pool them)",
+    )
     args = parser.parse_args(argv)
     seeds = None
     if args.seeds is not None:
@@ -115,27 +141,60 @@ def train(argv: list[str]) -> dict:
     train_store, val_store, table = _load_data(data, "ovgjax train")
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
-    model = model_config(train_store, table, args.layers, args.width, use_commonsense=not args.no_commonsense,
-                          use_visual=not args.no_visual, compute_dtype="bfloat16" if args.bf16 else "float32",
-                          head_width=args.head_width, head_depth=args.head_depth, out_hidden=args.out_hidden,
-                          out_depth=args.out_depth, dropout=args.dropout, residual=args.residual, norm=args.norm,
-                          edge_weight=args.edge_weight)
-    cfg = TrainConfig(model=model, batch_size=args.batch, total_steps=args.steps,
-                      keep_unlabelled=args.keep_unlabelled, stop_neighbour=args.stop_neighbour)
-    hyper = Hyper(jnp.float32(args.lr), jnp.float32(args.weight_decay), jnp.float32(args.alpha),
-                  jnp.float32(args.beta))
+    model = model_config(
+        train_store,
+        table,
+        args.layers,
+        args.width,
+        use_commonsense=not args.no_commonsense,
+        use_visual=not args.no_visual,
+        compute_dtype="bfloat16" if args.bf16 else "float32",
+        head_width=args.head_width,
+        head_depth=args.head_depth,
+        out_hidden=args.out_hidden,
+        out_depth=args.out_depth,
+        dropout=args.dropout,
+        residual=args.residual,
+        norm=args.norm,
+        edge_weight=args.edge_weight,
+    )
+    cfg = TrainConfig(
+        model=model,
+        batch_size=args.batch,
+        total_steps=args.steps,
+        keep_unlabelled=args.keep_unlabelled,
+        stop_neighbour=args.stop_neighbour,
+    )
+    hyper = Hyper(jnp.float32(args.lr), jnp.float32(args.weight_decay), jnp.float32(args.alpha), jnp.float32(args.beta))
     mesh = data_mesh() if args.devices == "all" and len(jax.local_devices()) > 1 else None
     variant = _variant_name(args)
     out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
-    state, summary = fit(cfg, hyper, to_device(train_store), goal_tables(table), out, chunk_steps=args.chunk,
-                         val_store=to_device(val_store), seed=args.seed if seeds is None else seeds, mesh=mesh)
+    state, summary = fit(
+        cfg,
+        hyper,
+        to_device(train_store),
+        goal_tables(table),
+        out,
+        chunk_steps=args.chunk,
+        val_store=to_device(val_store),
+        seed=args.seed if seeds is None else seeds,
+        mesh=mesh,
+    )
     sizes = dict(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]))
     if seeds is None:
         runs = [(out, state.params, summary)]
     else:
-        runs = [(out / f"seed-{s}", jax.tree_util.tree_map(lambda x, i=i: x[i], state.params),
-                 {"stopped": summary["stopped"], **(summary["runs"][i] if "runs" in summary else {"step": summary["step"]})})
-                for i, s in enumerate(seeds)]
+        runs = [
+            (
+                out / f"seed-{s}",
+                jax.tree_util.tree_map(lambda x, i=i: x[i], state.params),
+                {
+                    "stopped": summary["stopped"],
+                    **(summary["runs"][i] if "runs" in summary else {"step": summary["step"]}),
+                },
+            )
+            for i, s in enumerate(seeds)
+        ]
     for folder, params, part in runs:
         part.update(sizes, args={**vars(args), "seed": part.get("seed", args.seed)})
         (folder / "summary.json").write_text(json.dumps(part, indent=1, default=float))
@@ -150,20 +209,27 @@ def train(argv: list[str]) -> dict:
 def _print_summary(summary: dict, folder: Path) -> None:
     val = summary.get("val", {})
     nan = float("nan")
-    print(f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', nan):.4f}; "
-          f"val loss {val.get('loss', nan):.4f} (a constant: {val.get('const_loss', nan):.4f}), "
-          f"NRS {val.get('nrs', nan):.3f} (random: {val.get('random_nrs', nan):.3f}, best "
-          f"feature-free rule: {val.get('best_rule_nrs', nan):.3f}), "
-          f"ESA {val.get('esa', nan):.3f}, MDT {val.get('mdt_m', nan):.2f} m -> {folder}")
+    print(
+        f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', nan):.4f}; "
+        f"val loss {val.get('loss', nan):.4f} (a constant: {val.get('const_loss', nan):.4f}), "
+        f"NRS {val.get('nrs', nan):.3f} (random: {val.get('random_nrs', nan):.3f}, best "
+        f"feature-free rule: {val.get('best_rule_nrs', nan):.3f}), "
+        f"ESA {val.get('esa', nan):.3f}, MDT {val.get('mdt_m', nan):.2f} m -> {folder}"
+    )
     for source, part in val.get("by_source", {}).items():
-        print(f"  {source} snapshots ({part['snapshots']}): NRS {part['nrs']:.3f} (best feature-free rule "
-              f"{part['best_rule_nrs']:.3f}), ESA {part['esa']:.3f}, MDT {part['mdt_m']:.2f} m")
+        print(
+            f"  {source} snapshots ({part['snapshots']}): NRS {part['nrs']:.3f} (best feature-free rule "
+            f"{part['best_rule_nrs']:.3f}), ESA {part['esa']:.3f}, MDT {part['mdt_m']:.2f} m"
+        )
 
 
 def sweep(argv: list[str]) -> dict:
     """``ovgjax sweep``: a grid of learning rate x beta x seed in one compiled program."""
-    parser = argparse.ArgumentParser(prog="ovgjax sweep", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                     description="Train a grid of configurations at once with jax.vmap.")
+    parser = argparse.ArgumentParser(
+        prog="ovgjax sweep",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Train a grid of configurations at once with jax.vmap.",
+    )
     parser.add_argument("--data", default="results/ovgs/tiny")
     parser.add_argument("--out", default=None, help="default results/sweep/<data name>")
     parser.add_argument("--lr", default="3e-4,1e-3", help="comma-separated learning rates")
@@ -191,8 +257,12 @@ def sweep(argv: list[str]) -> dict:
     goals = goal_tables(table)
     cfg = TrainConfig(model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
     grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
-    hypers = Hyper(jnp.array([g[0] for g in grid], jnp.float32), jnp.full(len(grid), TRAINING.weight_decay),
-                   jnp.full(len(grid), LOSS.alpha), jnp.array([g[1] for g in grid], jnp.float32))
+    hypers = Hyper(
+        jnp.array([g[0] for g in grid], jnp.float32),
+        jnp.full(len(grid), TRAINING.weight_decay),
+        jnp.full(len(grid), LOSS.alpha),
+        jnp.array([g[1] for g in grid], jnp.float32),
+    )
     keys = jax.vmap(jax.random.key)(jnp.array([g[2] for g in grid]))
     states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
     run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.chunk), in_axes=(0, 0, None)))
@@ -212,11 +282,17 @@ def sweep(argv: list[str]) -> dict:
     best = max(rows, key=lambda r: r["nrs"])
     from ovgjax.benchmark import markdown_table
 
-    print(markdown_table(["lr", "beta", "seed", "val loss", "NRS", "ESA", "MDT m"],
-                         [[r["lr"], r["beta"], r["seed"], r["loss"], r["nrs"], r["esa"], r["mdt_m"]] for r in rows]))
-    print(f"best by validation NRS: lr {best['lr']}, beta {best['beta']}, seed {best['seed']} "
-          f"(NRS {best['nrs']:.3f}, val loss {best['loss']:.4f}); on the same snapshots a constant prediction's "
-          f"loss is {best['const_loss']:.4f} and a random choice's NRS {best['random_nrs']:.3f}")
+    print(
+        markdown_table(
+            ["lr", "beta", "seed", "val loss", "NRS", "ESA", "MDT m"],
+            [[r["lr"], r["beta"], r["seed"], r["loss"], r["nrs"], r["esa"], r["mdt_m"]] for r in rows],
+        )
+    )
+    print(
+        f"best by validation NRS: lr {best['lr']}, beta {best['beta']}, seed {best['seed']} "
+        f"(NRS {best['nrs']:.3f}, val loss {best['loss']:.4f}); on the same snapshots a constant prediction's "
+        f"loss is {best['const_loss']:.4f} and a random choice's NRS {best['random_nrs']:.3f}"
+    )
     out = Path(args.out or f"results/sweep/{data.name}")
     out.mkdir(parents=True, exist_ok=True)
     doc = {"configs": rows, "best": best, "steps": args.steps}

@@ -22,7 +22,20 @@ from ovgjax.dataset.snapshots import (
 )
 
 __all__ = [
-    "POLICIES", "Snapshots", "TrajectoryStore", "assign_policies", "candidates",
-    "collecting_policy", "concat", "decision_steps", "fitted_collector", "from_ovgs", "history_size",
-    "make_collector", "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device",
+    "POLICIES",
+    "Snapshots",
+    "TrajectoryStore",
+    "assign_policies",
+    "candidates",
+    "collecting_policy",
+    "concat",
+    "decision_steps",
+    "fitted_collector",
+    "from_ovgs",
+    "history_size",
+    "make_collector",
+    "naive_snapshot_bytes",
+    "nbytes",
+    "snapshot_batch",
+    "to_device",
 ]

@@ -31,7 +31,6 @@ from ovgjax.rollout import Policy, field_shape, fit_boxes, make_rollout, run_bat
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, make_sim
 
-
 POLICIES = ("oracle", "random", "ovgnav")
 """The policies that can collect: the shortest-path oracle, OVG-Nav with
 random values (random subgoals), and OVG-Nav with a trained OVGNet."""
@@ -43,8 +42,9 @@ def history_size(spec: OVGSpec) -> int:
     return spec.history or 8 * spec.max_nodes
 
 
-def collecting_policy(name: str, transform, table: TextTable, cfg: SimConfig, spec: OVGSpec,
-                      value_fn=None) -> tuple[Policy, Callable]:
+def collecting_policy(
+    name: str, transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, value_fn=None
+) -> tuple[Policy, Callable]:
     """(policy, make_inputs(goals int32[B], starts, fields)) of a collecting policy.
 
     ``value_fn`` is OVGNet's (``ovgjax.nav.values.ovgnet_values``), needed by
@@ -70,8 +70,18 @@ def decision_steps(decisions: np.ndarray) -> np.ndarray:
     return np.diff(np.concatenate([np.zeros_like(d[:1]), d]), axis=0) > 0
 
 
-def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, max_steps: int, batch: int,
-                   shape: tuple[int, int], seed: int = 0, policy: str = "oracle", value_fn=None):
+def make_collector(
+    transform,
+    table: TextTable,
+    cfg: SimConfig,
+    spec: OVGSpec,
+    max_steps: int,
+    batch: int,
+    shape: tuple[int, int],
+    seed: int = 0,
+    policy: str = "oracle",
+    value_fn=None,
+):
     """``collect(episodes, houses, progress=None, deadline=None) -> (store, n_done, counts)``:
     the OVGs ``policy`` grows (``POLICIES``), labelled by the oracle's
     geodesic fields, with a snapshot at every decision; ``batch`` episodes
@@ -89,8 +99,9 @@ def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, m
     labels_fn = jax.jit(jax.vmap(lambda o, f, s: object_value_labels(o, f, t.origin_xy, t.cell_size_m, s)))
     source = POLICIES.index(policy)
 
-    def collect(episodes: list[Episode], houses: dict[int, PreparedHouse], progress=None,
-                deadline: float | None = None) -> tuple[TrajectoryStore, int, dict]:
+    def collect(
+        episodes: list[Episode], houses: dict[int, PreparedHouse], progress=None, deadline: float | None = None
+    ) -> tuple[TrajectoryStore, int, dict]:
         stores, done, counts = [], 0, {"taken": 0, "dropped": 0, "overflowed": 0, "node_overflow": 0}
         goals_of = lambda eps: jnp.array([e.goal_category for e in eps], jnp.int32)
         inputs = lambda eps, starts, fields, rows: make_inputs(goals_of(eps), starts, fields)
@@ -100,9 +111,15 @@ def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, m
             goals = goals_of(part.episodes)
             values, known = labels_fn(ovgs, part.fields, part.starts)
             decisions, current = (np.asarray(x)[:, :n] for x in out.trace)
-            store, c = from_ovgs(jax.tree_util.tree_map(lambda x: np.asarray(x)[:n], ovgs), np.asarray(values)[:n],
-                                 np.asarray(known)[:n], np.asarray(goals)[:n], decision_steps(decisions), current,
-                                 source)
+            store, c = from_ovgs(
+                jax.tree_util.tree_map(lambda x: np.asarray(x)[:n], ovgs),
+                np.asarray(values)[:n],
+                np.asarray(known)[:n],
+                np.asarray(goals)[:n],
+                decision_steps(decisions),
+                current,
+                source,
+            )
             stores.append(store)
             for name in ("taken", "dropped", "overflowed"):
                 counts[name] += c[name]
@@ -117,15 +134,34 @@ def make_collector(transform, table: TextTable, cfg: SimConfig, spec: OVGSpec, m
     return collect
 
 
-def fitted_collector(episodes: list[Episode], houses: dict[int, PreparedHouse], table: TextTable, cfg: SimConfig,
-                     spec: OVGSpec, max_steps: int, batch: int, seed: int = 0, policy: str = "oracle",
-                     value_fn=None):
+def fitted_collector(
+    episodes: list[Episode],
+    houses: dict[int, PreparedHouse],
+    table: TextTable,
+    cfg: SimConfig,
+    spec: OVGSpec,
+    max_steps: int,
+    batch: int,
+    seed: int = 0,
+    policy: str = "oracle",
+    value_fn=None,
+):
     """:func:`make_collector` with box slots, field shape and grid transform
     fitted to every house of ``episodes`` (pass all the splits that will be
     collected, so that one compile serves them all)."""
     t = houses[episodes[0].house_seed].grids.transform
-    return make_collector(t, table, fit_boxes(cfg, episodes, houses), spec, max_steps, batch,
-                          field_shape(episodes, houses), seed, policy, value_fn)
+    return make_collector(
+        t,
+        table,
+        fit_boxes(cfg, episodes, houses),
+        spec,
+        max_steps,
+        batch,
+        field_shape(episodes, houses),
+        seed,
+        policy,
+        value_fn,
+    )
 
 
 def assign_policies(n: int, mix: dict[str, float], seed: int = 0) -> np.ndarray:
@@ -183,5 +219,12 @@ def label_stats(store) -> dict:
     upper = np.triu(np.ones(both.shape[1:], bool), 1)[None]  # each undirected edge once
     dv = np.abs(v[:, :, None] - v[:, None, :])[upper & both]
     q = (np.percentile(dv, [50, 90, 99]).tolist() + [float(dv.max())]) if dv.size else [0.0] * 4
-    return {"nodes": int(valid.sum()), "fallback_share": float((valid & ~known).sum() / max(valid.sum(), 1)),
-            "edges": int(dv.size), "abs_dv_p50": q[0], "abs_dv_p90": q[1], "abs_dv_p99": q[2], "abs_dv_max": q[3]}
+    return {
+        "nodes": int(valid.sum()),
+        "fallback_share": float((valid & ~known).sum() / max(valid.sum(), 1)),
+        "edges": int(dv.size),
+        "abs_dv_p50": q[0],
+        "abs_dv_p90": q[1],
+        "abs_dv_p99": q[2],
+        "abs_dv_max": q[3],
+    }

@@ -93,8 +93,15 @@ class Snapshots(NamedTuple):
     source: jax.Array
 
 
-def from_ovgs(ovgs, values: np.ndarray, known: np.ndarray, goals: np.ndarray, decisions: np.ndarray,
-              current: np.ndarray, source: int | np.ndarray = 0) -> tuple[TrajectoryStore, dict]:
+def from_ovgs(
+    ovgs,
+    values: np.ndarray,
+    known: np.ndarray,
+    goals: np.ndarray,
+    decisions: np.ndarray,
+    current: np.ndarray,
+    source: int | np.ndarray = 0,
+) -> tuple[TrajectoryStore, dict]:
     """Host side: a store from a batch of final OVGs (leading axis R).
 
     Args:
@@ -133,13 +140,20 @@ def from_ovgs(ovgs, values: np.ndarray, known: np.ndarray, goals: np.ndarray, de
             snaps.append((i, int(t), int(current[t, i])))
     never = lambda x: np.where(in_log, np.asarray(x)[:, :width], -1).astype(np.int32)
     store = TrajectoryStore(
-        pos=np.asarray(ovgs.pos, np.float32), node_time=np.asarray(ovgs.node_time),
-        visit_time=np.asarray(ovgs.visit_time), edges=np.asarray(ovgs.edges, np.float32),
-        edge_time=np.asarray(ovgs.edge_time), feat_idx=idx,
+        pos=np.asarray(ovgs.pos, np.float32),
+        node_time=np.asarray(ovgs.node_time),
+        visit_time=np.asarray(ovgs.visit_time),
+        edges=np.asarray(ovgs.edges, np.float32),
+        edge_time=np.asarray(ovgs.edge_time),
+        feat_idx=idx,
         obs_time=np.where(observed, np.asarray(ovgs.obs_time), -1).astype(np.int32),
-        hist_idx=hist_idx, hist_slot=never(ovgs.hist_slot), hist_from=never(ovgs.hist_from),
-        hist_until=never(ovgs.hist_until), values=np.asarray(values, np.float32),
-        known=np.asarray(known, bool) & np.asarray(ovgs.valid, bool), goal=np.asarray(goals, np.int32),
+        hist_idx=hist_idx,
+        hist_slot=never(ovgs.hist_slot),
+        hist_from=never(ovgs.hist_from),
+        hist_until=never(ovgs.hist_until),
+        values=np.asarray(values, np.float32),
+        known=np.asarray(known, bool) & np.asarray(ovgs.valid, bool),
+        goal=np.asarray(goals, np.int32),
         source=np.broadcast_to(np.asarray(source, np.int32), (r,)).copy(),
         table=table.astype(np.float32) if table.size else np.zeros((1, d), np.float32),
         snapshots=np.array(snaps, np.int32).reshape(-1, 3),
@@ -213,7 +227,8 @@ def feature_rows(store: TrajectoryStore, tr: jax.Array, t: jax.Array) -> jax.Arr
     live = (hs >= 0) & (store.hist_from[tr] <= t[:, None]) & (t[:, None] < store.hist_until[tr])
     # A superseded value is live only before the last write, so the two never meet.
     earlier = jax.vmap(lambda rows, slot, row: rows.at[slot].max(row, mode="drop"))(
-        last, jnp.where(live, hs, n * p), jnp.where(live, store.hist_idx[tr], -1))
+        last, jnp.where(live, hs, n * p), jnp.where(live, store.hist_idx[tr], -1)
+    )
     return earlier.reshape(b, n, p)
 
 
@@ -240,13 +255,20 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     psi = jnp.where(observed, jnp.einsum("bnpd,bd->bnp", unit, goals.prior_emb[goal]), 0.0)
     b, n = valid.shape
     pos = jnp.where(valid[..., None], store.pos[tr], 0.0)
-    mu = jnp.concatenate([pos, visited[..., None].astype(jnp.float32),
-                          jnp.broadcast_to(goals.goal_emb[goal][:, None], (b, n, goals.goal_emb.shape[1]))], -1)
+    mu = jnp.concatenate(
+        [
+            pos,
+            visited[..., None].astype(jnp.float32),
+            jnp.broadcast_to(goals.goal_emb[goal][:, None], (b, n, goals.goal_emb.shape[1])),
+        ],
+        -1,
+    )
     mu = jnp.where(valid[..., None], mu, 0.0)
     graphs = GraphBatch(visual=feat.reshape(b, n, -1), psi=psi, mu=mu, edges=edges, valid=valid)
     labels = jnp.where(valid, store.values[tr], 0.0)
-    return Snapshots(graphs, labels, valid & store.known[tr], jnp.where(valid, node_time, -1), current,
-                     store.source[tr])
+    return Snapshots(
+        graphs, labels, valid & store.known[tr], jnp.where(valid, node_time, -1), current, store.source[tr]
+    )
 
 
 def fitted(snap: Snapshots, keep_unlabelled: bool = False) -> jax.Array:
@@ -264,5 +286,18 @@ def to_device(store: TrajectoryStore) -> TrajectoryStore:
     return TrajectoryStore(*(jnp.asarray(x) for x in store))
 
 
-__all__ = ["HISTORY_FIELDS", "Snapshots", "TrajectoryStore", "candidates", "concat", "dedupe_rows", "feature_rows", "fitted", "from_ovgs",
-           "naive_snapshot_bytes", "nbytes", "snapshot_batch", "to_device"]
+__all__ = [
+    "HISTORY_FIELDS",
+    "Snapshots",
+    "TrajectoryStore",
+    "candidates",
+    "concat",
+    "dedupe_rows",
+    "feature_rows",
+    "fitted",
+    "from_ovgs",
+    "naive_snapshot_bytes",
+    "nbytes",
+    "snapshot_batch",
+    "to_device",
+]

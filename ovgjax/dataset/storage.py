@@ -42,27 +42,40 @@ def write_shard(folder: Path, index: int, store: TrajectoryStore) -> dict[str, A
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, folder / name)
-    return {"file": name, "sha256": _sha256(folder / name), "bytes": (folder / name).stat().st_size,
-            "trajectories": int(store.pos.shape[0]), "snapshots": int(store.snapshots.shape[0])}
+    return {
+        "file": name,
+        "sha256": _sha256(folder / name),
+        "bytes": (folder / name).stat().st_size,
+        "trajectories": int(store.pos.shape[0]),
+        "snapshots": int(store.snapshots.shape[0]),
+    }
 
 
-def write_manifest(folder: Path, shards: list[dict[str, Any]], config: dict[str, Any],
-                   naive_bytes_per_snapshot: int) -> Path:
+def write_manifest(
+    folder: Path, shards: list[dict[str, Any]], config: dict[str, Any], naive_bytes_per_snapshot: int
+) -> Path:
     snapshots = sum(s["snapshots"] for s in shards)
     on_disk = sum(s["bytes"] for s in shards)
-    doc = {"format": FORMAT, "version": VERSION, "shards": shards,
-           "trajectories": sum(s["trajectories"] for s in shards),
-           "snapshots": snapshots, "bytes_on_disk": on_disk,
-           "bytes_per_snapshot": on_disk / max(snapshots, 1),
-           "naive_bytes_per_snapshot": naive_bytes_per_snapshot, "config": config}
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        "shards": shards,
+        "trajectories": sum(s["trajectories"] for s in shards),
+        "snapshots": snapshots,
+        "bytes_on_disk": on_disk,
+        "bytes_per_snapshot": on_disk / max(snapshots, 1),
+        "naive_bytes_per_snapshot": naive_bytes_per_snapshot,
+        "config": config,
+    }
     tmp = folder / "manifest.json.tmp"
     tmp.write_text(json.dumps(doc, indent=1))
     os.replace(tmp, folder / "manifest.json")
     return folder / "manifest.json"
 
 
-def save_store(folder: str | Path, stores: list[TrajectoryStore], config: dict[str, Any],
-               append: bool = False) -> dict[str, Any]:
+def save_store(
+    folder: str | Path, stores: list[TrajectoryStore], config: dict[str, Any], append: bool = False
+) -> dict[str, Any]:
     """Write ``stores`` as shards plus the manifest; returns the manifest.
 
     With ``append`` the shards are added to the store already in ``folder``
@@ -95,8 +108,10 @@ def check_append(folder: str | Path, config: dict[str, Any]) -> dict[str, Any]:
     theirs = {k: v for k, v in old["config"].items() if k != "rounds"}
     if mine != theirs:
         differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
-        raise ValueError(f"{Path(folder) / 'manifest.json'}: cannot append, the store was collected with other "
-                         f"settings ({', '.join(differ)}); collect into a new folder")
+        raise ValueError(
+            f"{Path(folder) / 'manifest.json'}: cannot append, the store was collected with other "
+            f"settings ({', '.join(differ)}); collect into a new folder"
+        )
     return old
 
 
@@ -116,9 +131,11 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise ValueError(f"{path}: not an ovgjax OVG store (format={got!r})")
     if manifest.get("version") != VERSION:
-        raise ValueError(f"{path}: store version {manifest.get('version')!r}, this ovgjax reads version {VERSION} "
-                         "(version 1 stores hid every placeholder value a later write replaced, so their "
-                         "snapshots leak the future); re-collect it with `ovgjax generate ovgs`")
+        raise ValueError(
+            f"{path}: store version {manifest.get('version')!r}, this ovgjax reads version {VERSION} "
+            "(version 1 stores hid every placeholder value a later write replaced, so their "
+            "snapshots leak the future); re-collect it with `ovgjax generate ovgs`"
+        )
     for key in ("shards", "config"):
         if key not in manifest:
             raise ValueError(f"{path}: the manifest has no {key!r} entry; re-collect the store")
@@ -151,12 +168,23 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
                 raise ValueError(f"{shard}: the shard lacks {', '.join(absent)}; re-collect the store")
             part = TrajectoryStore(**{f: data[f] for f in TrajectoryStore._fields})
         if (part.pos.shape[0], part.snapshots.shape[0]) != (entry["trajectories"], entry["snapshots"]):
-            raise ValueError(f"{shard}: holds {part.pos.shape[0]} trajectories / {part.snapshots.shape[0]} "
-                             f"snapshots, the manifest says {entry['trajectories']} / {entry['snapshots']}")
+            raise ValueError(
+                f"{shard}: holds {part.pos.shape[0]} trajectories / {part.snapshots.shape[0]} "
+                f"snapshots, the manifest says {entry['trajectories']} / {entry['snapshots']}"
+            )
         parts.append(part)
     if not parts:
         raise ValueError(f"{path}: the store holds no shard")
     return concat(parts), manifest
 
 
-__all__ = ["VERSION", "check_append", "load_store", "nbytes", "read_manifest", "save_store", "write_manifest", "write_shard"]
+__all__ = [
+    "VERSION",
+    "check_append",
+    "load_store",
+    "nbytes",
+    "read_manifest",
+    "save_store",
+    "write_manifest",
+    "write_shard",
+]

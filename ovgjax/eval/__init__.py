@@ -12,6 +12,15 @@ from ovgjax.eval.evaluate import (
 from ovgjax.eval.metrics import EpisodeMetrics, episode_metrics, field_at, mean_ci
 
 __all__ = [
-    "EpisodeMetrics", "episode_metrics", "episode_stats", "field_at", "keep_ovg_agent", "markdown_report", "mean_ci",
-    "online_summary", "paired_differences", "run_episodes", "summarise",
+    "EpisodeMetrics",
+    "episode_metrics",
+    "episode_stats",
+    "field_at",
+    "keep_ovg_agent",
+    "markdown_report",
+    "mean_ci",
+    "online_summary",
+    "paired_differences",
+    "run_episodes",
+    "summarise",
 ]

@@ -117,8 +117,9 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
         rows = np.asarray(rows)
         agent, episode = rows % len(group), rows // len(group)
         member = offsets[agent] + episode % counts[agent]
-        return AgentInputs(jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields,
-                           jnp.asarray(member, jnp.int32))
+        return AgentInputs(
+            jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields, jnp.asarray(member, jnp.int32)
+        )
 
     if "frontier" in group:
         if group != ["frontier"]:
@@ -134,8 +135,9 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
             return jnp.stack([f(ovg, inputs, key) for f in fns])[inputs.member]
 
         values = fns[0] if len(fns) == 1 else each_members_own
-        return make_ovgnav_policy(cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view,
-                                  label_grid=(t.origin_xy, t.cell_size_m))
+        return make_ovgnav_policy(
+            cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view, label_grid=(t.origin_xy, t.cell_size_m)
+        )
 
     return policy, inputs
 

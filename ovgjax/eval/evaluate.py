@@ -26,12 +26,23 @@ from ovgjax.sim.env import SimConfig, make_sim
 DISTANCE_BINS = ((0.0, 5.0, "< 5 m"), (5.0, 10.0, "5-10 m"), (10.0, float("inf"), ">= 10 m"))
 
 
-def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
-                 make_policy: Callable[[Any], Any], make_inputs: Callable[[list[Episode], Any, Any], Any],
-                 max_steps: int, batch: int, noise: float = 0.0, seed: int = 0, pose_estimator=None,
-                 keep: Callable[[Any], dict] | None = None, trace=None, progress=None,
-                 shape: tuple[int, int] | None = None,
-                 each_batch: Callable[[dict[str, np.ndarray]], None] | None = None) -> dict[str, np.ndarray]:
+def run_episodes(
+    episodes: list[Episode],
+    houses: dict[int, PreparedHouse],
+    cfg: SimConfig,
+    make_policy: Callable[[Any], Any],
+    make_inputs: Callable[[list[Episode], Any, Any], Any],
+    max_steps: int,
+    batch: int,
+    noise: float = 0.0,
+    seed: int = 0,
+    pose_estimator=None,
+    keep: Callable[[Any], dict] | None = None,
+    trace=None,
+    progress=None,
+    shape: tuple[int, int] | None = None,
+    each_batch: Callable[[dict[str, np.ndarray]], None] | None = None,
+) -> dict[str, np.ndarray]:
     """Per-episode results of ``episodes`` run with one policy.
 
     Args:
@@ -61,8 +72,12 @@ def run_episodes(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg:
     parts: list[dict[str, np.ndarray]] = []
     for part in run_batches(run, episodes, houses, cfg, make_inputs, batch, shape, noise=noise, seed=seed):
         out, n = part.out, part.count
-        res = {"called_stop": out.stopped, "final_dist_m": dist_at(part.fields, out.final.pose[:, :2]),
-               "travelled_m": out.travelled_m, "stop_step": out.stop_step}
+        res = {
+            "called_stop": out.stopped,
+            "final_dist_m": dist_at(part.fields, out.final.pose[:, :2]),
+            "travelled_m": out.travelled_m,
+            "stop_step": out.stop_step,
+        }
         if keep is not None:
             res.update(keep(out))
         parts.append({name: np.asarray(v)[:n] for name, v in res.items()})
@@ -86,17 +101,25 @@ def _merge(parts: list[dict[str, np.ndarray]], episodes: list[Episode]) -> dict[
 
 def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
     """SR, SPL, DTS (mean and 95% CI half-width) overall, per category, per distance bin."""
-    m = episode_metrics(results["called_stop"], results["final_dist_m"], results["shortest_m"],
-                        results["travelled_m"])
+    m = episode_metrics(results["called_stop"], results["final_dist_m"], results["shortest_m"], results["travelled_m"])
     dts = np.where(np.isfinite(m.dts_m), m.dts_m, np.nan)
 
     def block(mask: np.ndarray) -> dict[str, Any]:
-        return {"episodes": int(mask.sum()), "sr": mean_ci(m.success[mask].astype(float)),
-                "spl": mean_ci(m.spl[mask]), "dts_m": mean_ci(dts[mask])}
+        return {
+            "episodes": int(mask.sum()),
+            "sr": mean_ci(m.success[mask].astype(float)),
+            "spl": mean_ci(m.spl[mask]),
+            "dts_m": mean_ci(dts[mask]),
+        }
 
     every = np.ones(len(m.success), bool)
-    out = {"overall": block(every), "per_category": {}, "per_distance": {},
-           "success": m.success.tolist(), "spl": m.spl.tolist()}
+    out = {
+        "overall": block(every),
+        "per_category": {},
+        "per_distance": {},
+        "success": m.success.tolist(),
+        "spl": m.spl.tolist(),
+    }
     out["episode_stats"] = episode_stats(results)
     if "online" in results:
         out["online"] = online_summary(results["online"])
@@ -115,8 +138,13 @@ def keep_ovg_agent(out) -> dict[str, Any]:
     """What an OVG agent's episodes keep beyond the metrics: the online
     scores of its decisions and its graph's bookkeeping (``NavState``)."""
     ps = out.policy_state
-    return {"online": ps.online, "decisions": ps.decisions, "nodes": ps.ovg.count, "overflow": ps.ovg.overflow,
-            "changes": ps.changes}
+    return {
+        "online": ps.online,
+        "decisions": ps.decisions,
+        "nodes": ps.ovg.count,
+        "overflow": ps.ovg.overflow,
+        "changes": ps.changes,
+    }
 
 
 def episode_stats(results: dict[str, np.ndarray]) -> dict[str, float]:
@@ -127,9 +155,13 @@ def episode_stats(results: dict[str, np.ndarray]) -> dict[str, float]:
     stats = {"timeout_share": float(np.mean(~np.asarray(results["called_stop"], bool)))}
     if "decisions" in results:
         d, nodes = np.asarray(results["decisions"], float), np.asarray(results["nodes"], float)
-        stats.update(decisions_mean=float(d.mean()), nodes_mean=float(nodes.mean()), nodes_max=int(nodes.max()),
-                     overflow_share=float(np.mean(np.asarray(results["overflow"]) > 0)),
-                     target_changes_per_decision=float(np.asarray(results["changes"]).sum() / max(d.sum(), 1)))
+        stats.update(
+            decisions_mean=float(d.mean()),
+            nodes_mean=float(nodes.mean()),
+            nodes_max=int(nodes.max()),
+            overflow_share=float(np.mean(np.asarray(results["overflow"]) > 0)),
+            target_changes_per_decision=float(np.asarray(results["changes"]).sum() / max(d.sum(), 1)),
+        )
     return stats
 
 
@@ -145,9 +177,12 @@ def online_summary(online: np.ndarray) -> dict[str, dict[str, float]]:
     out = {}
     for i, name in enumerate(("agent", *RULES)):
         n = total[i, col["decisions"]]
-        out[name] = {"decisions": int(n), "nrs": float(total[i, col["nrs"]] / max(n, 1)),
-                     "mdt_m": float(total[i, col["mdt_m"]] / max(n, 1)),
-                     "esa": float(total[i, col["esa_correct"]] / max(total[i, col["esa_pairs"]], 1))}
+        out[name] = {
+            "decisions": int(n),
+            "nrs": float(total[i, col["nrs"]] / max(n, 1)),
+            "mdt_m": float(total[i, col["mdt_m"]] / max(n, 1)),
+            "esa": float(total[i, col["esa_correct"]] / max(total[i, col["esa_pairs"]], 1)),
+        }
     return out
 
 
@@ -162,17 +197,42 @@ def online_table(summaries: dict[str, dict[str, Any]]) -> str:
             continue
         o, e = s["online"], s["episode_stats"]
         best = max(RULES, key=lambda r: o[r]["nrs"])
-        rows.append([name, o["agent"]["decisions"], f"{o['agent']['nrs']:.3f}", f"{o['agent']['esa']:.3f}",
-                     f"{o['agent']['mdt_m']:.2f}", *(f"{o[r]['nrs']:.3f}" for r in RULES),
-                     f"{o['agent']['nrs'] - o[best]['nrs']:+.3f} ({best})", f"{e['decisions_mean']:.1f}",
-                     f"{e['nodes_mean']:.0f} / {e['nodes_max']}", f"{100 * e['overflow_share']:.0f}",
-                     f"{100 * e['timeout_share']:.0f}", f"{e['target_changes_per_decision']:.2f}"])
+        rows.append(
+            [
+                name,
+                o["agent"]["decisions"],
+                f"{o['agent']['nrs']:.3f}",
+                f"{o['agent']['esa']:.3f}",
+                f"{o['agent']['mdt_m']:.2f}",
+                *(f"{o[r]['nrs']:.3f}" for r in RULES),
+                f"{o['agent']['nrs'] - o[best]['nrs']:+.3f} ({best})",
+                f"{e['decisions_mean']:.1f}",
+                f"{e['nodes_mean']:.0f} / {e['nodes_max']}",
+                f"{100 * e['overflow_share']:.0f}",
+                f"{100 * e['timeout_share']:.0f}",
+                f"{e['target_changes_per_decision']:.2f}",
+            ]
+        )
     if not rows:
         return ""
-    head = ["agent", "decisions", "NRS", "ESA", "MDT m", *(f"{r} NRS" for r in RULES), "NRS - best rule",
-            "decisions/ep", "nodes mean / max", "overflow %", "timeout %", "target changes/decision"]
-    return ("\n\nOnline: ranking at the agent's own decisions (the true values of the candidates it chose "
-            "between), beside the feature-free rules on the same decisions:\n\n" + markdown_table(head, rows))
+    head = [
+        "agent",
+        "decisions",
+        "NRS",
+        "ESA",
+        "MDT m",
+        *(f"{r} NRS" for r in RULES),
+        "NRS - best rule",
+        "decisions/ep",
+        "nodes mean / max",
+        "overflow %",
+        "timeout %",
+        "target changes/decision",
+    ]
+    return (
+        "\n\nOnline: ranking at the agent's own decisions (the true values of the candidates it chose "
+        "between), beside the feature-free rules on the same decisions:\n\n" + markdown_table(head, rows)
+    )
 
 
 def _cell(stat: tuple[float, float], scale: float = 1.0) -> str:
@@ -203,8 +263,9 @@ def paired_differences(summaries: dict[str, dict[str, Any]], reference: str | No
         if name == reference:
             continue
         n = min(len(ref["success"]), len(summaries[name]["success"]))
-        diff = {m: np.asarray(summaries[name][m][:n], float) - np.asarray(ref[m][:n], float)
-                for m in ("success", "spl")}
+        diff = {
+            m: np.asarray(summaries[name][m][:n], float) - np.asarray(ref[m][:n], float) for m in ("success", "spl")
+        }
         out[name] = {"episodes": n, "sr": mean_ci(diff["success"]), "spl": mean_ci(diff["spl"])}
     return out
 
@@ -212,16 +273,33 @@ def paired_differences(summaries: dict[str, dict[str, Any]], reference: str | No
 def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
     """Tables of several agents: overall (paper Tables I / III), paired
     differences against the first agent, by distance and by category."""
-    rows = [[name, s["overall"]["episodes"], _cell(s["overall"]["sr"], 100), _cell(s["overall"]["spl"], 100),
-             _cell(s["overall"]["dts_m"])] for name, s in summaries.items()]
+    rows = [
+        [
+            name,
+            s["overall"]["episodes"],
+            _cell(s["overall"]["sr"], 100),
+            _cell(s["overall"]["spl"], 100),
+            _cell(s["overall"]["dts_m"]),
+        ]
+        for name, s in summaries.items()
+    ]
     text = markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
-    seeds = [[name, len(s["per_model"]), " / ".join(_cell(m["sr"], 100) for m in s["per_model"]),
-              f"{100 * np.std([m['sr'][0] for m in s['per_model']], ddof=1):.1f}",
-              " / ".join(_cell(m["spl"], 100) for m in s["per_model"])]
-             for name, s in summaries.items() if len(s.get("per_model", [])) > 1]
+    seeds = [
+        [
+            name,
+            len(s["per_model"]),
+            " / ".join(_cell(m["sr"], 100) for m in s["per_model"]),
+            f"{100 * np.std([m['sr'][0] for m in s['per_model']], ddof=1):.1f}",
+            " / ".join(_cell(m["spl"], 100) for m in s["per_model"]),
+        ]
+        for name, s in summaries.items()
+        if len(s.get("per_model", [])) > 1
+    ]
     if seeds:
-        text += ("\n\nTraining seeds pooled above; each model on its own share of the episodes (episode e ran "
-                 "with model e mod k):\n\n")
+        text += (
+            "\n\nTraining seeds pooled above; each model on its own share of the episodes (episode e ran "
+            "with model e mod k):\n\n"
+        )
         text += markdown_table(["agent", "models", "SR % per model", "SR spread (sd) %", "SPL % per model"], seeds)
     first = next(iter(summaries))
     # Against the first agent, and against random subgoals: the gain that carries over between houses.
@@ -231,9 +309,11 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
         if not paired:
             continue
         prows = [[name, d["episodes"], _cell(d["sr"], 100), _cell(d["spl"], 100)] for name, d in paired.items()]
-        text += (f"\n\nAgainst {ref} on the same episodes (agent minus {ref}, per-episode differences in "
-                 "points, ± the 95% half-width; an interval that excludes 0 is a difference these episodes "
-                 "resolve):\n\n")
+        text += (
+            f"\n\nAgainst {ref} on the same episodes (agent minus {ref}, per-episode differences in "
+            "points, ± the 95% half-width; an interval that excludes 0 is a difference these episodes "
+            "resolve):\n\n"
+        )
         text += markdown_table(["agent", "episodes", "SR diff", "SPL diff"], prows)
     bins = [label for _, _, label in DISTANCE_BINS]
     drows = []

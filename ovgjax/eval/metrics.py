@@ -27,8 +27,9 @@ class EpisodeMetrics(NamedTuple):
     dts_m: np.ndarray
 
 
-def episode_metrics(called_stop, final_dist_m, shortest_m, travelled_m,
-                    success_tolerance_m: float = GRID.cell_size_m) -> EpisodeMetrics:
+def episode_metrics(
+    called_stop, final_dist_m, shortest_m, travelled_m, success_tolerance_m: float = GRID.cell_size_m
+) -> EpisodeMetrics:
     """Metrics of a batch of episodes.
 
     Args:
@@ -59,8 +60,9 @@ def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
     return float(x.mean()), float(half)
 
 
-def field_at(field: jnp.ndarray, xy: jnp.ndarray, origin_xy: tuple[float, float], cell_size_m: float,
-             search_cells: int = 2) -> jnp.ndarray:
+def field_at(
+    field: jnp.ndarray, xy: jnp.ndarray, origin_xy: tuple[float, float], cell_size_m: float, search_cells: int = 2
+) -> jnp.ndarray:
     """float32[] the distance field float32[H, W] at the world point xy[2]; vmap for batches.
 
     The smallest value within ``search_cells`` cells of the point's cell: the

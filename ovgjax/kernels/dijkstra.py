@@ -24,9 +24,7 @@ _INF = float("inf")
 
 
 @jax.jit
-def dijkstra(
-    weights: jax.Array, valid: jax.Array, source: jax.Array | int
-) -> tuple[jax.Array, jax.Array]:
+def dijkstra(weights: jax.Array, valid: jax.Array, source: jax.Array | int) -> tuple[jax.Array, jax.Array]:
     """Shortest distances and predecessors from ``source``.
 
     Args:

@@ -134,9 +134,7 @@ def fmm_distance(
     # The loop stops at the first block whose last iteration changes nothing
     # (under vmap: once every member has; finished members stay at their
     # fixed point), so a generous budget costs nothing past convergence.
-    _, dist, changed = jax.lax.while_loop(
-        cond, body, (jnp.int32(0), init, jnp.array(True))
-    )
+    _, dist, changed = jax.lax.while_loop(cond, body, (jnp.int32(0), init, jnp.array(True)))
     return dist, ~changed
 
 
@@ -182,9 +180,7 @@ def fmm_distance_adaptive(
     free = np.asarray(free, bool)
     sources = np.asarray(sources, bool)
     if free.shape != sources.shape:
-        raise ValueError(
-            f"free {free.shape} and sources {sources.shape} differ in shape"
-        )
+        raise ValueError(f"free {free.shape} and sources {sources.shape} differ in shape")
     per_grid = free.reshape(-1, *free.shape[-2:])
     limit = max_iters or max(hop_budget(g) for g in per_grid)
     budget = max(1, num_iters)
@@ -197,7 +193,6 @@ def fmm_distance_adaptive(
             return np.asarray(dist), budget
         if budget >= limit:
             raise RuntimeError(
-                f"FMM did not converge within {budget} iterations "
-                f"(limit {limit}) on a grid of shape {free.shape}"
+                f"FMM did not converge within {budget} iterations (limit {limit}) on a grid of shape {free.shape}"
             )
         budget = min(2 * budget, limit)

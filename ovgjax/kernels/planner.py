@@ -102,7 +102,5 @@ def fmm_action(
         jnp.where(rel < -tolerance_rad, ACTIONS.turn_right, ACTIONS.move_forward),
     )
     at_goal = here <= goal_radius_m
-    action = jnp.where(
-        at_goal, ACTIONS.stop, jnp.where(reachable, steer, ACTIONS.turn_left)
-    )
+    action = jnp.where(at_goal, ACTIONS.stop, jnp.where(reachable, steer, ACTIONS.turn_left))
     return PlannerStep(action.astype(jnp.int32), target, reachable | at_goal)

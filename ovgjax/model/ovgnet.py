@@ -70,14 +70,19 @@ class OVGNetConfig:
     edge_weight: str = "symmetric"
 
     def __post_init__(self):
-        choices = {"norm": ("none", "layer"), "edge_weight": ("symmetric", "sigmoid_plus_i"),
-                   "compute_dtype": ("float32", "bfloat16")}
+        choices = {
+            "norm": ("none", "layer"),
+            "edge_weight": ("symmetric", "sigmoid_plus_i"),
+            "compute_dtype": ("float32", "bfloat16"),
+        }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"OVGNetConfig.{name}={getattr(self, name)!r}; choose from {', '.join(allowed)}")
         if self.head_depth < 1 or self.out_depth < 2 or self.num_layers < 1:
-            raise ValueError(f"OVGNetConfig: num_layers >= 1, head_depth >= 1 and out_depth >= 2 are needed, got "
-                             f"{self.num_layers}, {self.head_depth}, {self.out_depth}")
+            raise ValueError(
+                f"OVGNetConfig: num_layers >= 1, head_depth >= 1 and out_depth >= 2 are needed, got "
+                f"{self.num_layers}, {self.head_depth}, {self.out_depth}"
+            )
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"OVGNetConfig.dropout={self.dropout}; it must lie in [0, 1)")
 
@@ -118,11 +123,15 @@ def init(key: jax.Array, cfg: OVGNetConfig) -> dict:
         params["gcn"].append(_dense_init(next(keys), n_in, cfg.width))
         params["head"].append(_dense_init(next(keys), cfg.width + side, cfg.head_width))
     if cfg.head_depth > 1:
-        params["head_more"] = [[_dense_init(next(keys), cfg.head_width, cfg.head_width)
-                                for _ in range(cfg.head_depth - 1)] for _ in range(cfg.num_layers)]
+        params["head_more"] = [
+            [_dense_init(next(keys), cfg.head_width, cfg.head_width) for _ in range(cfg.head_depth - 1)]
+            for _ in range(cfg.num_layers)
+        ]
     if cfg.norm == "layer":
-        params["norm"] = [{"gain": jnp.ones(cfg.width, jnp.float32), "offset": jnp.zeros(cfg.width, jnp.float32)}
-                          for _ in range(cfg.num_layers)]
+        params["norm"] = [
+            {"gain": jnp.ones(cfg.width, jnp.float32), "offset": jnp.zeros(cfg.width, jnp.float32)}
+            for _ in range(cfg.num_layers)
+        ]
     params["out1"] = _dense_init(next(keys), cfg.num_layers * cfg.head_width, cfg.out_hidden)
     if cfg.out_depth > 2:
         params["out_more"] = [_dense_init(next(keys), cfg.out_hidden, cfg.out_hidden) for _ in range(cfg.out_depth - 2)]
@@ -178,8 +187,11 @@ def apply(params: dict, batch: GraphBatch, cfg: OVGNetConfig, key: jax.Array | N
             z = jax.nn.relu(dense(z, extra))
         heads.append(z)
     hidden = jnp.concatenate(heads, -1)
-    keys = [None] * (cfg.out_depth - 1) if key is None or cfg.dropout == 0 else list(
-        jax.random.split(key, cfg.out_depth - 1))
+    keys = (
+        [None] * (cfg.out_depth - 1)
+        if key is None or cfg.dropout == 0
+        else list(jax.random.split(key, cfg.out_depth - 1))
+    )
     for p, k in zip([params["out1"], *params.get("out_more", [])], keys):
         hidden = jax.nn.relu(dense(hidden, p))
         if k is not None:
@@ -197,9 +209,15 @@ class LossParts(NamedTuple):
     adj: jax.Array
 
 
-def loss(v_hat: jax.Array, v: jax.Array, edges: jax.Array, valid: jax.Array,
-         alpha: jax.Array | float = LOSS.alpha, beta: jax.Array | float = LOSS.beta,
-         stop_neighbour: bool = False) -> LossParts:
+def loss(
+    v_hat: jax.Array,
+    v: jax.Array,
+    edges: jax.Array,
+    valid: jax.Array,
+    alpha: jax.Array | float = LOSS.alpha,
+    beta: jax.Array | float = LOSS.beta,
+    stop_neighbour: bool = False,
+) -> LossParts:
     """alpha * L2 + beta * L_adj over valid nodes and real edges of a batch.
 
     L2 = mean over valid nodes of (v_hat - v)^2; L_adj = mean over ordered

@@ -19,10 +19,10 @@ import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS, AGENT
 from ovgjax.nav.local import plan_to, point_ahead
-from ovgjax.rollout.base import Policy
 from ovgjax.ovg import graph
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, empty, fuse, observe
 from ovgjax.perception.features import detect_goal
+from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec
 
 
@@ -62,8 +62,9 @@ def frontiers(nav_map: LocalMap) -> jax.Array:
     return nav_map.free & near
 
 
-def make_frontier_policy(camera: CameraSpec, spec: FrontierSpec = FrontierSpec(),
-                         detector: dict | None = None) -> Policy:
+def make_frontier_policy(
+    camera: CameraSpec, spec: FrontierSpec = FrontierSpec(), detector: dict | None = None
+) -> Policy:
     """The frontier explorer (same detector and stop rule as OVG-Nav's last mile)."""
     det_kw = dict(detector or {})
     cells = jnp.asarray(cell_xy(spec.map))

@@ -22,8 +22,19 @@ def select(flag: jax.Array, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), new, old)
 
 
-def arrive(ovg: graph.OVG, spec: graph.OVGSpec, map_spec: LocalMapSpec, camera: CameraSpec, encoder, obs,
-           xy: jax.Array, heading: jax.Array, key: jax.Array, t: jax.Array, new_node: jax.Array) -> graph.OVG:
+def arrive(
+    ovg: graph.OVG,
+    spec: graph.OVGSpec,
+    map_spec: LocalMapSpec,
+    camera: CameraSpec,
+    encoder,
+    obs,
+    xy: jax.Array,
+    heading: jax.Array,
+    key: jax.Array,
+    t: jax.Array,
+    new_node: jax.Array,
+) -> graph.OVG:
     """The OVG after arriving at ``xy`` (start frame) facing ``heading``.
 
     Args:

@@ -65,8 +65,7 @@ class PlanStep(NamedTuple):
     dist_m: jax.Array
 
 
-def plan_step(nav_map: LocalMap, spec: NavSpec, pose: jax.Array, target: jax.Array,
-              radius_m: jax.Array) -> PlanStep:
+def plan_step(nav_map: LocalMap, spec: NavSpec, pose: jax.Array, target: jax.Array, radius_m: jax.Array) -> PlanStep:
     """Next action toward ``target`` float32[2] (map frame, m) for an agent at
     ``pose`` float32[3] (map frame); ``radius_m`` float32[] around the target
     counts as arrived."""
@@ -76,8 +75,9 @@ def plan_step(nav_map: LocalMap, spec: NavSpec, pose: jax.Array, target: jax.Arr
     return step._replace(at_target=step.at_target | (jnp.linalg.norm(pose[:2] - target) <= radius_m))
 
 
-def plan_to(nav_map: LocalMap, map_spec: LocalMapSpec, inflate_m: float, fmm_iters: int, pose: jax.Array,
-            goal_cells: jax.Array) -> PlanStep:
+def plan_to(
+    nav_map: LocalMap, map_spec: LocalMapSpec, inflate_m: float, fmm_iters: int, pose: jax.Array, goal_cells: jax.Array
+) -> PlanStep:
     """Next action toward the nearest of ``goal_cells`` bool[M, M] (the passable
     ones seed FMM) for an agent at ``pose`` float32[3] (map frame)."""
     cs = map_spec.cell_size_m

@@ -61,8 +61,9 @@ class _Keypoints:
         if kind == "orb":
             small = min(camera.width, camera.height)
             patch = int(max(7, min(31, small // 4)))
-            self.features = cv2.ORB_create(nfeatures=500, scaleFactor=1.2, nlevels=4, edgeThreshold=patch,
-                                           patchSize=patch, fastThreshold=10)
+            self.features = cv2.ORB_create(
+                nfeatures=500, scaleFactor=1.2, nlevels=4, edgeThreshold=patch, patchSize=patch, fastThreshold=10
+            )
             self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         elif kind == "sift":
             self.features = cv2.SIFT_create(nfeatures=500, contrastThreshold=0.02)
@@ -87,8 +88,9 @@ class _Keypoints:
             return np.zeros(3), 0
         # Lowe's ratio test: the procedural textures repeat, and ambiguous
         # matches would make RANSAC run its whole budget.
-        matches = [a[0] for a in self.matcher.knnMatch(d0, d1, k=2)
-                   if len(a) == 2 and a[0].distance < RATIO * a[1].distance]
+        matches = [
+            a[0] for a in self.matcher.knnMatch(d0, d1, k=2) if len(a) == 2 and a[0].distance < RATIO * a[1].distance
+        ]
         obj, img = [], []
         h, w = depth0.shape
         for m in matches:
@@ -102,9 +104,16 @@ class _Keypoints:
         if len(obj) < MIN_INLIERS:
             return np.zeros(3), 0
         obj, img = np.array(obj, np.float64), np.array(img, np.float64)
-        ok, rvec, tvec, inliers = cv2.solvePnPRansac(obj, img, self.k, None, iterationsCount=500,
-                                                     reprojectionError=1.5, confidence=0.999,
-                                                     flags=cv2.SOLVEPNP_AP3P)
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            obj,
+            img,
+            self.k,
+            None,
+            iterationsCount=500,
+            reprojectionError=1.5,
+            confidence=0.999,
+            flags=cv2.SOLVEPNP_AP3P,
+        )
         if not ok or inliers is None or len(inliers) < MIN_INLIERS:
             return np.zeros(3), 0
         inl = inliers.reshape(-1)
@@ -120,8 +129,9 @@ class _Keypoints:
         return rel, int(len(inliers))
 
 
-def make_visual_odometry(camera: CameraSpec, keypoints: str = "sift",
-                         threads: int | None = None) -> tuple[PoseEstimator, dict]:
+def make_visual_odometry(
+    camera: CameraSpec, keypoints: str = "sift", threads: int | None = None
+) -> tuple[PoseEstimator, dict]:
     """(estimator for ``make_rollout``, stats dict: calls, frames, fallbacks, seconds).
 
     Args:
@@ -183,8 +193,14 @@ def make_visual_odometry(camera: CameraSpec, keypoints: str = "sift",
         b = pose.shape[0]
         rel = jax.pure_callback(host, jax.ShapeDtypeStruct((b, 3), jnp.float32), rgb0, depth0, obs.front.rgb, last)
         c, s = jnp.cos(pose[:, 2]), jnp.sin(pose[:, 2])
-        new = jnp.stack([pose[:, 0] + c * rel[:, 0] - s * rel[:, 1], pose[:, 1] + s * rel[:, 0] + c * rel[:, 1],
-                         pose[:, 2] + rel[:, 2]], -1)
+        new = jnp.stack(
+            [
+                pose[:, 0] + c * rel[:, 0] - s * rel[:, 1],
+                pose[:, 1] + s * rel[:, 0] + c * rel[:, 1],
+                pose[:, 2] + rel[:, 2],
+            ],
+            -1,
+        )
         return (obs.front.rgb, obs.front.depth, new), new
 
     return PoseEstimator(init, update), stats

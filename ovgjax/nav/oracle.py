@@ -20,9 +20,9 @@ import jax.numpy as jnp
 from ovgjax.config import ACTIONS
 from ovgjax.kernels import fmm_action
 from ovgjax.nav.grow import arrive, select
-from ovgjax.rollout.base import Policy
 from ovgjax.ovg import graph
 from ovgjax.ovg.local_map import LocalMapSpec
+from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec
 
 
@@ -46,16 +46,21 @@ class OracleState(NamedTuple):
     t: jax.Array
 
 
-def make_oracle_policy(origin_xy: tuple[float, float], cell_size_m: float, camera: CameraSpec,
-                       encoder=None, ovg_spec: graph.OVGSpec | None = None,
-                       map_spec: LocalMapSpec = LocalMapSpec(), node_every_m: float = 1.0) -> Policy:
+def make_oracle_policy(
+    origin_xy: tuple[float, float],
+    cell_size_m: float,
+    camera: CameraSpec,
+    encoder=None,
+    ovg_spec: graph.OVGSpec | None = None,
+    map_spec: LocalMapSpec = LocalMapSpec(),
+    node_every_m: float = 1.0,
+) -> Policy:
     """The oracle policy; it grows an OVG when ``encoder`` and ``ovg_spec`` are given."""
     build = encoder is not None and ovg_spec is not None
 
     def init(inputs: OracleInputs, key: jax.Array) -> OracleState:
         ovg = graph.init(ovg_spec) if build else None
-        return OracleState(inputs=inputs, ovg=ovg, node_xy=inputs.start[:2], decisions=jnp.int32(0),
-                           t=jnp.int32(0))
+        return OracleState(inputs=inputs, ovg=ovg, node_xy=inputs.start[:2], decisions=jnp.int32(0), t=jnp.int32(0))
 
     def grow(state: OracleState, obs, key) -> tuple[object, jax.Array, jax.Array]:
         xy, heading = graph.world_to_start_frame(obs.pose, state.inputs.start)
@@ -70,7 +75,12 @@ def make_oracle_policy(origin_xy: tuple[float, float], cell_size_m: float, camer
         step = fmm_action(state.inputs.field, cell, obs.pose[2], 0.0, cell_size_m)
         action = jnp.where(step.reachable, step.action, ACTIONS.stop)
         ovg, node_xy, decide = grow(state, obs, key) if build else (state.ovg, state.node_xy, state.t == 0)
-        return OracleState(inputs=state.inputs, ovg=ovg, node_xy=node_xy,
-                           decisions=state.decisions + decide.astype(jnp.int32), t=state.t + 1), action.astype(jnp.int32)
+        return OracleState(
+            inputs=state.inputs,
+            ovg=ovg,
+            node_xy=node_xy,
+            decisions=state.decisions + decide.astype(jnp.int32),
+            t=state.t + 1,
+        ), action.astype(jnp.int32)
 
     return Policy(init, act)

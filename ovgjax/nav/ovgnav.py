@@ -31,16 +31,15 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ovgjax.config import ACTIONS
+from ovgjax.config import ACTIONS, PANORAMA
 from ovgjax.kernels import dijkstra, first_hop
 from ovgjax.nav.grow import arrive, select
 from ovgjax.nav.local import NavSpec, plan_step, point_ahead
-from ovgjax.rollout.base import Policy
 from ovgjax.nav.values import ValueFn
 from ovgjax.ovg import graph, ranking
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe
-from ovgjax.config import PANORAMA
 from ovgjax.perception.features import Detection, detect_goal, object_value_labels
+from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 
 SUPPRESS_STEPS = 30  # steps a failed last mile's detections are ignored
@@ -102,8 +101,15 @@ class NavState(NamedTuple):
 ONLINE_FIELDS = ("nrs", "mdt_m", "decisions", "esa_correct", "esa_pairs")
 
 
-def online_scores(ovg: graph.OVG, values: jax.Array, cand: jax.Array, target: jax.Array, inputs,
-                  label_grid: tuple[tuple[float, float], float], key: jax.Array) -> jax.Array:
+def online_scores(
+    ovg: graph.OVG,
+    values: jax.Array,
+    cand: jax.Array,
+    target: jax.Array,
+    inputs,
+    label_grid: tuple[tuple[float, float], float],
+    key: jax.Array,
+) -> jax.Array:
     """float32[1 + R, 5]: one decision's ranking (``ONLINE_FIELDS``) of the
     value function's ``values`` and of every feature-free rule, against the
     oracle's values of the candidates ``cand`` it chose between; all 0 when
@@ -130,7 +136,8 @@ def detect_panorama(pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Arr
     share = kw.pop("min_area_px", 20) / front_px
     min_px = max(3, round(share * pano_camera.width * pano_camera.height))
     dets = jax.vmap(lambda v, k: detect_goal(v, goal, pano_camera, k, min_area_px=min_px, **kw))(
-        pano, jax.random.split(key, pano.depth.shape[0]))
+        pano, jax.random.split(key, pano.depth.shape[0])
+    )
     best = jnp.argmax(jnp.where(dets.found, dets.area, -1))
     ang = jnp.radians(PANORAMA.view_deg) * best
     p = dets.point[best]
@@ -138,10 +145,17 @@ def detect_panorama(pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Arr
     return Detection(dets.found[best], jnp.stack([c * p[0] - s * p[1], s * p[0] + c * p[1]]), dets.area[best])
 
 
-def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec: graph.OVGSpec,
-                       nav: NavSpec = NavSpec(), map_spec: LocalMapSpec = LocalMapSpec(),
-                       detector: dict | None = None, pano_camera: CameraSpec | None = None,
-                       label_grid: tuple[tuple[float, float], float] | None = None) -> Policy:
+def make_ovgnav_policy(
+    camera: CameraSpec,
+    encoder,
+    value_fn: ValueFn,
+    ovg_spec: graph.OVGSpec,
+    nav: NavSpec = NavSpec(),
+    map_spec: LocalMapSpec = LocalMapSpec(),
+    detector: dict | None = None,
+    pano_camera: CameraSpec | None = None,
+    label_grid: tuple[tuple[float, float], float] | None = None,
+) -> Policy:
     """OVG-Nav with a pluggable value function (``ovgjax.nav.values``).
 
     Args:
@@ -161,12 +175,29 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
 
     def init(inputs: NavInputs, key: jax.Array) -> NavState:
         i0, no = jnp.int32(0), jnp.bool_(False)
-        return NavState(inputs=inputs, ovg=graph.init(ovg_spec), blocked=jnp.zeros(n, bool),
-                        values=jnp.zeros(n, jnp.float32), target=i0, subgoal=i0, hop_steps=i0, stuck=i0,
-                        nav_map=empty(nav.map), anchor=jnp.zeros(2, jnp.float32), last_mile=no,
-                        goal_xy=jnp.zeros(2, jnp.float32), lm_steps=i0, suppress=i0, redecide=no, arrived=no,
-                        spins=i0, decisions=i0, t=i0,
-                        online=jnp.zeros((1 + len(ranking.RULES), len(ONLINE_FIELDS)), jnp.float32), changes=i0)
+        return NavState(
+            inputs=inputs,
+            ovg=graph.init(ovg_spec),
+            blocked=jnp.zeros(n, bool),
+            values=jnp.zeros(n, jnp.float32),
+            target=i0,
+            subgoal=i0,
+            hop_steps=i0,
+            stuck=i0,
+            nav_map=empty(nav.map),
+            anchor=jnp.zeros(2, jnp.float32),
+            last_mile=no,
+            goal_xy=jnp.zeros(2, jnp.float32),
+            lm_steps=i0,
+            suppress=i0,
+            redecide=no,
+            arrived=no,
+            spins=i0,
+            decisions=i0,
+            t=i0,
+            online=jnp.zeros((1 + len(ranking.RULES), len(ONLINE_FIELDS)), jnp.float32),
+            changes=i0,
+        )
 
     def decide(s: NavState, obs, xy, heading, key):
         """The global step: (ovg, values, target, subgoal, any candidate, any
@@ -208,11 +239,25 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         # After a full turn, decide() has already aimed at another visited node;
         # with none to go back to, the agent is boxed in.
         boxed_in = exhausted & ~look & ~any_back
-        s = select(due, s._replace(ovg=ovg, values=values, target=target, subgoal=hop, hop_steps=jnp.int32(0),
-                                   stuck=jnp.int32(0), nav_map=empty(nav.map), anchor=xy,
-                                   redecide=jnp.bool_(False), arrived=jnp.bool_(False),
-                                   decisions=s.decisions + 1, online=s.online + online,
-                                   changes=s.changes + changed.astype(jnp.int32)), s)
+        s = select(
+            due,
+            s._replace(
+                ovg=ovg,
+                values=values,
+                target=target,
+                subgoal=hop,
+                hop_steps=jnp.int32(0),
+                stuck=jnp.int32(0),
+                nav_map=empty(nav.map),
+                anchor=xy,
+                redecide=jnp.bool_(False),
+                arrived=jnp.bool_(False),
+                decisions=s.decisions + 1,
+                online=s.online + online,
+                changes=s.changes + changed.astype(jnp.int32),
+            ),
+            s,
+        )
         # Last mile: the detector's goal point (front view every step; the
         # panorama too where the agent has just looked around), on a fresh
         # map the first time.
@@ -224,8 +269,9 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         seen = det.found & (s.suppress == 0)
         enter = seen & ~s.last_mile
         s = select(enter, s._replace(nav_map=empty(nav.map), anchor=xy, stuck=jnp.int32(0), lm_steps=jnp.int32(0)), s)
-        s = s._replace(last_mile=s.last_mile | seen,
-                       goal_xy=jnp.where(seen, point_ahead(xy, heading, det.point), s.goal_xy))
+        s = s._replace(
+            last_mile=s.last_mile | seen, goal_xy=jnp.where(seen, point_ahead(xy, heading, det.point), s.goal_xy)
+        )
         # Local planning on the fused map.
         pose_map = jnp.concatenate([xy - s.anchor, heading[None]])
         nav_map = fuse(s.nav_map, observe(obs.front.depth, camera, nav.map, pose_map))
@@ -234,16 +280,23 @@ def make_ovgnav_policy(camera: CameraSpec, encoder, value_fn: ValueFn, ovg_spec:
         plan = plan_step(nav_map, nav, pose_map, target_xy, radius)
         stuck = jnp.where(plan.reachable | plan.at_target, 0, s.stuck + 1)
         arrived_goal = s.last_mile & plan.at_target
-        lm_fail = s.last_mile & ~plan.at_target & ((s.lm_steps >= nav.last_mile_max_steps)
-                                                   | (stuck >= nav.stuck_max_steps))
+        lm_fail = (
+            s.last_mile & ~plan.at_target & ((s.lm_steps >= nav.last_mile_max_steps) | (stuck >= nav.stuck_max_steps))
+        )
         stop = arrived_goal | boxed_in
         action = jnp.where(stop, ACTIONS.stop, jnp.where(look & ~s.last_mile, ACTIONS.turn_left, plan.action))
         new = s._replace(
             spins=jnp.where(look, spins + 1, jnp.where(due & any_cand, 0, spins)),
-            nav_map=nav_map, stuck=jnp.where(lm_fail, 0, stuck), hop_steps=s.hop_steps + 1,
-            last_mile=s.last_mile & ~lm_fail, lm_steps=jnp.where(s.last_mile, s.lm_steps + 1, 0),
+            nav_map=nav_map,
+            stuck=jnp.where(lm_fail, 0, stuck),
+            hop_steps=s.hop_steps + 1,
+            last_mile=s.last_mile & ~lm_fail,
+            lm_steps=jnp.where(s.last_mile, s.lm_steps + 1, 0),
             suppress=jnp.where(lm_fail, SUPPRESS_STEPS, jnp.maximum(s.suppress - 1, 0)),
-            redecide=lm_fail | (look & ~s.last_mile), arrived=plan.at_target & ~s.last_mile, t=s.t + 1)
+            redecide=lm_fail | (look & ~s.last_mile),
+            arrived=plan.at_target & ~s.last_mile,
+            t=s.t + 1,
+        )
         return new, action.astype(jnp.int32)
 
     return Policy(init, act)

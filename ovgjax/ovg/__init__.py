@@ -25,8 +25,24 @@ from ovgjax.ovg.graph import (
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, inflate, local_map, segment_clear
 
 __all__ = [
-    "OVG", "LocalMap", "LocalMapSpec", "OVGSpec", "add_node", "candidate_points", "connect", "expand",
-    "inflate", "init", "local_map", "nearest_node", "observe_candidates", "observe_visited",
-    "panorama_links", "placeholder_index", "segment_clear", "start_frame_to_world", "visit",
+    "OVG",
+    "LocalMap",
+    "LocalMapSpec",
+    "OVGSpec",
+    "add_node",
+    "candidate_points",
+    "connect",
+    "expand",
+    "inflate",
+    "init",
+    "local_map",
+    "nearest_node",
+    "observe_candidates",
+    "observe_visited",
+    "panorama_links",
+    "placeholder_index",
+    "segment_clear",
+    "start_frame_to_world",
+    "visit",
     "world_to_start_frame",
 ]

@@ -142,9 +142,11 @@ def write_placeholders(ovg: OVG, upd: jax.Array, feat: jax.Array, t: jax.Array) 
     same = ovg.observed & jnp.all(feat == ovg.feat, axis=-1)
     changed = upd & ~same
     ovg = _keep_superseded(ovg, changed & ovg.observed & (ovg.obs_time < t), t)
-    return ovg._replace(feat=jnp.where(changed[..., None], feat, ovg.feat),
-                        observed=ovg.observed | upd,
-                        obs_time=jnp.where(changed, t, ovg.obs_time))
+    return ovg._replace(
+        feat=jnp.where(changed[..., None], feat, ovg.feat),
+        observed=ovg.observed | upd,
+        obs_time=jnp.where(changed, t, ovg.obs_time),
+    )
 
 
 def _keep_superseded(ovg: OVG, old: jax.Array, t: jax.Array) -> OVG:
@@ -236,8 +238,7 @@ def connect(ovg: OVG, a: jax.Array, b: jax.Array, t: jax.Array) -> OVG:
     rows = jnp.arange(n)
     mask = ((rows[:, None] == ai) & (rows[None, :] == bi)) | ((rows[:, None] == bi) & (rows[None, :] == ai))
     mask = mask & fresh
-    return ovg._replace(edges=jnp.where(mask, length, ovg.edges),
-                        edge_time=jnp.where(mask, t, ovg.edge_time))
+    return ovg._replace(edges=jnp.where(mask, length, ovg.edges), edge_time=jnp.where(mask, t, ovg.edge_time))
 
 
 def candidate_points(spec: OVGSpec, xy: jax.Array, heading_rad: jax.Array) -> jax.Array:
@@ -247,8 +248,9 @@ def candidate_points(spec: OVGSpec, xy: jax.Array, heading_rad: jax.Array) -> ja
     return xy[None, :] + spec.edge_length_m * jnp.stack([jnp.cos(ang), jnp.sin(ang)], -1)
 
 
-def expand(ovg: OVG, spec: OVGSpec, lmap: LocalMap, map_spec: LocalMapSpec, heading_rad: jax.Array,
-           t: jax.Array) -> tuple[OVG, jax.Array]:
+def expand(
+    ovg: OVG, spec: OVGSpec, lmap: LocalMap, map_spec: LocalMapSpec, heading_rad: jax.Array, t: jax.Array
+) -> tuple[OVG, jax.Array]:
     """Add the candidates around the current node that the local map shows free.
 
     A candidate at heading ``heading + offset`` and distance ``edge_length_m``
@@ -281,8 +283,7 @@ def expand(ovg: OVG, spec: OVGSpec, lmap: LocalMap, map_spec: LocalMapSpec, head
     return jax.lax.fori_loop(0, k, one, (ovg, jnp.full(k, -1, jnp.int32)))
 
 
-def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headings: jax.Array,
-                    t: jax.Array) -> OVG:
+def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headings: jax.Array, t: jax.Array) -> OVG:
     """Fill a visited node's placeholders from its panorama.
 
     Args:
@@ -300,8 +301,9 @@ def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headi
     return write_placeholders(ovg, upd, jnp.broadcast_to(pooled[None], ovg.feat.shape), t)
 
 
-def observe_candidates(ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_headings: jax.Array,
-                       t: jax.Array) -> OVG:
+def observe_candidates(
+    ovg: OVG, nodes: jax.Array, view_feats: jax.Array, view_headings: jax.Array, t: jax.Array
+) -> OVG:
     """Give each candidate the view that looks at it from the current node.
 
     For every node in ``nodes`` (int32[K], -1 skipped) that is not visited, the
@@ -337,8 +339,11 @@ def visit(ovg: OVG, node: jax.Array, t: jax.Array | int = -1) -> OVG:
     n = ovg.pos.shape[0]
     row = (jnp.arange(n) == node) & ok
     first = row & ~ovg.visited
-    return ovg._replace(visited=ovg.visited | row, visit_time=jnp.where(first, t, ovg.visit_time),
-                        current=jnp.where(ok, node, ovg.current).astype(jnp.int32))
+    return ovg._replace(
+        visited=ovg.visited | row,
+        visit_time=jnp.where(first, t, ovg.visit_time),
+        current=jnp.where(ok, node, ovg.current).astype(jnp.int32),
+    )
 
 
 def navigable_directions(spec: OVGSpec, pano_depth: jax.Array, clearance_m: float = 0.3) -> jax.Array:
@@ -351,8 +356,9 @@ def navigable_directions(spec: OVGSpec, pano_depth: jax.Array, clearance_m: floa
     return jnp.min(band.reshape(v, -1), axis=1) >= spec.edge_length_m + clearance_m
 
 
-def expand_panorama(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,
-                    t: jax.Array) -> tuple[OVG, jax.Array]:
+def expand_panorama(
+    ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array, t: jax.Array
+) -> tuple[OVG, jax.Array]:
     """Candidates ``edge_length_m`` away in every navigable panorama direction
     (merged with nodes within ``merge_radius_m``, joined to the current node).
 
@@ -377,8 +383,9 @@ def expand_panorama(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_heading
     return jax.lax.fori_loop(0, pano_depth.shape[0], one, (ovg, jnp.full(pano_depth.shape[0], -1, jnp.int32)))
 
 
-def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array,
-                   t: jax.Array, clearance_m: float = 0.3) -> OVG:
+def panorama_links(
+    ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings: jax.Array, t: jax.Array, clearance_m: float = 0.3
+) -> OVG:
     """Extra edges from the depth-based navigability check of the 12 directions.
 
     Direction k is navigable when the central band of panorama view k (the
@@ -406,5 +413,4 @@ def panorama_links(ovg: OVG, spec: OVGSpec, pano_depth: jax.Array, view_headings
     mask = (row[:, None] & link[None, :]) | (link[:, None] & row[None, :])
     fresh = mask & (ovg.edges == 0)
     length = jnp.maximum(jnp.linalg.norm(ovg.pos[:, None] - ovg.pos[None, :], axis=-1), 1e-3)
-    return ovg._replace(edges=jnp.where(fresh, length, ovg.edges),
-                        edge_time=jnp.where(fresh, t, ovg.edge_time))
+    return ovg._replace(edges=jnp.where(fresh, length, ovg.edges), edge_time=jnp.where(fresh, t, ovg.edge_time))

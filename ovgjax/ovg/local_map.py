@@ -141,8 +141,9 @@ def inflate(occupied: jax.Array, radius_m: float, cell_size_m: float) -> jax.Arr
     return out[0, 0] > 0.5
 
 
-def segment_clear(lmap: LocalMap, goal_xy: jax.Array, spec: LocalMapSpec, radius_m: float = AGENT.radius_m,
-                  samples: int = 24) -> jax.Array:
+def segment_clear(
+    lmap: LocalMap, goal_xy: jax.Array, spec: LocalMapSpec, radius_m: float = AGENT.radius_m, samples: int = 24
+) -> jax.Array:
     """bool[]: the straight path from the agent to ``goal_xy`` (agent frame, m)
     runs through free cells at least ``radius_m`` from any obstacle, and the
     cells around its end point are free as well."""

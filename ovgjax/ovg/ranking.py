@@ -45,8 +45,9 @@ class Ranking(NamedTuple):
     esa_pairs: jax.Array
 
 
-def ranking(score: jax.Array, v: jax.Array, cand: jax.Array, scored: jax.Array, edges: jax.Array,
-            pos: jax.Array) -> Ranking:
+def ranking(
+    score: jax.Array, v: jax.Array, cand: jax.Array, scored: jax.Array, edges: jax.Array, pos: jax.Array
+) -> Ranking:
     """Metrics of ``score`` float32[N] against true values ``v`` float32[N].
 
     Args:
@@ -66,8 +67,13 @@ def ranking(score: jax.Array, v: jax.Array, cand: jax.Array, scored: jax.Array, 
     counted = real & (dv != 0)
     correct = counted & (jnp.sign(dv) == jnp.sign(ds))
     has = n_c > 0
-    return Ranking(jnp.where(has, nrs, 0.0), jnp.where(has, mdt, 0.0), has,
-                   correct.sum().astype(jnp.float32), counted.sum().astype(jnp.float32))
+    return Ranking(
+        jnp.where(has, nrs, 0.0),
+        jnp.where(has, mdt, 0.0),
+        has,
+        correct.sum().astype(jnp.float32),
+        counted.sum().astype(jnp.float32),
+    )
 
 
 def random_nrs(v: jax.Array, cand: jax.Array) -> jax.Array:
@@ -78,8 +84,9 @@ def random_nrs(v: jax.Array, cand: jax.Array) -> jax.Array:
     return 1.0 - (mean_rank - 1) / n_c
 
 
-def rule_scores(pos: jax.Array, node_time: jax.Array, n_observed: jax.Array, current: jax.Array,
-                key: jax.Array) -> jax.Array:
+def rule_scores(
+    pos: jax.Array, node_time: jax.Array, n_observed: jax.Array, current: jax.Array, key: jax.Array
+) -> jax.Array:
     """float32[len(RULES), N]: each rule's score of every node (higher is chosen).
 
     Args:
@@ -94,8 +101,9 @@ def rule_scores(pos: jax.Array, node_time: jax.Array, n_observed: jax.Array, cur
     tie = 1e-4 * noise
     far = jnp.linalg.norm(pos, axis=-1)
     near = -jnp.linalg.norm(pos - pos[current], axis=-1)
-    return jnp.stack([noise, node_time.astype(jnp.float32) + tie, far + tie, near + tie,
-                      -n_observed.astype(jnp.float32) + tie])
+    return jnp.stack(
+        [noise, node_time.astype(jnp.float32) + tie, far + tie, near + tie, -n_observed.astype(jnp.float32) + tie]
+    )
 
 
 __all__ = ["RULES", "Ranking", "random_nrs", "ranking", "rule_scores"]

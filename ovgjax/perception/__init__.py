@@ -16,7 +16,20 @@ from ovgjax.perception.features import (
 from ovgjax.perception.text import TextTable, build_text_table, text_table, vocabulary
 
 __all__ = [
-    "Detection", "GoalTables", "TextTable", "build_text_table", "commonsense_score", "commonsense_table",
-    "detect_goal", "goal_tables", "import_files", "info_feature", "make_semantic_encoder", "node_features",
-    "object_values", "parse_line", "text_table", "vocabulary",
+    "Detection",
+    "GoalTables",
+    "TextTable",
+    "build_text_table",
+    "commonsense_score",
+    "commonsense_table",
+    "detect_goal",
+    "goal_tables",
+    "import_files",
+    "info_feature",
+    "make_semantic_encoder",
+    "node_features",
+    "object_values",
+    "parse_line",
+    "text_table",
+    "vocabulary",
 ]

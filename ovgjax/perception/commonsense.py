@@ -46,8 +46,14 @@ ROOM_SYNONYMS: dict[str, tuple[str, ...]] = {
     "rec_room": ("gym", "game room", "rec room", "recreation room", "playroom", "basement"),
     "garage": ("garage", "workshop", "shed"),
 }
-_LEMMAS = {"live room": "living room", "livingroom": "living room", "livin room": "living room",
-           "dine room": "dining room", "clothe": "clothes", "build": "building"}
+_LEMMAS = {
+    "live room": "living room",
+    "livingroom": "living room",
+    "livin room": "living room",
+    "dine room": "dining room",
+    "clothe": "clothes",
+    "build": "building",
+}
 _DROP = re.compile(r"^(in|at|on|inside|into|under|near|by)\s+|^(a|an|the|your|my|his|her|their|our)\s+")
 
 
@@ -67,8 +73,23 @@ def normalise(phrase: str) -> str:
 
 # Words that mark a place outside a home even when it names a room ("post
 # office", "office supply store", "army barrack").
-NOT_HOME: tuple[str, ...] = ("store", "shop", "post", "barrack", "build", "building", "school", "hospital",
-                             "station", "airport", "mall", "restaurant", "hotel lobby", "prison", "church")
+NOT_HOME: tuple[str, ...] = (
+    "store",
+    "shop",
+    "post",
+    "barrack",
+    "build",
+    "building",
+    "school",
+    "hospital",
+    "station",
+    "airport",
+    "mall",
+    "restaurant",
+    "hotel lobby",
+    "prison",
+    "church",
+)
 
 
 def room_of(phrase: str) -> str | None:
@@ -111,8 +132,9 @@ def surface_forms() -> dict[str, str]:
     return {h: cat for cat, heads in table["surface_forms"].items() for h in heads}
 
 
-def build_table(rows: Iterable[tuple[str, str, float]], heads: dict[str, str], top_k: int = 6,
-                home_only: bool = True) -> dict[str, list[tuple[str, float]]]:
+def build_table(
+    rows: Iterable[tuple[str, str, float]], heads: dict[str, str], top_k: int = 6, home_only: bool = True
+) -> dict[str, list[tuple[str, float]]]:
     """Category -> [(location phrase, weight)] from parsed rows (weights sum to 1)."""
     score: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
     for head, tail, extra in rows:
@@ -130,8 +152,9 @@ def build_table(rows: Iterable[tuple[str, str, float]], heads: dict[str, str], t
     return out
 
 
-def import_files(paths: list[str | Path], heads: dict[str, str] | None = None, top_k: int = 6,
-                 home_only: bool = True) -> dict[str, list[tuple[str, float]]]:
+def import_files(
+    paths: list[str | Path], heads: dict[str, str] | None = None, top_k: int = 6, home_only: bool = True
+) -> dict[str, list[tuple[str, float]]]:
     """Build the table from knowledge-base files (layouts in the module doc).
 
     Raises:

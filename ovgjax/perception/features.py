@@ -149,16 +149,28 @@ def node_features(ovg: OVG, goals: GoalTables, goal: jax.Array, per_phrase: bool
     return jnp.where(ovg.valid[:, None], theta, 0.0)
 
 
-def object_values(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], cell_size_m: float,
-                  start_pose: jax.Array, d_max_m: float = OBJECT_VALUE.d_max_m,
-                  snap_m: float = OBJECT_VALUE.snap_m) -> jax.Array:
+def object_values(
+    ovg: OVG,
+    field: jax.Array,
+    origin_xy: tuple[float, float],
+    cell_size_m: float,
+    start_pose: jax.Array,
+    d_max_m: float = OBJECT_VALUE.d_max_m,
+    snap_m: float = OBJECT_VALUE.snap_m,
+) -> jax.Array:
     """Oracle object values float32[N] (:func:`object_value_labels` without the mask)."""
     return object_value_labels(ovg, field, origin_xy, cell_size_m, start_pose, d_max_m, snap_m)[0]
 
 
-def object_value_labels(ovg: OVG, field: jax.Array, origin_xy: tuple[float, float], cell_size_m: float,
-                        start_pose: jax.Array, d_max_m: float = OBJECT_VALUE.d_max_m,
-                        snap_m: float = OBJECT_VALUE.snap_m) -> tuple[jax.Array, jax.Array]:
+def object_value_labels(
+    ovg: OVG,
+    field: jax.Array,
+    origin_xy: tuple[float, float],
+    cell_size_m: float,
+    start_pose: jax.Array,
+    d_max_m: float = OBJECT_VALUE.d_max_m,
+    snap_m: float = OBJECT_VALUE.snap_m,
+) -> tuple[jax.Array, jax.Array]:
     """Oracle object values v(n) = max(1 - d_geo / d_max, 0), float32[N], and
     known bool[N]: the value was read from the field.
 
@@ -209,8 +221,16 @@ class Detection(NamedTuple):
     area: jax.Array
 
 
-def detect_goal(view: View, goal: jax.Array, camera: CameraSpec, key: jax.Array, max_range_m: float = 3.0,
-                min_area_px: int = 20, miss_rate: float = 0.0, false_positive_rate: float = 0.0) -> Detection:
+def detect_goal(
+    view: View,
+    goal: jax.Array,
+    camera: CameraSpec,
+    key: jax.Array,
+    max_range_m: float = 3.0,
+    min_area_px: int = 20,
+    miss_rate: float = 0.0,
+    false_positive_rate: float = 0.0,
+) -> Detection:
     """Find the goal category in the front view (stands in for RedNet).
 
     The mask is every pixel of class ``goal`` closer than ``max_range_m``; it
@@ -226,7 +246,11 @@ def detect_goal(view: View, goal: jax.Array, camera: CameraSpec, key: jax.Array,
     true_mask = (sem == goal) & near
     true_found = (true_mask.sum() >= min_area_px) & (jax.random.uniform(k_miss) >= miss_rate)
     # The false positive: the most visible other goal-category object.
-    counts = jnp.zeros(n_goal).at[jnp.clip(sem, 0, n_goal - 1)].add(((sem >= 0) & (sem < n_goal) & (sem != goal) & near).astype(jnp.float32))
+    counts = (
+        jnp.zeros(n_goal)
+        .at[jnp.clip(sem, 0, n_goal - 1)]
+        .add(((sem >= 0) & (sem < n_goal) & (sem != goal) & near).astype(jnp.float32))
+    )
     other = jnp.argmax(counts)
     fp_mask = (sem == other) & near
     fp_found = ~true_found & (fp_mask.sum() >= min_area_px) & (jax.random.uniform(k_fp) < false_positive_rate)

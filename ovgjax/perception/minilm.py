@@ -61,9 +61,11 @@ def forward(w: dict, cfg: dict, ids: jax.Array, mask: jax.Array) -> jax.Array:
     eps = cfg["layer_norm_eps"]
     heads = cfg["num_attention_heads"]
     b, t = ids.shape
-    x = (w["embeddings.word_embeddings.weight"][ids]
-         + w["embeddings.position_embeddings.weight"][jnp.arange(t)][None]
-         + w["embeddings.token_type_embeddings.weight"][0][None, None])
+    x = (
+        w["embeddings.word_embeddings.weight"][ids]
+        + w["embeddings.position_embeddings.weight"][jnp.arange(t)][None]
+        + w["embeddings.token_type_embeddings.weight"][0][None, None]
+    )
     x = _layer_norm(x, w["embeddings.LayerNorm.weight"], w["embeddings.LayerNorm.bias"], eps)
     bias = jnp.where(mask, 0.0, -1e9)[:, None, None, :]
     for i in range(cfg["num_hidden_layers"]):
@@ -71,11 +73,19 @@ def forward(w: dict, cfg: dict, ids: jax.Array, mask: jax.Array) -> jax.Array:
         q, k, v = (_dense(x, w, f"{p}.attention.self.{n}").reshape(b, t, heads, -1) for n in ("query", "key", "value"))
         att = jnp.einsum("bqhd,bkhd->bhqk", q, k) / jnp.sqrt(q.shape[-1]) + bias
         ctx = jnp.einsum("bhqk,bkhd->bqhd", jax.nn.softmax(att, -1), v).reshape(b, t, -1)
-        x = _layer_norm(x + _dense(ctx, w, f"{p}.attention.output.dense"),
-                        w[f"{p}.attention.output.LayerNorm.weight"], w[f"{p}.attention.output.LayerNorm.bias"], eps)
+        x = _layer_norm(
+            x + _dense(ctx, w, f"{p}.attention.output.dense"),
+            w[f"{p}.attention.output.LayerNorm.weight"],
+            w[f"{p}.attention.output.LayerNorm.bias"],
+            eps,
+        )
         hidden = jax.nn.gelu(_dense(x, w, f"{p}.intermediate.dense"), approximate=False)
-        x = _layer_norm(x + _dense(hidden, w, f"{p}.output.dense"),
-                        w[f"{p}.output.LayerNorm.weight"], w[f"{p}.output.LayerNorm.bias"], eps)
+        x = _layer_norm(
+            x + _dense(hidden, w, f"{p}.output.dense"),
+            w[f"{p}.output.LayerNorm.weight"],
+            w[f"{p}.output.LayerNorm.bias"],
+            eps,
+        )
     m = mask[..., None].astype(x.dtype)
     pooled = (x * m).sum(1) / jnp.maximum(m.sum(1), 1e-9)
     return pooled / jnp.maximum(jnp.linalg.norm(pooled, axis=-1, keepdims=True), 1e-12)

@@ -11,6 +11,16 @@ from ovgjax.rollout.batches import Batch, batch_inputs, field_shape, fit_boxes, 
 from ovgjax.rollout.loop import RolloutOutput, make_rollout
 
 __all__ = [
-    "Batch", "Observation", "Policy", "PoseEstimator", "RolloutOutput", "Sim", "SimState", "batch_inputs",
-    "field_shape", "fit_boxes", "make_rollout", "run_batches",
+    "Batch",
+    "Observation",
+    "Policy",
+    "PoseEstimator",
+    "RolloutOutput",
+    "Sim",
+    "SimState",
+    "batch_inputs",
+    "field_shape",
+    "fit_boxes",
+    "make_rollout",
+    "run_batches",
 ]

@@ -37,8 +37,9 @@ def field_shape(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> tu
     return max(s[0] for s in shapes), max(s[1] for s in shapes)
 
 
-def batch_inputs(episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig,
-                 shape: tuple[int, int] | None = None):
+def batch_inputs(
+    episodes: list[Episode], houses: dict[int, PreparedHouse], cfg: SimConfig, shape: tuple[int, int] | None = None
+):
     """(scenes, starts float32[B, 3], fields float32[B, H, W], grid transform) of
     a batch of episodes; fields are padded with +inf to ``shape`` (default:
     the batch's own largest house)."""
@@ -74,9 +75,17 @@ class Batch(NamedTuple):
     out: RolloutOutput
 
 
-def run_batches(run: Callable[..., RolloutOutput], episodes: list[Episode], houses: dict[int, PreparedHouse],
-                cfg: SimConfig, make_inputs: Callable[[list[Episode], Any, Any, np.ndarray], Any], batch: int,
-                shape: tuple[int, int], noise: float = 0.0, seed: int = 0) -> Iterator[Batch]:
+def run_batches(
+    run: Callable[..., RolloutOutput],
+    episodes: list[Episode],
+    houses: dict[int, PreparedHouse],
+    cfg: SimConfig,
+    make_inputs: Callable[[list[Episode], Any, Any, np.ndarray], Any],
+    batch: int,
+    shape: tuple[int, int],
+    noise: float = 0.0,
+    seed: int = 0,
+) -> Iterator[Batch]:
     """Run ``episodes`` through ``run`` (``ovgjax.rollout.make_rollout``)
     ``batch`` at a time, yielding each :class:`Batch` as it finishes (stop
     iterating to stop early).

@@ -51,12 +51,12 @@ class RolloutOutput(NamedTuple):
 
 
 def _select(flag, new, old):
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(flag.reshape(flag.shape + (1,) * (a.ndim - flag.ndim)), a, b),
-                                  new, old)
+    return jax.tree_util.tree_map(
+        lambda a, b: jnp.where(flag.reshape(flag.shape + (1,) * (a.ndim - flag.ndim)), a, b), new, old
+    )
 
 
-def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseEstimator | None = None,
-                 trace=None):
+def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseEstimator | None = None, trace=None):
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
 
     ``trace(obs, policy_state)`` (batched, optional) picks what to keep of
@@ -97,10 +97,10 @@ def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseE
             carry = (state, pstate, estate, action, done | stopping, stop_step, t + 1)
             return carry, (state.pose, action, obs.pose, None if trace is None else trace(obs, pstate))
 
-        init = (state, pstate, estate, jnp.zeros(b, jnp.int32), done, jnp.full(b, max_steps, jnp.int32),
-                jnp.int32(0))
+        init = (state, pstate, estate, jnp.zeros(b, jnp.int32), done, jnp.full(b, max_steps, jnp.int32), jnp.int32(0))
         (state, pstate, estate, last, done, stop_step, _), (poses, actions, seen, traced) = jax.lax.scan(
-            body, init, jax.random.split(k_loop, max_steps))
+            body, init, jax.random.split(k_loop, max_steps)
+        )
         start = starts[None].astype(jnp.float32)
         poses = jnp.concatenate([start, poses])
         # The pose the agent acted on at each step, and the estimate after its last action.

@@ -89,8 +89,9 @@ class HouseGrids(NamedTuple):
     room: np.ndarray
 
 
-def rasterise(house: House, cell_size_m: float = GRID.cell_size_m, margin_m: float = 0.25,
-              pad_to: int = 32) -> HouseGrids:
+def rasterise(
+    house: House, cell_size_m: float = GRID.cell_size_m, margin_m: float = 0.25, pad_to: int = 32
+) -> HouseGrids:
     """Rasterise ``house`` into navigable / obstacle / semantic / instance grids.
 
     The grid covers the house plus ``margin_m`` on every side; its sides are
@@ -140,7 +141,11 @@ def boxes_to_arrays(boxes: list[tuple], max_boxes: int) -> SceneArrays:
     """
     from ovgjax.scene.house import Box, House
 
-    house = House(seed=0, size_m=(0.0, 0.0), rooms=[], doors=[],
-                  boxes=[Box(tuple(c), tuple(h), float(y), int(k), int(m), int(i), 0)
-                         for c, h, y, k, m, i in boxes])
+    house = House(
+        seed=0,
+        size_m=(0.0, 0.0),
+        rooms=[],
+        doors=[],
+        boxes=[Box(tuple(c), tuple(h), float(y), int(k), int(m), int(i), 0) for c, h, y, k, m, i in boxes],
+    )
     return scene_arrays(house, max_boxes)

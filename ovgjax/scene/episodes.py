@@ -59,10 +59,15 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    "tiny": Preset("tiny", train_houses=3, val_houses=2, train_episodes=8, val_episodes=8,
-                   house=HouseConfig(min_rooms=3, max_rooms=5, max_side_m=10.0)),
-    "mp3d-like": Preset("mp3d-like", train_houses=56, val_houses=11, train_episodes=200,
-                        val_episodes=100),
+    "tiny": Preset(
+        "tiny",
+        train_houses=3,
+        val_houses=2,
+        train_episodes=8,
+        val_episodes=8,
+        house=HouseConfig(min_rooms=3, max_rooms=5, max_side_m=10.0),
+    ),
+    "mp3d-like": Preset("mp3d-like", train_houses=56, val_houses=11, train_episodes=200, val_episodes=100),
 }
 
 
@@ -114,8 +119,9 @@ def prepare_house(seed: int, config: HouseConfig) -> PreparedHouse:
     return PreparedHouse(house, grids, geodesic_fields(house, grids))
 
 
-def sample_episodes(prep: PreparedHouse, n: int, preset: Preset, rng: np.random.Generator,
-                    id_prefix: str) -> list[Episode]:
+def sample_episodes(
+    prep: PreparedHouse, n: int, preset: Preset, rng: np.random.Generator, id_prefix: str
+) -> list[Episode]:
     """Up to ``n`` episodes in one house (fewer if the house cannot host them)."""
     nav = prep.grids.navigable
     labels = components(nav)
@@ -136,9 +142,16 @@ def sample_episodes(prep: PreparedHouse, n: int, preset: Preset, rng: np.random.
         if not (preset.min_geodesic_m <= d <= preset.max_geodesic_m):
             continue
         x, y = prep.grids.transform.cell_to_world(np.array([r, c]))
-        out.append(Episode(f"{id_prefix}{len(out)}", prep.house.seed, (round(float(x), 4), round(float(y), 4)),
-                           round(float(rng.uniform(-math.pi, math.pi)), 5), int(fields.categories[k]),
-                           round(d, 4)))
+        out.append(
+            Episode(
+                f"{id_prefix}{len(out)}",
+                prep.house.seed,
+                (round(float(x), 4), round(float(y), 4)),
+                round(float(rng.uniform(-math.pi, math.pi)), 5),
+                int(fields.categories[k]),
+                round(d, 4),
+            )
+        )
     return out
 
 
@@ -149,34 +162,45 @@ def _habitat_rotation(heading_rad: float) -> list[float]:
 
 def _goals(house: House, category: int) -> list[dict[str, Any]]:
     return [
-        {"object_id": b.instance_id, "object_category": GOAL_CATEGORIES[category],
-         "position": [b.centre[0], b.centre[2], -b.centre[1]],
-         "half_extents": list(b.half), "yaw_rad": b.yaw, "room": b.room}
-        for b in house.objects() if b.class_id == category
+        {
+            "object_id": b.instance_id,
+            "object_category": GOAL_CATEGORIES[category],
+            "position": [b.centre[0], b.centre[2], -b.centre[1]],
+            "half_extents": list(b.half),
+            "yaw_rad": b.yaw,
+            "room": b.room,
+        }
+        for b in house.objects()
+        if b.class_id == category
     ]
 
 
-def episodes_to_json(episodes: list[Episode], houses: dict[int, House], preset: Preset,
-                     split: str) -> dict[str, Any]:
+def episodes_to_json(episodes: list[Episode], houses: dict[int, House], preset: Preset, split: str) -> dict[str, Any]:
     """The Habitat-layout JSON document of an episode set."""
     rows = []
     for e in episodes:
         x, y = e.start_xy
-        rows.append({
-            "episode_id": e.episode_id,
-            "scene_id": scene_id(e.house_seed),
-            "house_seed": e.house_seed,
-            "start_position": [x, 0.0, -y],
-            "start_rotation": _habitat_rotation(e.start_heading_rad),
-            "start_xy_heading": [x, y, e.start_heading_rad],
-            "object_category": GOAL_CATEGORIES[e.goal_category],
-            "info": {"geodesic_distance": e.geodesic_distance_m},
-            "goals": _goals(houses[e.house_seed], e.goal_category),
-        })
+        rows.append(
+            {
+                "episode_id": e.episode_id,
+                "scene_id": scene_id(e.house_seed),
+                "house_seed": e.house_seed,
+                "start_position": [x, 0.0, -y],
+                "start_rotation": _habitat_rotation(e.start_heading_rad),
+                "start_xy_heading": [x, y, e.start_heading_rad],
+                "object_category": GOAL_CATEGORIES[e.goal_category],
+                "info": {"geodesic_distance": e.geodesic_distance_m},
+                "goals": _goals(houses[e.house_seed], e.goal_category),
+            }
+        )
     return {
-        "format": "ovgjax-objectnav", "version": FORMAT_VERSION, "preset": preset.name,
-        "split": split, "house_config": dataclasses.asdict(preset.house),
-        "max_steps": preset.max_steps, "category_to_task_category_id": {c: i for i, c in enumerate(GOAL_CATEGORIES)},
+        "format": "ovgjax-objectnav",
+        "version": FORMAT_VERSION,
+        "preset": preset.name,
+        "split": split,
+        "house_config": dataclasses.asdict(preset.house),
+        "max_steps": preset.max_steps,
+        "category_to_task_category_id": {c: i for i, c in enumerate(GOAL_CATEGORIES)},
         "episodes": rows,
     }
 
@@ -206,17 +230,23 @@ def load_episodes(path: str | Path) -> tuple[list[Episode], HouseConfig, dict[st
     if doc.get("format") != "ovgjax-objectnav":
         raise ValueError(f"{path}: not an ovgjax episode set (format={doc.get('format')!r})")
     try:
-        cfg = HouseConfig(**{k: tuple(v) if isinstance(v, list) else v
-                             for k, v in doc["house_config"].items()})
+        cfg = HouseConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["house_config"].items()})
         out = []
         for i, row in enumerate(doc["episodes"]):
             cat = row["object_category"]
             if cat not in GOAL_CATEGORIES:
                 raise ValueError(f"episode {i}: unknown object_category {cat!r}")
             x, y, h = row["start_xy_heading"]
-            out.append(Episode(str(row["episode_id"]), int(row["house_seed"]), (float(x), float(y)),
-                               float(h), GOAL_CATEGORIES.index(cat),
-                               float(row["info"]["geodesic_distance"])))
+            out.append(
+                Episode(
+                    str(row["episode_id"]),
+                    int(row["house_seed"]),
+                    (float(x), float(y)),
+                    float(h),
+                    GOAL_CATEGORIES.index(cat),
+                    float(row["info"]["geodesic_distance"]),
+                )
+            )
     except (KeyError, TypeError) as err:
         raise ValueError(f"{path}: malformed episode set (missing or bad field {err})") from err
     except ValueError as err:
@@ -224,7 +254,9 @@ def load_episodes(path: str | Path) -> tuple[list[Episode], HouseConfig, dict[st
     return out, cfg, doc
 
 
-def generate_split(preset: Preset, split: str, progress=None) -> tuple[list[Episode], dict[int, PreparedHouse], dict[str, float]]:
+def generate_split(
+    preset: Preset, split: str, progress=None
+) -> tuple[list[Episode], dict[int, PreparedHouse], dict[str, float]]:
     """All houses and episodes of one split of ``preset``.
 
     Args:
@@ -253,9 +285,13 @@ def generate_split(preset: Preset, split: str, progress=None) -> tuple[list[Epis
         episodes += sample_episodes(prep, n_ep, preset, rng, f"{split}-{seed}-")
         if progress:
             progress(i + 1, len(seeds), f"house {seed}: {len(house.rooms)} rooms, {len(house.boxes)} boxes")
-    stats = {"houses": len(seeds), "generate_s": t_house, "fields_s": t_field,
-             "houses_per_s": len(seeds) / max(t_house, 1e-9),
-             "houses_per_s_with_fields": len(seeds) / max(t_house + t_field, 1e-9)}
+    stats = {
+        "houses": len(seeds),
+        "generate_s": t_house,
+        "fields_s": t_field,
+        "houses_per_s": len(seeds) / max(t_house, 1e-9),
+        "houses_per_s_with_fields": len(seeds) / max(t_house + t_field, 1e-9),
+    }
     return episodes, houses, stats
 
 

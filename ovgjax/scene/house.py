@@ -163,20 +163,21 @@ def _priors() -> dict:
     return load_table("house_priors.json")
 
 
-def _split_plan(rng: np.random.Generator, width: float, depth: float, n_rooms: int,
-                min_room: float) -> list[tuple[float, float, float, float]]:
+def _split_plan(
+    rng: np.random.Generator, width: float, depth: float, n_rooms: int, min_room: float
+) -> list[tuple[float, float, float, float]]:
     leaves = [(0.0, 0.0, width, depth)]
     while len(leaves) < n_rooms:
-        order = sorted(range(len(leaves)), key=lambda i: -(
-            (leaves[i][2] - leaves[i][0]) * (leaves[i][3] - leaves[i][1])))
+        order = sorted(
+            range(len(leaves)), key=lambda i: -((leaves[i][2] - leaves[i][0]) * (leaves[i][3] - leaves[i][1]))
+        )
         for i in order:
             x0, y0, x1, y1 = leaves[i]
             along_x = (x1 - x0) >= (y1 - y0)
             lo, hi = (x0, x1) if along_x else (y0, y1)
             if hi - lo < 2 * min_room:
                 continue
-            cut = rng.uniform(max(lo + min_room, lo + 0.35 * (hi - lo)),
-                              min(hi - min_room, lo + 0.65 * (hi - lo)))
+            cut = rng.uniform(max(lo + min_room, lo + 0.35 * (hi - lo)), min(hi - min_room, lo + 0.65 * (hi - lo)))
             cut = round(cut, 2)
             leaves.pop(i)
             if along_x:
@@ -209,12 +210,10 @@ def _shared_walls(rects, min_shared: float) -> list[tuple[int, int, int, float, 
 
 def _assign_types(rng, rects, priors) -> list[str]:
     rooms = priors["rooms"]
-    order = sorted(range(len(rects)), key=lambda i: -(
-        (rects[i][2] - rects[i][0]) * (rects[i][3] - rects[i][1])))
+    order = sorted(range(len(rects)), key=lambda i: -((rects[i][2] - rects[i][0]) * (rects[i][3] - rects[i][1])))
     types: list[str | None] = [None] * len(rects)
     # Largest -> living room, next -> kitchen, smallest -> bathroom, next -> bedroom.
-    slots = [order[0], order[1] if len(order) > 1 else None, order[-1],
-             order[2] if len(order) > 3 else None]
+    slots = [order[0], order[1] if len(order) > 1 else None, order[-1], order[2] if len(order) > 3 else None]
     for t, i in zip(priors["required_rooms"], slots):
         if i is not None and types[i] is None:
             types[i] = t
@@ -277,13 +276,13 @@ class _Placer:
     def __init__(self, house: House, cfg: HouseConfig):
         self.cell = GRID.cell_size_m
         w, d = house.size_m
-        self.t = raster.GridTransform((0.0, 0.0), self.cell,
-                                      (int(math.ceil(d / self.cell)), int(math.ceil(w / self.cell))))
+        self.t = raster.GridTransform(
+            (0.0, 0.0), self.cell, (int(math.ceil(d / self.cell)), int(math.ceil(w / self.cell)))
+        )
         self.inside = np.zeros(self.t.shape, np.uint8)
         for room in house.rooms:
             x0, y0, x1, y1 = room.rect
-            raster.fill_box(self.inside, self.t, ((x0 + x1) / 2, (y0 + y1) / 2),
-                            ((x1 - x0) / 2, (y1 - y0) / 2), 0.0)
+            raster.fill_box(self.inside, self.t, ((x0 + x1) / 2, (y0 + y1) / 2), ((x1 - x0) / 2, (y1 - y0) / 2), 0.0)
         self.blocked = np.zeros(self.t.shape, np.uint8)  # walls and floor objects
         self.objects = np.zeros(self.t.shape, np.uint8)  # floor objects only
         self.keep_out = np.zeros(self.t.shape, np.uint8)  # door fronts
@@ -307,16 +306,36 @@ def _wall_boxes(house: House, cfg: HouseConfig, next_id, v) -> list[Box]:
     for r, room in enumerate(house.rooms):
         x0, y0, x1, y1 = room.rect
         mat = v.material_id(room.wall_material)
-        boxes.append(Box(((x0 + x1) / 2, (y0 + y1) / 2, -0.025), ((x1 - x0) / 2, (y1 - y0) / 2, 0.025),
-                         0.0, v.floor_id, v.material_id(room.floor_material), next_id(), r))
-        boxes.append(Box(((x0 + x1) / 2, (y0 + y1) / 2, cfg.wall_height_m + 0.025),
-                         ((x1 - x0) / 2, (y1 - y0) / 2, 0.025), 0.0, v.ceiling_id,
-                         v.material_id(cfg.ceiling_material), next_id(), r))
+        boxes.append(
+            Box(
+                ((x0 + x1) / 2, (y0 + y1) / 2, -0.025),
+                ((x1 - x0) / 2, (y1 - y0) / 2, 0.025),
+                0.0,
+                v.floor_id,
+                v.material_id(room.floor_material),
+                next_id(),
+                r,
+            )
+        )
+        boxes.append(
+            Box(
+                ((x0 + x1) / 2, (y0 + y1) / 2, cfg.wall_height_m + 0.025),
+                ((x1 - x0) / 2, (y1 - y0) / 2, 0.025),
+                0.0,
+                v.ceiling_id,
+                v.material_id(cfg.ceiling_material),
+                next_id(),
+                r,
+            )
+        )
         sides = [  # (axis, at, lo, hi, inward sign)
-            (0, y0, x0, x1, +1), (0, y1, x0, x1, -1), (1, x0, y0, y1, +1), (1, x1, y0, y1, -1)]
+            (0, y0, x0, x1, +1),
+            (0, y1, x0, x1, -1),
+            (1, x0, y0, y1, +1),
+            (1, x1, y0, y1, -1),
+        ]
         for axis, at, lo, hi, inward in sides:
-            gaps = sorted(d.span for d in house.doors
-                          if r in d.rooms and d.axis == axis and abs(d.at - at) < 1e-6)
+            gaps = sorted(d.span for d in house.doors if r in d.rooms and d.axis == axis and abs(d.at - at) < 1e-6)
             cuts, start = [], lo
             for g0, g1 in gaps:
                 cuts.append((start, g0))
@@ -356,8 +375,11 @@ def _sample_counts(rng, house: House, cfg: HouseConfig, priors: dict) -> list[tu
             for _ in range(n):
                 target, atypical = r, False
                 if rng.random() < cfg.atypical_share:
-                    others = [k for k, q in enumerate(house.rooms)
-                              if rooms[q.room_type]["mean_count"].get(name, 0.0) < favoured]
+                    others = [
+                        k
+                        for k, q in enumerate(house.rooms)
+                        if rooms[q.room_type]["mean_count"].get(name, 0.0) < favoured
+                    ]
                     if others:
                         target, atypical = int(rng.choice(others)), True
                 out.append((name, target, atypical))
@@ -381,8 +403,7 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
     reach = EPISODE.success_distance_m
 
     todo = _sample_counts(rng, house, cfg, _priors())
-    todo.sort(key=lambda t: (_ORDER[v.objects[t[0]].placement],
-                             -v.objects[t[0]].size_m[0] * v.objects[t[0]].size_m[1]))
+    todo.sort(key=lambda t: (_ORDER[v.objects[t[0]].placement], -v.objects[t[0]].size_m[0] * v.objects[t[0]].size_m[1]))
     placed: list[Box] = []
     wall_t = 0.5 * cfg.wall_thickness_m
     for name, r, atypical in todo:
@@ -404,8 +425,16 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                     c, sn = math.cos(yaw), math.sin(yaw)
                     cx, cy = s.centre[0] + c * u[0] - sn * u[1], s.centre[1] + sn * u[0] + c * u[1]
                     z0 = s.centre[2] + s.half[2]
-                    box = Box((cx, cy, z0 + hgt / 2), (w / 2, dpt / 2, hgt / 2), yaw, spec.class_id,
-                              v.material_id(spec.material), 0, r, atypical)
+                    box = Box(
+                        (cx, cy, z0 + hgt / 2),
+                        (w / 2, dpt / 2, hgt / 2),
+                        yaw,
+                        spec.class_id,
+                        v.material_id(spec.material),
+                        0,
+                        r,
+                        atypical,
+                    )
                     placed.append(_with_id(box, next_id()))
                     break
                 if spec.name not in GOAL_CATEGORIES:
@@ -430,8 +459,10 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                 margin = 0.3
                 if ix1 - ix0 < w + 2 * margin or iy1 - iy0 < w + 2 * margin:
                     continue
-                cx, cy = rng.uniform(ix0 + margin + w / 2, ix1 - margin - w / 2), \
-                    rng.uniform(iy0 + margin + w / 2, iy1 - margin - w / 2)
+                cx, cy = (
+                    rng.uniform(ix0 + margin + w / 2, ix1 - margin - w / 2),
+                    rng.uniform(iy0 + margin + w / 2, iy1 - margin - w / 2),
+                )
                 yaw = float(rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
             fp = placer.footprint((cx, cy), (w / 2, dpt / 2), yaw)
             if not fp.any():
@@ -446,11 +477,13 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                 trial = placer.blocked | fp
                 nav = placer.navigable(trial)
                 labels = raster.components(nav)
-                door_labels = {int(labels[c[0], c[1]]) for c in door_cells
-                               if placer.t.contains(c) and nav[c[0], c[1]]}
+                door_labels = {int(labels[c[0], c[1]]) for c in door_cells if placer.t.contains(c) and nav[c[0], c[1]]}
                 # Every door cell must remain navigable and all doors connected.
-                if len(door_labels) != 1 or 0 in door_labels or any(
-                        not nav[c[0], c[1]] for c in door_cells if placer.t.contains(c)):
+                if (
+                    len(door_labels) != 1
+                    or 0 in door_labels
+                    or any(not nav[c[0], c[1]] for c in door_cells if placer.t.contains(c))
+                ):
                     continue
                 main = labels == next(iter(door_labels))
                 if raster.distance_to_mask_m(main, placer.cell)[fp].min() > reach:
@@ -459,8 +492,16 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                 placer.objects |= fp
             if mode == "wall_mounted":
                 placer.wall_layer |= fp
-            box = Box((cx, cy, z0 + hgt / 2), (w / 2, dpt / 2, hgt / 2), yaw, spec.class_id,
-                      v.material_id(spec.material), 0, r, atypical)
+            box = Box(
+                (cx, cy, z0 + hgt / 2),
+                (w / 2, dpt / 2, hgt / 2),
+                yaw,
+                spec.class_id,
+                v.material_id(spec.material),
+                0,
+                r,
+                atypical,
+            )
             placed.append(_with_id(box, next_id()))
             break
     return placed
@@ -494,8 +535,14 @@ def generate_house(seed: int, config: HouseConfig | None = None) -> House:
     rooms = []
     for rect, t in zip(rects, types):
         pal = priors["rooms"][t]
-        rooms.append(Room(t, rect, pal["floor_materials"][int(rng.integers(len(pal["floor_materials"])))],
-                          pal["wall_materials"][int(rng.integers(len(pal["wall_materials"])))]))
+        rooms.append(
+            Room(
+                t,
+                rect,
+                pal["floor_materials"][int(rng.integers(len(pal["floor_materials"])))],
+                pal["wall_materials"][int(rng.integers(len(pal["wall_materials"])))],
+            )
+        )
     house = House(seed=seed, size_m=size, rooms=rooms, doors=doors)
     counter = iter(range(1, 1 << 30))
 

@@ -50,10 +50,7 @@ class GridTransform:
         """bool[...]: cell[..., 2] lies inside the grid."""
         cell = np.asarray(cell)
         return (
-            (cell[..., 0] >= 0)
-            & (cell[..., 0] < self.shape[0])
-            & (cell[..., 1] >= 0)
-            & (cell[..., 1] < self.shape[1])
+            (cell[..., 0] >= 0) & (cell[..., 0] < self.shape[0]) & (cell[..., 1] >= 0) & (cell[..., 1] < self.shape[1])
         )
 
 

@@ -16,19 +16,19 @@ Everything is a pure function of arrays; static settings are closed over.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from ovgjax.sim._mjx import mjx
 
 from ovgjax.config import ACTIONS
 from ovgjax.kernels import wrap_angle
 from ovgjax.scene.arrays import DEFAULT_MAX_BOXES, SceneArrays
 from ovgjax.sim import noise as noise_lib
+from ovgjax.sim._mjx import mjx
 from ovgjax.sim.render import (
     CameraSpec,
     RenderScene,
@@ -146,8 +146,7 @@ def load_scene(scene: SceneArrays, cfg: SimConfig) -> EnvScene:
     """Host side: one house's scene arrays as an EnvScene on the device."""
     if scene.centre.shape[0] != cfg.max_boxes:
         raise ValueError(
-            f"scene arrays hold {scene.centre.shape[0]} boxes, the simulator expects "
-            f"max_boxes={cfg.max_boxes}"
+            f"scene arrays hold {scene.centre.shape[0]} boxes, the simulator expects max_boxes={cfg.max_boxes}"
         )
     phys = physics_boxes(scene, cfg.physics)
     return EnvScene(render_scene(scene), to_device(phys))
@@ -178,16 +177,26 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         start_pose = jnp.asarray(start_pose, jnp.float32)
         data = mjx.make_data(template)
         data = data.replace(qpos=start_pose, qvel=jnp.zeros(3, jnp.float32))
-        return SimState(scene, data, start_pose.at[2].set(wrap_angle(start_pose[2])),
-                        jnp.array(False), jnp.float32(0.0), jnp.int32(0), params)
+        return SimState(
+            scene,
+            data,
+            start_pose.at[2].set(wrap_angle(start_pose[2])),
+            jnp.array(False),
+            jnp.float32(0.0),
+            jnp.int32(0),
+            params,
+        )
 
     def step(state: SimState, action: jax.Array, key: jax.Array) -> tuple[SimState, StepInfo]:
         """Apply one discrete action (int32[] id) with physics sub-steps."""
         action = jnp.asarray(action, jnp.int32)
         d_body, d_yaw = noise_lib.actuation_noise(key, action, state.params.actuation_noise)
         fwd = jnp.where(action == ACTIONS.move_forward, ACTIONS.forward_m, 0.0)
-        turn = jnp.where(action == ACTIONS.turn_left, ACTIONS.turn_rad,
-                         jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0))
+        turn = jnp.where(
+            action == ACTIONS.turn_left,
+            ACTIONS.turn_rad,
+            jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0),
+        )
         q0 = state.data.qpos
         c, s = jnp.cos(q0[2]), jnp.sin(q0[2])
         bx, by = fwd + d_body[0], d_body[1]
@@ -199,9 +208,12 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
             remaining = jnp.maximum(n_sub - i, 1).astype(jnp.float32)
             vel = (target - data.qpos) / (dt * remaining)
             speed = jnp.linalg.norm(vel[:2])
-            vel = jnp.concatenate([
-                vel[:2] * jnp.minimum(1.0, phys.max_speed_mps / jnp.maximum(speed, 1e-9)),
-                jnp.clip(vel[2:], -phys.max_turn_rps, phys.max_turn_rps)])
+            vel = jnp.concatenate(
+                [
+                    vel[:2] * jnp.minimum(1.0, phys.max_speed_mps / jnp.maximum(speed, 1e-9)),
+                    jnp.clip(vel[2:], -phys.max_turn_rps, phys.max_turn_rps),
+                ]
+            )
             data = mjx.step(model, data.replace(ctrl=vel))
             return (data, touched | contact_active(data)), None
 
@@ -209,25 +221,25 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         data = data.replace(qvel=jnp.zeros_like(data.qvel))  # the base brakes to rest
         moved = jnp.linalg.norm(data.qpos[:2] - q0[:2])
         pose = jnp.stack([data.qpos[0], data.qpos[1], wrap_angle(data.qpos[2])])
-        new = state._replace(data=data, pose=pose, collided=touched,
-                             travelled_m=state.travelled_m + moved, steps=state.steps + 1)
+        new = state._replace(
+            data=data, pose=pose, collided=touched, travelled_m=state.travelled_m + moved, steps=state.steps + 1
+        )
         return new, StepInfo(target, moved)
 
     def observe_front(state: SimState, key: jax.Array) -> View:
         """Render the front RGB-D camera (depth noise from ``key``)."""
         front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk)
-        return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise,
-                                                 cfg.camera))
+        return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise, cfg.camera))
 
     def observe(state: SimState, key: jax.Array) -> Observation:
         """Render the front camera and the panorama at the current pose."""
         k_front, k_pano = jax.random.split(key)
         front = observe_front(state, k_front)
-        pano = render_panorama(state.scene.render, state.pose[:2], state.pose[2], cfg.panorama_view,
-                               cfg.render_chunk)
+        pano = render_panorama(state.scene.render, state.pose[:2], state.pose[2], cfg.panorama_view, cfg.render_chunk)
         keys = jax.random.split(k_pano, pano.depth.shape[0])
         pano_depth = jax.vmap(_noisy_depth, in_axes=(0, 0, None, None))(
-            keys, pano.depth, state.params.depth_noise, cfg.panorama_view)
+            keys, pano.depth, state.params.depth_noise, cfg.panorama_view
+        )
         return Observation(front, pano._replace(depth=pano_depth), state.pose)
 
     return Sim(cfg, template, reset, step, observe, observe_front)
@@ -243,5 +255,6 @@ def sim_config(small: bool) -> SimConfig:
     cameras to 64x48 front and 16x24 panorama views (CPU runs)."""
     if not small:
         return SimConfig()
-    return SimConfig(camera=CameraSpec(width=64, height=48),
-                     panorama_view=CameraSpec(width=16, height=24, hfov_deg=30.0))
+    return SimConfig(
+        camera=CameraSpec(width=64, height=48), panorama_view=CameraSpec(width=16, height=24, hfov_deg=30.0)
+    )

@@ -31,8 +31,9 @@ def _truncated_normal(key, mean, var, truncate_sigma, shape=()):
     return jnp.asarray(mean, jnp.float32) + std * z
 
 
-def actuation_noise(key: jax.Array, action: jax.Array, multiplier: jax.Array,
-                    noise: ActuationNoise = ACTUATION_NOISE) -> tuple[jax.Array, jax.Array]:
+def actuation_noise(
+    key: jax.Array, action: jax.Array, multiplier: jax.Array, noise: ActuationNoise = ACTUATION_NOISE
+) -> tuple[jax.Array, jax.Array]:
     """Noise of one action.
 
     Args:
@@ -46,16 +47,15 @@ def actuation_noise(key: jax.Array, action: jax.Array, multiplier: jax.Array,
     fwd = noise.forward
     trn = noise.turn
     t_f = _truncated_normal(k_fwd, fwd.trans_mean_m, fwd.trans_var_m2, noise.truncate_sigma, (2,))
-    r_f = _truncated_normal(jax.random.fold_in(k_fwd, 1), fwd.rot_mean_rad, fwd.rot_var_rad2,
-                            noise.truncate_sigma)
+    r_f = _truncated_normal(jax.random.fold_in(k_fwd, 1), fwd.rot_mean_rad, fwd.rot_var_rad2, noise.truncate_sigma)
     t_t = _truncated_normal(k_turn, trn.trans_mean_m, trn.trans_var_m2, noise.truncate_sigma, (2,))
-    r_t = _truncated_normal(jax.random.fold_in(k_turn, 1), trn.rot_mean_rad, trn.rot_var_rad2,
-                            noise.truncate_sigma)
+    r_t = _truncated_normal(jax.random.fold_in(k_turn, 1), trn.rot_mean_rad, trn.rot_var_rad2, noise.truncate_sigma)
     is_fwd = action == ACTIONS.move_forward
     is_turn = (action == ACTIONS.turn_left) | (action == ACTIONS.turn_right)
     command_t = jnp.where(is_fwd, ACTIONS.forward_m, 0.0)
-    command_r = jnp.where(action == ACTIONS.turn_left, ACTIONS.turn_rad,
-                          jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0))
+    command_r = jnp.where(
+        action == ACTIONS.turn_left, ACTIONS.turn_rad, jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0)
+    )
     trans = multiplier * jnp.where(is_fwd, t_f, t_t) * jnp.sign(command_t + 1e-8)
     trans = trans.at[0].set(jnp.maximum(trans[0], -noise.max_cancel * jnp.abs(command_t)))
     rot = multiplier * jnp.where(is_fwd, r_f, r_t) * jnp.sign(command_r + 1e-8)
@@ -63,8 +63,9 @@ def actuation_noise(key: jax.Array, action: jax.Array, multiplier: jax.Array,
     return jnp.where(moving, trans, 0.0), jnp.where(moving, rot, 0.0)
 
 
-def redwood_depth(key: jax.Array, depth: jax.Array, multiplier: jax.Array,
-                  noise: DepthNoise = DEPTH_NOISE) -> jax.Array:
+def redwood_depth(
+    key: jax.Array, depth: jax.Array, multiplier: jax.Array, noise: DepthNoise = DEPTH_NOISE
+) -> jax.Array:
     """Redwood-style noisy depth (float32[H, W] metres in, same out)."""
     k_jx, k_jy, k_disp = jax.random.split(key, 3)
     h, w = depth.shape

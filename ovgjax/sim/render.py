@@ -85,9 +85,13 @@ def render_scene(scene: SceneArrays) -> RenderScene:
     mat = np.maximum(scene.material_id, 0)
     pattern_ids = np.array([_PATTERNS.index(p) for p in v.material_pattern], np.int32)
     return RenderScene(
-        centre=jnp.asarray(scene.centre), half=jnp.asarray(scene.half), yaw=jnp.asarray(scene.yaw),
-        class_id=jnp.asarray(scene.class_id), instance_id=jnp.asarray(scene.instance_id),
-        material_id=jnp.asarray(scene.material_id), valid=jnp.asarray(scene.valid),
+        centre=jnp.asarray(scene.centre),
+        half=jnp.asarray(scene.half),
+        yaw=jnp.asarray(scene.yaw),
+        class_id=jnp.asarray(scene.class_id),
+        instance_id=jnp.asarray(scene.instance_id),
+        material_id=jnp.asarray(scene.material_id),
+        valid=jnp.asarray(scene.valid),
         rgb=jnp.asarray(v.material_rgb[mat].astype(np.float32) / 255.0),
         pattern=jnp.asarray(pattern_ids[mat]),
         scale=jnp.asarray(v.material_scale_m[mat]),
@@ -146,8 +150,7 @@ def _slab(o, d, centre, half, cos_yaw, sin_yaw):
     return t_near, t_far, jnp.argmax(near, -1), lo_d
 
 
-def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array,
-              chunk: int = 64) -> tuple[jax.Array, jax.Array]:
+def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array, chunk: int = 64) -> tuple[jax.Array, jax.Array]:
     """Nearest box hit of each ray.
 
     Args:
@@ -169,8 +172,7 @@ def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array,
     def body(carry, xs):
         best_t, best_i = carry
         centre, half, c, s, valid, idx = xs
-        t_near, t_far, _, _ = _slab(origin[None, None], dirs[:, None], centre[None], half[None],
-                                    c[None], s[None])
+        t_near, t_far, _, _ = _slab(origin[None, None], dirs[:, None], centre[None], half[None], c[None], s[None])
         hit = valid[None] & (t_far >= t_near) & (t_near > 1e-4)
         t = jnp.where(hit, t_near, jnp.inf)
         # Two reductions rather than argmin + gather: each fuses with the slab
@@ -204,8 +206,7 @@ def _texture(pattern, u, v, scale):
     stripes = jnp.where(fu < 0.5, 0.85, 1.1)
     row = jnp.floor(sv * 2.0)
     bu = su + 0.5 * (row % 2)
-    bricks = jnp.where(((sv * 2.0) % 1.0 < 0.1) | ((bu % 1.0) < 0.05), 0.55,
-                       0.85 + 0.25 * _hash2(jnp.floor(bu), row))
+    bricks = jnp.where(((sv * 2.0) % 1.0 < 0.1) | ((bu % 1.0) < 0.05), 0.55, 0.85 + 0.25 * _hash2(jnp.floor(bu), row))
     veins = 0.9 + 0.15 * jnp.sin((su + 0.5 * jnp.sin(3.0 * sv)) * 6.0)
     table = jnp.stack([noise, planks, tiles, checker, stripes, bricks, veins])
     return fine * jnp.take_along_axis(table, pattern[None], 0)[0]
@@ -221,8 +222,9 @@ def shade(scene: RenderScene, origin, dirs, t, box) -> tuple[jax.Array, jax.Arra
     _, _, axis, lo_d = _slab(origin[None], dirs, scene.centre[b], scene.half[b], c, s)
     sign = -jnp.sign(jnp.take_along_axis(lo_d, axis[:, None], 1)[:, 0])
     n_local = jax.nn.one_hot(axis, 3) * sign[:, None]
-    normal = jnp.stack([c * n_local[:, 0] - s * n_local[:, 1],
-                        s * n_local[:, 0] + c * n_local[:, 1], n_local[:, 2]], -1)
+    normal = jnp.stack(
+        [c * n_local[:, 0] - s * n_local[:, 1], s * n_local[:, 0] + c * n_local[:, 1], n_local[:, 2]], -1
+    )
     t_safe = jnp.where(jnp.isfinite(t), t, 0.0)
     p = origin[None] + dirs * t_safe[:, None]
     vertical = jnp.abs(normal[:, 2]) > 0.5
@@ -243,8 +245,7 @@ def _rotation_z(heading):
 
 
 @functools.partial(jax.jit, static_argnames=("spec", "chunk"))
-def render_view(scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSpec(),
-                chunk: int = 64) -> View:
+def render_view(scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSpec(), chunk: int = 64) -> View:
     """Render one camera at ``pose``.
 
     Args:
@@ -279,14 +280,14 @@ def panorama_headings(offset_rad: jax.Array) -> jax.Array:
 
 
 @functools.partial(jax.jit, static_argnames=("spec", "chunk"))
-def render_panorama(scene: RenderScene, xy: jax.Array, offset_rad: jax.Array,
-                    spec: CameraSpec = panorama_view_spec(), chunk: int = 64) -> View:
+def render_panorama(
+    scene: RenderScene, xy: jax.Array, offset_rad: jax.Array, spec: CameraSpec = panorama_view_spec(), chunk: int = 64
+) -> View:
     """The 12-view panorama from ``xy``: view k looks at ``offset + 30 deg * k``.
 
     Returns:
       View with a leading view axis: rgb uint8[12, h, w, 3], depth, semantic,
       instance [12, h, w].
     """
-    poses = jnp.concatenate([jnp.broadcast_to(xy, (PANORAMA.num_views, 2)),
-                             panorama_headings(offset_rad)[:, None]], -1)
+    poses = jnp.concatenate([jnp.broadcast_to(xy, (PANORAMA.num_views, 2)), panorama_headings(offset_rad)[:, None]], -1)
     return jax.vmap(lambda p: render_view(scene, p, spec, chunk))(poses)

@@ -30,11 +30,11 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from ovgjax.sim._mjx import mjx
 
 from ovgjax.config import AGENT
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.scene.house import blocks_agent
+from ovgjax.sim._mjx import mjx
 
 _PARK_Z = -100.0
 _PARK_SIZE = 0.01
@@ -186,9 +186,7 @@ def physics_boxes(scene: SceneArrays, cfg: PhysicsConfig) -> PhysicsBoxes:
                 pieces.append(((x, y, 0.5 * (bottom + top)), (hx / nx, hy / ny, 0.5 * (top - bottom)), yaw))
     p = cfg.max_physics_boxes
     if len(pieces) > p:
-        raise ValueError(
-            f"house needs {len(pieces)} physics boxes, more than max_physics_boxes={p}"
-        )
+        raise ValueError(f"house needs {len(pieces)} physics boxes, more than max_physics_boxes={p}")
     pos = np.zeros((p, 3), np.float32)
     pos[:, 2] = _PARK_Z
     size = np.full((p, 3), _PARK_SIZE, np.float32)
@@ -208,12 +206,14 @@ def house_model(template: mjx.Model, boxes: PhysicsBoxes) -> mjx.Model:
         house (vmap over a batch of them).
     """
     p = boxes.pos.shape[0]
-    return template.tree_replace({
-        "geom_pos": template.geom_pos.at[:p].set(boxes.pos),
-        "geom_quat": template.geom_quat.at[:p].set(boxes.quat),
-        "geom_size": template.geom_size.at[:p].set(boxes.size),
-        "geom_rbound": template.geom_rbound.at[:p].set(boxes.rbound),
-    })
+    return template.tree_replace(
+        {
+            "geom_pos": template.geom_pos.at[:p].set(boxes.pos),
+            "geom_quat": template.geom_quat.at[:p].set(boxes.quat),
+            "geom_size": template.geom_size.at[:p].set(boxes.size),
+            "geom_rbound": template.geom_rbound.at[:p].set(boxes.rbound),
+        }
+    )
 
 
 def to_device(boxes: PhysicsBoxes) -> PhysicsBoxes:

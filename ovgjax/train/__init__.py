@@ -15,7 +15,18 @@ from ovgjax.train.trainer import (
 )
 
 __all__ = [
-    "Hyper", "OVGNetMetrics", "StepMetrics", "TrainConfig", "TrainState", "data_mesh", "init_state",
-    "make_train_chunk", "shard_batch",
-    "optimizer", "ovgnet_metrics", "predict", "random_nrs", "summarise",
+    "Hyper",
+    "OVGNetMetrics",
+    "StepMetrics",
+    "TrainConfig",
+    "TrainState",
+    "data_mesh",
+    "init_state",
+    "make_train_chunk",
+    "shard_batch",
+    "optimizer",
+    "ovgnet_metrics",
+    "predict",
+    "random_nrs",
+    "summarise",
 ]

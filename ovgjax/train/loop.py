@@ -25,9 +25,9 @@ import numpy as np
 
 from ovgjax.dataset.collect import POLICIES
 from ovgjax.dataset.snapshots import TrajectoryStore, fitted, snapshot_batch
+from ovgjax.ovg.ranking import RULES
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
-from ovgjax.ovg.ranking import RULES
 from ovgjax.train.metrics import ovgnet_metrics, random_nrs, rule_metrics, summarise
 from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, loss_mask, make_train_chunk, predict
 
@@ -66,8 +66,9 @@ def load_checkpoint(path: str | Path, like: TrainState) -> TrainState:
     return state._replace(key=jax.random.wrap_key_data(state.key))
 
 
-def mean_value(store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4096,
-               keep_unlabelled: bool = False) -> float:
+def mean_value(
+    store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4096, keep_unlabelled: bool = False
+) -> float:
     """The mean object value of the fitted nodes of ``store``'s snapshots (of
     an evenly spaced subset of at most ``max_snapshots``): the prediction of
     a constant model fitted to them."""
@@ -82,8 +83,15 @@ def mean_value(store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4
     return total / max(count, 1.0)
 
 
-def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, hyper: Hyper,
-             batch: int = 256, constant: float | None = None) -> dict[str, float]:
+def evaluate(
+    params,
+    cfg: TrainConfig,
+    store: TrajectoryStore,
+    goals: GoalTables,
+    hyper: Hyper,
+    batch: int = 256,
+    constant: float | None = None,
+) -> dict[str, float]:
     """Validation loss and NRS / ESA / MDT over every snapshot of ``store``,
     with the baselines a model must beat: ``const_loss``, the loss of the
     constant prediction ``constant`` (default: the mean value of ``store``'s
@@ -104,10 +112,20 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
         real = (b.edges > 0) & mask[..., :, None] & mask[..., None, :]
         dv = v[..., :, None] - v[..., None, :]
         dh = v_hat[..., :, None] - v_hat[..., None, :]
-        sums += np.asarray(jnp.stack([
-            jnp.where(mask, (v_hat - v) ** 2, 0).sum(), mask.sum(), jnp.where(mask, v, 0).sum(),
-            jnp.where(mask, v**2, 0).sum(), jnp.where(real, (dv - dh) ** 2, 0).sum(), real.sum(),
-            jnp.where(real, dv**2, 0).sum()]), np.float64)  # one transfer a batch
+        sums += np.asarray(
+            jnp.stack(
+                [
+                    jnp.where(mask, (v_hat - v) ** 2, 0).sum(),
+                    mask.sum(),
+                    jnp.where(mask, v, 0).sum(),
+                    jnp.where(mask, v**2, 0).sum(),
+                    jnp.where(real, (dv - dh) ** 2, 0).sum(),
+                    real.sum(),
+                    jnp.where(real, dv**2, 0).sum(),
+                ]
+            ),
+            np.float64,
+        )  # one transfer a batch
         parts.append(ovgnet_metrics(v_hat, v, b, mask))
         rand.append(np.asarray(random_nrs(b, v, mask)))
         sources.append(np.asarray(snap.source))
@@ -140,10 +158,20 @@ def evaluate(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables
     return out
 
 
-def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTables, out_dir: str | Path,
-        chunk_steps: int = 100, checkpoint_every: int = 1, val_store: TrajectoryStore | None = None,
-        seed: int | Sequence[int] = 0, quiet: bool = False, max_chunks: int | None = None,
-        mesh=None) -> tuple[TrainState, dict]:
+def fit(
+    cfg: TrainConfig,
+    hyper: Hyper,
+    store: TrajectoryStore,
+    goals: GoalTables,
+    out_dir: str | Path,
+    chunk_steps: int = 100,
+    checkpoint_every: int = 1,
+    val_store: TrajectoryStore | None = None,
+    seed: int | Sequence[int] = 0,
+    quiet: bool = False,
+    max_chunks: int | None = None,
+    mesh=None,
+) -> tuple[TrainState, dict]:
     """Train for ``cfg.total_steps`` steps (resuming from ``out_dir`` if it holds a checkpoint).
 
     ``seed`` a sequence of seeds trains one model per seed in one compiled
@@ -199,16 +227,23 @@ def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTable
             finite = np.asarray(m.finite).reshape(len(seeds), -1).all(axis=1)
             if not finite.all():
                 which = "" if not many else f" (seed {', '.join(str(s) for s, ok in zip(seeds, finite) if not ok)})"
-                summary = {"stopped": f"non-finite loss in the chunk ending at step {step_of(new)}{which}",
-                           "step": step_of(state)}
+                summary = {
+                    "stopped": f"non-finite loss in the chunk ending at step {step_of(new)}{which}",
+                    "step": step_of(state),
+                }
                 break
             state = new
             rows = []
             for i, log in enumerate(logs):
                 pick = (lambda x, i=i: x[i]) if many else (lambda x: x)
                 mi = jax.tree_util.tree_map(pick, m)
-                row = {"step": step_of(state), "loss": float(np.mean(mi.loss)), "l2": float(np.mean(mi.l2)),
-                       "adj": float(np.mean(mi.adj)), "graphs_per_s": len(seeds) * chunk_steps * cfg.batch_size / dt}
+                row = {
+                    "step": step_of(state),
+                    "loss": float(np.mean(mi.loss)),
+                    "l2": float(np.mean(mi.l2)),
+                    "adj": float(np.mean(mi.adj)),
+                    "graphs_per_s": len(seeds) * chunk_steps * cfg.batch_size / dt,
+                }
                 if val_store is not None:
                     params = jax.tree_util.tree_map(pick, state.params)
                     row["val"] = evaluate(params, cfg, val_store, goals, hyper, constant=constant)
@@ -218,8 +253,15 @@ def fit(cfg: TrainConfig, hyper: Hyper, store: TrajectoryStore, goals: GoalTable
             if (k + 1) % checkpoint_every == 0 or k + 1 == last:
                 save_checkpoint(ckpt, state)
             stopped = "finished" if k + 1 == n_chunks else "paused"
-            summary = ({"stopped": stopped, **rows[0]} if not many else
-                       {"stopped": stopped, "step": step_of(state), "runs": [{"seed": s, **r} for s, r in zip(seeds, rows)]})
+            summary = (
+                {"stopped": stopped, **rows[0]}
+                if not many
+                else {
+                    "stopped": stopped,
+                    "step": step_of(state),
+                    "runs": [{"seed": s, **r} for s, r in zip(seeds, rows)],
+                }
+            )
             if bar:
                 losses = " ".join(f"{r['loss']:.4f}" for r in rows)
                 bar.update(k + 1, f"loss {losses} {rows[0]['graphs_per_s']:.0f} graphs/s")

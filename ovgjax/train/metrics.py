@@ -33,8 +33,9 @@ def _scored(batch: GraphBatch, known: jnp.ndarray | None) -> jnp.ndarray:
     return batch.valid if known is None else batch.valid & known
 
 
-def ovgnet_metrics(v_hat: jnp.ndarray, v: jnp.ndarray, batch: GraphBatch,
-                   known: jnp.ndarray | None = None) -> OVGNetMetrics:
+def ovgnet_metrics(
+    v_hat: jnp.ndarray, v: jnp.ndarray, batch: GraphBatch, known: jnp.ndarray | None = None
+) -> OVGNetMetrics:
     """Metrics of scores v_hat float32[B, N] against oracle values v; ``known``
     bool[B, N] the labelled nodes (None: every valid node)."""
     scored = _scored(batch, known)
@@ -58,9 +59,12 @@ def summarise(m: OVGNetMetrics) -> dict[str, float]:
     """Means over the snapshots that have candidates; ESA pooled over pairs."""
     has = m.has_candidate
     k = jnp.maximum(has.sum(), 1)
-    return {"nrs": float((m.nrs * has).sum() / k), "mdt_m": float((m.mdt_m * has).sum() / k),
-            "esa": float(m.esa_correct.sum() / jnp.maximum(m.esa_pairs.sum(), 1)),
-            "snapshots": int(has.sum())}
+    return {
+        "nrs": float((m.nrs * has).sum() / k),
+        "mdt_m": float((m.mdt_m * has).sum() / k),
+        "esa": float(m.esa_correct.sum() / jnp.maximum(m.esa_pairs.sum(), 1)),
+        "snapshots": int(has.sum()),
+    }
 
 
 def random_nrs(batch: GraphBatch, v: jnp.ndarray, known: jnp.ndarray | None = None) -> jnp.ndarray:

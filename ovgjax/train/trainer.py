@@ -64,8 +64,12 @@ class Hyper(NamedTuple):
 
     @staticmethod
     def default() -> Hyper:
-        return Hyper(jnp.float32(TRAINING.learning_rate), jnp.float32(TRAINING.weight_decay),
-                     jnp.float32(LOSS.alpha), jnp.float32(LOSS.beta))
+        return Hyper(
+            jnp.float32(TRAINING.learning_rate),
+            jnp.float32(TRAINING.weight_decay),
+            jnp.float32(LOSS.alpha),
+            jnp.float32(LOSS.beta),
+        )
 
 
 class TrainState(NamedTuple):
@@ -85,7 +89,9 @@ def optimizer(cfg: TrainConfig, hyper: Hyper) -> optax.GradientTransformation:
         factor = jnp.prod(jnp.where(count >= jnp.asarray(bounds), cfg.lr_decay, 1.0)) if bounds else 1.0
         return -hyper.learning_rate * factor
 
-    return optax.chain(optax.scale_by_adam(), optax.add_decayed_weights(hyper.weight_decay), optax.scale_by_schedule(lr))
+    return optax.chain(
+        optax.scale_by_adam(), optax.add_decayed_weights(hyper.weight_decay), optax.scale_by_schedule(lr)
+    )
 
 
 def init_state(key: jax.Array, cfg: TrainConfig, hyper: Hyper) -> TrainState:
@@ -132,8 +138,9 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
 
     def objective(params, snap, hyper, k_drop):
         v_hat = apply(params, snap.graphs, cfg.model, key=k_drop)
-        parts = loss(v_hat, snap.labels, snap.graphs.edges, loss_mask(cfg, snap), hyper.alpha, hyper.beta,
-                     cfg.stop_neighbour)
+        parts = loss(
+            v_hat, snap.labels, snap.graphs.edges, loss_mask(cfg, snap), hyper.alpha, hyper.beta, cfg.stop_neighbour
+        )
         return parts.total, parts
 
     def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
@@ -149,7 +156,9 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
         params = optax.apply_updates(state.params, updates)
         # The loss, the gradients and the parameters they lead to must all be
         # finite (a finite gradient times a NaN learning rate is not).
-        all_finite = lambda tree: jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+        all_finite = lambda tree: jnp.all(
+            jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)])
+        )
         finite = jnp.isfinite(parts.total) & all_finite(grads) & all_finite(params)
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
         new = TrainState(keep(params, state.params), keep(opt_state, state.opt_state), state.step + 1, key)
@@ -174,8 +183,9 @@ def model_config(store: TrajectoryStore, table, layers: int, width: int, **switc
     """OVGNet sized for ``store``'s placeholders and ``table``'s text
     embeddings (``switches``: the other ``OVGNetConfig`` fields)."""
     p = store.feat_idx.shape[2]
-    return OVGNetConfig(visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=layers,
-                        width=width, **switches)
+    return OVGNetConfig(
+        visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=layers, width=width, **switches
+    )
 
 
 def epoch_steps(epochs: float, snapshots: int, batch: int, chunk: int) -> int:

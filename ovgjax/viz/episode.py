@@ -27,9 +27,16 @@ from ovgjax.viz.topdown import draw_house
 
 def nav_trace(obs, pstate) -> dict:
     """Per-step record of an OVG-Nav batch (the rollout's ``trace``)."""
-    return {"rgb": obs.front.rgb, "depth": obs.front.depth, "pano": obs.panorama.rgb,
-            "current": pstate.ovg.current, "subgoal": pstate.subgoal, "target": pstate.target,
-            "values": pstate.values, "last_mile": pstate.last_mile}
+    return {
+        "rgb": obs.front.rgb,
+        "depth": obs.front.depth,
+        "pano": obs.panorama.rgb,
+        "current": pstate.ovg.current,
+        "subgoal": pstate.subgoal,
+        "target": pstate.target,
+        "values": pstate.values,
+        "last_mile": pstate.last_mile,
+    }
 
 
 def keep_recording(out) -> dict:
@@ -55,10 +62,20 @@ def draw_episode(prep, res: dict, i: int, px_per_m: float = 60.0) -> np.ndarray:
     last = max(steps - 1, 0)
     current, sub = int(res["trace_current"][i][last]), int(res["trace_subgoal"][i][last])
     visited = np.asarray(ovg.visited)
-    roles = ["current" if k == current else "subgoal" if k == sub else "visited" if visited[k] else "candidate"
-             for k in range(int(np.asarray(ovg.valid).sum()))]
-    return draw_ovg(prep, ovg, true[0], true, res["trace_values"][i][last], px_per_m, roles=roles,
-                    extra_paths=((est, (40, 140, 240)),))
+    roles = [
+        "current" if k == current else "subgoal" if k == sub else "visited" if visited[k] else "candidate"
+        for k in range(int(np.asarray(ovg.valid).sum()))
+    ]
+    return draw_ovg(
+        prep,
+        ovg,
+        true[0],
+        true,
+        res["trace_values"][i][last],
+        px_per_m,
+        roles=roles,
+        extra_paths=((est, (40, 140, 240)),),
+    )
 
 
 def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str) -> Path:
@@ -77,23 +94,36 @@ def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str
     node_t, visit_t, edge_t = np.asarray(ovg.node_time), np.asarray(ovg.visit_time), np.asarray(ovg.edge_time)
     edges = np.asarray(ovg.edges)
     rgb_of = {k: v[::-1] for k, v in COLOURS_BGR.items()}
-    rec.log("episode", rr.TextDocument(f"goal {GOAL_CATEGORIES[episode.goal_category]}, geodesic "
-                                       f"{episode.geodesic_distance_m:.2f} m"), static=True)
+    rec.log(
+        "episode",
+        rr.TextDocument(f"goal {GOAL_CATEGORIES[episode.goal_category]}, geodesic {episode.geodesic_distance_m:.2f} m"),
+        static=True,
+    )
     for t in range(steps):
         rec.set_time("step", sequence=t)
-        rec.log("agent/true", rr.LineStrips3D([np.c_[true[: t + 1, :2], np.full(t + 1, 0.05)]],
-                                              colors=[(160, 60, 120)]))
-        rec.log("agent/estimated", rr.LineStrips3D([np.c_[est[: t + 1, :2], np.full(t + 1, 0.07)]],
-                                                   colors=[(240, 140, 40)]))
+        rec.log(
+            "agent/true", rr.LineStrips3D([np.c_[true[: t + 1, :2], np.full(t + 1, 0.05)]], colors=[(160, 60, 120)])
+        )
+        rec.log(
+            "agent/estimated", rr.LineStrips3D([np.c_[est[: t + 1, :2], np.full(t + 1, 0.07)]], colors=[(240, 140, 40)])
+        )
         alive = (node_t >= 0) & (node_t <= t)
         idx = np.flatnonzero(alive)
         cur, sub = int(res["trace_current"][i][t]), int(res["trace_subgoal"][i][t])
         values = res["trace_values"][i][t]
-        roles = ["current" if k == cur else "subgoal" if k == sub else
-                 "visited" if 0 <= visit_t[k] <= t else "candidate" for k in idx]
-        rec.log("ovg/nodes", rr.Points3D(np.c_[world[idx], np.full(len(idx), 0.3)],
-                                         colors=[rgb_of[r] for r in roles], radii=0.12,
-                                         labels=[f"{values[k]:.2f}" for k in idx]))
+        roles = [
+            "current" if k == cur else "subgoal" if k == sub else "visited" if 0 <= visit_t[k] <= t else "candidate"
+            for k in idx
+        ]
+        rec.log(
+            "ovg/nodes",
+            rr.Points3D(
+                np.c_[world[idx], np.full(len(idx), 0.3)],
+                colors=[rgb_of[r] for r in roles],
+                radii=0.12,
+                labels=[f"{values[k]:.2f}" for k in idx],
+            ),
+        )
         live = (edge_t >= 0) & (edge_t <= t) & (edges > 0)
         strips = [[[*world[a], 0.3], [*world[b], 0.3]] for a, b in zip(*np.nonzero(np.triu(live)))]
         rec.log("ovg/edges", rr.LineStrips3D(strips, colors=[(90, 90, 90)]))
@@ -113,8 +143,10 @@ def record_episodes(folder: str | Path, episodes, houses, res: dict, name: str) 
         prep = houses[e.house_seed]
         png = folder / f"{name}_{e.episode_id}.png"
         cv2.imwrite(str(png), draw_episode(prep, res, i))
-        written += [png, record_episode(folder / f"{name}_{e.episode_id}.rrd", prep, e, res, i,
-                                        f"{name}_{e.episode_id}")]
+        written += [
+            png,
+            record_episode(folder / f"{name}_{e.episode_id}.rrd", prep, e, res, i, f"{name}_{e.episode_id}"),
+        ]
     return written
 
 

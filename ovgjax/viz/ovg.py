@@ -8,24 +8,25 @@ highest oracle object value) yellow.
 
 from __future__ import annotations
 
-
 import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.rollout import batch_inputs
-from ovgjax.rollout import make_rollout
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.ovg import graph
 from ovgjax.perception import make_semantic_encoder, object_values, text_table
+from ovgjax.rollout import batch_inputs, make_rollout
 from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes
 from ovgjax.sim import SimConfig, SimParams, make_sim
 from ovgjax.viz.topdown import draw_house
 
-
-COLOURS_BGR = {"visited": (60, 170, 60), "candidate": (200, 110, 30), "current": (40, 40, 220),
-               "subgoal": (0, 215, 255)}
+COLOURS_BGR = {
+    "visited": (60, 170, 60),
+    "candidate": (200, 110, 30),
+    "current": (40, 40, 220),
+    "subgoal": (0, 215, 255),
+}
 
 
 def build_along_oracle(seed: int, steps: int, max_rooms: int = 5):
@@ -37,8 +38,7 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5):
     """
     house_cfg = HouseConfig(max_rooms=max_rooms)
     prep = prepare_house(seed, house_cfg)
-    eps = sample_episodes(prep, 1, Preset("view", 0, 0, 0, 0, house=house_cfg),
-                          np.random.default_rng(seed), "view-")
+    eps = sample_episodes(prep, 1, Preset("view", 0, 0, 0, 0, house=house_cfg), np.random.default_rng(seed), "view-")
     if not eps:
         raise SystemExit(f"house {seed} has no valid episode")
     ep = eps[0]
@@ -46,11 +46,11 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5):
     cfg = SimConfig()
     t = prep.grids.transform
     scenes, starts, fields, _ = batch_inputs([ep], {seed: prep}, cfg)
-    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera, make_semantic_encoder(table),
-                                graph.OVGSpec(feat_dim=table.dim))
+    policy = make_oracle_policy(
+        t.origin_xy, t.cell_size_m, cfg.camera, make_semantic_encoder(table), graph.OVGSpec(feat_dim=table.dim)
+    )
     run = make_rollout(make_sim(cfg), policy, steps)
-    out = run(scenes, starts, SimParams(jnp.zeros(1), jnp.zeros(1)), OracleInputs(fields, starts),
-              jax.random.key(seed))
+    out = run(scenes, starts, SimParams(jnp.zeros(1), jnp.zeros(1)), OracleInputs(fields, starts), jax.random.key(seed))
     ovg = jax.tree_util.tree_map(lambda x: x[0], out.policy_state.ovg)
     trajectory = np.asarray(out.poses[: int(out.stop_step[0]) + 1, 0])
     values = object_values(ovg, fields[0], t.origin_xy, t.cell_size_m, starts[0])
@@ -64,14 +64,22 @@ def node_roles(ovg, values: np.ndarray) -> list[str]:
     sub = int(np.argmax(np.where(cand, values, -1))) if cand.any() else -1
     roles = []
     for i in range(int(valid.sum())):
-        roles.append("current" if i == int(ovg.current) else "subgoal" if i == sub
-                     else "visited" if visited[i] else "candidate")
+        roles.append(
+            "current" if i == int(ovg.current) else "subgoal" if i == sub else "visited" if visited[i] else "candidate"
+        )
     return roles
 
 
-def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.ndarray,
-             px_per_m: float = 60.0, roles: list[str] | None = None,
-             extra_paths: tuple[tuple[np.ndarray, tuple[int, int, int]], ...] = ()) -> np.ndarray:
+def draw_ovg(
+    prep,
+    ovg,
+    start: np.ndarray,
+    trajectory: np.ndarray,
+    values: np.ndarray,
+    px_per_m: float = 60.0,
+    roles: list[str] | None = None,
+    extra_paths: tuple[tuple[np.ndarray, tuple[int, int, int]], ...] = (),
+) -> np.ndarray:
     """uint8 BGR: the house map with the trajectory and the OVG on top.
 
     Args:
@@ -96,8 +104,16 @@ def draw_ovg(prep, ovg, start: np.ndarray, trajectory: np.ndarray, values: np.nd
     for i, role in enumerate(roles if roles is not None else node_roles(ovg, values)):
         cv2.circle(img, px(world[i]), 7, COLOURS_BGR[role], -1, cv2.LINE_AA)
         cv2.circle(img, px(world[i]), 7, (30, 30, 30), 1, cv2.LINE_AA)
-        cv2.putText(img, f"{values[i]:.2f}", (px(world[i])[0] + 8, px(world[i])[1] - 6),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            img,
+            f"{values[i]:.2f}",
+            (px(world[i])[0] + 8, px(world[i])[1] - 6),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.33,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     x, y = img.shape[1] - 160, img.shape[0] - 110
     for k, (role, col) in enumerate(COLOURS_BGR.items()):
         cv2.circle(img, (x + 7, y + 20 * k), 6, col, -1)

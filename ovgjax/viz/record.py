@@ -18,8 +18,9 @@ def new_recording(name: str) -> rr.RecordingStream:
     return rr.RecordingStream(f"ovgjax_{name}")
 
 
-def log_house(rec: rr.RecordingStream, house: House, topdown_bgr: np.ndarray | None = None,
-              path: str = "house") -> None:
+def log_house(
+    rec: rr.RecordingStream, house: House, topdown_bgr: np.ndarray | None = None, path: str = "house"
+) -> None:
     """Log the house's boxes in 3-D (coloured by material, labelled) and its map."""
     v = vocab()
     boxes = [b for b in house.boxes if b.class_id not in (v.floor_id, v.ceiling_id)]
@@ -29,13 +30,25 @@ def log_house(rec: rr.RecordingStream, house: House, topdown_bgr: np.ndarray | N
     quats = np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], -1)
     colours = v.material_rgb[[b.material_id for b in boxes]]
     labels = [v.classes[b.class_id] if b.class_id < len(GOAL_CATEGORIES) else "" for b in boxes]
-    rec.log(f"{path}/boxes", rr.Boxes3D(centers=centres, half_sizes=halves, quaternions=quats,
-                                        colors=colours, labels=labels, fill_mode="solid"), static=True)
+    rec.log(
+        f"{path}/boxes",
+        rr.Boxes3D(
+            centers=centres, half_sizes=halves, quaternions=quats, colors=colours, labels=labels, fill_mode="solid"
+        ),
+        static=True,
+    )
     floors = [b for b in house.boxes if b.class_id == v.floor_id]
-    rec.log(f"{path}/floors", rr.Boxes3D(
-        centers=[b.centre for b in floors], half_sizes=[b.half for b in floors],
-        colors=v.material_rgb[[b.material_id for b in floors]],
-        labels=[house.rooms[b.room].room_type for b in floors], fill_mode="solid"), static=True)
+    rec.log(
+        f"{path}/floors",
+        rr.Boxes3D(
+            centers=[b.centre for b in floors],
+            half_sizes=[b.half for b in floors],
+            colors=v.material_rgb[[b.material_id for b in floors]],
+            labels=[house.rooms[b.room].room_type for b in floors],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
     if topdown_bgr is not None:
         rec.log(f"{path}/topdown", rr.Image(cv2.cvtColor(topdown_bgr, cv2.COLOR_BGR2RGB)), static=True)
 

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-
 import cv2
 import numpy as np
 
 from ovgjax.config import ACTIONS
 from ovgjax.sim import SimConfig
 
-
-_ACTION_NAMES = {ACTIONS.stop: "stop", ACTIONS.move_forward: "forward",
-                 ACTIONS.turn_left: "left", ACTIONS.turn_right: "right"}
+_ACTION_NAMES = {
+    ACTIONS.stop: "stop",
+    ACTIONS.move_forward: "forward",
+    ACTIONS.turn_left: "left",
+    ACTIONS.turn_right: "right",
+}
 
 
 def _colour_ids(ids: np.ndarray) -> np.ndarray:
@@ -37,8 +39,9 @@ def episode_strip(obs_list, actions, cfg: SimConfig, scale: int = 2) -> np.ndarr
         front = np.concatenate([rgb, depth, seg], 1)
         front = cv2.resize(front, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
         pano = np.concatenate(list(np.asarray(obs.panorama.rgb)), 1)[..., ::-1]
-        pano = cv2.resize(pano, (pano.shape[1] * front.shape[0] // pano.shape[0], front.shape[0]),
-                          interpolation=cv2.INTER_NEAREST)
+        pano = cv2.resize(
+            pano, (pano.shape[1] * front.shape[0] // pano.shape[0], front.shape[0]), interpolation=cv2.INTER_NEAREST
+        )
         row = np.concatenate([front, np.full((front.shape[0], 6, 3), 255, np.uint8), pano], 1)
         x, y, h = np.asarray(obs.pose)
         label = f"({x:.2f}, {y:.2f}) {np.degrees(h):.0f} deg -> {_ACTION_NAMES[int(action)]}"
@@ -46,6 +49,14 @@ def episode_strip(obs_list, actions, cfg: SimConfig, scale: int = 2) -> np.ndarr
         cv2.putText(row, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         rows.append(row)
     header = np.full((24, rows[0].shape[1], 3), 255, np.uint8)
-    cv2.putText(header, "front RGB | depth | segmentation | panorama views 0-11 (heading + 30 deg * k)",
-                (6, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        header,
+        "front RGB | depth | segmentation | panorama views 0-11 (heading + 30 deg * k)",
+        (6, 17),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.5,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
     return np.concatenate([header, *rows], 0)

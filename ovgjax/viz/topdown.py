@@ -28,8 +28,7 @@ _GOAL_COLOUR = (40, 40, 200)
 _DISTRACTOR_COLOUR = (110, 110, 110)
 
 
-def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0,
-               labels: bool = True) -> np.ndarray:
+def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0, labels: bool = True) -> np.ndarray:
     """uint8[H, W, 3] BGR top-down map: rooms by type, walls, doors, objects.
 
     Non-navigable floor is hatched darker; goal-category objects are outlined
@@ -59,7 +58,7 @@ def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0,
         centres = px(t.cell_to_world(np.stack([rows, cols], -1))).astype(np.int32)
         overlay = img.copy()
         for u, vv in centres[::1]:
-            overlay[max(vv, 0):vv + 1, max(u, 0):u + 1] = (0, 0, 0)
+            overlay[max(vv, 0) : vv + 1, max(u, 0) : u + 1] = (0, 0, 0)
         img = cv2.addWeighted(overlay, 0.12, img, 0.88, 0)
     order = sorted(house.boxes, key=lambda b: b.centre[2] + b.half[2])
     for b in order:
@@ -72,8 +71,9 @@ def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0,
         is_goal = b.class_id < len(GOAL_CATEGORIES)
         fill = tuple(int(c) for c in v.material_rgb[b.material_id][::-1])
         cv2.fillPoly(img, [pts], fill)
-        cv2.polylines(img, [pts], True, _GOAL_COLOUR if is_goal else _DISTRACTOR_COLOUR,
-                      2 if is_goal else 1, cv2.LINE_AA)
+        cv2.polylines(
+            img, [pts], True, _GOAL_COLOUR if is_goal else _DISTRACTOR_COLOUR, 2 if is_goal else 1, cv2.LINE_AA
+        )
     for d in house.doors:
         a, b_ = d.span
         seg = [[a, d.at], [b_, d.at]] if d.axis == 0 else [[d.at, a], [d.at, b_]]
@@ -83,10 +83,19 @@ def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0,
         for b in house.objects():
             name = v.classes[b.class_id].replace("_", " ")
             u, vv = px(b.centre[:2]).astype(int)
-            cv2.putText(img, name, (u - 3 * len(name), vv + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
-                        (255, 255, 255), 3, cv2.LINE_AA)
-            cv2.putText(img, name, (u - 3 * len(name), vv + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
-                        (0, 0, 0) if b.class_id < len(GOAL_CATEGORIES) else (90, 90, 90), 1, cv2.LINE_AA)
+            cv2.putText(
+                img, name, (u - 3 * len(name), vv + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 255), 3, cv2.LINE_AA
+            )
+            cv2.putText(
+                img,
+                name,
+                (u - 3 * len(name), vv + 4),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.35,
+                (0, 0, 0) if b.class_id < len(GOAL_CATEGORIES) else (90, 90, 90),
+                1,
+                cv2.LINE_AA,
+            )
     # Legend.
     x = width - legend_w + 10
     cv2.putText(img, f"house {house.seed}", (x, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
@@ -94,8 +103,7 @@ def draw_house(house: House, grids: HouseGrids, px_per_m: float = 60.0,
     for i, name in enumerate(ROOM_TYPES):
         y = 62 + 20 * i
         cv2.rectangle(img, (x, y - 11), (x + 14, y + 3), ROOM_COLOURS[name], -1)
-        cv2.putText(img, name.replace("_", " "), (x + 20, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                    (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, name.replace("_", " "), (x + 20, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     y = 62 + 20 * len(ROOM_TYPES) + 10
     cv2.line(img, (x, y - 4), (x + 14, y - 4), (40, 120, 200), 3)
     cv2.putText(img, "door", (x + 20, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
