@@ -19,6 +19,8 @@ run: $(STAMP)
 	$(BIN)/ovgjax demo
 
 test: $(STAMP)
+	$(BIN)/ruff check ovgjax tests experiments
+	$(BIN)/ruff format --check ovgjax tests experiments
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

@@ -3,8 +3,14 @@
 OVG-Nav (Yoo, Choi, Park & Oh) navigates to an object of a goal category by
 planning on an Object Value Graph. ovgjax keeps every stage in fixed-shape
 arrays so that whole batches of houses, graphs and rollouts run under one
-``jax.jit``. Subpackages, one per stage: ``config`` (the method's numbers),
-``kernels`` (FMM, Dijkstra, the FMM action rule).
+``jax.jit``. The packages, bottom to top (each imports only those before
+it): ``config`` (the method's numbers), ``kernels`` (FMM, Dijkstra, the FMM
+action rule), ``model`` (OVGNet), ``scene`` (procedural houses, episodes),
+``sim`` (the MJX simulator), ``rollout`` (the one episode loop and its
+interfaces), ``ovg`` (the graph), ``perception`` (features and values),
+``nav`` (policies, value functions), ``viz`` (pictures, recordings),
+``dataset`` and ``eval`` (collection and stores; scores and reports),
+``train`` (the trainer) and ``cli`` (the ``ovgjax`` command).
 """
 
 __version__ = "0.1.0"

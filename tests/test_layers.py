@@ -8,7 +8,7 @@ import ovgjax
 
 # Bottom to top; packages on one line are one layer and do not import each other.
 LAYERS = [
-    ("config", "data", "progress", "benchmark"),
+    ("config", "data", "progress", "benchmark", "geometry"),
     ("kernels", "model"),
     ("scene",),
     ("sim",),

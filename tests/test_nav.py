@@ -20,7 +20,7 @@ from ovgjax.nav.ovgnav import make_ovgnav_policy
 from ovgjax.nav.values import oracle_values, random_values
 from ovgjax.ovg import OVGSpec
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
-from ovgjax.perception import make_semantic_encoder, text_table
+from ovgjax.perception import DetectorSpec, make_semantic_encoder, text_table
 from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.rollout.base import Policy
 from ovgjax.scene import PRESETS, generate_split
@@ -28,7 +28,7 @@ from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
 from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
 
 CFG = SimConfig(camera=CameraSpec(width=48, height=36), panorama_view=CameraSpec(width=12, height=18, hfov_deg=30.0))
-DETECT = {"min_area_px": 12}
+DETECT = DetectorSpec(min_area_px=12)
 SMALL_NAV = NavSpec(map=LocalMapSpec(map_cells=64, cell_size_m=0.1))  # 6.4 m: enough in tiny houses
 
 

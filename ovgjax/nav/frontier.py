@@ -11,6 +11,7 @@ the topological OVG avoids by rebuilding its small map for every hop.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -21,7 +22,7 @@ from ovgjax.config import ACTIONS, AGENT
 from ovgjax.nav.local import plan_to, point_ahead
 from ovgjax.ovg import graph
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, empty, fuse, observe
-from ovgjax.perception.features import detect_goal
+from ovgjax.perception.features import DetectorSpec, detect_goal
 from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec
 
@@ -63,10 +64,10 @@ def frontiers(nav_map: LocalMap) -> jax.Array:
 
 
 def make_frontier_policy(
-    camera: CameraSpec, spec: FrontierSpec = FrontierSpec(), detector: dict | None = None
+    camera: CameraSpec, spec: FrontierSpec = FrontierSpec(), detector: DetectorSpec = DetectorSpec()
 ) -> Policy:
     """The frontier explorer (same detector and stop rule as OVG-Nav's last mile)."""
-    det_kw = dict(detector or {})
+    det_kw = dataclasses.asdict(detector)
     cells = jnp.asarray(cell_xy(spec.map))
 
     def init(inputs, key):

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS, AGENT
+from ovgjax.geometry import rotate
 from ovgjax.kernels import fmm_action, fmm_distance
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, inflate
 
@@ -103,8 +104,7 @@ def plan_to(
 
 def point_ahead(xy: jax.Array, heading: jax.Array, local: jax.Array) -> jax.Array:
     """Start-frame position of a point given in the agent frame (x forward, y left)."""
-    c, s = jnp.cos(heading), jnp.sin(heading)
-    return xy + jnp.stack([c * local[0] - s * local[1], s * local[0] + c * local[1]])
+    return xy + rotate(local, heading)
 
 
 __all__ = ["NavSpec", "PlanStep", "plan_step", "plan_to", "point_ahead"]

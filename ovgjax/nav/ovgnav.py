@@ -26,19 +26,21 @@ truth in the clean setting, visual odometry in the noisy one.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS, PANORAMA
+from ovgjax.geometry import rotate
 from ovgjax.kernels import dijkstra, first_hop
 from ovgjax.nav.grow import arrive, select
 from ovgjax.nav.local import NavSpec, plan_step, point_ahead
 from ovgjax.nav.values import ValueFn
 from ovgjax.ovg import graph, ranking
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe
-from ovgjax.perception.features import Detection, detect_goal, object_value_labels
+from ovgjax.perception.features import Detection, DetectorSpec, detect_goal, object_value_labels
 from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 
@@ -125,24 +127,23 @@ def online_scores(
     return jnp.where(ok, rows, 0.0)
 
 
-def detect_panorama(pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Array, det_kw: dict) -> Detection:
+def detect_panorama(
+    pano, goal: jax.Array, pano_camera: CameraSpec, key: jax.Array, spec: DetectorSpec, front_pixels: int
+) -> Detection:
     """The goal in the 12 panorama views: the view with the largest mask, its
     point turned into the agent frame (view k looks 30 deg * k to the left).
 
-    The minimum mask area is the front detector's share of the image.
+    The minimum mask area is the front detector's share (of ``front_pixels``)
+    of a view's image.
     """
-    kw = dict(det_kw)
-    front_px = kw.pop("front_pixels", 160 * 120)
-    share = kw.pop("min_area_px", 20) / front_px
-    min_px = max(3, round(share * pano_camera.width * pano_camera.height))
+    min_px = max(3, round(spec.min_area_px / front_pixels * pano_camera.width * pano_camera.height))
+    kw = dict(max_range_m=spec.max_range_m, miss_rate=spec.miss_rate, false_positive_rate=spec.false_positive_rate)
     dets = jax.vmap(lambda v, k: detect_goal(v, goal, pano_camera, k, min_area_px=min_px, **kw))(
         pano, jax.random.split(key, pano.depth.shape[0])
     )
     best = jnp.argmax(jnp.where(dets.found, dets.area, -1))
     ang = jnp.radians(PANORAMA.view_deg) * best
-    p = dets.point[best]
-    c, s = jnp.cos(ang), jnp.sin(ang)
-    return Detection(dets.found[best], jnp.stack([c * p[0] - s * p[1], s * p[0] + c * p[1]]), dets.area[best])
+    return Detection(dets.found[best], rotate(dets.point[best], ang), dets.area[best])
 
 
 def make_ovgnav_policy(
@@ -152,7 +153,7 @@ def make_ovgnav_policy(
     ovg_spec: graph.OVGSpec,
     nav: NavSpec = NavSpec(),
     map_spec: LocalMapSpec = LocalMapSpec(),
-    detector: dict | None = None,
+    detector: DetectorSpec = DetectorSpec(),
     pano_camera: CameraSpec | None = None,
     label_grid: tuple[tuple[float, float], float] | None = None,
 ) -> Policy:
@@ -162,14 +163,12 @@ def make_ovgnav_policy(
       camera: the front camera; pano_camera: one panorama view's camera
         (default ``panorama_view_spec()``); encoder: the visual encoder of the OVG;
       ovg_spec: OVG shape; nav: local/last-mile settings; map_spec: the
-      expansion's local map; detector: keyword arguments of ``detect_goal``;
+      expansion's local map; detector: the goal detector's settings;
       label_grid: (origin_xy, cell_size_m) of ``NavInputs.field``: with it,
         every decision is scored against the oracle's values ("online NRS",
         ``NavState.online``); without, ``online`` stays 0.
     """
-    det_kw = dict(detector or {})
-    det_kw.setdefault("front_pixels", camera.width * camera.height)
-    front_kw = {k: v for k, v in det_kw.items() if k != "front_pixels"}
+    front_kw = dataclasses.asdict(detector)
     pano_camera = pano_camera or panorama_view_spec()
     n = ovg_spec.max_nodes
 
@@ -263,7 +262,7 @@ def make_ovgnav_policy(
         # map the first time.
         k_front, k_pano = jax.random.split(k_det)
         det = detect_goal(obs.front, s.inputs.goal, camera, k_front, **front_kw)
-        pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, det_kw)
+        pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
         use_pano = due & ~det.found & pano.found
         det = select(use_pano, pano, det)
         seen = det.found & (s.suppress == 0)

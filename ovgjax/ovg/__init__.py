@@ -1,8 +1,9 @@
 """The padded Object Value Graph: construction from observations, jit + vmap.
 
-Built so far: the OVG pytree with ``init``, ``add_node``, ``connect``,
-``expand``, ``observe_visited``, ``observe_candidates``, ``visit`` and
-``panorama_links``, and the egocentric local map from front depth.
+The OVG pytree (``init``, ``add_node``, ``connect``, ``expand``,
+``observe_visited``, ``observe_candidates``, ``visit``, ``panorama_links``),
+the egocentric local map from front depth, and the feature-free ranking
+rules every ranking number is compared with (``ranking``).
 """
 
 from ovgjax.ovg.graph import (

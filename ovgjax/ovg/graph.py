@@ -173,23 +173,6 @@ def _keep_superseded(ovg: OVG, old: jax.Array, t: jax.Array) -> OVG:
     )
 
 
-def start_frame_to_world(xy: jax.Array, start_pose: jax.Array) -> jax.Array:
-    """World (x, y) of points float32[..., 2] given in the start frame.
-
-    Args:
-      start_pose: float32[3] world (x, y, heading) of the start frame.
-    """
-    c, s = jnp.cos(start_pose[2]), jnp.sin(start_pose[2])
-    return start_pose[:2] + jnp.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], -1)
-
-
-def world_to_start_frame(pose: jax.Array, start_pose: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(xy float32[2], heading float32[]) of a world pose float32[3] in the start frame."""
-    d = pose[:2] - start_pose[:2]
-    c, s = jnp.cos(-start_pose[2]), jnp.sin(-start_pose[2])
-    return jnp.stack([c * d[0] - s * d[1], s * d[0] + c * d[1]]), pose[2] - start_pose[2]
-
-
 def placeholder_index(heading_rad: jax.Array, num_placeholders: int = OVG_DEFAULTS.num_placeholders) -> jax.Array:
     """int32[...]: the placeholder of a global heading (nearest multiple of 360/P deg)."""
     step = 2.0 * math.pi / num_placeholders

@@ -4,6 +4,7 @@ features theta = (phi, psi, mu), oracle object values, the goal detector."""
 from ovgjax.perception.commonsense import commonsense_table, import_files, parse_line
 from ovgjax.perception.features import (
     Detection,
+    DetectorSpec,
     GoalTables,
     commonsense_score,
     detect_goal,
@@ -17,6 +18,7 @@ from ovgjax.perception.text import TextTable, build_text_table, text_table, voca
 
 __all__ = [
     "Detection",
+    "DetectorSpec",
     "GoalTables",
     "TextTable",
     "build_text_table",

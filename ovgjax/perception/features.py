@@ -22,6 +22,7 @@ embedding.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
@@ -29,7 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import GOAL_CATEGORIES, OBJECT_VALUE
-from ovgjax.ovg.graph import OVG, start_frame_to_world
+from ovgjax.geometry import start_frame_to_world
+from ovgjax.ovg.graph import OVG
 from ovgjax.perception.commonsense import commonsense_table
 from ovgjax.perception.text import TextTable, phrase
 from ovgjax.scene.vocab import STRUCTURAL, vocab
@@ -221,15 +223,33 @@ class Detection(NamedTuple):
     area: jax.Array
 
 
+@dataclass(frozen=True)
+class DetectorSpec:
+    """The goal detector's settings (it stands in for RedNet).
+
+    Attributes:
+      max_range_m: mask pixels lie closer than this; min_area_px: pixels a
+      mask needs in the front view (a panorama view needs the same share of
+      its image); miss_rate: chance a visible goal is missed;
+      false_positive_rate: chance a view without the goal reports another
+      object instead.
+    """
+
+    max_range_m: float = 3.0
+    min_area_px: int = 20
+    miss_rate: float = 0.0
+    false_positive_rate: float = 0.0
+
+
 def detect_goal(
     view: View,
     goal: jax.Array,
     camera: CameraSpec,
     key: jax.Array,
-    max_range_m: float = 3.0,
-    min_area_px: int = 20,
-    miss_rate: float = 0.0,
-    false_positive_rate: float = 0.0,
+    max_range_m: float = DetectorSpec.max_range_m,
+    min_area_px: int = DetectorSpec.min_area_px,
+    miss_rate: float = DetectorSpec.miss_rate,
+    false_positive_rate: float = DetectorSpec.false_positive_rate,
 ) -> Detection:
     """Find the goal category in the front view (stands in for RedNet).
 

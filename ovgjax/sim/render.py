@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import AGENT, CAMERA, PANORAMA
+from ovgjax.geometry import rotate
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.scene.vocab import vocab
 
@@ -222,9 +223,7 @@ def shade(scene: RenderScene, origin, dirs, t, box) -> tuple[jax.Array, jax.Arra
     _, _, axis, lo_d = _slab(origin[None], dirs, scene.centre[b], scene.half[b], c, s)
     sign = -jnp.sign(jnp.take_along_axis(lo_d, axis[:, None], 1)[:, 0])
     n_local = jax.nn.one_hot(axis, 3) * sign[:, None]
-    normal = jnp.stack(
-        [c * n_local[:, 0] - s * n_local[:, 1], s * n_local[:, 0] + c * n_local[:, 1], n_local[:, 2]], -1
-    )
+    normal = jnp.concatenate([rotate(n_local[:, :2], scene.yaw[b]), n_local[:, 2:]], -1)
     t_safe = jnp.where(jnp.isfinite(t), t, 0.0)
     p = origin[None] + dirs * t_safe[:, None]
     vertical = jnp.abs(normal[:, 2]) > 0.5

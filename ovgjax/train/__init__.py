@@ -1,5 +1,6 @@
-"""Training OVGNet: the jitted, vmappable trainer and OVGNet metrics."""
+"""Training OVGNet: the jitted, vmappable trainer, the host loop (checkpoints, seeds side by side), metrics."""
 
+from ovgjax.train.loop import evaluate, fit, load_checkpoint, mean_value, save_checkpoint
 from ovgjax.train.metrics import OVGNetMetrics, ovgnet_metrics, random_nrs, summarise
 from ovgjax.train.trainer import (
     Hyper,
@@ -7,8 +8,10 @@ from ovgjax.train.trainer import (
     TrainConfig,
     TrainState,
     data_mesh,
+    epoch_steps,
     init_state,
     make_train_chunk,
+    model_config,
     optimizer,
     predict,
     shard_batch,
@@ -21,12 +24,19 @@ __all__ = [
     "TrainConfig",
     "TrainState",
     "data_mesh",
+    "epoch_steps",
+    "evaluate",
+    "fit",
     "init_state",
+    "load_checkpoint",
     "make_train_chunk",
+    "mean_value",
+    "model_config",
     "shard_batch",
     "optimizer",
     "ovgnet_metrics",
     "predict",
     "random_nrs",
+    "save_checkpoint",
     "summarise",
 ]
