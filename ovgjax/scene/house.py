@@ -406,6 +406,21 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
     todo.sort(key=lambda t: (_ORDER[v.objects[t[0]].placement], -v.objects[t[0]].size_m[0] * v.objects[t[0]].size_m[1]))
     placed: list[Box] = []
     wall_t = 0.5 * cfg.wall_thickness_m
+
+    def put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw):
+        """Place the object: a box of size (w, dpt, hgt) on z0 at (cx, cy), with the next instance id."""
+        box = Box(
+            (cx, cy, z0 + hgt / 2),
+            (w / 2, dpt / 2, hgt / 2),
+            yaw,
+            spec.class_id,
+            v.material_id(spec.material),
+            0,
+            r,
+            atypical,
+        )
+        placed.append(_with_id(box, next_id()))
+
     for name, r, atypical in todo:
         spec = v.objects[name]
         x0, y0, x1, y1 = house.rooms[r].rect
@@ -425,17 +440,7 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                     c, sn = math.cos(yaw), math.sin(yaw)
                     cx, cy = s.centre[0] + c * u[0] - sn * u[1], s.centre[1] + sn * u[0] + c * u[1]
                     z0 = s.centre[2] + s.half[2]
-                    box = Box(
-                        (cx, cy, z0 + hgt / 2),
-                        (w / 2, dpt / 2, hgt / 2),
-                        yaw,
-                        spec.class_id,
-                        v.material_id(spec.material),
-                        0,
-                        r,
-                        atypical,
-                    )
-                    placed.append(_with_id(box, next_id()))
+                    put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw)
                     break
                 if spec.name not in GOAL_CATEGORIES:
                     break  # a distractor with nothing to stand on is left out
@@ -492,17 +497,7 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                 placer.objects |= fp
             if mode == "wall_mounted":
                 placer.wall_layer |= fp
-            box = Box(
-                (cx, cy, z0 + hgt / 2),
-                (w / 2, dpt / 2, hgt / 2),
-                yaw,
-                spec.class_id,
-                v.material_id(spec.material),
-                0,
-                r,
-                atypical,
-            )
-            placed.append(_with_id(box, next_id()))
+            put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw)
             break
     return placed
 
