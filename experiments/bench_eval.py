@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
+from ovgjax.geometry import world_to_start_frame  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
 from ovgjax.model import ovgnet  # noqa: E402
 from ovgjax.model.ovgnet import OVGNetConfig  # noqa: E402
@@ -33,7 +34,7 @@ from ovgjax.nav.grow import arrive  # noqa: E402
 from ovgjax.nav.local import NavSpec, plan_step  # noqa: E402
 from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy  # noqa: E402
 from ovgjax.nav.values import graph_batch, ovgnet_values  # noqa: E402
-from ovgjax.ovg.graph import OVGSpec, world_to_start_frame  # noqa: E402
+from ovgjax.ovg.graph import OVGSpec  # noqa: E402
 from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe  # noqa: E402
 from ovgjax.perception.features import goal_tables, make_semantic_encoder  # noqa: E402
 from ovgjax.perception.text import text_table  # noqa: E402

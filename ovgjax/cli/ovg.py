@@ -9,8 +9,8 @@ import cv2
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax import geometry
 from ovgjax.config import GOAL_CATEGORIES
-from ovgjax.ovg import graph
 from ovgjax.viz.ovg import COLOURS_BGR, build_along_oracle, draw_ovg, node_roles
 
 
@@ -49,7 +49,7 @@ def view_ovg(argv: list[str]) -> Path:
         rec.log("ovg/map", rr.Image(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)), static=True)
         record.log_house(rec, prep.house)
         n = int(ovg.count)
-        world = np.asarray(graph.start_frame_to_world(ovg.pos[:n], jnp.asarray(start)))
+        world = np.asarray(geometry.start_frame_to_world(ovg.pos[:n], jnp.asarray(start)))
         roles = node_roles(ovg, values)
         rgb = {k: v[::-1] for k, v in COLOURS_BGR.items()}
         rec.log(

@@ -18,9 +18,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ovgjax import geometry
 from ovgjax.config import ACTIONS, AGENT
 from ovgjax.nav.local import plan_to, point_ahead
-from ovgjax.ovg import graph
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, empty, fuse, observe
 from ovgjax.perception.features import DetectorSpec, detect_goal
 from ovgjax.rollout.base import Policy
@@ -74,7 +74,7 @@ def make_frontier_policy(
         return FrontierState(inputs, empty(spec.map), jnp.bool_(False), jnp.zeros(2, jnp.float32), jnp.int32(0))
 
     def act(s: FrontierState, obs, key):
-        xy, heading = graph.world_to_start_frame(obs.pose, s.inputs.start)
+        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
         pose = jnp.concatenate([xy, heading[None]])
         nav_map = fuse(s.nav_map, observe(obs.front.depth, camera, spec.map, pose))
         det = detect_goal(obs.front, s.inputs.goal, camera, key, **det_kw)

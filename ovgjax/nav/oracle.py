@@ -17,6 +17,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ovgjax import geometry
 from ovgjax.config import ACTIONS
 from ovgjax.kernels import fmm_action
 from ovgjax.nav.grow import arrive, select
@@ -63,7 +64,7 @@ def make_oracle_policy(
         return OracleState(inputs=inputs, ovg=ovg, node_xy=inputs.start[:2], decisions=jnp.int32(0), t=jnp.int32(0))
 
     def grow(state: OracleState, obs, key) -> tuple[object, jax.Array, jax.Array]:
-        xy, heading = graph.world_to_start_frame(obs.pose, state.inputs.start)
+        xy, heading = geometry.world_to_start_frame(obs.pose, state.inputs.start)
         moved = jnp.linalg.norm(obs.pose[:2] - state.node_xy) >= node_every_m
         upd = arrive(state.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, key, state.t, moved)
         decide = moved | (state.t == 0)

@@ -32,6 +32,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ovgjax import geometry
 from ovgjax.config import ACTIONS, PANORAMA
 from ovgjax.geometry import rotate
 from ovgjax.kernels import dijkstra, first_hop
@@ -221,7 +222,7 @@ def make_ovgnav_policy(
 
     def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
         k_dec, k_det = jax.random.split(key)
-        xy, heading = graph.world_to_start_frame(obs.pose, s.inputs.start)
+        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
         # Hop status from where the agent now stands.
         reached = s.arrived | (jnp.linalg.norm(xy - s.ovg.pos[s.subgoal]) <= nav.reach_m)
         give_up = ~reached & ((s.hop_steps >= nav.hop_max_steps) | (s.stuck >= nav.stuck_max_steps))

@@ -6,6 +6,7 @@ the egocentric local map from front depth, and the feature-free ranking
 rules every ranking number is compared with (``ranking``).
 """
 
+from ovgjax.geometry import start_frame_to_world, world_to_start_frame
 from ovgjax.ovg.graph import (
     OVG,
     OVGSpec,
@@ -19,9 +20,7 @@ from ovgjax.ovg.graph import (
     observe_visited,
     panorama_links,
     placeholder_index,
-    start_frame_to_world,
     visit,
-    world_to_start_frame,
 )
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, inflate, local_map, segment_clear
 

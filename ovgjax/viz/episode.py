@@ -19,6 +19,7 @@ import cv2
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax import geometry
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.ovg import graph
 from ovgjax.viz.ovg import COLOURS_BGR, draw_ovg
@@ -90,7 +91,7 @@ def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str
     true, est = res["poses"][i], res["est_poses"][i]
     ovg = _ovg_of(res, i)
     start = true[0]
-    world = np.asarray(graph.start_frame_to_world(jnp.asarray(ovg.pos), jnp.asarray(start)))
+    world = np.asarray(geometry.start_frame_to_world(jnp.asarray(ovg.pos), jnp.asarray(start)))
     node_t, visit_t, edge_t = np.asarray(ovg.node_time), np.asarray(ovg.visit_time), np.asarray(ovg.edge_time)
     edges = np.asarray(ovg.edges)
     rgb_of = {k: v[::-1] for k, v in COLOURS_BGR.items()}

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax import geometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.ovg import graph
 from ovgjax.perception import make_semantic_encoder, object_values, text_table
@@ -94,7 +95,7 @@ def draw_ovg(
         return (int((xy[0] + margin) * px_per_m), int(h - (xy[1] + margin) * px_per_m))
 
     n = int(np.asarray(ovg.valid).sum())
-    world = np.asarray(graph.start_frame_to_world(jnp.asarray(ovg.pos[:n]), jnp.asarray(start)))
+    world = np.asarray(geometry.start_frame_to_world(jnp.asarray(ovg.pos[:n]), jnp.asarray(start)))
     for path, colour in (*extra_paths, (trajectory, (120, 60, 160))):
         for a, b in zip(path[:-1], path[1:]):
             cv2.line(img, px(a), px(b), colour, 2, cv2.LINE_AA)
