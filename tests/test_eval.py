@@ -1,0 +1,143 @@
+"""Evaluation: episode batches, per-agent layout, summary tables, the eval command's checks."""
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ovgjax.config import ACTIONS
+from ovgjax.eval.evaluate import markdown_report, paired_differences, run_episodes, summarise
+from ovgjax.ovg import OVGSpec
+from ovgjax.rollout.base import Policy
+from ovgjax.scene import PRESETS, generate_split
+from ovgjax.sim import CameraSpec, SimConfig
+
+CFG = SimConfig(camera=CameraSpec(width=48, height=36), panorama_view=CameraSpec(width=12, height=18, hfov_deg=30.0))
+
+
+def test_summary_tables_count_episodes_by_category_and_distance():
+    res = {
+        "called_stop": np.array([True, True, False, True]),
+        "final_dist_m": np.array([0.0, 3.0, 0.0, 0.0]),
+        "shortest_m": np.array([2.0, 6.0, 12.0, 4.0]),
+        "travelled_m": np.array([4.0, 8.0, 20.0, 4.0]),
+        "goal": np.array([0, 0, 1, 2]),
+    }
+    s = summarise(res)
+    assert s["overall"]["episodes"] == 4
+    assert s["overall"]["sr"][0] == pytest.approx(0.5)
+    assert s["overall"]["spl"][0] == pytest.approx((0.5 + 1.0) / 4)
+    assert s["per_distance"]["< 5 m"]["episodes"] == 2 and s["per_distance"]["< 5 m"]["sr"][0] == 1.0
+    assert s["per_distance"]["5-10 m"]["sr"][0] == 0.0 and s["per_distance"][">= 10 m"]["episodes"] == 1
+    assert s["per_category"]["chair"]["episodes"] == 2
+    text = markdown_report({"a": s})
+    assert "| a | 4 | 50.0" in text and "chair" in text and "same episodes" not in text
+    # A second agent on the same episodes: fails episode 0 (no stop), succeeds on episode 2 (stops there).
+    other = summarise({**res, "called_stop": np.array([False, True, True, True])})
+    d = paired_differences({"a": s, "b": other})["b"]
+    diff_sr = np.array([-1.0, 0.0, 1.0, 0.0])  # b minus a: success 0,0,1,1 against 1,0,0,1
+    assert d["episodes"] == 4 and d["sr"][0] == pytest.approx(0.0)
+    assert d["sr"][1] == pytest.approx(1.96 * diff_sr.std(ddof=1) / 2.0)
+    diff_spl = np.array([-0.5, 0.0, 0.6, 0.0])  # SPL 2/4 lost; 12 m shortest over 20 m travelled gained
+    assert d["spl"][0] == pytest.approx(diff_spl.mean())
+    assert d["spl"][1] == pytest.approx(1.96 * diff_spl.std(ddof=1) / 2.0)
+    # Cut short after two episodes: compared on those two only.
+    cut = {**other, "success": other["success"][:2], "spl": other["spl"][:2]}
+    assert paired_differences({"a": s, "b": cut})["b"]["episodes"] == 2
+    assert "| b | 4 | 0.0 ± 80.0 | 2.5 ± 44.1 |" in markdown_report({"a": s, "b": other})
+
+
+def test_run_episodes_keeps_batches_and_order():
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    eps = episodes[:3]
+    # A policy that stops at once: final distance = the start's, travelled 0.
+    stop = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s, jnp.int32(ACTIONS.stop)))
+    prefixes = []
+    res = run_episodes(
+        eps,
+        houses,
+        dataclasses.replace(CFG),
+        lambda t: stop,
+        lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32),
+        max_steps=3,
+        batch=2,
+        each_batch=prefixes.append,
+    )
+    assert res["called_stop"].tolist() == [True] * 3
+    # After each batch, the results so far: a prefix of the final ones.
+    assert [len(p["goal"]) for p in prefixes] == [2, 3]
+    for p in prefixes:
+        for k, v in p.items():
+            np.testing.assert_array_equal(v, res[k][: len(v)])
+    np.testing.assert_allclose(res["final_dist_m"], [e.geodesic_distance_m for e in eps], atol=0.15)
+    assert (res["travelled_m"] == 0).all() and res["goal"].tolist() == [e.goal_category for e in eps]
+
+
+def test_agent_groups_lay_jobs_out_episode_by_episode():
+    from ovgjax.eval.agents import agent_groups, make_agents, per_agent
+    from ovgjax.perception.text import text_table
+
+    assert agent_groups(["ovgnav", "frontier", "random"]) == [["ovgnav", "random"], ["frontier"]]
+    table = text_table()
+    episodes, _, _ = generate_split(PRESETS["tiny"], "val")
+    group = ["random", "oracle", "ovgnav"]
+    jobs = [e for e in episodes[:4] for _ in group]
+    _, inputs = make_agents(group, CFG, table, OVGSpec(max_nodes=8, feat_dim=table.dim), {"ovgnav": None})
+    member = np.asarray(inputs(jobs, None, None, np.arange(len(jobs))).member)
+    assert member.tolist() == [0, 1, 2] * 4
+    # Two models (training seeds) for ovgnav: its episodes alternate between them.
+    _, inputs = make_agents(group, CFG, table, OVGSpec(max_nodes=8, feat_dim=table.dim), {"ovgnav": "a,b"})
+    member = np.asarray(inputs(jobs, None, None, np.arange(len(jobs))).member)
+    assert member.tolist() == [0, 1, 2, 0, 1, 3, 0, 1, 2, 0, 1, 3]
+    # Each agent's rows are the episodes in order; a cut-short run keeps whole episodes.
+    res = {"goal": np.repeat(np.arange(4), 3), "job": np.arange(12)}
+    mine = per_agent(res, 3, 2)
+    assert [m["goal"].tolist() for m in mine] == [[0, 1]] * 3
+    assert [m["job"].tolist() for m in mine] == [[0, 3], [1, 4], [2, 5]]
+
+
+def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, capsys):
+    from ovgjax.cli.eval import evaluate_command
+
+    with pytest.raises(SystemExit):
+        evaluate_command(["--agents", "ovgnav,telepathy", "--out", str(tmp_path)])
+    assert "telepathy" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        evaluate_command(
+            [
+                "--agents",
+                "ovgnav",
+                "--model",
+                str(tmp_path / "none"),
+                "--max-episodes",
+                "1",
+                "--small-cameras",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+    assert f"{tmp_path / 'none' / 'model.json'} is missing" in capsys.readouterr().err
+    for bad, says in (("ovgnav=x", "is taken"), ("no-equals", "NAME=MODELS"), ("a b=x", "letters, digits")):
+        with pytest.raises(SystemExit):
+            evaluate_command(["--agents", "random", "--variant", bad, "--out", str(tmp_path)])
+        assert says in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a variant's models are checked before anything compiles, too
+        evaluate_command(["--agents", "random", "--variant", f"big={tmp_path / 'gone'}", "--out", str(tmp_path)])
+    assert "agent 'big'" in capsys.readouterr().err
+
+
+def test_a_seeds_folder_stands_for_its_seeds_in_order(tmp_path):
+    from ovgjax.eval.agents import model_folders
+
+    for s in (10, 2, 0):
+        (tmp_path / "runs" / f"seed-{s}").mkdir(parents=True)
+        (tmp_path / "runs" / f"seed-{s}" / "model.json").write_text("{}")
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "model.json").write_text("{}")
+    models = {"ovgnav": f"{tmp_path / 'runs'},{tmp_path / 'one'}", "big": str(tmp_path / "runs" / "seed-2")}
+    assert model_folders(models, "ovgnav") == [str(tmp_path / "runs" / f"seed-{s}") for s in (0, 2, 10)] + [
+        str(tmp_path / "one")
+    ]
+    assert model_folders(models, "big") == [str(tmp_path / "runs" / "seed-2")]
+    assert model_folders(models, "random") == [None]
