@@ -200,8 +200,8 @@ def train(argv: list[str]) -> dict:
         (folder / "summary.json").write_text(json.dumps(part, indent=1, default=float))
         save_model(folder, params, model)
         _print_summary(part, folder)
-    summary.update(sizes, args=vars(args))
-    if seeds is not None:
+    if seeds is not None:  # one seed: the run's own summary was written above
+        summary.update(sizes, args=vars(args))
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     return summary
 
