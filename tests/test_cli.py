@@ -44,3 +44,48 @@ def test_top_level_and_group_help_list_their_choices(capsys):
     with pytest.raises(SystemExit) as done:
         main(["generate", "--help"])
     assert done.value.code == 0 and "episodes,ovgs" in capsys.readouterr().out.replace(" ", "")
+
+
+# (argv, text the error must hold): numbers out of range end with exit 2 before anything is built.
+BAD_NUMBERS = [
+    (["train", "--batch", "0"], "--batch: must be a positive integer, got 0"),
+    (["train", "--batch", "-4"], "--batch: must be a positive integer, got -4"),
+    (["train", "--chunk", "0"], "--chunk: must be a positive integer, got 0"),
+    (["train", "--steps", "0"], "--steps: must be a positive integer, got 0"),
+    (["train", "--lr", "nan"], "--lr: must be a finite number > 0, got 'nan'"),
+    (["train", "--lr", "-1"], "--lr: must be a finite number > 0, got -1.0"),
+    (["train", "--epochs", "0"], "--epochs: must be a finite number > 0, got 0.0"),
+    (["train", "--beta", "-1"], "--beta: must be a finite number >= 0, got -1.0"),
+    (["train", "--dropout", "1.5"], "--dropout: must be a number in [0, 1), got 1.5"),
+    (["train", "--out-depth", "1"], "--out-depth: must be an integer >= 2, got 1"),
+    (["train", "--seeds", "1,1"], "--seeds needs distinct integers"),
+    (["train", "--steps", "150", "--chunk", "100"], "--steps (150) must be a multiple of --chunk (100)"),
+    (["sweep", "--lr", "3e-4,nan"], "--lr and --beta take comma-separated numbers"),
+    (["sweep", "--steps", "0"], "--steps: must be a positive integer, got 0"),
+    (["eval", "--batch", "0"], "--batch: must be a positive integer, got 0"),
+    (["eval", "--max-episodes", "0"], "--max-episodes: must be a positive integer, got 0"),
+    (["eval", "--max-steps", "-5"], "--max-steps: must be a positive integer, got -5"),
+    (["eval", "--agents", "ovgnav,nobody"], "unknown agent(s) ['nobody']"),
+    (["eval", "--settings", "foggy"], "--settings takes clean and/or noisy"),
+    (["eval", "--agents", "random", "--episodes", "nowhere.json"], "nowhere.json: cannot read the episode set"),
+    (["generate", "ovgs", "--max-episodes", "0"], "--max-episodes: must be a positive integer, got 0"),
+    (["generate", "ovgs", "--batch", "0"], "--batch: must be a positive integer, got 0"),
+    (["generate", "ovgs", "--time-budget", "-1"], "--time-budget: must be a finite number > 0, got -1.0"),
+    (["generate", "ovgs", "--policy", "oracle:x"], "oracle:x"),
+    (["view", "episode", "--steps", "0"], "--steps: must be a positive integer, got 0"),
+    (["view", "episode", "--noise", "-1"], "--noise: must be a finite number >= 0, got -1.0"),
+    (["view", "house", "--seed", "1", "--max-rooms", "0"], "--max-rooms: must be a positive integer, got 0"),
+    (["view", "ovg", "--steps", "-1"], "--steps: must be a positive integer, got -1"),
+    (["build", "commonsense", "x.tsv", "--top-k", "0"], "--top-k: must be a positive integer, got 0"),
+]
+
+
+@pytest.mark.parametrize("argv,message", BAD_NUMBERS, ids=[" ".join(c) for c, _ in BAD_NUMBERS])
+def test_bad_input_exits_2_naming_the_flag(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing may be written; an empty folder shows it
+    with pytest.raises(SystemExit) as done:
+        main(argv)
+    assert done.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err[-500:]
+    assert not any(tmp_path.iterdir())

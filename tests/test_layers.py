@@ -8,6 +8,7 @@ import ovgjax
 
 # Bottom to top; packages on one line are one layer and do not import each other.
 LAYERS = [
+    ("files",),
     ("config", "data", "progress", "benchmark", "geometry"),
     ("kernels", "model"),
     ("scene",),

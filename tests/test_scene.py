@@ -204,3 +204,56 @@ def test_load_episodes_names_bad_file(tmp_path):
     bad.write_text(json.dumps({"format": "ovgjax-objectnav", "house_config": {}, "episodes": [{}]}))
     with pytest.raises(ValueError, match="malformed"):
         load_episodes(bad)
+
+
+BAD_EPISODES = [
+    ("start_xy_heading", [float("nan"), 1.0, 0.0], "non-finite"),
+    ("start_xy_heading", [1.0, 2.0], "list of 3 numbers"),
+    ("object_category", "unicorn", "unknown object_category 'unicorn'"),
+    ("info", {"geodesic_distance": -1.0}, "geodesic_distance must be a finite number >= 0"),
+    ("goals", [], "goals must be a non-empty list"),
+    ("goals", [{"object_category": "chair", "position": [0, 0, "x"]}], "goal 0"),
+    ("house_seed", "three", "house_seed must be an integer"),
+]
+
+
+@pytest.mark.parametrize("key,value,message", BAD_EPISODES, ids=[f"{k}={v}" for k, v, _ in BAD_EPISODES])
+def test_episode_files_are_checked(tiny_split, tmp_path, key, value, message):
+    episodes, houses, _ = tiny_split
+    doc = episodes_to_json(episodes[:3], {s: p.house for s, p in houses.items()}, TINY, "train")
+    doc["episodes"][1][key] = value
+    path = save_episodes(tmp_path / "bad.json", doc)
+    with pytest.raises(ValueError, match=rf"bad\.json: episode '{episodes[1].episode_id}': .*{message[:30]}"):
+        load_episodes(path)
+
+
+def test_habitat_layout_gzip_and_starts_inside_their_houses(tiny_split, tmp_path):
+    from ovgjax.scene.episodes import check_in_houses
+
+    episodes, houses, _ = tiny_split
+    doc = episodes_to_json(episodes, {s: p.house for s, p in houses.items()}, TINY, "train")
+    # Habitat's own layout: no ovgjax fields, the house from scene_id, the pose from position and quaternion.
+    for row in doc["episodes"]:
+        del row["house_seed"], row["start_xy_heading"]
+    del doc["house_config"], doc["format"]
+    loaded, cfg, _ = load_episodes(save_episodes(tmp_path / "habitat.json.gz", doc), TINY.house)
+    assert (tmp_path / "habitat.json.gz").read_bytes()[:2] == b"\x1f\x8b" and cfg == TINY.house
+    for a, b in zip(loaded, episodes):
+        assert (a.episode_id, a.house_seed, a.goal_category) == (b.episode_id, b.house_seed, b.goal_category)
+        np.testing.assert_allclose(a.start_xy, b.start_xy, atol=1e-9)
+        assert abs(np.angle(np.exp(1j * (a.start_heading_rad - b.start_heading_rad)))) < 1e-9
+    with pytest.raises(ValueError, match="no house_config"):
+        load_episodes(tmp_path / "habitat.json.gz")
+    check_in_houses(loaded, houses, "habitat.json.gz")
+    e = loaded[0]
+    grids = houses[e.house_seed].grids
+    wall = grids.transform.cell_to_world(np.argwhere(~grids.navigable)[0])
+    absent = next(c for c in range(len(GOAL_CATEGORIES)) if c not in houses[e.house_seed].fields.categories)
+    for change, message in (
+        (dict(start_xy=(1e9, 0.0)), "outside the house"),
+        (dict(start_xy=(float(wall[0]), float(wall[1]))), "not a navigable cell"),
+        (dict(goal_category=absent), "holds no"),
+    ):
+        bad = [e.__class__(**{**e.__dict__, **change})]
+        with pytest.raises(ValueError, match=rf"habitat\.json\.gz: episode '{e.episode_id}' .*{message}"):
+            check_in_houses(bad, houses, "habitat.json.gz")

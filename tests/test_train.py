@@ -1,6 +1,7 @@
 """Collection through the rollout, snapshot storage, training, sweeps, metrics."""
 
 import json
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -147,7 +148,8 @@ def test_ovgnet_metrics_on_a_constructed_snapshot():
     assert abs(float(random_nrs(batch, v)[0]) - (1 - 1 / 3)) < 1e-6
 
 
-def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, tmp_path):
+def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, tmp_path, monkeypatch):
+    from ovgjax.train import loop
     from ovgjax.train.loop import CHECKPOINT, fit, load_checkpoint
 
     train = to_device(stores["train"])
@@ -157,28 +159,83 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
     # The same run interrupted after two chunks, then started again on its folder.
     _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True, max_chunks=2)
     assert paused["stopped"] == "paused" and paused["step"] == 20
+    # A row written before a kill and before its checkpoint: the resumed run neither repeats nor keeps it.
+    log = tmp_path / "resumed" / "metrics.jsonl"
+    log.write_text(log.read_text() + json.dumps({"step": 30, "loss": -1.0}) + "\n")
     resumed, summary = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
     assert int(resumed.step) == 30 and summary["stopped"] == "finished"
     for a, b in zip(jax.tree_util.tree_leaves(full.params), jax.tree_util.tree_leaves(resumed.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    lines = (tmp_path / "resumed" / "metrics.jsonl").read_text().splitlines()
-    assert [json.loads(x)["step"] for x in lines] == [10, 20, 30]
-    # A NaN learning rate: the run stops, the checkpoint on disk is the last good one.
-    before = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
-    longer = TrainConfig(model=cfg.model, batch_size=cfg.batch_size, total_steps=50)
+    rows = [json.loads(x) for x in log.read_text().splitlines()]
+    assert [r["step"] for r in rows] == [10, 20, 30] and rows[-1]["loss"] > 0
+    # Run again when finished: nothing is trained or written.
+    before_log, before_ckpt = log.read_bytes(), (tmp_path / "resumed" / CHECKPOINT).read_bytes()
+    _, again = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
+    assert again == {"stopped": "already finished", "step": 30}
+    assert log.read_bytes() == before_log and (tmp_path / "resumed" / CHECKPOINT).read_bytes() == before_ckpt
+    # A NaN learning rate on a resumed run (the configuration check set aside for this part): the run
+    # stops with the last good metrics, and the checkpoint on disk is the last good one.
+    monkeypatch.setattr(loop, "run_identity", lambda *a: {"same": "run"})
+    fit(cfg, hyper, train, GOALS, tmp_path / "nan", chunk_steps=10, quiet=True, max_chunks=1)
+    before = load_checkpoint(tmp_path / "nan" / CHECKPOINT, full)
     state, summary = fit(
-        longer,
+        cfg,
         hyper._replace(learning_rate=jnp.float32(jnp.nan)),
         train,
         GOALS,
-        tmp_path / "full",
+        tmp_path / "nan",
         chunk_steps=10,
         quiet=True,
     )
-    assert "non-finite" in summary["stopped"] and int(state.step) == 30
-    after = load_checkpoint(tmp_path / "full" / CHECKPOINT, full)
+    assert "non-finite" in summary["stopped"] and int(state.step) == 10 and summary["step"] == 10
+    assert np.isfinite(summary["loss"])
+    after = load_checkpoint(tmp_path / "nan" / CHECKPOINT, full)
     for a, b in zip(jax.tree_util.tree_leaves(before.params), jax.tree_util.tree_leaves(after.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_a_run_resumes_only_itself(stores, tmp_path):
+    from ovgjax.train.loop import fit
+
+    train = to_device(stores["train"])
+    cfg, hyper = _cfg(20), Hyper.default()
+    fit(cfg, hyper, train, GOALS, tmp_path, chunk_steps=10, quiet=True, max_chunks=1, identity={"data": "abc"})
+    changes = {
+        "hyper.learning_rate": dict(hyper=hyper._replace(learning_rate=jnp.float32(1e-2))),
+        "chunk_steps": dict(chunk_steps=5),
+        "train.total_steps": dict(cfg=_cfg(40)),
+        "train.model.use_visual": dict(cfg=_cfg(20, use_visual=False)),
+        "data": dict(identity={"data": "abd"}),
+        "seeds": dict(seed=[0, 1]),
+    }
+    for key, change in changes.items():
+        args = dict(cfg=cfg, hyper=hyper, chunk_steps=10, identity={"data": "abc"}, seed=0) | change
+        with pytest.raises(ValueError, match=rf"another configuration \({key}: .*--fresh"):
+            fit(
+                args["cfg"],
+                args["hyper"],
+                train,
+                GOALS,
+                tmp_path,
+                args["chunk_steps"],
+                quiet=True,
+                identity=args["identity"],
+                seed=args["seed"],
+            )
+    # --fresh starts over with the new configuration; the old log goes.
+    state, summary = fit(
+        _cfg(20),
+        hyper._replace(learning_rate=jnp.float32(1e-2)),
+        train,
+        GOALS,
+        tmp_path,
+        10,
+        quiet=True,
+        identity={"data": "abc"},
+        fresh=True,
+    )
+    assert summary["stopped"] == "finished" and int(state.step) == 20
+    assert [json.loads(x)["step"] for x in (tmp_path / "metrics.jsonl").read_text().splitlines()] == [10, 20]
 
 
 def test_store_round_trips_on_disk_and_names_a_damaged_shard(stores, tmp_path):
@@ -219,3 +276,157 @@ def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
         assert [json.loads(x)["step"] for x in lines] == [10, 20]
     with pytest.raises(ValueError, match="distinct"):
         fit(cfg, hyper, train, GOALS, tmp_path / "bad", chunk_steps=10, seed=[1, 1], quiet=True)
+
+
+@pytest.fixture(scope="module")
+def data_dir(stores, tmp_path_factory):
+    """The fixture's stores on disk, as `ovgjax generate ovgs` writes them."""
+    from ovgjax.dataset.storage import save_store
+
+    root = tmp_path_factory.mktemp("ovgs")
+    for split in ("train", "val"):
+        save_store(root / split, [stores[split]], {"text_table_dim": TABLE.dim, "split": split})
+    return root
+
+
+SMALL = ["--layers", "1", "--width", "16", "--head-width", "16", "--out-hidden", "16", "--batch", "8", "--chunk", "1"]
+
+
+def _main(argv, capsys):
+    """(exit status, stdout, stderr) of one ovgjax command run in this process."""
+    from ovgjax.cli import main
+
+    try:
+        main([str(a) for a in argv])
+        code = 0
+    except SystemExit as done:
+        code = done.code if isinstance(done.code, int) else 1
+        if not isinstance(done.code, int) and done.code is not None:
+            print(done.code, file=sys.stderr)
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    return code, out, err
+
+
+def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir, tmp_path, capsys):
+    run = tmp_path / "run"
+    code, out, _ = _main(["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL], capsys)
+    assert code == 0 and "finished at step 2" in out
+    files = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    assert {"params.npz", "model.json", "summary.json", "metrics.jsonl", "checkpoint.npz"} <= set(files)
+    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+    # The same command again: finished, nothing written.
+    code, out, _ = _main(["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL], capsys)
+    assert code == 0 and "finished at step 2; nothing changed" in out
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == files
+    # Anything different is refused, saying what differs.
+    for change, differs in (
+        (["--lr", "1e-2"], "hyper.learning_rate: 0.001"),
+        (["--no-visual"], "train.model.use_visual: true -> false"),
+        (["--steps", 4], "train.total_steps: 2 -> 4"),
+    ):
+        argv = ["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL, *change]
+        code, _, err = _main(argv, capsys)
+        assert (
+            code != 0
+            and f"{run / 'checkpoint.npz'}" in err
+            and differs in err.replace("True", "true").replace("False", "false")
+        ), err
+        assert "--fresh" in err
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == files
+    # A learning rate that overflows at the first step: exit 1 with a hint, and no model at all.
+    bad = tmp_path / "diverged"
+    code, _, err = _main(["train", "--data", data_dir, "--out", bad, "--steps", 2, *SMALL, "--lr", "1e39"], capsys)
+    assert code == 1 and "non-finite" in err and "Lower the learning rate" in err
+    assert not (bad / "params.npz").exists() and not (bad / "summary.json").exists()
+
+
+def _truncate(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _flip(path):
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def _edit_manifest(change):
+    def edit(folder):
+        path = folder / "train" / "manifest.json"
+        doc = json.loads(path.read_text())
+        change(doc)
+        path.write_text(json.dumps(doc))
+
+    return edit
+
+
+def _shard_without_pos(folder):
+    import hashlib
+
+    shard = folder / "train" / "shard-00000.npz"
+    with np.load(shard) as data:
+        kept = {k: data[k] for k in data.files if k != "pos"}
+    np.savez_compressed(shard, **kept)
+    _edit_manifest(lambda d: d["shards"][0].update(sha256=hashlib.sha256(shard.read_bytes()).hexdigest()))(folder)
+
+
+# (what is damaged, the damage, what the message must say): every one ends before anything compiles.
+DAMAGED_DATA = [
+    ("shard truncated", lambda f: _truncate(f / "train" / "shard-00000.npz"), "shard-00000.npz: checksum mismatch"),
+    ("manifest not JSON", lambda f: (f / "val" / "manifest.json").write_text("{"), "val/manifest.json: cannot read"),
+    ("no sha256", _edit_manifest(lambda d: d["shards"][0].pop("sha256")), "a shard entry lacks sha256"),
+    ("counts", _edit_manifest(lambda d: d.update(snapshots=d["snapshots"] + 1)), "the manifest counts"),
+    ("shard field", _shard_without_pos, "shard-00000.npz: the shard lacks pos"),
+    ("no table dim", _edit_manifest(lambda d: d["config"].pop("text_table_dim")), "None-d text embeddings"),
+]
+
+
+@pytest.mark.parametrize("damage,message", [d[1:] for d in DAMAGED_DATA], ids=[d[0] for d in DAMAGED_DATA])
+def test_damaged_data_is_named(data_dir, tmp_path, capsys, damage, message):
+    import shutil
+
+    shutil.copytree(data_dir, tmp_path / "ovgs")
+    damage(tmp_path / "ovgs")
+    argv = ["train", "--data", tmp_path / "ovgs", "--out", tmp_path / "run", "--steps", 2, *SMALL]
+    code, _, err = _main(argv, capsys)
+    assert code != 0 and message in err, err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.fixture(scope="module")
+def trained(data_dir, tmp_path_factory):
+    """A two-step model folder (with its checkpoint) to damage."""
+    from ovgjax.cli import main
+
+    run = tmp_path_factory.mktemp("trained")
+    main([str(a) for a in ["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL]])
+    return run
+
+
+DAMAGED_MODEL = [
+    ("params truncated", "params.npz", _truncate, "params.npz: damaged or truncated"),
+    ("params bit flip", "params.npz", _flip, "params.npz: damaged or truncated"),
+    ("model.json", "model.json", lambda p: p.write_text("[1, 2"), "model.json: not valid JSON"),
+    ("model.json keys", "model.json", lambda p: p.write_text('{"width": 3}'), "model.json: not an OVGNet"),
+    ("params missing", "params.npz", lambda p: p.unlink(), "params.npz: missing"),
+]
+
+
+@pytest.mark.parametrize("name,damage,message", [d[1:] for d in DAMAGED_MODEL], ids=[d[0] for d in DAMAGED_MODEL])
+def test_damaged_model_and_checkpoint_are_named(data_dir, trained, tmp_path, capsys, name, damage, message):
+    import shutil
+
+    shutil.copytree(trained, tmp_path / "model")
+    damage(tmp_path / "model" / name)
+    code, _, err = _main(["eval", "--agents", "ovgnav", "--model", tmp_path / "model", "--out", tmp_path], capsys)
+    assert code == 2 and message in err, err
+
+
+def test_a_damaged_checkpoint_is_named(data_dir, trained, tmp_path, capsys):
+    import shutil
+
+    shutil.copytree(trained, tmp_path / "ckpt")
+    _flip(tmp_path / "ckpt" / "checkpoint.npz")
+    code, _, err = _main(["train", "--data", data_dir, "--out", tmp_path / "ckpt", "--steps", 2, *SMALL], capsys)
+    assert code != 0 and "checkpoint.npz: damaged or truncated" in err and "--fresh" in err, err

@@ -139,6 +139,8 @@ def _demo(argv: list[str]) -> None:
 
 
 def _build_commonsense(argv: list[str]) -> None:
+    from ovgjax.cli.checks import positive_int
+
     parser = argparse.ArgumentParser(
         prog="ovgjax build commonsense",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -146,18 +148,17 @@ def _build_commonsense(argv: list[str]) -> None:
     )
     parser.add_argument("files", nargs="+", help="tab-separated knowledge-base files")
     parser.add_argument("--out", default="data/commonsense.json")
-    parser.add_argument("--top-k", type=int, default=6)
+    parser.add_argument("--top-k", type=positive_int, default=6)
     parser.add_argument("--all-places", action="store_true", help="keep places outside a home too")
     args = parser.parse_args(argv)
-    import json
-
     from ovgjax.data import load_table
+    from ovgjax.files import write_json
     from ovgjax.perception.commonsense import import_files
 
     table = import_files(args.files, top_k=args.top_k, home_only=not args.all_places)
     doc = dict(load_table("commonsense.json"))
     doc.update(source=f"imported by `ovgjax build commonsense` from {', '.join(args.files)}", locations=table)
-    Path(args.out).write_text(json.dumps(doc, indent=1))
+    write_json(args.out, doc)
     print(f"wrote {args.out}")
 
 

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import math
 import time
 from pathlib import Path
 
+from ovgjax.cli.checks import positive_float, positive_int
 from ovgjax.config import PAPER_DATASET
 from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, label_stats, parse_mix, step_budget
 from ovgjax.dataset.snapshots import concat, nbytes
 from ovgjax.dataset.storage import check_append, save_store
+from ovgjax.files import write_json
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
@@ -41,35 +41,35 @@ def generate_ovgs(argv: list[str]) -> dict:
         action="store_true",
         help="add to the store in --out (a new round, e.g. with the latest model) instead of replacing it",
     )
-    parser.add_argument("--batch", type=int, default=16, help="episodes per rollout batch")
+    parser.add_argument("--batch", type=positive_int, default=16, help="episodes per rollout batch")
     parser.add_argument(
         "--max-episodes",
-        type=int,
+        type=positive_int,
         default=None,
         help="collect at most this many episodes per split (and project the full time)",
     )
     parser.add_argument(
         "--max-val-episodes",
-        type=int,
+        type=positive_int,
         default=None,
         help="at most this many validation episodes (default: --max-episodes)",
     )
     parser.add_argument(
         "--max-steps",
-        type=int,
+        type=positive_int,
         default=None,
         help="step budget of the exploring policies (default: the preset's episode limit; the "
         "oracle's covers its longest path)",
     )
     parser.add_argument(
         "--time-budget",
-        type=float,
+        type=positive_float,
         default=None,
         help="seconds of collection in all, shared by the splits in proportion to their "
         "episodes; each stops after the batch that overruns its share",
     )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
-    parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
+    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes)
     parser.add_argument(
         "--front-candidates-only",
         action="store_true",
@@ -77,12 +77,6 @@ def generate_ovgs(argv: list[str]) -> dict:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the rollouts and the policy assignment")
     args = parser.parse_args(argv)
-    for flag in ("batch", "max_episodes", "max_val_episodes", "max_steps", "max_nodes"):
-        value = getattr(args, flag)
-        if value is not None and value < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
-    if args.time_budget is not None and not (math.isfinite(args.time_budget) and args.time_budget > 0):
-        parser.error(f"--time-budget must be a positive number of seconds, got {args.time_budget}")
     try:
         mix = parse_mix(args.policy)
     except ValueError as err:
@@ -252,5 +246,5 @@ def generate_ovgs(argv: list[str]) -> dict:
             flush=True,
         )
         out.mkdir(parents=True, exist_ok=True)
-        (out / "report.json").write_text(json.dumps(report, indent=1))
+        write_json(out / "report.json", report)
     return report

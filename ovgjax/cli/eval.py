@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ovgjax.cli.checks import count, positive_int
 from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, run_episodes, summarise
+from ovgjax.files import write_atomic, write_json
+from ovgjax.model.io import load_model
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
 from ovgjax.rollout import field_shape, fit_boxes
-from ovgjax.scene.episodes import PRESETS, generate_split, interleave
+from ovgjax.scene.episodes import PRESETS, check_in_houses, generate_split, interleave, load_episodes, prepare_houses
 
 
 def evaluate_command(argv: list[str]) -> dict:
@@ -26,6 +28,13 @@ def evaluate_command(argv: list[str]) -> dict:
     )
     parser.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     parser.add_argument("--split", default="val", choices=("train", "val"))
+    parser.add_argument(
+        "--episodes",
+        default=None,
+        metavar="FILE",
+        help="evaluate the episodes of FILE (ovgjax generate episodes, or Habitat's ObjectNav v1 layout "
+        "with scene_id .../house_NNNNNNN; .json or .json.gz) instead of the preset's --split",
+    )
     parser.add_argument("--agents", default="ovgnav,random", help=f"comma-separated, of {', '.join(AGENTS)}")
     parser.add_argument(
         "--model",
@@ -46,17 +55,17 @@ def evaluate_command(argv: list[str]) -> dict:
     parser.add_argument(
         "--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)"
     )
-    parser.add_argument("--max-episodes", type=int, default=None)
-    parser.add_argument("--max-steps", type=int, default=None, help="default: the preset's (500)")
-    parser.add_argument("--batch", type=int, default=8)
-    parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
+    parser.add_argument("--max-episodes", type=positive_int, default=None)
+    parser.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
+    parser.add_argument("--batch", type=positive_int, default=8)
+    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes)
     parser.add_argument(
         "--front-candidates-only",
         action="store_true",
         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
     )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
-    parser.add_argument("--record", type=int, default=0, help="write a rerun recording of the first N episodes")
+    parser.add_argument("--record", type=count, default=0, help="write a rerun recording of the first N episodes")
     parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")
     parser.add_argument("--seed", type=int, default=0)
@@ -95,17 +104,30 @@ def evaluate_command(argv: list[str]) -> dict:
                     f"agent {agent!r}: {Path(folder) / 'model.json'} is missing (train a model with "
                     f"`ovgjax train --out {folder}` first, or pass another folder with {flag})"
                 )
+            try:  # read in full, so a damaged file is named before anything is built
+                load_model(folder)
+            except ValueError as err:
+                parser.error(f"agent {agent!r}: {err}")
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
     from ovgjax.sim.env import sim_config
 
     preset = PRESETS[args.preset]
-    episodes, houses, _ = generate_split(preset, args.split)
+    max_steps = args.max_steps or preset.max_steps
+    if args.episodes is None:
+        episodes, houses, _ = generate_split(preset, args.split)
+    else:
+        try:
+            episodes, house_config, doc = load_episodes(args.episodes, preset.house)
+            houses = prepare_houses([e.house_seed for e in episodes], house_config)
+            check_in_houses(episodes, houses, args.episodes)
+        except ValueError as err:
+            parser.error(str(err))
+        max_steps = args.max_steps or int(doc.get("max_steps", preset.max_steps))
     if args.max_episodes is not None:
         episodes = interleave(episodes)[: args.max_episodes]  # spread over every house
     cfg = fit_boxes(sim_config(args.small_cameras), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
-    max_steps = args.max_steps or preset.max_steps
     out = Path(args.out or f"results/eval/{preset.name}")
     out.mkdir(parents=True, exist_ok=True)
     summaries, timings = {}, {}
@@ -117,7 +139,7 @@ def evaluate_command(argv: list[str]) -> dict:
         report = markdown_report(summaries)
         so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
         header = (
-            f"{args.preset} {args.split}: {len(episodes)} episodes, max {max_steps} steps, "
+            f"{args.episodes or f'{args.preset} {args.split}'}: {len(episodes)} episodes, max {max_steps} steps, "
             f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n"
         )
         if so_far:
@@ -127,7 +149,7 @@ def evaluate_command(argv: list[str]) -> dict:
             )
         if final:
             print(header + report)
-        (out / "report.md").write_text(header + report + "\n")
+        write_atomic(out / "report.md", header + report + "\n")
         doc = {
             "preset": args.preset,
             "split": args.split,
@@ -140,7 +162,7 @@ def evaluate_command(argv: list[str]) -> dict:
             "incomplete": so_far,
             "args": vars(args),
         }
-        (out / "eval.json").write_text(json.dumps(doc, indent=1, default=float))
+        write_json(out / "eval.json", doc)
         return doc
 
     def keep_agents(res: dict[str, np.ndarray], names: list[str], group: list[str], done: int) -> None:

@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax import geometry
+from ovgjax.cli.checks import positive_int
 from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.files import write_image
 from ovgjax.viz.ovg import COLOURS_BGR, build_along_oracle, draw_ovg, node_roles
 
 
@@ -21,19 +23,17 @@ def view_ovg(argv: list[str]) -> Path:
         description="An OVG grown along an oracle path, drawn over the house map.",
     )
     parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
-    parser.add_argument("--steps", type=int, default=60)
-    parser.add_argument("--max-rooms", type=int, default=5)
+    parser.add_argument("--steps", type=positive_int, default=60)
+    parser.add_argument("--max-rooms", type=positive_int, default=5)
     parser.add_argument("--out", default="results/view")
     parser.add_argument("--no-rrd", action="store_true")
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error(f"--steps must be at least 1, got {args.steps}")
     prep, ep, ovg, start, traj, values = build_along_oracle(args.seed, args.steps, args.max_rooms)
     img = draw_ovg(prep, ovg, start, traj, values)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"ovg_{args.seed}.png"
-    cv2.imwrite(str(png), img)
+    write_image(png, img)
     print(
         f"goal {GOAL_CATEGORIES[ep.goal_category]}: {int(ovg.count)} nodes "
         f"({int(np.asarray(ovg.visited).sum())} visited), {int((np.asarray(ovg.edges) > 0).sum()) // 2} edges, "

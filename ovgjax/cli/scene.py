@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 from pathlib import Path
 
-import cv2
-
 from ovgjax.benchmark import markdown_table
+from ovgjax.cli.checks import positive_int
 from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.files import write_image, write_json
 from ovgjax.progress import Progress
 from ovgjax.scene.arrays import rasterise
 from ovgjax.scene.episodes import PRESETS, episodes_to_json, generate_split, save_episodes
@@ -48,7 +47,7 @@ def generate_episodes(argv: list[str]) -> dict:
         for c in GOAL_CATEGORIES
     ]
     print(markdown_table(["category", "train episodes", "val episodes"], rows))
-    (out / "report.json").write_text(json.dumps(report, indent=1))
+    write_json(out / "report.json", report)
     return report
 
 
@@ -60,8 +59,8 @@ def view_house(argv: list[str]) -> None:
     )
     parser.add_argument("--seed", type=int, required=True)
     parser.add_argument("--out", default="results/view", help="output folder")
-    parser.add_argument("--min-rooms", type=int, default=HouseConfig.min_rooms)
-    parser.add_argument("--max-rooms", type=int, default=HouseConfig.max_rooms)
+    parser.add_argument("--min-rooms", type=positive_int, default=HouseConfig.min_rooms)
+    parser.add_argument("--max-rooms", type=positive_int, default=HouseConfig.max_rooms)
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     args = parser.parse_args(argv)
     if args.seed < 0:
@@ -73,7 +72,7 @@ def view_house(argv: list[str]) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"house_{args.seed}.png"
-    cv2.imwrite(str(png), img)
+    write_image(png, img)
     print(f"wrote {png}")
     if not args.no_rrd:
         from ovgjax.viz import record

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.cli.checks import nonneg_float, positive_int
 from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.files import write_image
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.rollout import make_rollout
 from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes, scene_arrays
@@ -25,13 +26,11 @@ def view_episode(argv: list[str]) -> Path:
         description="Image strip of an agent following the oracle field.",
     )
     parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
-    parser.add_argument("--steps", type=int, default=6)
-    parser.add_argument("--noise", type=float, default=0.0, help="actuation and depth noise multiplier")
-    parser.add_argument("--max-rooms", type=int, default=5)
+    parser.add_argument("--steps", type=positive_int, default=6)
+    parser.add_argument("--noise", type=nonneg_float, default=0.0, help="actuation and depth noise multiplier")
+    parser.add_argument("--max-rooms", type=positive_int, default=5)
     parser.add_argument("--out", default="results/view")
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error(f"--steps must be at least 1, got {args.steps}")
     house_cfg = HouseConfig(max_rooms=args.max_rooms)
     prep = prepare_house(args.seed, house_cfg)
     preset = Preset("view", 0, 0, 0, 0, house=house_cfg)
@@ -56,7 +55,7 @@ def view_episode(argv: list[str]) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"episode_{args.seed}.png"
-    cv2.imwrite(str(path), img)
+    write_image(path, img)
     print(
         f"house {args.seed}, goal {GOAL_CATEGORIES[ep.goal_category]}, "
         f"{ep.geodesic_distance_m:.1f} m away; wrote {path}"

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
+import hashlib
+import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
+from ovgjax.cli.checks import at_least, float_list, fraction, nonneg_float, positive_float, positive_int
 from ovgjax.config import LOSS, OVGNET, TRAINING
 from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import load_store
+from ovgjax.files import write_json
 from ovgjax.model.io import save_model
 from ovgjax.model.ovgnet import OVGNetConfig
 from ovgjax.perception.features import goal_tables
@@ -26,16 +28,20 @@ def _load_data(data: Path, prog: str):
     with a message naming the bad file or the mismatch."""
     try:
         train_store, manifest = load_store(data / "train")
-        val_store, _ = load_store(data / "val")
+        val_store, val_manifest = load_store(data / "val")
     except ValueError as err:
         raise SystemExit(f"{prog}: {err}") from err
     table = text_table()
-    if manifest["config"]["text_table_dim"] != table.dim:
+    if manifest["config"].get("text_table_dim") != table.dim:
         raise SystemExit(
-            f"{prog}: {data} was built with {manifest['config']['text_table_dim']}-d text "
+            f"{prog}: {data} was built with {manifest['config'].get('text_table_dim')}-d text "
             f"embeddings, the table has {table.dim}"
         )
-    return train_store, val_store, table
+    # The data's identity: every shard's checksum, in order (a resumed run must see the same data).
+    digest = hashlib.sha256(
+        "".join(e["sha256"] for m in (manifest, val_manifest) for e in m["shards"]).encode()
+    ).hexdigest()
+    return train_store, val_store, table, digest
 
 
 def _variant_name(args) -> str:
@@ -51,27 +57,29 @@ def train(argv: list[str]) -> dict:
     )
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
     parser.add_argument("--out", default=None, help="run folder (default results/train/<data name>)")
-    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--steps", type=positive_int, default=600)
     parser.add_argument(
         "--epochs",
-        type=float,
+        type=positive_float,
         default=None,
         help=f"train this many passes over the training snapshots instead of --steps (the paper: "
         f"{TRAINING.epochs}); the learning rate drops x{TRAINING.lr_decay} at 1/3 and 2/3",
     )
-    parser.add_argument("--chunk", type=int, default=100, help="steps per jitted chunk (a log line each)")
-    parser.add_argument("--batch", type=int, default=TRAINING.batch_size)
-    parser.add_argument("--lr", type=float, default=TRAINING.learning_rate)
-    parser.add_argument("--weight-decay", type=float, default=TRAINING.weight_decay)
-    parser.add_argument("--alpha", type=float, default=LOSS.alpha)
-    parser.add_argument("--beta", type=float, default=LOSS.beta)
-    parser.add_argument("--layers", type=int, default=OVGNET.num_layers)
-    parser.add_argument("--width", type=int, default=OVGNET.width)
-    parser.add_argument("--head-width", type=int, default=OVGNetConfig.head_width, help="per-hop FCN width")
-    parser.add_argument("--head-depth", type=int, default=OVGNetConfig.head_depth, help="per-hop FCN layers")
-    parser.add_argument("--out-hidden", type=int, default=OVGNetConfig.out_hidden, help="output FCN width")
-    parser.add_argument("--out-depth", type=int, default=OVGNetConfig.out_depth, help="output FCN layers (>= 2)")
-    parser.add_argument("--dropout", type=float, default=OVGNetConfig.dropout, help="output FCN dropout in training")
+    parser.add_argument("--chunk", type=positive_int, default=100, help="steps per jitted chunk (a log line each)")
+    parser.add_argument("--batch", type=positive_int, default=TRAINING.batch_size)
+    parser.add_argument("--lr", type=positive_float, default=TRAINING.learning_rate)
+    parser.add_argument("--weight-decay", type=nonneg_float, default=TRAINING.weight_decay)
+    parser.add_argument("--alpha", type=nonneg_float, default=LOSS.alpha)
+    parser.add_argument("--beta", type=nonneg_float, default=LOSS.beta)
+    parser.add_argument("--layers", type=positive_int, default=OVGNET.num_layers)
+    parser.add_argument("--width", type=positive_int, default=OVGNET.width)
+    parser.add_argument("--head-width", type=positive_int, default=OVGNetConfig.head_width, help="per-hop FCN width")
+    parser.add_argument("--head-depth", type=positive_int, default=OVGNetConfig.head_depth, help="per-hop FCN layers")
+    parser.add_argument("--out-hidden", type=positive_int, default=OVGNetConfig.out_hidden, help="output FCN width")
+    parser.add_argument(
+        "--out-depth", type=at_least(2), default=OVGNetConfig.out_depth, help="output FCN layers (>= 2)"
+    )
+    parser.add_argument("--dropout", type=fraction, default=OVGNetConfig.dropout, help="output FCN dropout in training")
     parser.add_argument("--residual", action="store_true", help="residual GCN layers")
     parser.add_argument("--norm", default=OVGNetConfig.norm, choices=("none", "layer"), help="per-layer normalisation")
     parser.add_argument(
@@ -102,6 +110,9 @@ def train(argv: list[str]) -> dict:
     parser.add_argument("--devices", default="1", help="'all' for data parallelism over local devices")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--fresh", action="store_true", help="delete the run folder's checkpoint and logs and start over"
+    )
+    parser.add_argument(
         "--seeds",
         default=None,
         help="comma-separated seeds trained side by side in one compiled program (jax.vmap), "
@@ -118,27 +129,13 @@ def train(argv: list[str]) -> dict:
             parser.error(f"--seeds needs distinct integers, got {args.seeds!r}")
         if args.devices == "all":
             parser.error("--seeds and --devices all together are not supported")
-    for flag in ("steps", "chunk", "batch", "layers", "width", "head_width", "head_depth", "out_hidden"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {getattr(args, flag)}")
-    if args.out_depth < 2:
-        parser.error(f"--out-depth must be at least 2, got {args.out_depth}")
-    if not 0.0 <= args.dropout < 1.0:
-        parser.error(f"--dropout must lie in [0, 1), got {args.dropout}")
-    if args.epochs is not None and not (math.isfinite(args.epochs) and args.epochs > 0):
-        parser.error(f"--epochs must be a positive number, got {args.epochs}")
-    if not (math.isfinite(args.lr) and args.lr > 0):
-        parser.error(f"--lr must be a positive number, got {args.lr}")
-    for flag in ("weight_decay", "alpha", "beta"):
-        if not (math.isfinite(getattr(args, flag)) and getattr(args, flag) >= 0):
-            parser.error(f"--{flag.replace('_', '-')} must be a number >= 0, got {getattr(args, flag)}")
     if args.epochs is None and args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
     if args.reference_model:
         args.residual, args.norm, args.head_depth, args.head_width = True, "layer", 3, 512
         args.out_depth, args.dropout, args.edge_weight, args.stop_neighbour = 4, 0.5, "sigmoid_plus_i", True
     data = Path(args.data)
-    train_store, val_store, table = _load_data(data, "ovgjax train")
+    train_store, val_store, table, data_digest = _load_data(data, "ovgjax train")
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
     model = model_config(
@@ -169,17 +166,28 @@ def train(argv: list[str]) -> dict:
     mesh = data_mesh() if args.devices == "all" and len(jax.local_devices()) > 1 else None
     variant = _variant_name(args)
     out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
-    state, summary = fit(
-        cfg,
-        hyper,
-        to_device(train_store),
-        goal_tables(table),
-        out,
-        chunk_steps=args.chunk,
-        val_store=to_device(val_store),
-        seed=args.seed if seeds is None else seeds,
-        mesh=mesh,
-    )
+    try:
+        state, summary = fit(
+            cfg,
+            hyper,
+            to_device(train_store),
+            goal_tables(table),
+            out,
+            chunk_steps=args.chunk,
+            val_store=to_device(val_store),
+            seed=args.seed if seeds is None else seeds,
+            mesh=mesh,
+            identity={"data": data_digest},
+            fresh=args.fresh,
+        )
+    except ValueError as err:
+        raise SystemExit(f"ovgjax train: {err}") from err
+    if summary["stopped"] == "already finished":
+        print(f"{out}: this run finished at step {summary['step']}; nothing changed (--fresh trains it again)")
+        return summary
+    if summary["step"] == 0:  # nothing was learned: publish nothing
+        print(f"ovgjax train: {summary['stopped']} before any step; nothing written. {_NAN_HINT}", file=sys.stderr)
+        raise SystemExit(1)
     sizes = dict(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]))
     if seeds is None:
         runs = [(out, state.params, summary)]
@@ -188,22 +196,29 @@ def train(argv: list[str]) -> dict:
             (
                 out / f"seed-{s}",
                 jax.tree_util.tree_map(lambda x, i=i: x[i], state.params),
-                {
-                    "stopped": summary["stopped"],
-                    **(summary["runs"][i] if "runs" in summary else {"step": summary["step"]}),
-                },
+                {"stopped": summary["stopped"], **summary["runs"][i]},
             )
             for i, s in enumerate(seeds)
         ]
     for folder, params, part in runs:
         part.update(sizes, args={**vars(args), "seed": part.get("seed", args.seed)})
-        (folder / "summary.json").write_text(json.dumps(part, indent=1, default=float))
         save_model(folder, params, model)
+        write_json(folder / "summary.json", part)
         _print_summary(part, folder)
     if seeds is not None:  # one seed: the run's own summary was written above
         summary.update(sizes, args=vars(args))
-        (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+        write_json(out / "summary.json", summary)
+    if summary["stopped"].startswith("non-finite"):
+        print(
+            f"ovgjax train: {summary['stopped']}; the model, summary and checkpoint in {out} are those of "
+            f"step {summary['step']}, the last good one. {_NAN_HINT}",
+            file=sys.stderr,
+        )
+        raise SystemExit(1)
     return summary
+
+
+_NAN_HINT = "Lower the learning rate (--lr) and train again with --fresh."
 
 
 def _print_summary(summary: dict, folder: Path) -> None:
@@ -234,18 +249,18 @@ def sweep(argv: list[str]) -> dict:
     parser.add_argument("--out", default=None, help="default results/sweep/<data name>")
     parser.add_argument("--lr", default="3e-4,1e-3", help="comma-separated learning rates")
     parser.add_argument("--beta", default="10,100", help="comma-separated adjacency-loss weights")
-    parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--chunk", type=int, default=100)
-    parser.add_argument("--batch", type=int, default=64)
-    parser.add_argument("--layers", type=int, default=2)
-    parser.add_argument("--width", type=int, default=64)
+    parser.add_argument("--seeds", type=positive_int, default=2)
+    parser.add_argument("--steps", type=positive_int, default=300)
+    parser.add_argument("--chunk", type=positive_int, default=100)
+    parser.add_argument("--batch", type=positive_int, default=64)
+    parser.add_argument("--layers", type=positive_int, default=2)
+    parser.add_argument("--width", type=positive_int, default=64)
     args = parser.parse_args(argv)
     try:
-        lrs = [float(x) for x in args.lr.split(",")]
-        betas = [float(x) for x in args.beta.split(",")]
-    except ValueError:
-        parser.error(f"--lr and --beta take comma-separated numbers, got {args.lr!r} and {args.beta!r}")
+        lrs = float_list(args.lr, positive_float)
+        betas = float_list(args.beta, nonneg_float)
+    except argparse.ArgumentTypeError as err:
+        parser.error(f"--lr and --beta take comma-separated numbers ({err})")
     if args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
     from ovgjax.progress import Progress
@@ -253,7 +268,7 @@ def sweep(argv: list[str]) -> dict:
     from ovgjax.train.trainer import init_state, make_train_chunk
 
     data = Path(args.data)
-    train_store, val_store, table = _load_data(data, "ovgjax sweep")
+    train_store, val_store, table, _ = _load_data(data, "ovgjax sweep")
     goals = goal_tables(table)
     cfg = TrainConfig(model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
     grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
@@ -296,5 +311,5 @@ def sweep(argv: list[str]) -> dict:
     out = Path(args.out or f"results/sweep/{data.name}")
     out.mkdir(parents=True, exist_ok=True)
     doc = {"configs": rows, "best": best, "steps": args.steps}
-    (out / "sweep.json").write_text(json.dumps(doc, indent=1))
+    write_json(out / "sweep.json", doc)
     return doc

@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ovgjax.dataset.snapshots import TrajectoryStore, concat, naive_snapshot_bytes, nbytes
+from ovgjax.files import read_npz, write_json, write_npz
 
 FORMAT = "ovgjax-ovg-store"
 VERSION = 2  # 2: superseded placeholder values, decision-step snapshots, label masks, sources
@@ -36,12 +34,7 @@ def write_shard(folder: Path, index: int, store: TrajectoryStore) -> dict[str, A
     """Write one shard atomically; returns its manifest entry."""
     folder.mkdir(parents=True, exist_ok=True)
     name = f"shard-{index:05d}.npz"
-    tmp = folder / (name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, **{k: np.asarray(v) for k, v in store._asdict().items()})
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, folder / name)
+    write_npz(folder / name, store._asdict(), compressed=True)
     return {
         "file": name,
         "sha256": _sha256(folder / name),
@@ -67,10 +60,7 @@ def write_manifest(
         "naive_bytes_per_snapshot": naive_bytes_per_snapshot,
         "config": config,
     }
-    tmp = folder / "manifest.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1))
-    os.replace(tmp, folder / "manifest.json")
-    return folder / "manifest.json"
+    return write_json(folder / "manifest.json", doc)
 
 
 def save_store(
@@ -159,14 +149,14 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
             raise ValueError(f"{path}: a shard entry lacks {', '.join(missing)}; re-collect the store")
         shard = folder / entry["file"]
         if not shard.is_file():
-            raise ValueError(f"{shard}: shard listed in the manifest is missing")
+            raise ValueError(f"{shard}: shard listed in the manifest is missing; re-collect the store")
         if _sha256(shard) != entry["sha256"]:
-            raise ValueError(f"{shard}: checksum mismatch (the file is damaged or was changed)")
-        with np.load(shard) as data:
-            absent = [f for f in TrajectoryStore._fields if f not in data.files]
-            if absent:
-                raise ValueError(f"{shard}: the shard lacks {', '.join(absent)}; re-collect the store")
-            part = TrajectoryStore(**{f: data[f] for f in TrajectoryStore._fields})
+            raise ValueError(f"{shard}: checksum mismatch (the file is damaged or was changed); re-collect the store")
+        data = read_npz(shard, "re-collect the store")
+        absent = [f for f in TrajectoryStore._fields if f not in data]
+        if absent:
+            raise ValueError(f"{shard}: the shard lacks {', '.join(absent)}; re-collect the store")
+        part = TrajectoryStore(**{f: data[f] for f in TrajectoryStore._fields})
         if (part.pos.shape[0], part.snapshots.shape[0]) != (entry["trajectories"], entry["snapshots"]):
             raise ValueError(
                 f"{shard}: holds {part.pos.shape[0]} trajectories / {part.snapshots.shape[0]} "
@@ -175,6 +165,12 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
         parts.append(part)
     if not parts:
         raise ValueError(f"{path}: the store holds no shard")
+    for key in ("trajectories", "snapshots"):
+        listed = sum(int(e[key]) for e in manifest["shards"])
+        if manifest.get(key) != listed:
+            raise ValueError(
+                f"{path}: the manifest counts {manifest.get(key)!r} {key}, its shards {listed}; re-collect the store"
+            )
     return concat(parts), manifest
 
 

@@ -8,14 +8,13 @@ does not fit the configuration is reported by name, not loaded wrongly.
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.files import read_json, read_npz, write_json, write_npz
 from ovgjax.model import ovgnet
 from ovgjax.model.ovgnet import OVGNetConfig
 
@@ -29,11 +28,8 @@ def save_model(folder: str | Path, params: dict, cfg: OVGNetConfig) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     flat = {_key(p): np.asarray(x) for p, x in jax.tree_util.tree_flatten_with_path(params)[0]}
-    tmp = folder / "params.npz.tmp"
-    with open(tmp, "wb") as f:
-        np.savez(f, **flat)
-    os.replace(tmp, folder / "params.npz")
-    (folder / "model.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
+    write_npz(folder / "params.npz", flat)
+    write_json(folder / "model.json", dataclasses.asdict(cfg))
     return folder
 
 
@@ -45,20 +41,21 @@ def load_model(folder: str | Path) -> tuple[dict, OVGNetConfig]:
     """
     folder = Path(folder)
     cfg_path, par_path = folder / "model.json", folder / "params.npz"
-    for p in (cfg_path, par_path):
-        if not p.is_file():
-            raise ValueError(f"{p}: missing (train a model with `ovgjax train` first)")
+    remedy = "train the model again with `ovgjax train`"
+    doc = read_json(cfg_path, remedy)
     try:
-        cfg = OVGNetConfig(**json.loads(cfg_path.read_text()))
-    except (TypeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{cfg_path}: not an OVGNet configuration ({err})") from err
+        cfg = OVGNetConfig(**doc)
+    except TypeError as err:
+        raise ValueError(f"{cfg_path}: not an OVGNet configuration ({err}); {remedy}") from err
     like = jax.eval_shape(lambda: ovgnet.init(jax.random.key(0), cfg))
     leaves, _ = jax.tree_util.tree_flatten_with_path(like)
-    with np.load(par_path) as data:
-        out = []
-        for path, leaf in leaves:
-            k = _key(path)
-            if k not in data.files or data[k].shape != leaf.shape:
-                raise ValueError(f"{par_path}: parameter {k!r} missing or of the wrong shape for {cfg_path}")
-            out.append(jnp.asarray(data[k]))
+    data = read_npz(par_path, remedy)
+    out = []
+    for path, leaf in leaves:
+        k = _key(path)
+        if k not in data or data[k].shape != leaf.shape:
+            raise ValueError(f"{par_path}: parameter {k!r} missing or of the wrong shape for {cfg_path}; {remedy}")
+        if not np.isfinite(data[k]).all():
+            raise ValueError(f"{par_path}: parameter {k!r} holds non-finite values; {remedy}")
+        out.append(jnp.asarray(data[k]))
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), out), cfg

@@ -17,8 +17,10 @@ theta - pi/2 about +y), ``object_category``, ``info.geodesic_distance``,
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import json
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ovgjax.config import EPISODE, GOAL_CATEGORIES
+from ovgjax.files import write_atomic
 from ovgjax.scene.arrays import HouseGrids, rasterise
 from ovgjax.scene.geodesic import GeodesicFields, geodesic_fields
 from ovgjax.scene.house import House, HouseConfig, generate_house
@@ -206,52 +209,141 @@ def episodes_to_json(episodes: list[Episode], houses: dict[int, House], preset: 
 
 
 def save_episodes(path: str | Path, doc: dict[str, Any]) -> Path:
-    """Write an episode-set document atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(path)
-    return path
+    """Write an episode-set document atomically (gzip-compressed when ``path`` ends in ``.gz``)."""
+    text = json.dumps(doc, indent=1)
+    return write_atomic(path, gzip.compress(text.encode(), mtime=0) if str(path).endswith(".gz") else text)
 
 
-def load_episodes(path: str | Path) -> tuple[list[Episode], HouseConfig, dict[str, Any]]:
-    """Read an episode set; returns (episodes, the house config, the document).
+_SEED_OF_SCENE = re.compile(r"house_(\d+)(?:\.\w+)*$")
+
+
+def _finite(values, n: int, what: str) -> list[float]:
+    """``values`` as ``n`` finite floats, or a ValueError saying what is wrong with ``what``."""
+    if not isinstance(values, (list, tuple)) or len(values) != n:
+        raise ValueError(f"{what} must be a list of {n} numbers, got {values!r}")
+    try:
+        out = [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a list of {n} numbers, got {values!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{what} holds a non-finite number: {values!r}")
+    return out
+
+
+def _episode(row: dict[str, Any]) -> Episode:
+    """One episode row (ovgjax's fields where present, else Habitat's), checked."""
+    cat = row["object_category"]
+    if cat not in GOAL_CATEGORIES:
+        raise ValueError(f"unknown object_category {cat!r} (known: {', '.join(GOAL_CATEGORIES)})")
+    if "house_seed" in row:
+        seed = row["house_seed"]
+    else:
+        found = _SEED_OF_SCENE.search(str(row["scene_id"]))
+        if not found:
+            raise ValueError(f"scene_id {row['scene_id']!r} names no ovgjax house (expected .../house_NNNNNNN)")
+        seed = int(found.group(1))
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"house_seed must be an integer >= 0, got {seed!r}")
+    if "start_xy_heading" in row:
+        x, y, h = _finite(row["start_xy_heading"], 3, "start_xy_heading")
+    else:  # Habitat: (x, 0, -y) and a rotation of heading - pi/2 about +y
+        hx, _, hz = _finite(row["start_position"], 3, "start_position")
+        qx, qy, qz, qw = _finite(row["start_rotation"], 4, "start_rotation")
+        x, y, h = hx, -hz, 2.0 * math.atan2(qy, qw) + math.pi / 2
+    distance = row["info"]["geodesic_distance"]
+    if not isinstance(distance, (int, float)) or not math.isfinite(distance) or distance < 0:
+        raise ValueError(f"info.geodesic_distance must be a finite number >= 0, got {distance!r}")
+    goals = row["goals"]
+    if not isinstance(goals, list) or not goals:
+        raise ValueError("goals must be a non-empty list of the category's objects")
+    for k, goal in enumerate(goals):
+        if not isinstance(goal, dict) or goal.get("object_category", cat) != cat:
+            raise ValueError(f"goal {k} is not an object of category {cat!r}: {goal!r}"[:200])
+        _finite(goal.get("position"), 3, f"goal {k} position")
+    return Episode(str(row["episode_id"]), seed, (x, y), h, GOAL_CATEGORIES.index(cat), float(distance))
+
+
+def load_episodes(
+    path: str | Path, house_config: HouseConfig | None = None
+) -> tuple[list[Episode], HouseConfig, dict[str, Any]]:
+    """Read and check an episode set (``.json`` or ``.json.gz``); returns
+    (episodes, the house config, the document).
+
+    Besides ovgjax's own files it reads Habitat's ObjectNav v1 layout: the
+    house comes from ``scene_id`` (``.../house_NNNNNNN``) and the start pose
+    from ``start_position`` / ``start_rotation`` where ovgjax's
+    ``house_seed`` / ``start_xy_heading`` are absent, and a document without
+    ``house_config`` takes ``house_config``. Whether each start lies in its
+    house is :func:`check_in_houses`'s part (it needs the houses).
 
     Raises:
-      ValueError: naming the file and the problem when it is not an ovgjax
-        episode set or a field is missing or out of range.
+      ValueError: naming the file, the episode and the problem: not JSON, a
+        missing field, a non-finite pose, an unknown category, a negative
+        distance, goals that are not the category's objects, repeated ids.
     """
     path = Path(path)
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: cannot read episode set ({err})") from err
-    if doc.get("format") != "ovgjax-objectnav":
+        raw = path.read_bytes()
+        doc = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
+    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot read the episode set ({err})") from err
+    if not isinstance(doc, dict) or not isinstance(doc.get("episodes"), list):
+        raise ValueError(f"{path}: not an ObjectNav episode set (no 'episodes' list)")
+    if doc.get("format", "ovgjax-objectnav") != "ovgjax-objectnav":
         raise ValueError(f"{path}: not an ovgjax episode set (format={doc.get('format')!r})")
     try:
-        cfg = HouseConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["house_config"].items()})
-        out = []
-        for i, row in enumerate(doc["episodes"]):
-            cat = row["object_category"]
-            if cat not in GOAL_CATEGORIES:
-                raise ValueError(f"episode {i}: unknown object_category {cat!r}")
-            x, y, h = row["start_xy_heading"]
-            out.append(
-                Episode(
-                    str(row["episode_id"]),
-                    int(row["house_seed"]),
-                    (float(x), float(y)),
-                    float(h),
-                    GOAL_CATEGORIES.index(cat),
-                    float(row["info"]["geodesic_distance"]),
-                )
-            )
-    except (KeyError, TypeError) as err:
-        raise ValueError(f"{path}: malformed episode set (missing or bad field {err})") from err
+        if "house_config" in doc:
+            cfg = HouseConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["house_config"].items()})
+        elif house_config is not None:
+            cfg = house_config
+        else:
+            raise ValueError("no house_config, and none was given")
+    except TypeError as err:
+        raise ValueError(f"{path}: bad house_config ({err})") from err
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from err
+    out, seen = [], set()
+    for i, row in enumerate(doc["episodes"]):
+        name = row.get("episode_id", i) if isinstance(row, dict) else i
+        try:
+            episode = _episode(row)
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"{path}: episode {name!r}: missing or malformed field {err}") from err
+        except ValueError as err:
+            raise ValueError(f"{path}: episode {name!r}: {err}") from err
+        if episode.episode_id in seen:
+            raise ValueError(f"{path}: episode id {episode.episode_id!r} appears twice")
+        seen.add(episode.episode_id)
+        out.append(episode)
+    if not out:
+        raise ValueError(f"{path}: the episode set holds no episode")
     return out, cfg, doc
+
+
+def check_in_houses(episodes: list[Episode], houses: dict[int, PreparedHouse], path: str | Path) -> None:
+    """Every episode starts on a navigable cell of its house, whose goal category the house holds.
+
+    Raises:
+      ValueError: naming ``path`` (the episodes' file), the episode and the problem.
+    """
+    for e in episodes:
+        prep = houses[e.house_seed]
+        grids = prep.grids
+        r, c = grids.transform.world_to_cell(np.array(e.start_xy))
+        h, w = grids.navigable.shape
+        where = f"{path}: episode {e.episode_id!r} (house {e.house_seed})"
+        if not (0 <= r < h and 0 <= c < w):
+            size = prep.house.size_m
+            raise ValueError(f"{where}: start {e.start_xy} lies outside the house ({size[0]:.1f} x {size[1]:.1f} m)")
+        if not grids.navigable[r, c]:
+            raise ValueError(f"{where}: start {e.start_xy} is not a navigable cell (inside a wall or object)")
+        if e.goal_category not in set(int(k) for k in prep.fields.categories):
+            raise ValueError(f"{where}: the house holds no {GOAL_CATEGORIES[e.goal_category]!r}")
+
+
+def prepare_houses(seeds, config: HouseConfig) -> dict[int, PreparedHouse]:
+    """:func:`prepare_house` of each distinct seed."""
+    return {s: prepare_house(s, config) for s in dict.fromkeys(seeds)}
 
 
 def generate_split(

@@ -13,8 +13,8 @@ step stops the run; the last good checkpoint stays.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,6 +25,7 @@ import numpy as np
 
 from ovgjax.dataset.collect import POLICIES
 from ovgjax.dataset.snapshots import TrajectoryStore, fitted, snapshot_batch
+from ovgjax.files import read_npz, write_atomic, write_npz
 from ovgjax.ovg.ranking import RULES
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
@@ -35,35 +36,70 @@ CHECKPOINT = "checkpoint.npz"
 _rule_metrics = jax.jit(rule_metrics, static_argnums=2)
 
 
-def save_checkpoint(path: str | Path, state: TrainState) -> Path:
-    """Write ``state`` atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def save_checkpoint(path: str | Path, state: TrainState, run: dict | None = None) -> Path:
+    """Write ``state`` (and ``run``, the run's configuration, as JSON) atomically."""
     leaves = jax.tree_util.tree_leaves(state._replace(key=jax.random.key_data(state.key)))
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **{f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(leaves)})
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
+    arrays = {f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    if run is not None:
+        arrays["run"] = np.asarray(json.dumps(run, sort_keys=True))
+    return write_npz(path, arrays)
 
 
 def load_checkpoint(path: str | Path, like: TrainState) -> TrainState:
     """Read a checkpoint into the structure of ``like`` (same config).
 
     Raises:
-      ValueError: naming the file when it does not match the structure.
+      ValueError: naming the file when it is damaged or does not match the structure.
     """
     path = Path(path)
     template = like._replace(key=jax.random.key_data(like.key))
     leaves, treedef = jax.tree_util.tree_flatten(template)
-    with np.load(path) as data:
-        stored = [data[f"leaf{i:04d}"] for i in range(len(data.files))]
+    data = read_npz(path, "delete it or pass --fresh to start the run over")
+    stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
     if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)):
-        raise ValueError(f"{path}: checkpoint does not match this model/optimizer configuration")
+        raise ValueError(f"{path}: checkpoint does not match this model/optimizer configuration; pass --fresh")
     state = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(x) for x in stored])
     return state._replace(key=jax.random.wrap_key_data(state.key))
+
+
+def checkpoint_run(path: str | Path) -> dict | None:
+    """The run configuration stored in a checkpoint (None for one written without)."""
+    data = read_npz(path, "delete it or pass --fresh to start the run over")
+    return json.loads(str(data["run"])) if "run" in data else None
+
+
+def run_identity(cfg: TrainConfig, hyper: Hyper, chunk_steps: int, seeds: list[int], extra: dict | None) -> dict:
+    """Everything that makes a run this run, as JSON holds it: model, loss and
+    optimiser settings, schedule, chunking, seeds and ``extra`` (the caller's
+    data identity)."""
+    doc = {
+        "train": dataclasses.asdict(cfg),
+        "hyper": {k: float(v) for k, v in hyper._asdict().items()},
+        "chunk_steps": chunk_steps,
+        "seeds": seeds,
+        **(extra or {}),
+    }
+    return json.loads(json.dumps(doc, sort_keys=True))
+
+
+def _differences(old, new, prefix: str = "") -> list[str]:
+    """'key: old -> new' for every leaf where two JSON documents differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return [d for k in sorted(set(old) | set(new)) for d in _differences(old.get(k), new.get(k), f"{prefix}{k}.")]
+    return [] if old == new else [f"{prefix.rstrip('.')}: {old!r} -> {new!r}"]
+
+
+def _trim_log(path: Path, step: int) -> dict | None:
+    """Drop the rows of ``path`` past ``step`` (written before a kill, before
+    their checkpoint) so a resumed run neither repeats nor loses one; returns
+    the last row kept."""
+    if not path.is_file():
+        return None
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    kept = [r for r in rows if r.get("step", 0) <= step]
+    if len(kept) != len(rows):
+        write_atomic(path, "".join(json.dumps(r) + "\n" for r in kept))
+    return kept[-1] if kept else None
 
 
 def mean_value(
@@ -171,8 +207,17 @@ def fit(
     quiet: bool = False,
     max_chunks: int | None = None,
     mesh=None,
+    identity: dict | None = None,
+    fresh: bool = False,
 ) -> tuple[TrainState, dict]:
     """Train for ``cfg.total_steps`` steps (resuming from ``out_dir`` if it holds a checkpoint).
+
+    A run resumes only itself: the checkpoint records the run's configuration
+    (:func:`run_identity` of the arguments plus ``identity``, e.g. the data's
+    checksums), and resuming with anything different raises a ``ValueError``
+    that lists the differences. ``fresh`` deletes the folder's checkpoint and
+    logs first. A run found finished returns at once with ``stopped`` =
+    "already finished" and changes nothing.
 
     ``seed`` a sequence of seeds trains one model per seed in one compiled
     program (``jax.vmap`` over the stacked states; each seed starts from the
@@ -185,7 +230,8 @@ def fit(
 
     Returns:
       (final state, summary dict with the last metrics and why it stopped;
-      with several seeds, ``runs`` holds each seed's metrics).
+      with several seeds, ``runs`` holds each seed's metrics). After a
+      non-finite chunk the state and metrics are the last good ones.
     """
     if cfg.total_steps % chunk_steps:
         raise ValueError(f"total_steps={cfg.total_steps} must be a multiple of chunk_steps={chunk_steps}")
@@ -197,6 +243,19 @@ def fit(
         raise ValueError("several seeds and a device mesh together are not supported: train the seeds one by one")
     out = Path(out_dir)
     folders = [out / f"seed-{s}" for s in seeds] if many else [out]
+    ckpt = out / CHECKPOINT
+    run = run_identity(cfg, hyper, chunk_steps, seeds if many else seeds[0], identity)
+    if fresh:
+        for f in [ckpt, *(f / "metrics.jsonl" for f in folders)]:
+            f.unlink(missing_ok=True)
+    elif ckpt.is_file():
+        stored = checkpoint_run(ckpt)
+        if stored != run:
+            differ = _differences(stored, run) if stored is not None else ["the checkpoint records no configuration"]
+            raise ValueError(
+                f"{ckpt}: this folder holds a run with another configuration ({'; '.join(differ[:6])}"
+                f"{'; ...' if len(differ) > 6 else ''}); pass --fresh to start over there, or --out for a new folder"
+            )
     for f in folders:
         f.mkdir(parents=True, exist_ok=True)
     if many:
@@ -206,16 +265,29 @@ def fit(
     else:
         state = init_state(jax.random.key(seed), cfg, hyper)
         chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
-    ckpt = out / CHECKPOINT
     if ckpt.is_file():
         state = load_checkpoint(ckpt, state)
+    step_of = lambda st: int(np.max(np.asarray(st.step)))
+    n_chunks = cfg.total_steps // chunk_steps
+    done = step_of(state) // chunk_steps
+    rows = [_trim_log(f / "metrics.jsonl", step_of(state)) for f in folders]
+    if done >= n_chunks:
+        return state, {"stopped": "already finished", "step": step_of(state)}
+    summarise_run = lambda stopped: (
+        {"stopped": stopped, "step": step_of(state), **(rows[0] or {})}
+        if not many
+        else {
+            "stopped": stopped,
+            "step": step_of(state),
+            "runs": [{"seed": s, **(r or {})} for s, r in zip(seeds, rows)],
+        }
+    )
     # The constant baseline of validation is fitted to the training set.
     constant = None if val_store is None else mean_value(store, goals, keep_unlabelled=cfg.keep_unlabelled)
-    n_chunks = cfg.total_steps // chunk_steps
-    step_of = lambda st: int(np.max(np.asarray(st.step)))
-    done = step_of(state) // chunk_steps
-    bar = None if quiet else Progress(n_chunks, "train" if not many else f"train {len(seeds)} seeds")
-    summary = {"stopped": "finished", "step": step_of(state)}
+    bar = None
+    if not quiet:
+        bar = Progress(n_chunks, "train" if not many else f"train {len(seeds)} seeds", start=done)
+    summary = summarise_run("paused")
     last = n_chunks if max_chunks is None else min(n_chunks, done + max_chunks)
     logs = [open(f / "metrics.jsonl", "a") for f in folders]
     try:
@@ -227,13 +299,9 @@ def fit(
             finite = np.asarray(m.finite).reshape(len(seeds), -1).all(axis=1)
             if not finite.all():
                 which = "" if not many else f" (seed {', '.join(str(s) for s, ok in zip(seeds, finite) if not ok)})"
-                summary = {
-                    "stopped": f"non-finite loss in the chunk ending at step {step_of(new)}{which}",
-                    "step": step_of(state),
-                }
+                summary = summarise_run(f"non-finite loss in the chunk ending at step {step_of(new)}{which}")
                 break
             state = new
-            rows = []
             for i, log in enumerate(logs):
                 pick = (lambda x, i=i: x[i]) if many else (lambda x: x)
                 mi = jax.tree_util.tree_map(pick, m)
@@ -249,25 +317,16 @@ def fit(
                     row["val"] = evaluate(params, cfg, val_store, goals, hyper, constant=constant)
                 log.write(json.dumps(row) + "\n")
                 log.flush()
-                rows.append(row)
+                rows[i] = row
             if (k + 1) % checkpoint_every == 0 or k + 1 == last:
-                save_checkpoint(ckpt, state)
-            stopped = "finished" if k + 1 == n_chunks else "paused"
-            summary = (
-                {"stopped": stopped, **rows[0]}
-                if not many
-                else {
-                    "stopped": stopped,
-                    "step": step_of(state),
-                    "runs": [{"seed": s, **r} for s, r in zip(seeds, rows)],
-                }
-            )
+                save_checkpoint(ckpt, state, run)
+            summary = summarise_run("finished" if k + 1 == n_chunks else "paused")
             if bar:
                 losses = " ".join(f"{r['loss']:.4f}" for r in rows)
                 bar.update(k + 1, f"loss {losses} {rows[0]['graphs_per_s']:.0f} graphs/s")
     finally:
         for log in logs:
             log.close()
-    if bar:
-        bar.close()
+        if bar:
+            bar.close()
     return state, summary

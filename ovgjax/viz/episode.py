@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import jax.numpy as jnp
 import numpy as np
 
 from ovgjax import geometry
 from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.files import write_image
 from ovgjax.ovg import graph
 from ovgjax.viz.ovg import COLOURS_BGR, draw_ovg
 from ovgjax.viz.topdown import draw_house
@@ -143,7 +143,7 @@ def record_episodes(folder: str | Path, episodes, houses, res: dict, name: str) 
     for i, e in enumerate(episodes):
         prep = houses[e.house_seed]
         png = folder / f"{name}_{e.episode_id}.png"
-        cv2.imwrite(str(png), draw_episode(prep, res, i))
+        write_image(png, draw_episode(prep, res, i))
         written += [
             png,
             record_episode(folder / f"{name}_{e.episode_id}.rrd", prep, e, res, i, f"{name}_{e.episode_id}"),

@@ -1,0 +1,88 @@
+"""Files that survive a crash, and reads that name the bad file.
+
+Every file ovgjax writes goes through :func:`write_atomic`: the bytes go to a
+temporary name beside the target, are flushed to disk, and the temporary is
+renamed over the target, so a kill leaves either the old file or the new
+one, never half of one. :func:`read_npz` opens an ``.npz`` written that way
+and turns a truncated or damaged file into a ``ValueError`` that names it and
+says what to do.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+
+def write_atomic(path: str | Path, data: str | bytes) -> Path:
+    """Write ``data`` (text is UTF-8) to ``path`` by temporary file, fsync and rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def write_json(path: str | Path, doc) -> Path:
+    """``doc`` as indented JSON (numbers that are not plain floats via ``float``), atomically."""
+    return write_atomic(path, json.dumps(doc, indent=1, default=float) + "\n")
+
+
+def write_npz(path: str | Path, arrays: dict, compressed: bool = False) -> Path:
+    """``arrays`` as an ``.npz`` archive, atomically."""
+    buf = io.BytesIO()
+    (np.savez_compressed if compressed else np.savez)(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    return write_atomic(path, buf.getvalue())
+
+
+def write_image(path: str | Path, image: np.ndarray) -> Path:
+    """An image (BGR, as OpenCV draws) in the format of ``path``'s suffix, atomically."""
+    import cv2
+
+    path = Path(path)
+    ok, encoded = cv2.imencode(path.suffix or ".png", image)
+    if not ok:
+        raise ValueError(f"{path}: OpenCV cannot encode an image of shape {image.shape} as {path.suffix}")
+    return write_atomic(path, encoded.tobytes())
+
+
+def read_npz(path: str | Path, remedy: str) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` at ``path``, read in full.
+
+    Raises:
+      ValueError: naming ``path`` when it is missing, truncated or damaged,
+        with ``remedy`` (what to do about it) appended.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: missing; {remedy}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as err:
+        raise ValueError(f"{path}: damaged or truncated ({type(err).__name__}: {err}); {remedy}") from err
+
+
+def read_json(path: str | Path, remedy: str):
+    """The JSON document at ``path``.
+
+    Raises:
+      ValueError: naming ``path`` when it is missing or not JSON, with ``remedy``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: missing; {remedy}")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not valid JSON ({err}); {remedy}") from err
