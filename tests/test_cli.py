@@ -89,3 +89,22 @@ def test_bad_input_exits_2_naming_the_flag(argv, message, capsys, tmp_path, monk
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err, err[-500:]
     assert not any(tmp_path.iterdir())
+
+
+def test_progress_off_a_terminal_writes_lines_and_counts_only_this_calls_work(monkeypatch):
+    import io
+
+    from ovgjax import progress
+
+    now = [0.0]
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: now[0])
+    out = io.StringIO()  # not a terminal: plain lines, no carriage returns
+    bar = progress.Progress(10, "train", start=6, stream=out, every=0.0)
+    for t, done in ((50.0, 7), (60.0, 8), (70.0, 9)):  # 50 s of compiling and a chunk, then 10 s a chunk
+        now[0] = t
+        bar.update(done, f"loss {done}")
+    lines = out.getvalue().splitlines()
+    assert "\r" not in out.getvalue() and lines[0] == "train: 6/10, compiling"
+    assert lines[1].startswith("train: 7/10") and "eta   ?" not in lines[1]
+    # After a resume at 6 of 10 the ETA counts the chunks of this call after the first (compile) one.
+    assert "9/10" in lines[3] and "eta  10.0s" in lines[3], lines

@@ -430,3 +430,33 @@ def test_a_damaged_checkpoint_is_named(data_dir, trained, tmp_path, capsys):
     _flip(tmp_path / "ckpt" / "checkpoint.npz")
     code, _, err = _main(["train", "--data", data_dir, "--out", tmp_path / "ckpt", "--steps", 2, *SMALL], capsys)
     assert code != 0 and "checkpoint.npz: damaged or truncated" in err and "--fresh" in err, err
+
+
+def test_kill_9_during_training_then_resume_equals_an_uninterrupted_run(data_dir, trained, tmp_path, capsys):
+    """A real ``kill -9`` of ``ovgjax train`` between its two chunks: run again,
+    it resumes from the checkpoint, ends with the parameters of the run never
+    interrupted (``trained``, the same command) and logs each step once."""
+    import os
+    import subprocess
+    import time
+    from pathlib import Path
+
+    argv = ["train", "--data", data_dir, "--steps", 2, *SMALL]
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "OVGJAX_JAX_CACHE": str(root / ".jax_cache")}
+    cmd = [sys.executable, "-m", "ovgjax.cli", *map(str, argv), "--out", str(tmp_path)]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = tmp_path / "metrics.jsonl"
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and not (tmp_path / "checkpoint.npz").is_file():
+        assert time.monotonic() < deadline, "the training never wrote a checkpoint"
+        time.sleep(0.01)
+    proc.kill()
+    proc.wait()
+    assert proc.returncode == -9 and not (tmp_path / "params.npz").exists()  # killed mid-run
+    assert _main([*argv, "--out", tmp_path], capsys)[0] == 0
+    whole, killed = (np.load(d / "params.npz") for d in (trained, tmp_path))
+    assert sorted(whole.files) == sorted(killed.files)
+    for k in whole.files:
+        np.testing.assert_array_equal(whole[k], killed[k], err_msg=k)
+    assert [json.loads(x)["step"] for x in log.read_text().splitlines()] == [1, 2]
