@@ -1,7 +1,8 @@
 """Run by tests/test_sharding.py in a fresh process with forced host devices.
 
-Trains a small OVGNet on a synthetic store on 1 device and on a mesh of all
-devices, prints JSON: the largest parameter difference and the shard shapes.
+Trains a small OVGNet on a synthetic store on 1 device and on meshes of the
+first 2, 4 and 8 devices, prints JSON: per mesh, the largest parameter
+difference and the shard shapes.
 """
 
 import json
@@ -54,12 +55,15 @@ cfg = TrainConfig(
 hyper = Hyper.default()
 state = init_state(jax.random.key(0), cfg, hyper)
 single, _ = jax.jit(make_train_chunk(cfg, goals, 6))(state, hyper, store)
-mesh = data_mesh()
-sharded, _ = jax.jit(make_train_chunk(cfg, goals, 6, mesh))(state, hyper, store)
-diff = max(
-    float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
-    for a, b in zip(jax.tree_util.tree_leaves(single.params), jax.tree_util.tree_leaves(sharded.params))
-)
-snap = jax.jit(lambda i: shard_batch(snapshot_batch(store, i, goals), mesh))(jnp.arange(8))
-shards = [list(s.data.shape) for s in snap.graphs.visual.addressable_shards]
-json.dump({"devices": len(jax.devices()), "max_param_diff": diff, "shards": shards}, sys.stdout)
+results = []
+for n in (2, 4, 8):
+    mesh = data_mesh(jax.local_devices()[:n])
+    sharded, _ = jax.jit(make_train_chunk(cfg, goals, 6, mesh))(state, hyper, store)
+    diff = max(
+        float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
+        for a, b in zip(jax.tree_util.tree_leaves(single.params), jax.tree_util.tree_leaves(sharded.params))
+    )
+    snap = jax.jit(lambda i, mesh=mesh: shard_batch(snapshot_batch(store, i, goals), mesh))(jnp.arange(8))
+    shards = [list(s.data.shape) for s in snap.graphs.visual.addressable_shards]
+    results.append({"devices": n, "max_param_diff": diff, "shards": shards})
+json.dump({"local_devices": len(jax.devices()), "meshes": results}, sys.stdout)
