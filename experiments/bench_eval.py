@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
+from ovgjax.cli.checks import int_list, positive_float, positive_int
 from ovgjax.geometry import world_to_start_frame  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
 from ovgjax.model import ovgnet  # noqa: E402
@@ -49,20 +50,20 @@ def main(argv: list[str] | None = None) -> dict:
         description=__doc__.split("\n")[0],
     )
     parser.add_argument("--out", default="results/bench/eval.json")
-    parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
-    parser.add_argument("--steps", type=int, default=None, help="rollout steps timed")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--budget-s", type=float, default=30.0)
-    parser.add_argument("--houses", type=int, default=8)
+    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
+    parser.add_argument("--steps", type=positive_int, default=None, help="rollout steps timed")
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--budget-s", type=positive_float, default=30.0)
+    parser.add_argument("--houses", type=positive_int, default=8)
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
-    parser.add_argument("--layers", type=int, default=10)
-    parser.add_argument("--width", type=int, default=512)
-    parser.add_argument("--max-nodes", type=int, default=OVGSpec.max_nodes)
+    parser.add_argument("--layers", type=positive_int, default=10)
+    parser.add_argument("--width", type=positive_int, default=512)
+    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes)
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
     scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
-    batches = [int(b) for b in (args.batches or ("256,1024,4096" if gpu else "1,64")).split(",")]
+    batches = args.batches or ([256, 1024, 4096] if gpu else [1, 64])
     steps = args.steps or (16 if gpu else 4)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=True)

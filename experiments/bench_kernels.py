@@ -20,6 +20,7 @@ import jax
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.cli.checks import int_list, positive_float, positive_int
 from ovgjax.config import GRID
 from ovgjax.kernels import dijkstra, fmm_distance
 from ovgjax.testing import (
@@ -156,17 +157,12 @@ def main(argv: list[str] | None = None) -> dict:
         description=__doc__.split("\n")[0],
     )
     parser.add_argument("--out", default="results/bench/kernels.json", help="JSON output path")
-    parser.add_argument("--repeats", type=int, default=5, help="timed runs per case (median)")
-    parser.add_argument("--budget-s", type=float, default=20.0, help="stop repeating a case after this")
-    parser.add_argument("--batches", default="1,64,256", help="comma-separated batch sizes")
+    parser.add_argument("--repeats", type=positive_int, default=5, help="timed runs per case (median)")
+    parser.add_argument("--budget-s", type=positive_float, default=20.0, help="stop repeating a case after this")
+    parser.add_argument("--batches", type=int_list, default="1,64,256", help="comma-separated batch sizes")
     parser.add_argument("--quick", action="store_true", help="small set: batches 1 and 64, houses at batch 1")
     args = parser.parse_args(argv)
-    try:
-        batches = [int(b) for b in args.batches.split(",")]
-    except ValueError:
-        parser.error(f"--batches must be comma-separated integers, got {args.batches!r}")
-    if any(b < 1 for b in batches):
-        parser.error(f"--batches must be positive, got {args.batches!r}")
+    batches = args.batches
     if args.quick:
         batches = [1, 64]
     cases = []

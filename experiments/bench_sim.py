@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.cli.checks import int_list, positive_float, positive_int
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.sim import FLOPS_PER_RAY_BOX, SimConfig, SimParams, camera_rays, cast_rays, load_scene, make_sim
 
@@ -192,11 +193,11 @@ def main(argv: list[str] | None = None) -> dict:
         description=__doc__.split("\n")[0],
     )
     parser.add_argument("--out", default="results/bench/sim.json")
-    parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
-    parser.add_argument("--steps", type=int, default=None, help="actions per timed rollout")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--budget-s", type=float, default=30.0)
-    parser.add_argument("--houses", type=int, default=8, help="distinct houses in the batch")
+    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
+    parser.add_argument("--steps", type=positive_int, default=None, help="actions per timed rollout")
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--budget-s", type=positive_float, default=30.0)
+    parser.add_argument("--houses", type=positive_int, default=8, help="distinct houses in the batch")
     parser.add_argument("--scenes", default=None, help="load scene arrays from this .npz")
     parser.add_argument("--save-scenes", default=None, help="write the generated scene arrays here and exit")
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
@@ -213,7 +214,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"wrote {args.save_scenes}")
         return {}
     scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
-    batches = [int(b) for b in (args.batches or ("256,1024,4096" if gpu else "1,16,64")).split(",")]
+    batches = args.batches or ([256, 1024, 4096] if gpu else [1, 16, 64])
     steps = args.steps or (8 if gpu else 2)
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
     if any(m not in MODES for m in modes):

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.cli.checks import count, int_list, positive_float, positive_int
 from ovgjax.config import PAPER_DATASET
 from ovgjax.dataset.snapshots import TrajectoryStore
 from ovgjax.model.ovgnet import OVGNetConfig
@@ -241,16 +242,16 @@ def main(argv: list[str] | None = None) -> dict:
         description=__doc__.split("\n")[0],
     )
     parser.add_argument("--out", default="results/bench/train.json")
-    parser.add_argument("--batches", default=None, help="comma-separated (default by backend)")
-    parser.add_argument("--layers", type=int, default=None, help="default 10 on a GPU, 2 on a CPU")
-    parser.add_argument("--width", type=int, default=None, help="default 512 on a GPU, 64 on a CPU")
-    parser.add_argument("--nodes", type=int, default=128)
-    parser.add_argument("--steps", type=int, default=10, help="optimisation steps per timed chunk")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--budget-s", type=float, default=30.0)
+    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
+    parser.add_argument("--layers", type=positive_int, default=None, help="default 10 on a GPU, 2 on a CPU")
+    parser.add_argument("--width", type=positive_int, default=None, help="default 512 on a GPU, 64 on a CPU")
+    parser.add_argument("--nodes", type=positive_int, default=128)
+    parser.add_argument("--steps", type=positive_int, default=10, help="optimisation steps per timed chunk")
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--budget-s", type=positive_float, default=30.0)
     parser.add_argument("--dtypes", default="float32,bfloat16")
     parser.add_argument("--no-torch", action="store_true")
-    parser.add_argument("--sweep", type=int, default=0, help="also time K vmapped configurations (first batch, f32)")
+    parser.add_argument("--sweep", type=count, default=0, help="also time K vmapped configurations (first batch, f32)")
     parser.add_argument(
         "--devices",
         default="1",
@@ -259,7 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
-    batches = [int(b) for b in (args.batches or ("512,2048" if gpu else "32,128")).split(",")]
+    batches = args.batches or ([512, 2048] if gpu else [32, 128])
     table = text_table()
     goals = goal_tables(table)
     p, d, n = 12, table.dim, args.nodes

@@ -77,3 +77,14 @@ def at_least(low: int):
 def float_list(text: str, check=positive_float) -> list[float]:
     """Comma-separated numbers, each passing ``check``."""
     return [check(x.strip()) for x in text.split(",") if x.strip()] or [check("")]
+
+
+def int_list(text: str) -> list[int]:
+    """Comma-separated positive integers (batch sizes)."""
+    values = [x.strip() for x in text.split(",") if x.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError(f"must be comma-separated positive integers, got {text!r}")
+    try:
+        return [positive_int(x) for x in values]
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated positive integers, got {text!r}") from None

@@ -46,7 +46,12 @@ def _load_data(data: Path, prog: str):
 
 def _variant_name(args) -> str:
     """The default run folder's suffix: each ablation gets a folder of its own."""
-    return "-".join(x for x, on in (("no-visual", args.no_visual), ("no-commonsense", args.no_commonsense)) if on)
+    named = (
+        ("reference", args.reference_model),
+        ("no-visual", args.no_visual),
+        ("no-commonsense", args.no_commonsense),
+    )
+    return "-".join(x for x, on in named if on)
 
 
 def train(argv: list[str]) -> dict:
@@ -56,7 +61,12 @@ def train(argv: list[str]) -> dict:
         description=__doc__.split("\n")[0].strip("`"),
     )
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
-    parser.add_argument("--out", default=None, help="run folder (default results/train/<data name>)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="run folder (default results/train/<data name>, with -reference, -no-visual, -no-commonsense "
+        "appended for those variants)",
+    )
     parser.add_argument("--steps", type=positive_int, default=600)
     parser.add_argument(
         "--epochs",
