@@ -31,6 +31,7 @@ import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
 from ovgjax.cli.checks import int_list, positive_float, positive_int
+from ovgjax.files import write_npz
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.sim import FLOPS_PER_RAY_BOX, SimConfig, SimParams, camera_rays, cast_rays, load_scene, make_sim
 
@@ -54,7 +55,7 @@ def generate_scenes(n: int, cfg: SimConfig) -> list[SceneArrays]:
 
 
 def save_scenes(path: str, scenes: list[SceneArrays]) -> None:
-    np.savez_compressed(path, **{f: np.stack([getattr(s, f) for s in scenes]) for f in SceneArrays._fields})
+    write_npz(path, {f: np.stack([getattr(s, f) for s in scenes]) for f in SceneArrays._fields}, compressed=True)
 
 
 def load_scenes_npz(path: str) -> list[SceneArrays]:
