@@ -68,6 +68,11 @@ class Actions:
     def turn_rad(self) -> float:
         return math.radians(self.turn_deg)
 
+    @property
+    def turns_per_circle(self) -> int:
+        """Turns that bring the agent back to its heading (12 of 30 degrees)."""
+        return round(360.0 / self.turn_deg)
+
 
 @dataclass(frozen=True)
 class Agent:
@@ -132,8 +137,10 @@ class ObjectValue:
 
 
 @dataclass(frozen=True)
-class OVGNetConfig:
-    """OVGNet: ``num_layers`` GCN layers of width ``width``."""
+class OVGNetSize:
+    """The paper's OVGNet size: ``num_layers`` GCN layers of width ``width``
+    (the model's whole configuration is ``ovgjax.model.OVGNetConfig``, whose
+    defaults these are)."""
 
     num_layers: int = 10
     width: int = 512
@@ -279,7 +286,7 @@ CAMERA = Camera()
 PANORAMA = Panorama()
 OVG = OVGConfig()
 OBJECT_VALUE = ObjectValue()
-OVGNET = OVGNetConfig()
+OVGNET = OVGNetSize()
 LOSS = LossWeights()
 TRAINING = Training()
 PAPER_DATASET = PaperDataset()

@@ -46,7 +46,6 @@ from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 
 SUPPRESS_STEPS = 30  # steps a failed last mile's detections are ignored
-FULL_TURN = 12  # turns of 30 degrees
 
 
 class NavInputs(NamedTuple):
@@ -235,7 +234,7 @@ def make_ovgnav_policy(
         exhausted = due & ~any_cand
         # A fresh arrival (not a turn of looking around) may look around again.
         spins = jnp.where(due & reached & ~s.redecide, 0, s.spins)
-        look = exhausted & (spins < FULL_TURN)
+        look = exhausted & (spins < ACTIONS.turns_per_circle)
         # After a full turn, decide() has already aimed at another visited node;
         # with none to go back to, the agent is boxed in.
         boxed_in = exhausted & ~look & ~any_back
