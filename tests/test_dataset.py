@@ -188,6 +188,9 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
     ]
     first = generate_ovgs(["--policy", "oracle", *small])
     assert first["splits"]["train"]["by_policy"]["oracle"]["episodes"] == 2
+    # Agent steps up to each stop, at most the rollout's length per episode.
+    steps = first["splits"]["train"]["env_steps"]
+    assert 0 < steps <= 2 * first["rollout_steps"]["oracle"] and first["splits"]["train"]["env_steps_per_s"] > 0
     train(
         [
             "--data",

@@ -182,6 +182,7 @@ def generate_ovgs(argv: list[str]) -> dict:
                 "snapshots": int(store.snapshots.shape[0]),
                 "snapshots_per_episode": store.snapshots.shape[0] / max(n_done, 1),
                 "seconds": time.perf_counter() - t1,
+                "env_steps_per_s": c["env_steps"] / max(time.perf_counter() - t1, 1e-9),
                 **c,
             }
             for key, value in c.items():
@@ -225,6 +226,7 @@ def generate_ovgs(argv: list[str]) -> dict:
             "seconds": dt,
             "snapshots_per_s": rate,
             "episodes_per_s": done / dt,
+            "env_steps_per_s": counts.get("env_steps", 0) / dt,
             "projected_seconds_for_split": dt * total / max(done, 1),
             # The first batch carries the compile, so these projections are upper bounds.
             "projected_seconds_for_paper_snapshots": PAPER_DATASET.num_snapshots / max(rate, 1e-9),
@@ -235,7 +237,8 @@ def generate_ovgs(argv: list[str]) -> dict:
             f"{split}: {done}/{total} episodes ({stats['houses']} houses) -> {n} snapshots "
             f"({per_episode:.1f}/episode; "
             + ", ".join(f"{k} {v['snapshots']}" for k, v in by_policy.items())
-            + f") in {dt:.0f} s ({rate:.1f}/s); {counts.get('dropped', 0)} snapshots dropped after a full "
+            + f") in {dt:.0f} s ({rate:.1f}/s, {stats['env_steps_per_s']:.0f} env-steps/s, compile included); "
+            f"{counts.get('dropped', 0)} snapshots dropped after a full "
             f"history log, {counts.get('node_overflow', 0)} graphs full; labels: "
             f"{100 * lab['fallback_share']:.1f}% of nodes fell back to 0, |dv| over edges p50 "
             f"{lab['abs_dv_p50']:.3f} p99 {lab['abs_dv_p99']:.3f}; "

@@ -89,7 +89,9 @@ def make_collector(
 
     ``deadline`` (a ``time.perf_counter()`` value) stops before the next batch
     once passed; ``n_done`` episodes (a prefix of ``episodes``) were
-    collected; ``counts`` adds up :func:`ovgjax.dataset.from_ovgs`' counts.
+    collected; ``counts`` adds up :func:`ovgjax.dataset.from_ovgs`' counts,
+    the graphs that filled up (``node_overflow``) and the agent steps of the
+    collected episodes, each up to its stop (``env_steps``).
     """
     sim = make_sim(cfg)
     t = transform
@@ -102,7 +104,8 @@ def make_collector(
     def collect(
         episodes: list[Episode], houses: dict[int, PreparedHouse], progress=None, deadline: float | None = None
     ) -> tuple[TrajectoryStore, int, dict]:
-        stores, done, counts = [], 0, {"taken": 0, "dropped": 0, "overflowed": 0, "node_overflow": 0}
+        counts = {"taken": 0, "dropped": 0, "overflowed": 0, "node_overflow": 0, "env_steps": 0}
+        stores, done = [], 0
         goals_of = lambda eps: jnp.array([e.goal_category for e in eps], jnp.int32)
         inputs = lambda eps, starts, fields, rows: make_inputs(goals_of(eps), starts, fields)
         for part in run_batches(run, episodes, houses, cfg, inputs, batch, shape, seed=seed):
@@ -124,6 +127,8 @@ def make_collector(
             for name in ("taken", "dropped", "overflowed"):
                 counts[name] += c[name]
             counts["node_overflow"] += int((np.asarray(ovgs.overflow)[:n] > 0).sum())
+            # Agent steps of the real episodes, each up to its stop (as ovgjax eval counts them).
+            counts["env_steps"] += int(np.minimum(np.asarray(out.stop_step)[:n] + 1, max_steps).sum())
             done = part.start + n
             if progress:
                 progress(done, len(episodes))
