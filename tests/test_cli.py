@@ -77,6 +77,10 @@ BAD_NUMBERS = [
     (["view", "house", "--seed", "1", "--max-rooms", "0"], "--max-rooms: must be a positive integer, got 0"),
     (["view", "ovg", "--steps", "-1"], "--steps: must be a positive integer, got -1"),
     (["build", "commonsense", "x.tsv", "--top-k", "0"], "--top-k: must be a positive integer, got 0"),
+    (["bench", "kernels", "--batches", "1,0"], "--batches: must be comma-separated positive integers, got '1,0'"),
+    (["bench", "sim", "--steps", "0"], "--steps: must be a positive integer, got 0"),
+    (["bench", "eval", "--budget-s", "-1"], "--budget-s: must be a finite number > 0, got -1.0"),
+    (["bench", "train", "--batches", "x"], "--batches: must be comma-separated positive integers, got 'x'"),
 ]
 
 
@@ -108,20 +112,3 @@ def test_progress_off_a_terminal_writes_lines_and_counts_only_this_calls_work(mo
     assert lines[1].startswith("train: 7/10") and "eta   ?" not in lines[1]
     # After a resume at 6 of 10 the ETA counts the chunks of this call after the first (compile) one.
     assert "9/10" in lines[3] and "eta  10.0s" in lines[3], lines
-
-
-BAD_BENCH = [
-    (["bench", "kernels", "--batches", "1,0"], "--batches: must be comma-separated positive integers, got '1,0'"),
-    (["bench", "sim", "--steps", "0"], "--steps: must be a positive integer, got 0"),
-    (["bench", "eval", "--budget-s", "-1"], "--budget-s: must be a finite number > 0, got -1.0"),
-    (["bench", "train", "--batches", "x"], "--batches: must be comma-separated positive integers, got 'x'"),
-]
-
-
-@pytest.mark.parametrize("argv,message", BAD_BENCH, ids=[" ".join(c) for c, _ in BAD_BENCH])
-def test_bad_benchmark_flags_exit_2_naming_the_flag(argv, message, capsys):
-    with pytest.raises(SystemExit) as done:
-        main(argv)
-    assert done.value.code == 2
-    err = capsys.readouterr().err
-    assert message in err and "Traceback" not in err, err[-500:]

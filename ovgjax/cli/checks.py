@@ -21,57 +21,31 @@ def _number(kind, text: str, what: str):
     return value
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1 (batches, steps, chunks, episodes, sizes)."""
-    value = _number(int, text, "a positive integer")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def _ranged(kind, ok, what: str):
+    """An argparse type: ``kind`` (int or float, finite) whose value passes ``ok``."""
+
+    def check(text: str):
+        value = _number(kind, text, what)
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        return value
+
+    check.__name__ = what  # argparse names the type by it
+    return check
 
 
-def count(text: str) -> int:
-    """An integer >= 0 (how many of something, none allowed)."""
-    value = _number(int, text, "an integer >= 0")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    """A finite number > 0 (learning rates, epochs, time budgets)."""
-    value = _number(float, text, "a finite number > 0")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {value}")
-    return value
-
-
-def nonneg_float(text: str) -> float:
-    """A finite number >= 0 (loss weights, weight decay, noise)."""
-    value = _number(float, text, "a finite number >= 0")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {value}")
-    return value
-
-
-def fraction(text: str) -> float:
-    """A number in [0, 1) (dropout)."""
-    value = _number(float, text, "a number in [0, 1)")
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number in [0, 1), got {value}")
-    return value
+# Batches, steps, chunks, episodes, sizes; how many of something (none allowed);
+# learning rates, epochs, time budgets; loss weights, weight decay, noise; dropout.
+positive_int = _ranged(int, lambda v: v >= 1, "a positive integer")
+count = _ranged(int, lambda v: v >= 0, "an integer >= 0")
+positive_float = _ranged(float, lambda v: v > 0, "a finite number > 0")
+nonneg_float = _ranged(float, lambda v: v >= 0, "a finite number >= 0")
+fraction = _ranged(float, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
 
 
 def at_least(low: int):
     """An integer >= ``low``."""
-
-    def check(text: str) -> int:
-        value = _number(int, text, f"an integer >= {low}")
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
-        return value
-
-    check.__name__ = f"integer >= {low}"
-    return check
+    return _ranged(int, lambda v: v >= low, f"an integer >= {low}")
 
 
 def float_list(text: str, check=positive_float) -> list[float]:
