@@ -20,7 +20,7 @@ from ovgjax.rollout import field_shape, fit_boxes
 from ovgjax.scene.episodes import PRESETS, check_in_houses, generate_split, interleave, load_episodes, prepare_houses
 
 
-def evaluate_command(argv: list[str]) -> dict:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ovgjax eval",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -69,6 +69,13 @@ def evaluate_command(argv: list[str]) -> dict:
     parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")
     parser.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
+    """(args, agents, settings, models): the flags, each agent and model found
+    and read in full before anything is built or compiled; exits 2 naming
+    what is wrong."""
     args = parser.parse_args(argv)
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     bad = [a for a in agents if a not in AGENTS]
@@ -108,9 +115,12 @@ def evaluate_command(argv: list[str]) -> dict:
                 load_model(folder)
             except ValueError as err:
                 parser.error(f"agent {agent!r}: {err}")
-    recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
-    from ovgjax.sim.env import sim_config
+    return args, agents, settings, models
 
+
+def _episodes(parser: argparse.ArgumentParser, args):
+    """(preset, episodes, prepared houses, max steps) of the preset's split or
+    of ``--episodes FILE``, checked against their houses."""
     preset = PRESETS[args.preset]
     max_steps = args.max_steps or preset.max_steps
     if args.episodes is None:
@@ -125,6 +135,18 @@ def evaluate_command(argv: list[str]) -> dict:
         max_steps = args.max_steps or int(doc.get("max_steps", preset.max_steps))
     if args.max_episodes is not None:
         episodes = interleave(episodes)[: args.max_episodes]  # spread over every house
+    return preset, episodes, houses, max_steps
+
+
+def evaluate_command(argv: list[str]) -> dict:
+    """``ovgjax eval``: check the flags and models, pick the episodes, run each
+    setting's agent programs, and write the report after every batch."""
+    from ovgjax.sim.env import sim_config
+
+    parser = _parser()
+    args, agents, settings, models = _checked_args(parser, argv)
+    recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
+    preset, episodes, houses, max_steps = _episodes(parser, args)
     cfg = fit_boxes(sim_config(args.small_cameras), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
@@ -179,17 +201,7 @@ def evaluate_command(argv: list[str]) -> dict:
     for setting in settings:
         noise = 1.0 if setting == "noisy" else 0.0
         for group in agent_groups(agents):
-            estimator, vo_stats = None, None
-            if setting == "noisy":
-                from ovgjax.nav.odometry import make_visual_odometry
-
-                estimator, vo_stats = make_visual_odometry(cfg.camera)
             names = [a if len(settings) == 1 else f"{a} ({setting})" for a in group]
-            make_policy, make_inputs = make_agents(group, cfg, table, spec, models)
-            jobs = [e for e in episodes for _ in group]
-            bar = Progress(len(jobs), ", ".join(names))
-            t0 = time.perf_counter()
-            batch = min(args.batch, len(jobs))  # no padding beyond one batch
 
             def each_batch(res, names=names, group=group):
                 done = len(res["called_stop"]) // len(names)
@@ -197,41 +209,8 @@ def evaluate_command(argv: list[str]) -> dict:
                     keep_agents(res, names, group, done)
                     write_report(final=False)
 
-            res = run_episodes(
-                jobs,
-                houses,
-                cfg,
-                make_policy,
-                make_inputs,
-                max_steps,
-                batch,
-                noise=noise,
-                seed=args.seed,
-                pose_estimator=estimator,
-                keep=None if group == ["frontier"] else keep_ovg_agent,
-                progress=lambda d, t: bar.update(d),
-                shape=shape,
-                each_batch=each_batch,
-            )
-            bar.close()
-            dt = time.perf_counter() - t0
-            steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum())
-            timing = {
-                "seconds": dt,
-                "env_steps": steps,
-                "env_steps_per_s": steps / dt,
-                "batch": batch,
-                "program": names,
-            }
-            if vo_stats is not None:
-                timing["visual_odometry"] = dict(vo_stats)
-                print(
-                    f"  visual odometry: {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
-                    f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action"
-                )
-            print(
-                f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}",
-                flush=True,
+            res, timing = _run_program(
+                group, names, setting, episodes, houses, cfg, table, spec, models, max_steps, args, shape, each_batch
             )
             keep_agents(res, names, group, n)
             for agent, name in zip(group, names):
@@ -253,6 +232,51 @@ def evaluate_command(argv: list[str]) -> dict:
                     print("  wrote " + ", ".join(str(p) for p in written))
             write_report(final=False)
     return write_report()
+
+
+def _run_program(group, names, setting, episodes, houses, cfg, table, spec, models, max_steps, args, shape, each_batch):
+    """One compiled program: every agent of ``group`` on every episode in one
+    setting (the noisy one with visual odometry), episode by episode;
+    ``each_batch`` sees the results so far. Returns (results, timing)."""
+    noise = 1.0 if setting == "noisy" else 0.0
+    estimator, vo_stats = None, None
+    if setting == "noisy":
+        from ovgjax.nav.odometry import make_visual_odometry
+
+        estimator, vo_stats = make_visual_odometry(cfg.camera)
+    make_policy, make_inputs = make_agents(group, cfg, table, spec, models)
+    jobs = [e for e in episodes for _ in group]
+    bar = Progress(len(jobs), ", ".join(names))
+    t0 = time.perf_counter()
+    batch = min(args.batch, len(jobs))  # no padding beyond one batch
+    res = run_episodes(
+        jobs,
+        houses,
+        cfg,
+        make_policy,
+        make_inputs,
+        max_steps,
+        batch,
+        noise=noise,
+        seed=args.seed,
+        pose_estimator=estimator,
+        keep=None if group == ["frontier"] else keep_ovg_agent,
+        progress=lambda d, t: bar.update(d),
+        shape=shape,
+        each_batch=each_batch,
+    )
+    bar.close()
+    dt = time.perf_counter() - t0
+    steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum())
+    timing = {"seconds": dt, "env_steps": steps, "env_steps_per_s": steps / dt, "batch": batch, "program": names}
+    if vo_stats is not None:
+        timing["visual_odometry"] = dict(vo_stats)
+        print(
+            f"  visual odometry: {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
+            f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action"
+        )
+    print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}", flush=True)
+    return res, timing
 
 
 def record(
