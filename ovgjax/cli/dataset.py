@@ -101,7 +101,7 @@ def generate_ovgs(argv: list[str]) -> dict:
     t0 = time.perf_counter()
     splits = {}
     for split in ("train", "val"):
-        bar = Progress(len(house_seeds(preset, split)), f"{split} houses")
+        bar = Progress(len(house_seeds(preset, split)), f"{split} houses", waiting="generating")
         episodes, houses, _ = generate_split(preset, split, progress=lambda d, t, m: bar.update(d))
         bar.close()
         splits[split] = (interleave(episodes), houses)

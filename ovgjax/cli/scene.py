@@ -29,7 +29,9 @@ def generate_episodes(argv: list[str]) -> dict:
     out = Path(args.out or f"results/episodes/{preset.name}")
     report = {"preset": preset.name, "splits": {}}
     for split in ("train", "val"):
-        bar = Progress(preset.train_houses if split == "train" else preset.val_houses, f"{split} houses")
+        bar = Progress(
+            preset.train_houses if split == "train" else preset.val_houses, f"{split} houses", waiting="generating"
+        )
         episodes, houses, stats = generate_split(preset, split, progress=lambda d, t, m: bar.update(d, m))
         bar.close()
         doc = episodes_to_json(episodes, {s: p.house for s, p in houses.items()}, preset, split)
