@@ -19,7 +19,7 @@ from ovgjax.perception import (
     import_files,
     make_semantic_encoder,
     node_features,
-    object_values,
+    object_value_labels,
     parse_line,
     text_table,
     vocabulary,
@@ -193,7 +193,7 @@ def test_object_values_equal_the_geodesic_field_at_the_nearest_free_cell():
         ovg, _ = add_node(
             ovg, jnp.asarray([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]], jnp.float32), 0.01, jnp.int32(1)
         )
-    v = np.asarray(object_values(ovg, jnp.asarray(field), t.origin_xy, t.cell_size_m, jnp.asarray(start)))
+    v = np.asarray(object_value_labels(ovg, jnp.asarray(field), t.origin_xy, t.cell_size_m, jnp.asarray(start))[0])
 
     def reference(cell):  # brute force: the finite cell of the window nearest to this cell's centre
         best = (np.inf, np.inf)

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from ovgjax.model import ovgnet
 from ovgjax.model.ovgnet import GraphBatch, OVGNetConfig
 from ovgjax.ovg.graph import OVG
-from ovgjax.perception.features import GoalTables, commonsense_score, info_feature, object_values
+from ovgjax.perception.features import GoalTables, commonsense_score, info_feature, object_value_labels
 
 ValueFn = Callable[[OVG, object, jax.Array], jax.Array]
 
@@ -55,6 +55,6 @@ def oracle_values(origin_xy: tuple[float, float], cell_size_m: float) -> ValueFn
     """The true object values from the goal's geodesic field (an upper bound)."""
 
     def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
-        return object_values(ovg, inputs.field, origin_xy, cell_size_m, inputs.start)
+        return object_value_labels(ovg, inputs.field, origin_xy, cell_size_m, inputs.start)[0]
 
     return values

@@ -12,7 +12,7 @@ from ovgjax.perception.features import (
     info_feature,
     make_semantic_encoder,
     node_features,
-    object_values,
+    object_value_labels,
 )
 from ovgjax.perception.text import TextTable, build_text_table, text_table, vocabulary
 
@@ -30,7 +30,7 @@ __all__ = [
     "info_feature",
     "make_semantic_encoder",
     "node_features",
-    "object_values",
+    "object_value_labels",
     "parse_line",
     "text_table",
     "vocabulary",

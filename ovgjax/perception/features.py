@@ -151,19 +151,6 @@ def node_features(ovg: OVG, goals: GoalTables, goal: jax.Array, per_phrase: bool
     return jnp.where(ovg.valid[:, None], theta, 0.0)
 
 
-def object_values(
-    ovg: OVG,
-    field: jax.Array,
-    origin_xy: tuple[float, float],
-    cell_size_m: float,
-    start_pose: jax.Array,
-    d_max_m: float = OBJECT_VALUE.d_max_m,
-    snap_m: float = OBJECT_VALUE.snap_m,
-) -> jax.Array:
-    """Oracle object values float32[N] (:func:`object_value_labels` without the mask)."""
-    return object_value_labels(ovg, field, origin_xy, cell_size_m, start_pose, d_max_m, snap_m)[0]
-
-
 def object_value_labels(
     ovg: OVG,
     field: jax.Array,

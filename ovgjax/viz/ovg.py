@@ -16,7 +16,7 @@ import numpy as np
 from ovgjax import geometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.ovg import graph
-from ovgjax.perception import make_semantic_encoder, object_values, text_table
+from ovgjax.perception import make_semantic_encoder, object_value_labels, text_table
 from ovgjax.rollout import batch_inputs, make_rollout
 from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes
 from ovgjax.sim import SimConfig, SimParams, make_sim
@@ -54,7 +54,7 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5):
     out = run(scenes, starts, SimParams(jnp.zeros(1), jnp.zeros(1)), OracleInputs(fields, starts), jax.random.key(seed))
     ovg = jax.tree_util.tree_map(lambda x: x[0], out.policy_state.ovg)
     trajectory = np.asarray(out.poses[: int(out.stop_step[0]) + 1, 0])
-    values = object_values(ovg, fields[0], t.origin_xy, t.cell_size_m, starts[0])
+    values = object_value_labels(ovg, fields[0], t.origin_xy, t.cell_size_m, starts[0])[0]
     return prep, ep, ovg, np.asarray(starts[0]), trajectory, np.asarray(values)
 
 
