@@ -48,17 +48,20 @@ def at_least(low: int):
     return _ranged(int, lambda v: v >= low, f"an integer >= {low}")
 
 
-def float_list(text: str, check=positive_float) -> list[float]:
-    """Comma-separated numbers, each passing ``check``."""
-    return [check(x.strip()) for x in text.split(",") if x.strip()] or [check("")]
+def listed(check, what: str):
+    """An argparse type: comma-separated values, at least one, each passing ``check``."""
+
+    def parse(text: str) -> list:
+        values = [x.strip() for x in text.split(",") if x.strip()]
+        try:
+            if values:
+                return [check(x) for x in values]
+        except argparse.ArgumentTypeError:
+            pass
+        raise argparse.ArgumentTypeError(f"must be comma-separated {what}, got {text!r}")
+
+    parse.__name__ = f"comma-separated {what}"
+    return parse
 
 
-def int_list(text: str) -> list[int]:
-    """Comma-separated positive integers (batch sizes)."""
-    values = [x.strip() for x in text.split(",") if x.strip()]
-    if not values:
-        raise argparse.ArgumentTypeError(f"must be comma-separated positive integers, got {text!r}")
-    try:
-        return [positive_int(x) for x in values]
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"must be comma-separated positive integers, got {text!r}") from None
+int_list = listed(positive_int, "positive integers")  # batch sizes

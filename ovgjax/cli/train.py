@@ -10,7 +10,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from ovgjax.cli.checks import at_least, float_list, fraction, nonneg_float, positive_float, positive_int
+from ovgjax.cli.checks import at_least, fraction, listed, nonneg_float, positive_float, positive_int
 from ovgjax.config import LOSS, OVGNET, TRAINING
 from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import load_store
@@ -267,8 +267,8 @@ def sweep(argv: list[str]) -> dict:
     parser.add_argument("--width", type=positive_int, default=64)
     args = parser.parse_args(argv)
     try:
-        lrs = float_list(args.lr, positive_float)
-        betas = float_list(args.beta, nonneg_float)
+        lrs = listed(positive_float, "finite numbers > 0")(args.lr)
+        betas = listed(nonneg_float, "finite numbers >= 0")(args.beta)
     except argparse.ArgumentTypeError as err:
         parser.error(f"--lr and --beta take comma-separated numbers ({err})")
     if args.steps % args.chunk:

@@ -51,10 +51,17 @@ def load_checkpoint(path: str | Path, like: TrainState) -> TrainState:
     Raises:
       ValueError: naming the file when it is damaged or does not match the structure.
     """
-    path = Path(path)
+    return _state_of(_read_checkpoint(path), like, path)
+
+
+def _read_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
+    return read_npz(path, "delete it or pass --fresh to start the run over")
+
+
+def _state_of(data: dict[str, np.ndarray], like: TrainState, path: str | Path) -> TrainState:
+    """The state held by the arrays of a checkpoint read from ``path``, in the structure of ``like``."""
     template = like._replace(key=jax.random.key_data(like.key))
     leaves, treedef = jax.tree_util.tree_flatten(template)
-    data = read_npz(path, "delete it or pass --fresh to start the run over")
     stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
     if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)):
         raise ValueError(f"{path}: checkpoint does not match this model/optimizer configuration; pass --fresh")
@@ -62,9 +69,8 @@ def load_checkpoint(path: str | Path, like: TrainState) -> TrainState:
     return state._replace(key=jax.random.wrap_key_data(state.key))
 
 
-def checkpoint_run(path: str | Path) -> dict | None:
-    """The run configuration stored in a checkpoint (None for one written without)."""
-    data = read_npz(path, "delete it or pass --fresh to start the run over")
+def _run_of(data: dict[str, np.ndarray]) -> dict | None:
+    """The run configuration stored in a checkpoint's arrays (None for one written without)."""
     return json.loads(str(data["run"])) if "run" in data else None
 
 
@@ -248,8 +254,9 @@ def fit(
     if fresh:
         for f in [ckpt, *(f / "metrics.jsonl" for f in folders)]:
             f.unlink(missing_ok=True)
-    elif ckpt.is_file():
-        stored = checkpoint_run(ckpt)
+    saved = _read_checkpoint(ckpt) if ckpt.is_file() else None  # read once: its run, then its state
+    if saved is not None:
+        stored = _run_of(saved)
         if stored != run:
             differ = _differences(stored, run) if stored is not None else ["the checkpoint records no configuration"]
             raise ValueError(
@@ -265,8 +272,8 @@ def fit(
     else:
         state = init_state(jax.random.key(seed), cfg, hyper)
         chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
-    if ckpt.is_file():
-        state = load_checkpoint(ckpt, state)
+    if saved is not None:
+        state = _state_of(saved, state, ckpt)
     step_of = lambda st: int(np.max(np.asarray(st.step)))
     n_chunks = cfg.total_steps // chunk_steps
     done = step_of(state) // chunk_steps
