@@ -7,10 +7,15 @@ import jax
 import jax.numpy as jnp
 
 
-def rotate(xy: jax.Array, angle: jax.Array) -> jax.Array:
-    """Points float32[..., 2] turned counter-clockwise by ``angle`` (rad, broadcast over the points)."""
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    return jnp.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], -1)
+def rotate(xy: jax.Array, angle: jax.Array, xp=jnp) -> jax.Array:
+    """Points float[..., 2] turned counter-clockwise by ``angle`` (rad, broadcast over the points).
+
+    ``xp`` is the array module: ``jnp`` inside traced code, ``np`` where houses
+    are built on the host (float64).
+    """
+    xy = xp.asarray(xy)
+    c, s = xp.cos(angle), xp.sin(angle)
+    return xp.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], -1)
 
 
 def start_frame_to_world(xy: jax.Array, start_pose: jax.Array) -> jax.Array:

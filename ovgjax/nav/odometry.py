@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import ACTIONS
+from ovgjax.geometry import rotate
 from ovgjax.rollout.base import PoseEstimator
 from ovgjax.sim.render import CameraSpec
 
@@ -192,15 +193,7 @@ def make_visual_odometry(
         rgb0, depth0, pose = estate
         b = pose.shape[0]
         rel = jax.pure_callback(host, jax.ShapeDtypeStruct((b, 3), jnp.float32), rgb0, depth0, obs.front.rgb, last)
-        c, s = jnp.cos(pose[:, 2]), jnp.sin(pose[:, 2])
-        new = jnp.stack(
-            [
-                pose[:, 0] + c * rel[:, 0] - s * rel[:, 1],
-                pose[:, 1] + s * rel[:, 0] + c * rel[:, 1],
-                pose[:, 2] + rel[:, 2],
-            ],
-            -1,
-        )
+        new = jnp.concatenate([pose[:, :2] + rotate(rel[:, :2], pose[:, 2]), pose[:, 2:] + rel[:, 2:]], -1)
         return (obs.front.rgb, obs.front.depth, new), new
 
     return PoseEstimator(init, update), stats

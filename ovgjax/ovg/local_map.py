@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import AGENT, GRID
+from ovgjax.geometry import rotate
 from ovgjax.sim.render import CameraSpec, camera_rays
 
 
@@ -95,10 +96,8 @@ def observe(depth: jax.Array, camera: CameraSpec, spec: LocalMapSpec, pose: jax.
     farthest_seen = jnp.max(jnp.where(valid, ground, 0.0), axis=0)
     clear = jnp.minimum(nearest_obstacle, farthest_seen)  # [W]
 
-    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
     # Map cells in the agent frame.
-    rel = jnp.asarray(cell_xy(spec)) - pose[:2]
-    xy = jnp.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
+    xy = rotate(jnp.asarray(cell_xy(spec)) - pose[:2], -pose[2])
     # The image column each cell projects to (same pinhole model as the camera).
     f = camera.focal_px
     ahead = xy[..., 0] > 1e-6
@@ -108,8 +107,8 @@ def observe(depth: jax.Array, camera: CameraSpec, spec: LocalMapSpec, pose: jax.
     carved = in_fov & (r < clear[jnp.clip(col, 0, w - 1)])
 
     m, c0, cs = spec.map_cells, spec.centre, spec.cell_size_m
-    px = pose[0] + c * pts[..., 0] - s * pts[..., 1]
-    py = pose[1] + s * pts[..., 0] + c * pts[..., 1]
+    world = pose[:2] + rotate(pts[..., :2], pose[2])
+    px, py = world[..., 0], world[..., 1]
     oc = jnp.floor(px / cs + 0.5).astype(jnp.int32) + c0
     orow = jnp.floor(py / cs + 0.5).astype(jnp.int32) + c0
     inside = obstacle & (oc >= 0) & (oc < m) & (orow >= 0) & (orow < m)

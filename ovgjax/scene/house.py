@@ -33,6 +33,7 @@ import numpy as np
 
 from ovgjax.config import AGENT, EPISODE, GOAL_CATEGORIES, GRID
 from ovgjax.data import load_table
+from ovgjax.geometry import rotate
 from ovgjax.scene import raster
 from ovgjax.scene.vocab import ROOM_TYPES, vocab
 
@@ -437,8 +438,7 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
                     w, dpt = min(w, 1.6 * s.half[0]), min(dpt, 1.6 * s.half[1])
                     yaw = s.yaw
                     u = rng.uniform(-1, 1, 2) * (np.array(s.half[:2]) - [w / 2, dpt / 2]).clip(0)
-                    c, sn = math.cos(yaw), math.sin(yaw)
-                    cx, cy = s.centre[0] + c * u[0] - sn * u[1], s.centre[1] + sn * u[0] + c * u[1]
+                    cx, cy = np.asarray(s.centre[:2]) + rotate(u, yaw, np)
                     z0 = s.centre[2] + s.half[2]
                     put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw)
                     break

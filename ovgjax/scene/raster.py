@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ovgjax.geometry import rotate
+
 _SHIFT = 4  # fixed-point bits for sub-cell polygon corners in cv2.fillPoly
 
 
@@ -56,10 +58,8 @@ class GridTransform:
 
 def box_corners(centre_xy: np.ndarray, half_xy: np.ndarray, yaw_rad: float) -> np.ndarray:
     """float[4, 2] world corners of a yawed rectangle (counter-clockwise)."""
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    rot = np.array([[c, -s], [s, c]])
     local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * np.asarray(half_xy)
-    return np.asarray(centre_xy) + local @ rot.T
+    return np.asarray(centre_xy) + rotate(local, yaw_rad, np)
 
 
 def fill_box(

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import ACTIONS
+from ovgjax.geometry import rotate
 from ovgjax.kernels import wrap_angle
 from ovgjax.scene.arrays import DEFAULT_MAX_BOXES, SceneArrays
 from ovgjax.sim import noise as noise_lib
@@ -198,9 +199,8 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
             jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0),
         )
         q0 = state.data.qpos
-        c, s = jnp.cos(q0[2]), jnp.sin(q0[2])
-        bx, by = fwd + d_body[0], d_body[1]
-        target = jnp.stack([q0[0] + c * bx - s * by, q0[1] + s * bx + c * by, q0[2] + turn + d_yaw])
+        body = jnp.stack([fwd + d_body[0], d_body[1]])
+        target = jnp.concatenate([q0[:2] + rotate(body, q0[2]), (q0[2] + turn + d_yaw)[None]])
         model = house_model(template, state.scene.physics)
 
         def sub(carry, i):

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from ovgjax.config import AGENT
+from ovgjax.geometry import rotate
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.scene.house import blocks_agent
 from ovgjax.sim._mjx import mjx
@@ -176,13 +177,11 @@ def physics_boxes(scene: SceneArrays, cfg: PhysicsConfig) -> PhysicsBoxes:
         yaw = float(scene.yaw[i])
         nx = max(1, math.ceil(2 * hx / cfg.max_piece_m - 1e-9))
         ny = max(1, math.ceil(2 * hy / cfg.max_piece_m - 1e-9))
-        c, s = math.cos(yaw), math.sin(yaw)
         for a in range(nx):
             for b in range(ny):
                 u = -hx + (2 * a + 1) * hx / nx  # piece centre in the box frame
                 v = -hy + (2 * b + 1) * hy / ny
-                x = scene.centre[i, 0] + c * u - s * v
-                y = scene.centre[i, 1] + s * u + c * v
+                x, y = np.asarray(scene.centre[i, :2], np.float64) + rotate((u, v), yaw, np)
                 pieces.append(((x, y, 0.5 * (bottom + top)), (hx / nx, hy / ny, 0.5 * (top - bottom)), yaw))
     p = cfg.max_physics_boxes
     if len(pieces) > p:
