@@ -219,17 +219,20 @@ def make_ovgnav_policy(
         hop = first_hop(pred, target)
         return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand), jnp.any(back), online
 
-    def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
-        k_dec, k_det = jax.random.split(key)
-        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
-        # Hop status from where the agent now stands.
+    def hop_status(s: NavState, xy):
+        """Stage 1, where the hop stands: (s with a given-up subgoal blocked,
+        whether a global decision is due, whether the subgoal was reached)."""
         reached = s.arrived | (jnp.linalg.norm(xy - s.ovg.pos[s.subgoal]) <= nav.reach_m)
         give_up = ~reached & ((s.hop_steps >= nav.hop_max_steps) | (s.stuck >= nav.stuck_max_steps))
         due = (s.t == 0) | s.redecide | (~s.last_mile & (reached | give_up))
         failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile
-        blocked = s.blocked | (failed & (jnp.arange(n) == s.subgoal))
-        s = s._replace(blocked=blocked)
-        ovg, values, target, hop, any_cand, any_back, online = decide(s, obs, xy, heading, k_dec)
+        return s._replace(blocked=s.blocked | (failed & (jnp.arange(n) == s.subgoal))), due, reached
+
+    def global_step(s: NavState, obs, xy, heading, due, reached, key):
+        """Stage 2, the global decision where one is due: (s with the grown
+        OVG, its values, target and first hop; look: turn to look around;
+        boxed_in: no candidate and no visited node to go back to)."""
+        ovg, values, target, hop, any_cand, any_back, online = decide(s, obs, xy, heading, key)
         changed = any_cand & (s.decisions > 0) & (target != s.target)
         exhausted = due & ~any_cand
         # A fresh arrival (not a turn of looking around) may look around again.
@@ -257,21 +260,27 @@ def make_ovgnav_policy(
             ),
             s,
         )
-        # Last mile: the detector's goal point (front view every step; the
-        # panorama too where the agent has just looked around), on a fresh
-        # map the first time.
-        k_front, k_pano = jax.random.split(k_det)
+        s = s._replace(spins=jnp.where(look, spins + 1, jnp.where(due & any_cand, 0, spins)))
+        return s, look, boxed_in
+
+    def goal_detection(s: NavState, obs, xy, heading, due, key):
+        """Stage 3, the last mile's goal point from the detector (front view
+        every step; the panorama too where the agent has just decided), on a
+        fresh map the first time it is seen."""
+        k_front, k_pano = jax.random.split(key)
         det = detect_goal(obs.front, s.inputs.goal, camera, k_front, **front_kw)
         pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
-        use_pano = due & ~det.found & pano.found
-        det = select(use_pano, pano, det)
+        det = select(due & ~det.found & pano.found, pano, det)
         seen = det.found & (s.suppress == 0)
         enter = seen & ~s.last_mile
         s = select(enter, s._replace(nav_map=empty(nav.map), anchor=xy, stuck=jnp.int32(0), lm_steps=jnp.int32(0)), s)
-        s = s._replace(
+        return s._replace(
             last_mile=s.last_mile | seen, goal_xy=jnp.where(seen, point_ahead(xy, heading, det.point), s.goal_xy)
         )
-        # Local planning on the fused map.
+
+    def local_step(s: NavState, obs, xy, heading, look, boxed_in) -> tuple[NavState, jax.Array]:
+        """Stage 4, the action: local planning on the fused map towards the
+        subgoal or the goal point; stop at the goal or when boxed in."""
         pose_map = jnp.concatenate([xy - s.anchor, heading[None]])
         nav_map = fuse(s.nav_map, observe(obs.front.depth, camera, nav.map, pose_map))
         target_xy = jnp.where(s.last_mile, s.goal_xy, s.ovg.pos[s.subgoal]) - s.anchor
@@ -285,7 +294,6 @@ def make_ovgnav_policy(
         stop = arrived_goal | boxed_in
         action = jnp.where(stop, ACTIONS.stop, jnp.where(look & ~s.last_mile, ACTIONS.turn_left, plan.action))
         new = s._replace(
-            spins=jnp.where(look, spins + 1, jnp.where(due & any_cand, 0, spins)),
             nav_map=nav_map,
             stuck=jnp.where(lm_fail, 0, stuck),
             hop_steps=s.hop_steps + 1,
@@ -297,5 +305,14 @@ def make_ovgnav_policy(
             t=s.t + 1,
         )
         return new, action.astype(jnp.int32)
+
+    def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
+        """One step, in the four stages above."""
+        k_dec, k_det = jax.random.split(key)
+        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
+        s, due, reached = hop_status(s, xy)
+        s, look, boxed_in = global_step(s, obs, xy, heading, due, reached, k_dec)
+        s = goal_detection(s, obs, xy, heading, due, k_det)
+        return local_step(s, obs, xy, heading, look, boxed_in)
 
     return Policy(init, act)
