@@ -390,114 +390,139 @@ def _sample_counts(rng, house: House, cfg: HouseConfig, priors: dict) -> list[tu
 _ORDER = {"wall": 0, "free": 1, "on_top": 2, "wall_mounted": 3}
 
 
-def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[Box]) -> list[Box]:
+def _prepared_placer(house: House, cfg: HouseConfig, v, walls: list[Box]) -> _Placer:
+    """Stage 1: the placement grids with the walls blocked and every door's
+    front kept clear, so that doors remain passable."""
     placer = _Placer(house, cfg)
     for b in walls:
         if b.class_id == v.wall_id:
             placer.blocked |= placer.footprint(b.centre[:2], b.half[:2], b.yaw)
-    # Door fronts stay clear so that doors remain passable.
     for d in house.doors:
         (cx, cy), w = d.centre, d.span[1] - d.span[0]
         half = (0.5 * w + 0.2, 0.9) if d.axis == 0 else (0.9, 0.5 * w + 0.2)
         raster.fill_box(placer.keep_out, placer.t, (cx, cy), half, 0.0)
-    door_cells = [placer.t.world_to_cell(np.array(d.centre)) for d in house.doors]
-    reach = EPISODE.success_distance_m
+    return placer
 
+
+_LEAVE_OUT = "leave out"  # _propose: a distractor with nothing to stand on
+
+
+def _propose(rng, spec, room_rect, cfg: HouseConfig, supports: list[Box]):
+    """Stage 2: one random pose for an object, by its placement mode:
+    ((cx, cy, z0, w, dpt, hgt, yaw), mode), None where the room is too small
+    for this try, or _LEAVE_OUT. On top of a support (one of ``supports``, the
+    room's placed boxes of the classes it stands on), along a wall, mounted on
+    one, or free on the floor (also where a goal category finds no support)."""
+    wall_t = 0.5 * cfg.wall_thickness_m
+    x0, y0, x1, y1 = room_rect
+    ix0, iy0, ix1, iy1 = x0 + wall_t, y0 + wall_t, x1 - wall_t, y1 - wall_t
+    scale = rng.uniform(0.85, 1.15)
+    w, dpt, hgt = (s * scale for s in spec.size_m)
+    mode = spec.placement
+    z0 = 0.0
+    if mode == "on_top":
+        if supports:
+            s = supports[int(rng.integers(len(supports)))]
+            w, dpt = min(w, 1.6 * s.half[0]), min(dpt, 1.6 * s.half[1])
+            u = rng.uniform(-1, 1, 2) * (np.array(s.half[:2]) - [w / 2, dpt / 2]).clip(0)
+            cx, cy = np.asarray(s.centre[:2]) + rotate(u, s.yaw, np)
+            return (cx, cy, s.centre[2] + s.half[2], w, dpt, hgt, s.yaw), mode
+        if spec.name not in GOAL_CATEGORIES:
+            return _LEAVE_OUT
+        mode = "free"  # cushions and clothes with no support lie on the floor
+    if mode in ("wall", "wall_mounted"):
+        side = int(rng.integers(4))
+        along_x = side < 2
+        lo, hi = (ix0, ix1) if along_x else (iy0, iy1)
+        if hi - lo < w + 0.1:
+            return None
+        pos = rng.uniform(lo + w / 2 + 0.05, hi - w / 2 - 0.05)
+        inward = [+1, -1, +1, -1][side]
+        wall_at = [iy0, iy1, ix0, ix1][side]
+        off = wall_at + inward * dpt / 2
+        cx, cy = (pos, off) if along_x else (off, pos)
+        # The box's own x axis runs along the wall; its +y faces the room.
+        yaw = (0.0, math.pi, -math.pi / 2, math.pi / 2)[side]
+        if mode == "wall_mounted":
+            z0 = spec.mount_height_m - hgt / 2
+        return (cx, cy, z0, w, dpt, hgt, yaw), mode
+    margin = 0.3
+    if ix1 - ix0 < w + 2 * margin or iy1 - iy0 < w + 2 * margin:
+        return None
+    cx, cy = (
+        rng.uniform(ix0 + margin + w / 2, ix1 - margin - w / 2),
+        rng.uniform(iy0 + margin + w / 2, iy1 - margin - w / 2),
+    )
+    yaw = float(rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
+    return (cx, cy, z0, w, dpt, hgt, yaw), mode
+
+
+def _claim(placer: _Placer, pose, mode: str, door_cells) -> bool:
+    """Stage 3: whether the proposed pose is free, and if so mark it taken.
+    Objects may touch walls, not each other or a door's front; every door
+    cell stays navigable, all doors stay connected, and the object stays
+    within success distance of the navigable area."""
+    cx, cy, z0, w, dpt, hgt, yaw = pose
+    fp = placer.footprint((cx, cy), (w / 2, dpt / 2), yaw)
+    if not fp.any():
+        return False
+    if mode == "wall_mounted" and (placer.wall_layer.astype(bool) & fp).any():
+        return False
+    if mode != "wall_mounted" or blocks_agent(z0, z0 + hgt):
+        if ((placer.objects.astype(bool) | placer.keep_out.astype(bool)) & fp).any():
+            return False
+        trial = placer.blocked | fp
+        nav = placer.navigable(trial)
+        labels = raster.components(nav)
+        door_labels = {int(labels[c[0], c[1]]) for c in door_cells if placer.t.contains(c) and nav[c[0], c[1]]}
+        if (
+            len(door_labels) != 1
+            or 0 in door_labels
+            or any(not nav[c[0], c[1]] for c in door_cells if placer.t.contains(c))
+        ):
+            return False
+        main = labels == next(iter(door_labels))
+        if raster.distance_to_mask_m(main, placer.cell)[fp].min() > EPISODE.success_distance_m:
+            return False
+        placer.blocked = trial.astype(np.uint8)
+        placer.objects |= fp
+    if mode == "wall_mounted":
+        placer.wall_layer |= fp
+    return True
+
+
+def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[Box]) -> list[Box]:
+    """Every sampled instance (walls first, then free, on-top and wall-mounted
+    objects, larger first) in up to ``cfg.place_tries`` proposals each."""
+    placer = _prepared_placer(house, cfg, v, walls)
+    door_cells = [placer.t.world_to_cell(np.array(d.centre)) for d in house.doors]
     todo = _sample_counts(rng, house, cfg, _priors())
     todo.sort(key=lambda t: (_ORDER[v.objects[t[0]].placement], -v.objects[t[0]].size_m[0] * v.objects[t[0]].size_m[1]))
     placed: list[Box] = []
-    wall_t = 0.5 * cfg.wall_thickness_m
-
-    def put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw):
-        """Place the object: a box of size (w, dpt, hgt) on z0 at (cx, cy), with the next instance id."""
-        box = Box(
-            (cx, cy, z0 + hgt / 2),
-            (w / 2, dpt / 2, hgt / 2),
-            yaw,
-            spec.class_id,
-            v.material_id(spec.material),
-            0,
-            r,
-            atypical,
-        )
-        placed.append(_with_id(box, next_id()))
-
     for name, r, atypical in todo:
         spec = v.objects[name]
-        x0, y0, x1, y1 = house.rooms[r].rect
-        ix0, iy0, ix1, iy1 = x0 + wall_t, y0 + wall_t, x1 - wall_t, y1 - wall_t
         for _ in range(cfg.place_tries):
-            scale = rng.uniform(0.85, 1.15)
-            w, dpt, hgt = (s * scale for s in spec.size_m)
-            mode = spec.placement
-            z0 = 0.0
-            if mode == "on_top":
-                supports = [b for b in placed if b.room == r and v.classes[b.class_id] in spec.supports]
-                if supports:
-                    s = supports[int(rng.integers(len(supports)))]
-                    w, dpt = min(w, 1.6 * s.half[0]), min(dpt, 1.6 * s.half[1])
-                    yaw = s.yaw
-                    u = rng.uniform(-1, 1, 2) * (np.array(s.half[:2]) - [w / 2, dpt / 2]).clip(0)
-                    cx, cy = np.asarray(s.centre[:2]) + rotate(u, yaw, np)
-                    z0 = s.centre[2] + s.half[2]
-                    put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw)
-                    break
-                if spec.name not in GOAL_CATEGORIES:
-                    break  # a distractor with nothing to stand on is left out
-                mode = "free"  # cushions and clothes with no support lie on the floor
-            if mode in ("wall", "wall_mounted"):
-                side = int(rng.integers(4))
-                along_x = side < 2
-                lo, hi = (ix0, ix1) if along_x else (iy0, iy1)
-                if hi - lo < w + 0.1:
-                    continue
-                pos = rng.uniform(lo + w / 2 + 0.05, hi - w / 2 - 0.05)
-                inward = [+1, -1, +1, -1][side]
-                wall_at = [iy0, iy1, ix0, ix1][side]
-                off = wall_at + inward * dpt / 2
-                cx, cy = (pos, off) if along_x else (off, pos)
-                # The box's own x axis runs along the wall; its +y faces the room.
-                yaw = (0.0, math.pi, -math.pi / 2, math.pi / 2)[side]
-                if mode == "wall_mounted":
-                    z0 = spec.mount_height_m - hgt / 2
-            else:
-                margin = 0.3
-                if ix1 - ix0 < w + 2 * margin or iy1 - iy0 < w + 2 * margin:
-                    continue
-                cx, cy = (
-                    rng.uniform(ix0 + margin + w / 2, ix1 - margin - w / 2),
-                    rng.uniform(iy0 + margin + w / 2, iy1 - margin - w / 2),
-                )
-                yaw = float(rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
-            fp = placer.footprint((cx, cy), (w / 2, dpt / 2), yaw)
-            if not fp.any():
+            supports = [b for b in placed if b.room == r and v.classes[b.class_id] in spec.supports]
+            proposal = _propose(rng, spec, house.rooms[r].rect, cfg, supports)
+            if proposal is _LEAVE_OUT:
+                break
+            if proposal is None:
                 continue
-            if mode == "wall_mounted":
-                if (placer.wall_layer.astype(bool) & fp).any():
-                    continue
-            if mode != "wall_mounted" or blocks_agent(z0, z0 + hgt):
-                # Objects may touch walls, not each other or a door's front.
-                if ((placer.objects.astype(bool) | placer.keep_out.astype(bool)) & fp).any():
-                    continue
-                trial = placer.blocked | fp
-                nav = placer.navigable(trial)
-                labels = raster.components(nav)
-                door_labels = {int(labels[c[0], c[1]]) for c in door_cells if placer.t.contains(c) and nav[c[0], c[1]]}
-                # Every door cell must remain navigable and all doors connected.
-                if (
-                    len(door_labels) != 1
-                    or 0 in door_labels
-                    or any(not nav[c[0], c[1]] for c in door_cells if placer.t.contains(c))
-                ):
-                    continue
-                main = labels == next(iter(door_labels))
-                if raster.distance_to_mask_m(main, placer.cell)[fp].min() > reach:
-                    continue
-                placer.blocked = trial.astype(np.uint8)
-                placer.objects |= fp
-            if mode == "wall_mounted":
-                placer.wall_layer |= fp
-            put(spec, r, atypical, cx, cy, z0, w, dpt, hgt, yaw)
+            pose, mode = proposal
+            if mode != "on_top" and not _claim(placer, pose, mode, door_cells):
+                continue
+            cx, cy, z0, w, dpt, hgt, yaw = pose
+            box = Box(
+                (cx, cy, z0 + hgt / 2),
+                (w / 2, dpt / 2, hgt / 2),
+                yaw,
+                spec.class_id,
+                v.material_id(spec.material),
+                0,
+                r,
+                atypical,
+            )
+            placed.append(_with_id(box, next_id()))
             break
     return placed
 
