@@ -63,7 +63,7 @@ def _demo(argv: list[str]) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description=_demo.__doc__.split("\n\n")[0],
     )
-    parser.add_argument("--out", default="results", help="output folder (default: results)")
+    parser.add_argument("--out", default="results", help="output folder")
     args = parser.parse_args(argv)
     from ovgjax.cli.dataset import generate_ovgs
     from ovgjax.cli.eval import evaluate_command
