@@ -8,6 +8,7 @@ import pytest
 
 from ovgjax.config import ACTIONS
 from ovgjax.eval.evaluate import markdown_report, paired_differences, run_episodes, summarise
+from ovgjax.eval.metrics import mcnemar_exact, mean_ci, paired_bootstrap
 from ovgjax.ovg import OVGSpec
 from ovgjax.rollout.base import Policy
 from ovgjax.scene import PRESETS, generate_split
@@ -45,7 +46,36 @@ def test_summary_tables_count_episodes_by_category_and_distance():
     # Cut short after two episodes: compared on those two only.
     cut = {**other, "success": other["success"][:2], "spl": other["spl"][:2]}
     assert paired_differences({"a": s, "b": cut})["b"]["episodes"] == 2
-    assert "| b | 4 | 0.0 ± 80.0 | 2.5 ± 44.1 |" in markdown_report({"a": s, "b": other})
+    # Won one episode (2) and lost one (0): McNemar p = 1; the SPL columns follow.
+    assert d["mcnemar"] == {"won": 1, "lost": 1, "p": 1.0}
+    assert "| b | 4 | 0.0 ± 80.0 | 1 / 1 | 1 | 2.5 ± 44.1 | [" in markdown_report({"a": s, "b": other})
+
+
+def test_mcnemar_exact_and_paired_bootstrap_match_hand_computed_cases():
+    # 6 episodes won, 1 lost, 3 concordant: p = 2 P(X <= 1), X ~ Bin(7, 1/2) = 2 (1 + 7) / 128.
+    a = np.array([1, 1, 1, 1, 1, 1, 0, 1, 0, 1], bool)
+    b = np.array([0, 0, 0, 0, 0, 0, 1, 1, 0, 1], bool)
+    assert mcnemar_exact(a, b) == (6, 1, 16 / 128)
+    assert mcnemar_exact(b, a) == (1, 6, 16 / 128)
+    assert mcnemar_exact(a, a) == (0, 0, 1.0)
+    # 0 won, 5 lost: 2 / 32; thousands of episodes stay finite (exact integers).
+    assert mcnemar_exact(np.zeros(5, bool), np.ones(5, bool))[2] == pytest.approx(2 / 32)
+    p_big = mcnemar_exact(np.arange(3000) % 2 == 0, np.arange(3000) % 3 == 0)[2]
+    assert 0.0 <= p_big < 1e-6
+    with pytest.raises(ValueError, match="differ in number"):
+        mcnemar_exact(a, b[:5])
+    # Differences 0 and 1: a resampled mean is 0, 1/2 or 1 with chances 1/4, 1/2, 1/4, so the 95%
+    # percentile interval is [0, 1]; a constant difference has a zero-width interval.
+    assert paired_bootstrap([1.0, 1.0], [1.0, 0.0], seed=3) == (0.5, 0.0, 1.0)
+    assert paired_bootstrap([0.7] * 9, [0.2] * 9) == pytest.approx((0.5, 0.5, 0.5))
+    # Many episodes: close to the normal interval, and reproducible on a fixed seed.
+    rng = np.random.default_rng(1)
+    x, y = rng.random(2000), rng.random(2000)
+    mean, lo, hi = paired_bootstrap(x, y, seed=7)
+    m, half = mean_ci(x - y)
+    assert mean == pytest.approx(m)
+    assert lo == pytest.approx(m - half, abs=0.004) and hi == pytest.approx(m + half, abs=0.004)
+    assert paired_bootstrap(x, y, seed=7) == (mean, lo, hi) != paired_bootstrap(x, y, seed=8)
 
 
 def test_run_episodes_keeps_batches_and_order():

@@ -10,7 +10,7 @@ import numpy as np
 
 from ovgjax.cli.checks import count, positive_int
 from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders, parse_variants, per_agent
-from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, run_episodes, summarise
+from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.files import write_atomic, write_json
 from ovgjax.model.io import load_model
 from ovgjax.ovg.graph import OVGSpec
@@ -180,6 +180,7 @@ def evaluate_command(argv: list[str]) -> dict:
             "settings": settings,
             "agents": agents,
             "summaries": summaries,
+            "paired": paired_comparisons(summaries),
             "timings": timings,
             "incomplete": so_far,
             "args": vars(args),

@@ -5,11 +5,19 @@ from ovgjax.eval.evaluate import (
     keep_ovg_agent,
     markdown_report,
     online_summary,
+    paired_comparisons,
     paired_differences,
     run_episodes,
     summarise,
 )
-from ovgjax.eval.metrics import EpisodeMetrics, episode_metrics, field_at, mean_ci
+from ovgjax.eval.metrics import (
+    EpisodeMetrics,
+    episode_metrics,
+    field_at,
+    mcnemar_exact,
+    mean_ci,
+    paired_bootstrap,
+)
 
 __all__ = [
     "EpisodeMetrics",
@@ -18,8 +26,11 @@ __all__ = [
     "field_at",
     "keep_ovg_agent",
     "markdown_report",
+    "mcnemar_exact",
     "mean_ci",
     "online_summary",
+    "paired_bootstrap",
+    "paired_comparisons",
     "paired_differences",
     "run_episodes",
     "summarise",

@@ -18,7 +18,7 @@ import numpy as np
 
 from ovgjax.benchmark import markdown_table
 from ovgjax.config import GOAL_CATEGORIES
-from ovgjax.eval.metrics import episode_metrics, field_at, mean_ci
+from ovgjax.eval.metrics import episode_metrics, field_at, mcnemar_exact, mean_ci, paired_bootstrap
 from ovgjax.rollout import field_shape, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, make_sim
@@ -246,8 +246,11 @@ def _cell(stat: tuple[float, float], scale: float = 1.0) -> str:
 
 def paired_differences(summaries: dict[str, dict[str, Any]], reference: str | None = None) -> dict[str, dict[str, Any]]:
     """Each agent minus ``reference`` (default: the first agent), episode by
-    episode (mean and 95% CI half-width of the per-episode differences in
-    success and SPL).
+    episode: mean and 95% CI half-width of the per-episode differences in
+    success and SPL, the exact McNemar test of success (``mcnemar``: the
+    episodes won and lost against the reference, two-sided p) and a paired
+    bootstrap 95% interval of the SPL difference (``spl_bootstrap``: mean,
+    lower, upper).
 
     Every agent runs the same episodes in the same order, so the
     differences are paired: far tighter than comparing two agents'
@@ -266,8 +269,26 @@ def paired_differences(summaries: dict[str, dict[str, Any]], reference: str | No
         diff = {
             m: np.asarray(summaries[name][m][:n], float) - np.asarray(ref[m][:n], float) for m in ("success", "spl")
         }
-        out[name] = {"episodes": n, "sr": mean_ci(diff["success"]), "spl": mean_ci(diff["spl"])}
+        won, lost, p = mcnemar_exact(summaries[name]["success"][:n], ref["success"][:n])
+        out[name] = {
+            "episodes": n,
+            "sr": mean_ci(diff["success"]),
+            "spl": mean_ci(diff["spl"]),
+            "mcnemar": {"won": won, "lost": lost, "p": p},
+            "spl_bootstrap": paired_bootstrap(summaries[name]["spl"][:n], ref["spl"][:n]),
+        }
     return out
+
+
+def paired_comparisons(summaries: dict[str, dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """:func:`paired_differences` against the first agent and against random
+    subgoals (the gain that carries over between houses), keyed by the
+    reference; empty with one agent."""
+    if len(summaries) < 2:
+        return {}
+    first = next(iter(summaries))
+    references = [first] + [n for n in summaries if n.startswith("random") and n != first][:1]
+    return {ref: paired_differences(summaries, ref) for ref in references}
 
 
 def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
@@ -301,20 +322,30 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
             "with model e mod k):\n\n"
         )
         text += markdown_table(["agent", "models", "SR % per model", "SR spread (sd) %", "SPL % per model"], seeds)
-    first = next(iter(summaries))
-    # Against the first agent, and against random subgoals: the gain that carries over between houses.
-    references = [first] + [n for n in summaries if n.startswith("random") and n != first][:1]
-    for ref in references:
-        paired = paired_differences(summaries, ref)
+    for ref, paired in paired_comparisons(summaries).items():
         if not paired:
             continue
-        prows = [[name, d["episodes"], _cell(d["sr"], 100), _cell(d["spl"], 100)] for name, d in paired.items()]
+        prows = [
+            [
+                name,
+                d["episodes"],
+                _cell(d["sr"], 100),
+                f"{d['mcnemar']['won']} / {d['mcnemar']['lost']}",
+                f"{d['mcnemar']['p']:.3g}",
+                _cell(d["spl"], 100),
+                "[{:+.1f}, {:+.1f}]".format(*(100 * v for v in d["spl_bootstrap"][1:])),
+            ]
+            for name, d in paired.items()
+        ]
         text += (
             f"\n\nAgainst {ref} on the same episodes (agent minus {ref}, per-episode differences in "
             "points, ± the 95% half-width; an interval that excludes 0 is a difference these episodes "
-            "resolve):\n\n"
+            "resolve; won / lost: episodes only the agent / only the reference succeeded in, with the exact "
+            "McNemar p of that split; SPL bootstrap: paired percentile interval, 10,000 resamples):\n\n"
         )
-        text += markdown_table(["agent", "episodes", "SR diff", "SPL diff"], prows)
+        text += markdown_table(
+            ["agent", "episodes", "SR diff", "won / lost", "McNemar p", "SPL diff", "SPL bootstrap 95%"], prows
+        )
     bins = [label for _, _, label in DISTANCE_BINS]
     drows = []
     for name, s in summaries.items():

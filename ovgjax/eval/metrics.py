@@ -11,6 +11,7 @@ field of the goal category (0 inside the success region).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -58,6 +59,44 @@ def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
         return float("nan"), float("nan")
     half = z * x.std(ddof=1) / np.sqrt(x.size) if x.size > 1 else float("nan")
     return float(x.mean()), float(half)
+
+
+def mcnemar_exact(success_a, success_b) -> tuple[int, int, float]:
+    """Exact McNemar test of two agents' success on the same episodes.
+
+    Returns (a_only, b_only, p): the discordant episodes (a succeeded where b
+    failed, and the reverse) and the two-sided exact p-value, the binomial
+    test of a_only against Bin(a_only + b_only, 1/2): p = min(1, 2 P(X <=
+    min(a_only, b_only))). Concordant episodes carry no information on the
+    difference; p = 1 without discordant ones.
+    """
+    a, b = np.asarray(success_a, bool), np.asarray(success_b, bool)
+    if a.shape != b.shape:
+        raise ValueError(f"paired episodes differ in number: {a.shape} and {b.shape}")
+    a_only, b_only = int((a & ~b).sum()), int((b & ~a).sum())
+    n, k = a_only + b_only, min(a_only, b_only)
+    tail = sum(math.comb(n, i) for i in range(k + 1))  # exact integers: no underflow at thousands of episodes
+    return a_only, b_only, min(1.0, 2 * tail / 2**n)
+
+
+def paired_bootstrap(
+    x_a, x_b, resamples: int = 10_000, seed: int = 0, level: float = 0.95
+) -> tuple[float, float, float]:
+    """(mean, lower, upper) of the per-episode difference ``x_a - x_b``: its
+    mean and the percentile interval of that mean over ``resamples``
+    resamplings of the episodes with replacement (fixed ``seed``, so a
+    report is reproducible). The pairing is kept: an episode is resampled
+    with both agents' results."""
+    d = np.asarray(x_a, np.float64) - np.asarray(x_b, np.float64)
+    if d.ndim != 1 or d.size == 0:
+        raise ValueError(f"paired bootstrap needs a non-empty 1-D difference, got shape {d.shape}")
+    rng = np.random.default_rng(seed)
+    means = np.concatenate(
+        [d[rng.integers(0, d.size, (min(1000, resamples - i), d.size))].mean(1) for i in range(0, resamples, 1000)]
+    )
+    tail = 100 * (1 - level) / 2
+    lo, hi = np.percentile(means, [tail, 100 - tail])
+    return float(d.mean()), float(lo), float(hi)
 
 
 def field_at(
