@@ -188,6 +188,13 @@ class Episode:
     # Habitat's implementation of success: geodesic distance to the goal's
     # view points at most this.
     habitat_view_point_distance_m: float = 0.1
+    # Start-to-goal geodesic distance bins of the reports and of
+    # `ovgjax eval --stratify`: (low m, high m, label), low inclusive.
+    distance_bins: tuple[tuple[float, float, str], ...] = (
+        (0.0, 5.0, "< 5 m"),
+        (5.0, 10.0, "5-10 m"),
+        (10.0, float("inf"), ">= 10 m"),
+    )
 
 
 @dataclass(frozen=True)

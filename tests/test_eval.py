@@ -155,6 +155,12 @@ def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, cap
     with pytest.raises(SystemExit):  # a variant's models are checked before anything compiles, too
         evaluate_command(["--agents", "random", "--variant", f"big={tmp_path / 'gone'}", "--out", str(tmp_path)])
     assert "agent 'big'" in capsys.readouterr().err
+    # More stratified episodes than the tiny validation set's distance bins hold: exit 2 with the counts.
+    with pytest.raises(SystemExit) as exit_:
+        evaluate_command(["--agents", "random", "--stratify", "--max-episodes", "300", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "--stratify: cannot stratify 300 episodes" in err and "< 5 m:" in err
+    assert not (tmp_path / "report.md").exists()
 
 
 def test_a_seeds_folder_stands_for_its_seeds_in_order(tmp_path):

@@ -9,7 +9,9 @@ import pytest
 from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.scene import (
     PRESETS,
+    Episode,
     HouseConfig,
+    distance_bin,
     episodes_to_json,
     generate_house,
     generate_split,
@@ -17,6 +19,7 @@ from ovgjax.scene import (
     rasterise,
     save_episodes,
     scene_arrays,
+    stratify,
     vocab,
 )
 from ovgjax.scene.raster import components
@@ -257,3 +260,25 @@ def test_habitat_layout_gzip_and_starts_inside_their_houses(tiny_split, tmp_path
         bad = [e.__class__(**{**e.__dict__, **change})]
         with pytest.raises(ValueError, match=rf"habitat\.json\.gz: episode '{e.episode_id}' .*{message}"):
             check_in_houses(bad, houses, "habitat.json.gz")
+
+
+def test_stratify_draws_equal_bins_spread_over_houses():
+    def ep(i, house, d):
+        return Episode(f"e{i}", house, (0.0, 0.0), 0.0, 0, d)
+
+    # Near: 6 (3 per house), mid: 3, far: 2 (one at exactly 10 m: the bins' low edges are inclusive).
+    near = [ep(i, i % 2, 1.0 + i * 0.5) for i in range(6)]
+    mid = [ep(10 + i, 0, 5.0 + i) for i in range(3)]
+    far = [ep(20, 1, 10.0), ep(21, 0, 14.0)]
+    episodes = near + mid + far
+    assert [distance_bin(e.geodesic_distance_m) for e in (near[0], mid[0], far[0])] == ["< 5 m", "5-10 m", ">= 10 m"]
+    picked = stratify(episodes, 6)
+    assert [distance_bin(e.geodesic_distance_m) for e in picked] == ["< 5 m", "5-10 m", ">= 10 m"] * 2
+    assert {e.house_seed for e in picked[::3]} == {0, 1}  # within a bin, spread over the houses
+    assert len(stratify(episodes)) == 6  # as full as the smallest bin
+    with pytest.raises(ValueError, match=r">= 10 m: 2\); at most 6 can be drawn equally"):
+        stratify(episodes, 9)
+    with pytest.raises(ValueError, match="cannot stratify 2 episodes"):
+        stratify(episodes, 2)
+    with pytest.raises(ValueError, match="cannot stratify"):
+        stratify(near + mid)  # no far episode at all

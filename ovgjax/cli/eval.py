@@ -17,7 +17,15 @@ from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
 from ovgjax.rollout import field_shape, fit_boxes
-from ovgjax.scene.episodes import PRESETS, check_in_houses, generate_split, interleave, load_episodes, prepare_houses
+from ovgjax.scene.episodes import (
+    PRESETS,
+    check_in_houses,
+    generate_split,
+    interleave,
+    load_episodes,
+    prepare_houses,
+    stratify,
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -56,6 +64,12 @@ def _parser() -> argparse.ArgumentParser:
         "--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)"
     )
     parser.add_argument("--max-episodes", type=positive_int, default=None)
+    parser.add_argument(
+        "--stratify",
+        action="store_true",
+        help="an equal number of episodes per start-to-goal distance bin (< 5 m, 5-10 m, >= 10 m): "
+        "--max-episodes / 3 each, or as many as the smallest bin holds",
+    )
     parser.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
     parser.add_argument("--batch", type=positive_int, default=8)
     parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes)
@@ -133,7 +147,12 @@ def _episodes(parser: argparse.ArgumentParser, args):
         except ValueError as err:
             parser.error(str(err))
         max_steps = args.max_steps or int(doc.get("max_steps", preset.max_steps))
-    if args.max_episodes is not None:
+    if args.stratify:
+        try:
+            episodes = stratify(episodes, args.max_episodes)
+        except ValueError as err:
+            parser.error(f"--stratify: {err}")
+    elif args.max_episodes is not None:
         episodes = interleave(episodes)[: args.max_episodes]  # spread over every house
     return preset, episodes, houses, max_steps
 

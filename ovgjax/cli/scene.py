@@ -6,13 +6,15 @@ import argparse
 import collections
 from pathlib import Path
 
+import numpy as np
+
 from ovgjax.benchmark import markdown_table
 from ovgjax.cli.checks import positive_int
-from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.files import write_image, write_json
 from ovgjax.progress import Progress
 from ovgjax.scene.arrays import rasterise
-from ovgjax.scene.episodes import PRESETS, episodes_to_json, generate_split, save_episodes
+from ovgjax.scene.episodes import PRESETS, distance_bin, episodes_to_json, generate_split, save_episodes
 from ovgjax.scene.house import HouseConfig, generate_house
 
 
@@ -37,7 +39,19 @@ def generate_episodes(argv: list[str]) -> dict:
         doc = episodes_to_json(episodes, {s: p.house for s, p in houses.items()}, preset, split)
         path = save_episodes(out / f"{split}.json", doc)
         per_cat = collections.Counter(GOAL_CATEGORIES[e.goal_category] for e in episodes)
-        stats.update(episodes=len(episodes), per_category=dict(sorted(per_cat.items())), file=str(path))
+        per_bin = collections.Counter(distance_bin(e.geodesic_distance_m) for e in episodes)
+        distances = np.array([e.geodesic_distance_m for e in episodes])
+        stats.update(
+            episodes=len(episodes),
+            per_category=dict(sorted(per_cat.items())),
+            per_distance_bin={label: per_bin.get(label, 0) for _, _, label in EPISODE.distance_bins},
+            geodesic_m={
+                "mean": float(distances.mean()),
+                **{f"p{q}": float(np.percentile(distances, q)) for q in (10, 50, 90)},
+                "max": float(distances.max()),
+            },
+            file=str(path),
+        )
         report["splits"][split] = stats
         print(f"{split}: {stats['houses']} houses, {len(episodes)} episodes -> {path}")
         print(
@@ -49,6 +63,17 @@ def generate_episodes(argv: list[str]) -> dict:
         for c in GOAL_CATEGORIES
     ]
     print(markdown_table(["category", "train episodes", "val episodes"], rows))
+    drows = [
+        [
+            split,
+            *(s["per_distance_bin"][label] for _, _, label in EPISODE.distance_bins),
+            *(f"{s['geodesic_m'][k]:.1f}" for k in ("mean", "p10", "p50", "p90", "max")),
+        ]
+        for split, s in report["splits"].items()
+    ]
+    print("\nStart-to-goal geodesic distance (episodes per bin; metres):\n")
+    labels = [f"{label} episodes" for _, _, label in EPISODE.distance_bins]
+    print(markdown_table(["split", *labels, "mean", "p10", "median", "p90", "max"], drows))
     write_json(out / "report.json", report)
     return report
 

@@ -17,13 +17,13 @@ import jax
 import numpy as np
 
 from ovgjax.benchmark import markdown_table
-from ovgjax.config import GOAL_CATEGORIES
+from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.eval.metrics import episode_metrics, field_at, mcnemar_exact, mean_ci, paired_bootstrap
 from ovgjax.rollout import field_shape, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, make_sim
 
-DISTANCE_BINS = ((0.0, 5.0, "< 5 m"), (5.0, 10.0, "5-10 m"), (10.0, float("inf"), ">= 10 m"))
+DISTANCE_BINS = EPISODE.distance_bins
 
 
 def run_episodes(

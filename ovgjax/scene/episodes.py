@@ -387,6 +387,36 @@ def generate_split(
     return episodes, houses, stats
 
 
+def distance_bin(distance_m: float) -> str:
+    """The label of the start-to-goal distance bin (``EPISODE.distance_bins``) holding ``distance_m``."""
+    return next(label for lo, hi, label in EPISODE.distance_bins if lo <= distance_m < hi)
+
+
+def stratify(episodes: list[Episode], total: int | None = None) -> list[Episode]:
+    """An equal number of episodes from each distance bin: ``total // bins``
+    each (all bins as full as the smallest where ``total`` is None), spread
+    over the houses within each bin, the bins taken in turn so that any
+    prefix stays balanced.
+
+    Raises:
+      ValueError: a bin holds fewer episodes than its share (naming the bin,
+        its count and the largest total the set can stratify).
+    """
+    by_bin = {label: [] for _, _, label in EPISODE.distance_bins}
+    for e in episodes:
+        by_bin[distance_bin(e.geodesic_distance_m)].append(e)
+    smallest = min(len(v) for v in by_bin.values())
+    per = smallest if total is None else total // len(by_bin)
+    if per == 0 or per > smallest:
+        counts = ", ".join(f"{label}: {len(v)}" for label, v in by_bin.items())
+        raise ValueError(
+            f"cannot stratify {total if total is not None else len(episodes)} episodes over the distance bins "
+            f"({counts}); at most {len(by_bin) * smallest} can be drawn equally (at least {len(by_bin)})"
+        )
+    queues = [interleave(v)[:per] for v in by_bin.values()]
+    return [q[k] for k in range(per) for q in queues]
+
+
 def interleave(episodes: list[Episode]) -> list[Episode]:
     """``episodes`` reordered round-robin over their houses (each house's own
     order kept), so that any prefix of the list spreads over every house."""
