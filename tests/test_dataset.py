@@ -248,6 +248,10 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
         assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1
         assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)
         assert doc["summaries"][agent]["episode_stats"]["decisions_mean"] >= 1
+        # Every failed episode has one cause (30 steps: most time out).
+        s = doc["summaries"][agent]
+        assert sum(s["failures"]["overall"].values()) == s["success"].count(False)
+        assert [c is None for c in s["failure_cause"]] == s["success"]
     assert "Online: ranking at the agent's own decisions" in (out / "report.md").read_text()
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from ovgjax.benchmark import markdown_table
 from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.eval.metrics import episode_metrics, field_at, mcnemar_exact, mean_ci, paired_bootstrap
+from ovgjax.nav.ovgnav import PROGRESS_M
 from ovgjax.rollout import field_shape, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, make_sim
@@ -121,6 +122,19 @@ def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
         "spl": m.spl.tolist(),
     }
     out["episode_stats"] = episode_stats(results)
+    if "sightings" in results:
+        causes = failure_causes(results, m.success)
+        out["failure_cause"] = causes
+
+        def tally(mask: np.ndarray) -> dict[str, int]:
+            picked = [c for c, keep in zip(causes, mask) if keep and c is not None]
+            return {c: picked.count(c) for c in FAILURE_CAUSES}
+
+        out["failures"] = {"overall": tally(every)}
+        for lo, hi, label in DISTANCE_BINS:
+            mask = (results["shortest_m"] >= lo) & (results["shortest_m"] < hi)
+            if mask.any():
+                out["failures"][label] = tally(mask)
     if "online" in results:
         out["online"] = online_summary(results["online"])
     for g, name in enumerate(GOAL_CATEGORIES):
@@ -144,7 +158,46 @@ def keep_ovg_agent(out) -> dict[str, Any]:
         "nodes": ps.ovg.count,
         "overflow": ps.ovg.overflow,
         "changes": ps.changes,
+        "sightings": ps.sightings,
+        "lm_failures": ps.lm_failures,
+        "boxed": ps.boxed,
+        "still": ps.still,
     }
+
+
+# Why an OVG agent's episode failed, decided from its own record in this order.
+FAILURE_CAUSES = (
+    "stopped outside the region",  # called stop at a goal point that is not the goal's region
+    "boxed in",  # called stop with no candidate and no visited node to go back to
+    "graph full",  # out of steps with nodes dropped (OVG overflow)
+    "stuck",  # out of steps without moving PROGRESS_M in the last STUCK_STEPS steps
+    "never saw the goal",  # out of steps with no last mile begun
+    "last mile failed",  # out of steps after a last mile was given up
+    "out of steps",  # out of steps otherwise (in a last mile at the end)
+)
+STUCK_STEPS = 60
+
+
+def failure_causes(results: dict[str, np.ndarray], success: np.ndarray) -> list[str | None]:
+    """One cause per episode (``FAILURE_CAUSES``; None where it succeeded),
+    from what an OVG agent keeps (:func:`keep_ovg_agent`)."""
+    out = []
+    for e, ok in enumerate(np.asarray(success, bool)):
+        if ok:
+            out.append(None)
+        elif results["called_stop"][e]:
+            out.append("boxed in" if results["boxed"][e] else "stopped outside the region")
+        elif results["overflow"][e] > 0:
+            out.append("graph full")
+        elif results["still"][e] >= STUCK_STEPS:
+            out.append("stuck")
+        elif results["sightings"][e] == 0:
+            out.append("never saw the goal")
+        elif results["lm_failures"][e] > 0:
+            out.append("last mile failed")
+        else:
+            out.append("out of steps")
+    return out
 
 
 def episode_stats(results: dict[str, np.ndarray]) -> dict[str, float]:
@@ -232,6 +285,24 @@ def online_table(summaries: dict[str, dict[str, Any]]) -> str:
     return (
         "\n\nOnline: ranking at the agent's own decisions (the true values of the candidates it chose "
         "between), beside the feature-free rules on the same decisions:\n\n" + markdown_table(head, rows)
+    )
+
+
+def failure_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """The failed episodes of each OVG agent by cause, overall and per
+    distance bin; empty without OVG agents."""
+    rows = []
+    for name, s in summaries.items():
+        for where, counts in s.get("failures", {}).items():
+            failed = sum(counts.values())
+            cells = [f"{counts[c]} ({100 * counts[c] / failed:.0f}%)" if counts[c] else "0" for c in FAILURE_CAUSES]
+            rows.append([name, where, failed, *cells])
+    if not rows:
+        return ""
+    return (
+        "\n\nWhy episodes failed (one cause each, from the agent's own record, in the order of the columns; "
+        f"stuck: not {PROGRESS_M} m from where it stood {STUCK_STEPS} steps before the end):\n\n"
+        + markdown_table(["agent", "episodes", "failed", *FAILURE_CAUSES], rows)
     )
 
 
@@ -366,4 +437,4 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
         crows.append(row)
     text += "\n\nSR % per goal category (episodes):\n\n"
     text += markdown_table(["category", *summaries], crows)
-    return text + online_table(summaries)
+    return text + online_table(summaries) + failure_table(summaries)

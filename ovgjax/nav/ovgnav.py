@@ -74,7 +74,12 @@ class NavState(NamedTuple):
       online: float32[1 + R, 5] sums over the scored decisions (module doc)
       of the value function's and each rule's (``ovgjax.ovg.ranking.RULES``)
       NRS, MDT, decisions, ESA correct and ESA pairs; changes: int32[]
-      decisions that chose another target than the decision before.
+      decisions that chose another target than the decision before;
+      sightings, lm_failures: int32[] last miles begun and given up;
+      boxed: bool[] stopped with no candidate and no node to go back to;
+      stretch_xy: float32[2] where the agent stood when it last moved
+      ``PROGRESS_M``; still: int32[] steps since then. The last five are a
+      record for the evaluation's failure causes; no decision reads them.
     """
 
     inputs: NavInputs
@@ -98,7 +103,14 @@ class NavState(NamedTuple):
     t: jax.Array
     online: jax.Array
     changes: jax.Array
+    sightings: jax.Array
+    lm_failures: jax.Array
+    boxed: jax.Array
+    stretch_xy: jax.Array
+    still: jax.Array
 
+
+PROGRESS_M = 0.5  # NavState.still counts the steps since the agent last moved this far
 
 ONLINE_FIELDS = ("nrs", "mdt_m", "decisions", "esa_correct", "esa_pairs")
 
@@ -196,6 +208,11 @@ def make_ovgnav_policy(
             t=i0,
             online=jnp.zeros((1 + len(ranking.RULES), len(ONLINE_FIELDS)), jnp.float32),
             changes=i0,
+            sightings=i0,
+            lm_failures=i0,
+            boxed=no,
+            stretch_xy=jnp.zeros(2, jnp.float32),
+            still=i0,
         )
 
     def decide(s: NavState, obs, xy, heading, key):
@@ -274,6 +291,7 @@ def make_ovgnav_policy(
         seen = det.found & (s.suppress == 0)
         enter = seen & ~s.last_mile
         s = select(enter, s._replace(nav_map=empty(nav.map), anchor=xy, stuck=jnp.int32(0), lm_steps=jnp.int32(0)), s)
+        s = s._replace(sightings=s.sightings + enter.astype(jnp.int32))
         return s._replace(
             last_mile=s.last_mile | seen, goal_xy=jnp.where(seen, point_ahead(xy, heading, det.point), s.goal_xy)
         )
@@ -303,6 +321,8 @@ def make_ovgnav_policy(
             redecide=lm_fail | (look & ~s.last_mile),
             arrived=plan.at_target & ~s.last_mile,
             t=s.t + 1,
+            lm_failures=s.lm_failures + lm_fail.astype(jnp.int32),
+            boxed=s.boxed | boxed_in,
         )
         return new, action.astype(jnp.int32)
 
@@ -310,6 +330,8 @@ def make_ovgnav_policy(
         """One step, in the four stages above."""
         k_dec, k_det = jax.random.split(key)
         xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
+        moved = jnp.linalg.norm(xy - s.stretch_xy) >= PROGRESS_M
+        s = s._replace(stretch_xy=jnp.where(moved, xy, s.stretch_xy), still=jnp.where(moved, 0, s.still + 1))
         s, due, reached = hop_status(s, xy)
         s, look, boxed_in = global_step(s, obs, xy, heading, due, reached, k_dec)
         s = goal_detection(s, obs, xy, heading, due, k_det)
