@@ -122,6 +122,8 @@ def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
         "spl": m.spl.tolist(),
     }
     out["episode_stats"] = episode_stats(results)
+    bins = {label: (results["shortest_m"] >= lo) & (results["shortest_m"] < hi) for lo, hi, label in DISTANCE_BINS}
+    bins = {label: mask for label, mask in bins.items() if mask.any()}
     if "sightings" in results:
         causes = failure_causes(results, m.success)
         out["failure_cause"] = causes
@@ -130,21 +132,15 @@ def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
             picked = [c for c, keep in zip(causes, mask) if keep and c is not None]
             return {c: picked.count(c) for c in FAILURE_CAUSES}
 
-        out["failures"] = {"overall": tally(every)}
-        for lo, hi, label in DISTANCE_BINS:
-            mask = (results["shortest_m"] >= lo) & (results["shortest_m"] < hi)
-            if mask.any():
-                out["failures"][label] = tally(mask)
+        out["failures"] = {"overall": tally(every), **{label: tally(mask) for label, mask in bins.items()}}
     if "online" in results:
         out["online"] = online_summary(results["online"])
     for g, name in enumerate(GOAL_CATEGORIES):
         mask = results["goal"] == g
         if mask.any():
             out["per_category"][name] = block(mask)
-    for lo, hi, label in DISTANCE_BINS:
-        mask = (results["shortest_m"] >= lo) & (results["shortest_m"] < hi)
-        if mask.any():
-            out["per_distance"][label] = block(mask)
+    for label, mask in bins.items():
+        out["per_distance"][label] = block(mask)
     return out
 
 
@@ -394,8 +390,6 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
         )
         text += markdown_table(["agent", "models", "SR % per model", "SR spread (sd) %", "SPL % per model"], seeds)
     for ref, paired in paired_comparisons(summaries).items():
-        if not paired:
-            continue
         prows = [
             [
                 name,

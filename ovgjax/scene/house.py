@@ -501,8 +501,9 @@ def _place_objects(rng, house: House, cfg: HouseConfig, next_id, v, walls: list[
     placed: list[Box] = []
     for name, r, atypical in todo:
         spec = v.objects[name]
+        # Nothing is placed during one object's tries, so its supports are found once.
+        supports = [b for b in placed if b.room == r and v.classes[b.class_id] in spec.supports]
         for _ in range(cfg.place_tries):
-            supports = [b for b in placed if b.room == r and v.classes[b.class_id] in spec.supports]
             proposal = _propose(rng, spec, house.rooms[r].rect, cfg, supports)
             if proposal is _LEAVE_OUT:
                 break
