@@ -1,5 +1,7 @@
 # The two commands a fresh machine needs: `make run` and `make test`.
 PYTHON ?= python3
+# Test processes: each test file runs whole in one (its compiled fixtures are shared by its tests).
+TEST_WORKERS ?= 2
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
@@ -27,7 +29,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check ovgjax tests experiments
 	$(BIN)/ruff format --check ovgjax tests experiments
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/ovgjax bench kernels
