@@ -160,6 +160,12 @@ def test_eval_command_rejects_bad_agents_and_names_a_missing_model(tmp_path, cap
         evaluate_command(["--agents", "random", "--stratify", "--max-episodes", "300", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "--stratify: cannot stratify 300 episodes" in err and "< 5 m:" in err
+    with pytest.raises(SystemExit) as exit_:  # a detector rate outside [0, 1], named before anything is built
+        evaluate_command(["--agents", "random", "--detector-miss", "1.5", "--out", str(tmp_path)])
+    assert (
+        exit_.value.code == 2
+        and "--detector-miss / --detector-fp: detector rates must lie in" in capsys.readouterr().err
+    )
     assert not (tmp_path / "report.md").exists()
 
 

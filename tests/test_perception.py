@@ -13,7 +13,10 @@ from ovgjax.config import GOAL_CATEGORIES, OBJECT_VALUE
 from ovgjax.data import load_table
 from ovgjax.ovg import OVGSpec, add_node, init, observe_visited
 from ovgjax.perception import (
+    DETECTORS,
+    DetectorSpec,
     commonsense_score,
+    confirm,
     detect_goal,
     goal_tables,
     import_files,
@@ -24,6 +27,7 @@ from ovgjax.perception import (
     text_table,
     vocabulary,
 )
+from ovgjax.perception.features import forget, no_sightings
 from ovgjax.perception.minilm import embed
 from ovgjax.scene import PRESETS, prepare_house
 from ovgjax.scene.arrays import scene_arrays
@@ -230,3 +234,64 @@ def test_goal_detector_finds_the_goal_at_its_median_depth():
     assert not bool(detect_goal(view, toilet, cam, jax.random.key(0)).found)
     fp = detect_goal(view, toilet, cam, jax.random.key(0), false_positive_rate=1.0)
     assert bool(fp.found)
+
+
+def test_detector_rates_hold_per_frame_and_a_miss_rate_of_1_never_triggers():
+    """On constructed views at 2 m, one showing the goal (a chair) and one
+    showing only another goal-category object (a toilet): over 2,000 frames
+    (their own random keys) the share of misses and of false positives lies
+    within 4 standard errors of the rates; miss rate 1 never reports the goal
+    and false-positive rate 0 never reports the other object."""
+    cam = CameraSpec(width=16, height=12)
+    chair, toilet = V.class_id("chair"), V.class_id("toilet")
+
+    def view_of(cls):
+        sem = np.full((12, 16), -1, np.int32)
+        sem[4:10, 4:12] = cls
+        return View(
+            jnp.zeros((12, 16, 3), jnp.uint8),
+            jnp.full((12, 16), 2.0, jnp.float32),
+            jnp.asarray(sem),
+            jnp.asarray((sem >= 0).astype(np.int32)),
+            jnp.full((12, 16), -1, jnp.int32),
+        )
+
+    keys = jax.random.split(jax.random.key(1), 2000)
+    spec = DETECTORS["realistic"]
+
+    def share(view, **kw):
+        det = jax.vmap(lambda k: detect_goal(view, jnp.int32(chair), cam, k, **{**spec.frame_kw(), **kw}))(keys)
+        return float(np.mean(np.asarray(det.found)))
+
+    n, goal, other = len(keys), view_of(chair), view_of(toilet)
+    for rate, measured in ((spec.miss_rate, 1 - share(goal)), (0.5, 1 - share(goal, miss_rate=0.5))):
+        assert abs(measured - rate) <= 4 * math.sqrt(rate * (1 - rate) / n), (rate, measured)
+    fp = spec.false_positive_rate
+    assert abs(share(other) - fp) <= 4 * math.sqrt(fp * (1 - fp) / n), share(other)
+    assert share(goal, miss_rate=1.0) == 0.0 and share(other, false_positive_rate=0.0) == 0.0
+
+
+def test_consistency_rule_needs_k_detections_of_one_place():
+    """Three detections within 1 m of each other confirm a place on the third;
+    one 3 m away is another place and starts at 1; a frame without a detection
+    counts for nothing; a last mile given up there needs three again; with
+    one confirmation every detection is taken at once."""
+    spec = DetectorSpec(confirmations=3, merge_m=1.0)
+    s = no_sightings()
+    steps = [((0.0, 0.0), True), ((0.4, 0.1), True), ((3.0, 0.0), True), ((9.0, 9.0), False), ((0.2, -0.3), True)]
+    confirmed = []
+    for xy, found in steps:
+        s, ok = confirm(s, jnp.bool_(found), jnp.array(xy, jnp.float32), spec)
+        confirmed.append(bool(ok))
+    assert confirmed == [False, False, False, False, True]
+    assert sorted(np.asarray(s.count).tolist()) == [0, 0, 1, 3]
+    s = forget(s, jnp.array([0.2, -0.3]), spec, jnp.bool_(True))
+    assert sorted(np.asarray(s.count).tolist()) == [0, 0, 0, 1]  # the place 3 m away stays
+    s, ok = confirm(s, jnp.bool_(True), jnp.array([0.1, 0.0]), spec)
+    assert not bool(ok)
+    once = DetectorSpec(confirmations=1)
+    _, ok = confirm(no_sightings(), jnp.bool_(True), jnp.zeros(2), once)
+    _, not_found = confirm(no_sightings(), jnp.bool_(False), jnp.zeros(2), once)
+    assert bool(ok) and not bool(not_found)
+    with pytest.raises(ValueError, match="rates must lie in"):
+        DetectorSpec(miss_rate=1.5)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_compari
 from ovgjax.files import write_atomic, write_json
 from ovgjax.model.io import load_model
 from ovgjax.ovg.graph import OVGSpec
+from ovgjax.perception.features import DETECTORS
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
 from ovgjax.rollout import field_shape, fit_boxes
@@ -79,11 +81,31 @@ def _parser() -> argparse.ArgumentParser:
         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
     )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
+    parser.add_argument(
+        "--detector",
+        default="realistic",
+        choices=sorted(DETECTORS),
+        help="the goal detector: realistic (5 m range, 3 detections of one place, per-frame misses and false "
+        "positives) or perfect (every goal pixel within 3 m, nothing else: the upper bound)",
+    )
+    parser.add_argument(
+        "--detector-miss", type=float, default=None, help="per-frame miss rate (default: the detector's)"
+    )
+    parser.add_argument(
+        "--detector-fp", type=float, default=None, help="per-frame false-positive rate (default: the detector's)"
+    )
     parser.add_argument("--record", type=count, default=0, help="write a rerun recording of the first N episodes")
     parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")
     parser.add_argument("--seed", type=int, default=0)
     return parser
+
+
+def _detector_text(d) -> str:
+    return (
+        f"range {d.max_range_m:g} m, {d.confirmations} detection{'s' if d.confirmations > 1 else ''} of a place, "
+        f"miss {d.miss_rate:g}, false positive {d.false_positive_rate:g} per frame"
+    )
 
 
 def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
@@ -129,6 +151,13 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
                 load_model(folder)
             except ValueError as err:
                 parser.error(f"agent {agent!r}: {err}")
+    overrides = {"miss_rate": args.detector_miss, "false_positive_rate": args.detector_fp}
+    try:
+        args.detector_spec = dataclasses.replace(
+            DETECTORS[args.detector], **{k: v for k, v in overrides.items() if v is not None}
+        )
+    except ValueError as err:
+        parser.error(f"--detector-miss / --detector-fp: {err}")
     return args, agents, settings, models
 
 
@@ -181,7 +210,9 @@ def evaluate_command(argv: list[str]) -> dict:
         so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
         header = (
             f"{args.episodes or f'{args.preset} {args.split}'}: {len(episodes)} episodes, max {max_steps} steps, "
-            f"{cfg.camera.width}x{cfg.camera.height} camera; SR/SPL in %, ± the 95% confidence half-width\n\n"
+            f"{cfg.camera.width}x{cfg.camera.height} camera, {args.detector} detector "
+            f"({_detector_text(args.detector_spec)}); "
+            "SR/SPL in %, ± the 95% confidence half-width\n\n"
         )
         if so_far:
             done = "; ".join(f"{k}: the first {v} of {n} episodes" for k, v in so_far.items())
@@ -202,7 +233,8 @@ def evaluate_command(argv: list[str]) -> dict:
             "paired": paired_comparisons(summaries),
             "timings": timings,
             "incomplete": so_far,
-            "args": vars(args),
+            "detector": dataclasses.asdict(args.detector_spec),
+            "args": {k: v for k, v in vars(args).items() if k != "detector_spec"},
         }
         write_json(out / "eval.json", doc)
         return doc
@@ -236,7 +268,7 @@ def evaluate_command(argv: list[str]) -> dict:
             for agent, name in zip(group, names):
                 timings[name] = timing
                 if args.record and agent != "frontier" and agent in recorded:
-                    one = make_agents([agent], cfg, table, spec, models)
+                    one = make_agents([agent], cfg, table, spec, models, args.detector_spec)
                     written = record(
                         episodes[: args.record],
                         houses,
@@ -264,7 +296,7 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
         from ovgjax.nav.odometry import make_visual_odometry
 
         estimator, vo_stats = make_visual_odometry(cfg.camera)
-    make_policy, make_inputs = make_agents(group, cfg, table, spec, models)
+    make_policy, make_inputs = make_agents(group, cfg, table, spec, models, args.detector_spec)
     jobs = [e for e in episodes for _ in group]
     bar = Progress(len(jobs), ", ".join(names))
     t0 = time.perf_counter()

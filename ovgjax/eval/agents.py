@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.features import goal_tables, make_semantic_encoder
+from ovgjax.perception.features import DetectorSpec, goal_tables, make_semantic_encoder
 
 AGENTS = ("ovgnav", "random", "oracle", "commonsense-only", "visual-only", "frontier")
 
@@ -97,7 +97,9 @@ class AgentInputs(NamedTuple):
     member: jax.Array
 
 
-def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None]):
+def make_agents(
+    group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None], detector: DetectorSpec = DetectorSpec()
+):
     """``(make_policy(transform), make_inputs(episodes, starts, fields, rows))``
     of a group of agents run as one program over jobs laid out episode by
     episode: row r belongs to agent ``r % len(group)``, so every batch holds
@@ -105,7 +107,7 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
     seeds) runs episode e with model ``e % k``. The OVG agents differ only in
     their value function, so each environment computes every member's values
     and takes its own (OVGNet is ~3% of a GPU step); the frontier explorer is
-    a different policy and runs alone."""
+    a different policy and runs alone. Every agent uses ``detector``."""
     from ovgjax.nav.ovgnav import make_ovgnav_policy
 
     encoder = make_semantic_encoder(table)
@@ -126,7 +128,7 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
             raise ValueError(f"the frontier explorer runs in a group of its own, not with {group}")
         from ovgjax.nav.frontier import make_frontier_policy
 
-        return (lambda t: make_frontier_policy(cfg.camera)), inputs
+        return (lambda t: make_frontier_policy(cfg.camera, detector=detector)), inputs
 
     def policy(t):
         fns = [f for agent in group for f in _value_fns(agent, models, goals, t)]
@@ -136,7 +138,13 @@ def make_agents(group: list[str], cfg, table, spec: OVGSpec, models: dict[str, s
 
         values = fns[0] if len(fns) == 1 else each_members_own
         return make_ovgnav_policy(
-            cfg.camera, encoder, values, spec, pano_camera=cfg.panorama_view, label_grid=(t.origin_xy, t.cell_size_m)
+            cfg.camera,
+            encoder,
+            values,
+            spec,
+            detector=detector,
+            pano_camera=cfg.panorama_view,
+            label_grid=(t.origin_xy, t.cell_size_m),
         )
 
     return policy, inputs

@@ -11,7 +11,6 @@ the topological OVG avoids by rebuilding its small map for every hop.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -22,7 +21,7 @@ from ovgjax import geometry
 from ovgjax.config import ACTIONS, AGENT
 from ovgjax.nav.local import plan_to, point_ahead
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, empty, fuse, observe
-from ovgjax.perception.features import DetectorSpec, detect_goal
+from ovgjax.perception.features import DetectorSpec, Sightings, confirm, detect_goal, no_sightings
 from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec
 
@@ -46,13 +45,15 @@ class FrontierSpec:
 
 class FrontierState(NamedTuple):
     """inputs (``ovgjax.nav.ovgnav.NavInputs``); nav_map: the episode's map;
-    last_mile: bool[]; goal_xy: float32[2] goal point (start frame); t: int32[]."""
+    last_mile: bool[]; goal_xy: float32[2] goal point (start frame); t: int32[];
+    detections: the places the detector reported (its consistency rule)."""
 
     inputs: object
     nav_map: LocalMap
     last_mile: jax.Array
     goal_xy: jax.Array
     t: jax.Array
+    detections: Sightings
 
 
 def frontiers(nav_map: LocalMap) -> jax.Array:
@@ -67,19 +68,23 @@ def make_frontier_policy(
     camera: CameraSpec, spec: FrontierSpec = FrontierSpec(), detector: DetectorSpec = DetectorSpec()
 ) -> Policy:
     """The frontier explorer (same detector and stop rule as OVG-Nav's last mile)."""
-    det_kw = dataclasses.asdict(detector)
+    det_kw = detector.frame_kw()
     cells = jnp.asarray(cell_xy(spec.map))
 
     def init(inputs, key):
-        return FrontierState(inputs, empty(spec.map), jnp.bool_(False), jnp.zeros(2, jnp.float32), jnp.int32(0))
+        return FrontierState(
+            inputs, empty(spec.map), jnp.bool_(False), jnp.zeros(2, jnp.float32), jnp.int32(0), no_sightings()
+        )
 
     def act(s: FrontierState, obs, key):
         xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
         pose = jnp.concatenate([xy, heading[None]])
         nav_map = fuse(s.nav_map, observe(obs.front.depth, camera, spec.map, pose))
         det = detect_goal(obs.front, s.inputs.goal, camera, key, **det_kw)
-        last_mile = s.last_mile | det.found
-        goal_xy = jnp.where(det.found, point_ahead(xy, heading, det.point), s.goal_xy)
+        point = point_ahead(xy, heading, det.point)
+        places, seen = confirm(s.detections, det.found, point, detector)
+        last_mile = s.last_mile | seen
+        goal_xy = jnp.where(seen, point, s.goal_xy)
         far = jnp.linalg.norm(cells - xy, axis=-1) >= spec.min_frontier_m
         front = frontiers(nav_map) & far
         near_goal = jnp.linalg.norm(cells - goal_xy, axis=-1) <= spec.goal_reach_m
@@ -89,6 +94,6 @@ def make_frontier_policy(
         # Nothing left to explore (or no way to it): stop where it is.
         stop = arrived | (~last_mile & ~plan.reachable & ~jnp.any(front))
         action = jnp.where(stop, ACTIONS.stop, plan.action)
-        return FrontierState(s.inputs, nav_map, last_mile, goal_xy, s.t + 1), action.astype(jnp.int32)
+        return FrontierState(s.inputs, nav_map, last_mile, goal_xy, s.t + 1, places), action.astype(jnp.int32)
 
     return Policy(init, act)

@@ -26,7 +26,6 @@ truth in the clean setting, visual odometry in the noisy one.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -41,7 +40,16 @@ from ovgjax.nav.local import NavSpec, plan_step, point_ahead
 from ovgjax.nav.values import ValueFn
 from ovgjax.ovg import graph, ranking
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe
-from ovgjax.perception.features import Detection, DetectorSpec, detect_goal, object_value_labels
+from ovgjax.perception.features import (
+    Detection,
+    DetectorSpec,
+    Sightings,
+    confirm,
+    detect_goal,
+    forget,
+    no_sightings,
+    object_value_labels,
+)
 from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 
@@ -80,6 +88,8 @@ class NavState(NamedTuple):
       stretch_xy: float32[2] where the agent stood when it last moved
       ``PROGRESS_M``; still: int32[] steps since then. The last five are a
       record for the evaluation's failure causes; no decision reads them.
+      detections: the places the detector reported (the consistency rule,
+      ``DetectorSpec.confirmations``).
     """
 
     inputs: NavInputs
@@ -108,6 +118,7 @@ class NavState(NamedTuple):
     boxed: jax.Array
     stretch_xy: jax.Array
     still: jax.Array
+    detections: Sightings
 
 
 PROGRESS_M = 0.5  # NavState.still counts the steps since the agent last moved this far
@@ -180,7 +191,7 @@ def make_ovgnav_policy(
         every decision is scored against the oracle's values ("online NRS",
         ``NavState.online``); without, ``online`` stays 0.
     """
-    front_kw = dataclasses.asdict(detector)
+    front_kw = detector.frame_kw()
     pano_camera = pano_camera or panorama_view_spec()
     n = ovg_spec.max_nodes
 
@@ -213,6 +224,7 @@ def make_ovgnav_policy(
             boxed=no,
             stretch_xy=jnp.zeros(2, jnp.float32),
             still=i0,
+            detections=no_sightings(),
         )
 
     def decide(s: NavState, obs, xy, heading, key):
@@ -282,19 +294,19 @@ def make_ovgnav_policy(
 
     def goal_detection(s: NavState, obs, xy, heading, due, key):
         """Stage 3, the last mile's goal point from the detector (front view
-        every step; the panorama too where the agent has just decided), on a
-        fresh map the first time it is seen."""
+        every step; the panorama too where the agent has just decided), once
+        its place is confirmed (``DetectorSpec.confirmations``), on a fresh
+        map the first time."""
         k_front, k_pano = jax.random.split(key)
         det = detect_goal(obs.front, s.inputs.goal, camera, k_front, **front_kw)
         pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
         det = select(due & ~det.found & pano.found, pano, det)
-        seen = det.found & (s.suppress == 0)
+        point = point_ahead(xy, heading, det.point)
+        places, seen = confirm(s.detections, det.found & (s.suppress == 0), point, detector)
         enter = seen & ~s.last_mile
         s = select(enter, s._replace(nav_map=empty(nav.map), anchor=xy, stuck=jnp.int32(0), lm_steps=jnp.int32(0)), s)
         s = s._replace(sightings=s.sightings + enter.astype(jnp.int32))
-        return s._replace(
-            last_mile=s.last_mile | seen, goal_xy=jnp.where(seen, point_ahead(xy, heading, det.point), s.goal_xy)
-        )
+        return s._replace(detections=places, last_mile=s.last_mile | seen, goal_xy=jnp.where(seen, point, s.goal_xy))
 
     def local_step(s: NavState, obs, xy, heading, look, boxed_in) -> tuple[NavState, jax.Array]:
         """Stage 4, the action: local planning on the fused map towards the
@@ -323,6 +335,7 @@ def make_ovgnav_policy(
             t=s.t + 1,
             lm_failures=s.lm_failures + lm_fail.astype(jnp.int32),
             boxed=s.boxed | boxed_in,
+            detections=forget(s.detections, s.goal_xy, detector, lm_fail),
         )
         return new, action.astype(jnp.int32)
 

@@ -3,10 +3,13 @@ features theta = (phi, psi, mu), oracle object values, the goal detector."""
 
 from ovgjax.perception.commonsense import commonsense_table, import_files, parse_line
 from ovgjax.perception.features import (
+    DETECTORS,
     Detection,
     DetectorSpec,
     GoalTables,
+    Sightings,
     commonsense_score,
+    confirm,
     detect_goal,
     goal_tables,
     info_feature,
@@ -17,7 +20,10 @@ from ovgjax.perception.features import (
 from ovgjax.perception.text import TextTable, build_text_table, text_table, vocabulary
 
 __all__ = [
+    "DETECTORS",
     "Detection",
+    "Sightings",
+    "confirm",
     "DetectorSpec",
     "GoalTables",
     "TextTable",

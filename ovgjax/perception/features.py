@@ -219,13 +219,85 @@ class DetectorSpec:
       mask needs in the front view (a panorama view needs the same share of
       its image); miss_rate: chance a visible goal is missed;
       false_positive_rate: chance a view without the goal reports another
-      object instead.
+      object instead; confirmations: detections of one place needed before
+      the agent takes it for the goal (the reference code's consistency
+      rule: 3); merge_m: a detection this close to an earlier one's place is
+      the same place (the reference code: 1 m).
     """
 
     max_range_m: float = 3.0
     min_area_px: int = 20
     miss_rate: float = 0.0
     false_positive_rate: float = 0.0
+    confirmations: int = 1
+    merge_m: float = 1.0
+
+    def __post_init__(self):
+        if not 0.0 <= self.miss_rate <= 1.0 or not 0.0 <= self.false_positive_rate <= 1.0:
+            raise ValueError(f"detector rates must lie in [0, 1], got {self.miss_rate}, {self.false_positive_rate}")
+        if self.confirmations < 1 or self.max_range_m <= 0 or self.merge_m <= 0 or self.min_area_px < 1:
+            raise ValueError(f"detector settings out of range: {self}")
+
+    def frame_kw(self) -> dict:
+        """The per-frame settings, as :func:`detect_goal` takes them."""
+        return dict(
+            max_range_m=self.max_range_m,
+            min_area_px=self.min_area_px,
+            miss_rate=self.miss_rate,
+            false_positive_rate=self.false_positive_rate,
+        )
+
+
+# The evaluation's detectors. "perfect" sees every goal pixel within 3 m and
+# nothing else: the upper bound. "realistic" (the default of ``ovgjax eval``)
+# has the reference code's range (5 m) and consistency rule (3 detections of
+# one place within 1 m) and per-frame errors: a visible goal missed in one
+# frame of 5 and another object reported in one frame of 50 that lacks the
+# goal. The rates are this project's choice, not a measurement of RedNet
+# (whose per-frame rates on these houses no one has measured); set them with
+# ``--detector-miss`` / ``--detector-fp``.
+DETECTORS = {
+    "perfect": DetectorSpec(),
+    "realistic": DetectorSpec(max_range_m=5.0, miss_rate=0.2, false_positive_rate=0.02, confirmations=3),
+}
+
+# Places remembered by the consistency rule (the weakest is replaced).
+SIGHTING_SLOTS = 4
+
+
+class Sightings(NamedTuple):
+    """Places the detector reported, for the consistency rule: xy
+    float32[S, 2] (start frame) where the latest detection of each place
+    pointed, count int32[S] detections of it (0: a free slot)."""
+
+    xy: jax.Array
+    count: jax.Array
+
+
+def no_sightings() -> Sightings:
+    return Sightings(jnp.zeros((SIGHTING_SLOTS, 2), jnp.float32), jnp.zeros(SIGHTING_SLOTS, jnp.int32))
+
+
+def confirm(sightings: Sightings, found: jax.Array, xy: jax.Array, spec: DetectorSpec):
+    """Count a detection (``found`` bool[], goal point ``xy`` float32[2],
+    start frame) towards its place: the remembered place within
+    ``spec.merge_m``, else a new one in the weakest slot. Returns
+    ``(sightings, confirmed)``: confirmed is True where this detection brings
+    its place to ``spec.confirmations`` or more (with 1, every detection)."""
+    d = jnp.linalg.norm(sightings.xy - xy, axis=-1)
+    same = (sightings.count > 0) & (d < spec.merge_m)
+    j = jnp.where(same.any(), jnp.argmin(jnp.where(same, d, jnp.inf)), jnp.argmin(sightings.count))
+    count = jnp.where(same.any(), sightings.count[j], 0) + 1
+    new = Sightings(sightings.xy.at[j].set(xy), sightings.count.at[j].set(count))
+    out = jax.tree_util.tree_map(lambda a, b: jnp.where(found, a, b), new, sightings)
+    return out, found & (count >= spec.confirmations)
+
+
+def forget(sightings: Sightings, xy: jax.Array, spec: DetectorSpec, when: jax.Array) -> Sightings:
+    """Drop the places within ``spec.merge_m`` of ``xy`` where ``when`` (a last
+    mile given up there): they need their confirmations again."""
+    near = jnp.linalg.norm(sightings.xy - xy, axis=-1) < spec.merge_m
+    return sightings._replace(count=jnp.where(when & near, 0, sightings.count))
 
 
 def detect_goal(
@@ -259,7 +331,7 @@ def detect_goal(
         .add(((sem >= 0) & (sem < n_goal) & (sem != goal) & near).astype(jnp.float32))
     )
     other = jnp.argmax(counts)
-    fp_mask = (sem == other) & near
+    fp_mask = (sem == other) & (sem != goal) & near  # none where no other object shows
     fp_found = ~true_found & (fp_mask.sum() >= min_area_px) & (jax.random.uniform(k_fp) < false_positive_rate)
     mask = jnp.where(true_found, true_mask, fp_mask)
     found = true_found | fp_found
