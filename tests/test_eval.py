@@ -229,3 +229,41 @@ def test_every_failed_episode_gets_one_cause_from_the_agents_record():
             )
         }
     )
+
+
+def test_paper_shaped_tables_put_the_papers_numbers_and_the_gain_over_random_beside_ours():
+    """Tables I and III from constructed results of random subgoals and
+    OVG-Nav on the same 4 episodes, clean and noisy (OVG-Nav succeeds on 3,
+    random on 1): our SR and the paired gain, the paper's numbers and its gain
+    (35.8 - 19.7 = +16.1 SR points, clean only); no table without its agents."""
+    from ovgjax.eval.evaluate import paper_tables
+
+    res = {
+        "final_dist_m": np.zeros(4),
+        "shortest_m": np.array([2.0, 6.0, 12.0, 4.0]),
+        "travelled_m": np.array([2.0, 6.0, 12.0, 4.0]),
+        "goal": np.array([0, 0, 1, 2]),
+    }
+    ovgnav = summarise({**res, "called_stop": np.array([True, True, True, False])})
+    rand = summarise({**res, "called_stop": np.array([True, False, False, False])})
+    both = {f"{a} ({st})": s for st in ("clean", "noisy") for a, s in (("ovgnav", ovgnav), ("random", rand))}
+    text = paper_tables(both, ("clean", "noisy"))
+    gain = paired_differences(both, "random (clean)")["ovgnav (clean)"]["sr"]
+    assert gain[0] == pytest.approx(0.5)
+    clean = "| clean | 4 | 75.0 ± 49.0 | 75.0 ± 49.0 | 0.0 ± 0.0 | 35.8 | 12.3 | 5.69 |"
+    assert f"{clean} 50.0 ± {100 * gain[1]:.1f} | +16.1 |" in text
+    assert "| noisy | 4 | 75.0 ± 49.0 | 75.0 ± 49.0 | 0.0 ± 0.0 | 27.8 | 8.1 | 6.40 | 50.0 ±" in text
+    assert "| random subgoal | 4 | 25.0 ± 49.0 | 25.0 ± 49.0 | 19.7 | 5.3 | - | - | - |" in text
+    assert (
+        "| OVG-Nav (both) | 4 | 75.0 ± 49.0 | 75.0 ± 49.0 | 35.8 | 12.3 | 50.0 ±" in text and "| +16.1 / +7.0 |" in text
+    )
+    assert "Table II (OVGNet)" not in text  # no online ranking in these results
+    # Table II: the online ranking at the agent's own decisions, the best rule's beside it.
+    online = {
+        "agent": {"decisions": 9, "nrs": 0.61, "esa": 0.55, "mdt_m": 1.25},
+        "random": {"decisions": 9, "nrs": 0.52, "esa": 0.5, "mdt_m": 2.0},
+        "nearest": {"decisions": 9, "nrs": 0.58, "esa": 0.5, "mdt_m": 1.5},
+    }
+    two = paper_tables({"ovgnav": {**ovgnav, "online": online}, "random": rand})
+    assert "| φ + ψ (the method) | 9 | 0.610 | 0.550 | 1.25 | 0.580 (nearest) | 0.912 | 0.695 |" in two
+    assert paper_tables({"frontier": rand}) == "" and markdown_report({"ovgnav": ovgnav}).startswith("Table I")

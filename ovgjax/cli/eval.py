@@ -206,7 +206,7 @@ def evaluate_command(argv: list[str]) -> dict:
 
     def write_report(final: bool = True) -> dict:
         # Written after every batch, so a run cut short keeps what it measured.
-        report = markdown_report(summaries)
+        report = markdown_report(summaries, tuple(settings))
         so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
         header = (
             f"{args.episodes or f'{args.preset} {args.split}'}: {len(episodes)} episodes, max {max_steps} steps, "

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from ovgjax.benchmark import markdown_table
-from ovgjax.config import EPISODE, GOAL_CATEGORIES
+from ovgjax.config import EPISODE, GOAL_CATEGORIES, PAPER_RESULTS
 from ovgjax.eval.metrics import episode_metrics, field_at, mcnemar_exact, mean_ci, paired_bootstrap
 from ovgjax.nav.ovgnav import PROGRESS_M
 from ovgjax.rollout import field_shape, make_rollout, run_batches
@@ -358,9 +358,140 @@ def paired_comparisons(summaries: dict[str, dict[str, Any]]) -> dict[str, dict[s
     return {ref: paired_differences(summaries, ref) for ref in references}
 
 
-def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
-    """Tables of several agents: overall (paper Tables I / III), paired
-    differences against the first agent, by distance and by category."""
+PAPER_ROWS = {  # Table III's rows: (agent, the paper's name, its (SR, SPL))
+    "random": ("random subgoal", PAPER_RESULTS.ablation_random),
+    "commonsense-only": ("commonsense only", PAPER_RESULTS.ablation_commonsense_only),
+    "visual-only": ("visual only", PAPER_RESULTS.ablation_visual_only),
+    "ovgnav": ("OVG-Nav (both)", PAPER_RESULTS.ablation_both),
+}
+
+
+def _key(summaries: dict, agent: str, setting: str, settings: tuple[str, ...]) -> str | None:
+    """The summary name of ``agent`` in ``setting`` (None where it did not run)."""
+    name = agent if len(settings) == 1 else f"{agent} ({setting})"
+    return name if setting in settings and name in summaries else None
+
+
+def _points(v: float) -> str:
+    return f"{100 * v:+.1f}"
+
+
+def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...] = ("clean",)) -> str:
+    """Tables I-III of the paper, ours beside its published MP3D numbers
+    (``config.PAPER_RESULTS``), each with the gain over random subgoals on the
+    same episodes (paired, ± the 95% half-width): the comparison that carries
+    over between their houses and ours. Empty where none of their agents ran."""
+    text = []
+    paired = {st: {} for st in settings}
+    for st in settings:
+        ref = _key(summaries, "random", st, settings)
+        if ref is not None:
+            paired[st] = paired_differences(summaries, ref)
+    # Table I: OVG-Nav clean and noisy.
+    rows = []
+    papers = {"clean": PAPER_RESULTS.ovgnav_clean, "noisy": PAPER_RESULTS.ovgnav_noisy}
+    paper_gain = {"clean": PAPER_RESULTS.ovgnav_clean[0] - PAPER_RESULTS.ablation_random[0]}
+    for st in ("clean", "noisy"):
+        k = _key(summaries, "ovgnav", st, settings)
+        if k is None:
+            continue
+        o, (psr, pspl, pdts), gain = summaries[k]["overall"], papers[st], paired[st].get(k)
+        rows.append(
+            [
+                st,
+                o["episodes"],
+                _cell(o["sr"], 100),
+                _cell(o["spl"], 100),
+                _cell(o["dts_m"]),
+                f"{100 * psr:.1f}",
+                f"{100 * pspl:.1f}",
+                f"{pdts:.2f}",
+                "-" if gain is None else _cell(gain["sr"], 100),
+                _points(paper_gain[st]) if st in paper_gain else "-",
+            ]
+        )
+    if rows:
+        text.append(
+            "Table I (OVG-Nav; the paper: MP3D val). SR / SPL in %; gain = SR minus random subgoals' on the same "
+            "episodes (the paper: from its Table III, clean only):\n\n"
+            + markdown_table(
+                ["setting", "episodes", "SR", "SPL", "DTS m", "paper SR", "paper SPL", "paper DTS m", "SR gain"]
+                + ["paper"],
+                rows,
+            )
+        )
+    # Table II: the OVGNet variants, online (at the agents' own decisions); the paper's are offline.
+    rows = []
+    for agent, paper in (
+        ("visual-only", PAPER_RESULTS.ovgnet_without_commonsense),
+        ("commonsense-only", None),
+        ("ovgnav", PAPER_RESULTS.ovgnet_with_commonsense),
+    ):
+        k = _key(summaries, agent, "clean", settings)
+        if k is None or "online" not in summaries[k]:
+            continue
+        on = summaries[k]["online"]
+        best = max((r for r in on if r != "agent"), key=lambda r: on[r]["nrs"])
+        rows.append(
+            [
+                {"visual-only": "without ψ (visual only)", "commonsense-only": "without φ (commonsense only)"}.get(
+                    agent, "φ + ψ (the method)"
+                ),
+                on["agent"]["decisions"],
+                f"{on['agent']['nrs']:.3f}",
+                f"{on['agent']['esa']:.3f}",
+                f"{on['agent']['mdt_m']:.2f}",
+                f"{on[best]['nrs']:.3f} ({best})",
+                "-" if paper is None else f"{paper[0]:.3f}",
+                "-" if paper is None else f"{paper[1]:.3f}",
+            ]
+        )
+    if rows:
+        text.append(
+            "Table II (OVGNet). Ours online, at the agent's own decisions, beside the best feature-free rule on "
+            "the same decisions; the paper's offline, on its validation graphs:\n\n"
+            + markdown_table(
+                ["OVGNet", "decisions", "NRS", "ESA", "MDT m", "best rule NRS", "paper NRS", "paper ESA"], rows
+            )
+        )
+    # Table III: the ablation, clean.
+    rows = []
+    psr0, pspl0 = PAPER_RESULTS.ablation_random
+    for agent, (label, (psr, pspl)) in PAPER_ROWS.items():
+        k = _key(summaries, agent, "clean", settings)
+        if k is None:
+            continue
+        o, gain = summaries[k]["overall"], paired["clean"].get(k) if "clean" in paired else None
+        rows.append(
+            [
+                label,
+                o["episodes"],
+                _cell(o["sr"], 100),
+                _cell(o["spl"], 100),
+                f"{100 * psr:.1f}",
+                f"{100 * pspl:.1f}",
+                "-" if gain is None else _cell(gain["sr"], 100),
+                "-" if gain is None else _cell(gain["spl"], 100),
+                "-" if agent == "random" else f"{_points(psr - psr0)} / {_points(pspl - pspl0)}",
+            ]
+        )
+    if len(rows) > 1:  # random subgoals alone compare with nothing
+        text.append(
+            "Table III (ablation, clean). SR / SPL in %; gains over random subgoals on the same episodes "
+            "(paired), the paper's beside:\n\n"
+            + markdown_table(
+                ["value function", "episodes", "SR", "SPL", "paper SR", "paper SPL", "SR gain", "SPL gain"] + ["paper"],
+                rows,
+            )
+        )
+    return "".join(t + "\n\n" for t in text) + ("All agents:\n\n" if text else "")
+
+
+def markdown_report(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...] = ("clean",)) -> str:
+    """Tables of several agents: the paper-shaped Tables I-III (where their
+    agents ran), overall, paired differences against the first agent, by
+    distance and by category, online ranking, failure causes. ``settings``:
+    the settings run (with two, the names carry them: ``"ovgnav (noisy)"``)."""
     rows = [
         [
             name,
@@ -371,7 +502,8 @@ def markdown_report(summaries: dict[str, dict[str, Any]]) -> str:
         ]
         for name, s in summaries.items()
     ]
-    text = markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
+    text = paper_tables(summaries, settings)
+    text += markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
     seeds = [
         [
             name,
