@@ -260,10 +260,10 @@ def test_paper_shaped_tables_put_the_papers_numbers_and_the_gain_over_random_bes
     assert "Table II (OVGNet)" not in text  # no online ranking in these results
     # Table II: the online ranking at the agent's own decisions, the best rule's beside it.
     online = {
-        "agent": {"decisions": 9, "nrs": 0.61, "esa": 0.55, "mdt_m": 1.25},
+        "agent": {"decisions": 9, "nrs": 0.61, "esa": 0.55, "mdt_m": 1.25, "esa_ref": 0.5, "mdt_ref_m": 2.0},
         "random": {"decisions": 9, "nrs": 0.52, "esa": 0.5, "mdt_m": 2.0},
         "nearest": {"decisions": 9, "nrs": 0.58, "esa": 0.5, "mdt_m": 1.5},
     }
     two = paper_tables({"ovgnav": {**ovgnav, "online": online}, "random": rand})
-    assert "| φ + ψ (the method) | 9 | 0.610 | 0.550 | 1.25 | 0.580 (nearest) | 0.912 | 0.695 |" in two
+    assert "| φ + ψ (the method) | 9 | 0.610 | 0.550 | 1.25 | 0.500 / 2.00 | 0.580 (nearest) | 0.912 | 0.695 |" in two
     assert paper_tables({"frontier": rand}) == "" and markdown_report({"ovgnav": ovgnav}).startswith("Table I")

@@ -146,6 +146,24 @@ def test_ovgnet_metrics_on_a_constructed_snapshot():
     assert m["esa"] == 1.0
     # A uniformly random choice ranks 1, 2, 3 equally often: expected NRS = 1 - 1/3.
     assert abs(float(random_nrs(batch, v)[0]) - (1 - 1 / 3)) < 1e-6
+    # The reference code's definitions, on that graph and a second one where the visited node
+    # is the best and candidates 2 and 3 tie on a new edge 2-3: our ESA skips the tie (6 of 6
+    # right), the reference counts it wrong (6 of 8) and averages per graph, (1 + 0.75) / 2;
+    # MDT over all nodes: the highest-scored and the best node are both node 0.
+    v2 = jnp.array([0.95, 0.2, 0.9, 0.9])
+    edges2 = edges[0].at[2, 3].set(1.0).at[3, 2].set(1.0)
+    two = GraphBatch(
+        jnp.zeros((2, 4, 1)),
+        jnp.zeros((2, 4, 1)),
+        jnp.concatenate([mu, mu]),
+        jnp.stack([edges[0], edges2]),
+        jnp.ones((2, 4), bool),
+    )
+    m2 = summarise(ovgnet_metrics(jnp.stack([v_hat[0], jnp.array([0.9, 0.1, 0.3, 0.8])]), jnp.stack([v[0], v2]), two))
+    assert m2["esa"] == 1.0 and abs(m2["esa_ref"] - 0.875) < 1e-6
+    # Ours: graph 1 as above (1 m), graph 2 picks candidate 3, the best candidate is 2 (1 m);
+    # the reference's: graph 1 from node 3 to node 2 (1 m), graph 2 from node 0 to node 0.
+    assert abs(m2["mdt_m"] - 1.0) < 1e-6 and abs(m2["mdt_ref_m"] - 0.5) < 1e-6
 
 
 def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, tmp_path, monkeypatch):

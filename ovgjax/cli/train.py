@@ -239,7 +239,8 @@ def _print_summary(summary: dict, folder: Path) -> None:
         f"val loss {val.get('loss', nan):.4f} (a constant: {val.get('const_loss', nan):.4f}), "
         f"NRS {val.get('nrs', nan):.3f} (random: {val.get('random_nrs', nan):.3f}, best "
         f"feature-free rule: {val.get('best_rule_nrs', nan):.3f}), "
-        f"ESA {val.get('esa', nan):.3f}, MDT {val.get('mdt_m', nan):.2f} m -> {folder}"
+        f"ESA {val.get('esa', nan):.3f}, MDT {val.get('mdt_m', nan):.2f} m (the reference code's definitions: "
+        f"ESA {val.get('esa_ref', nan):.3f}, MDT {val.get('mdt_ref_m', nan):.2f} m) -> {folder}"
     )
     for source, part in val.get("by_source", {}).items():
         print(

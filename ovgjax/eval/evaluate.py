@@ -216,7 +216,7 @@ def episode_stats(results: dict[str, np.ndarray]) -> dict[str, float]:
 
 def online_summary(online: np.ndarray) -> dict[str, dict[str, float]]:
     """Online NRS / ESA / MDT of the value function and of each rule, pooled
-    over every scored decision of the episodes (``online`` float[E, 1 + R, 5],
+    over every scored decision of the episodes (``online`` float[E, 1 + R, F],
     ``ovgjax.nav.ovgnav.ONLINE_FIELDS``)."""
     from ovgjax.nav.ovgnav import ONLINE_FIELDS
     from ovgjax.ovg.ranking import RULES
@@ -231,6 +231,8 @@ def online_summary(online: np.ndarray) -> dict[str, dict[str, float]]:
             "nrs": float(total[i, col["nrs"]] / max(n, 1)),
             "mdt_m": float(total[i, col["mdt_m"]] / max(n, 1)),
             "esa": float(total[i, col["esa_correct"]] / max(total[i, col["esa_pairs"]], 1)),
+            "esa_ref": float(total[i, col["esa_ref"]] / max(total[i, col["edge_graphs"]], 1)),
+            "mdt_ref_m": float(total[i, col["mdt_ref_m"]] / max(n, 1)),
         }
     return out
 
@@ -441,6 +443,7 @@ def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...]
                 f"{on['agent']['nrs']:.3f}",
                 f"{on['agent']['esa']:.3f}",
                 f"{on['agent']['mdt_m']:.2f}",
+                f"{on['agent'].get('esa_ref', float('nan')):.3f} / {on['agent'].get('mdt_ref_m', float('nan')):.2f}",
                 f"{on[best]['nrs']:.3f} ({best})",
                 "-" if paper is None else f"{paper[0]:.3f}",
                 "-" if paper is None else f"{paper[1]:.3f}",
@@ -448,10 +451,13 @@ def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...]
         )
     if rows:
         text.append(
-            "Table II (OVGNet). Ours online, at the agent's own decisions, beside the best feature-free rule on "
-            "the same decisions; the paper's offline, on its validation graphs:\n\n"
+            "Table II (OVGNet). Ours online, at the agent's own decisions (ESA and MDT also as the reference "
+            "code computes them: ESA per graph with ties wrong, MDT over all nodes), beside the best "
+            "feature-free rule on the same decisions; the paper's offline, on its validation graphs:\n\n"
             + markdown_table(
-                ["OVGNet", "decisions", "NRS", "ESA", "MDT m", "best rule NRS", "paper NRS", "paper ESA"], rows
+                ["OVGNet", "decisions", "NRS", "ESA", "MDT m", "ESA / MDT m (reference code's)", "best rule NRS"]
+                + ["paper NRS", "paper ESA"],
+                rows,
             )
         )
     # Table III: the ablation, clean.

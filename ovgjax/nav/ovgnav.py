@@ -79,9 +79,10 @@ class NavState(NamedTuple):
       decision is due without a failed hop; arrived: bool[] the last plan
       found the agent at its target; spins: int32[] turns made
       looking for a candidate; decisions: int32[]; t: int32[];
-      online: float32[1 + R, 5] sums over the scored decisions (module doc)
+      online: float32[1 + R, F] sums over the scored decisions (module doc)
       of the value function's and each rule's (``ovgjax.ovg.ranking.RULES``)
-      NRS, MDT, decisions, ESA correct and ESA pairs; changes: int32[]
+      fields ``ONLINE_FIELDS``: NRS, MDT, decisions, ESA correct and pairs,
+      and the reference-definition ESA, graphs with an edge and MDT; changes: int32[]
       decisions that chose another target than the decision before;
       sightings, lm_failures: int32[] last miles begun and given up;
       boxed: bool[] stopped with no candidate and no node to go back to;
@@ -123,7 +124,7 @@ class NavState(NamedTuple):
 
 PROGRESS_M = 0.5  # NavState.still counts the steps since the agent last moved this far
 
-ONLINE_FIELDS = ("nrs", "mdt_m", "decisions", "esa_correct", "esa_pairs")
+ONLINE_FIELDS = ("nrs", "mdt_m", "decisions", "esa_correct", "esa_pairs", "esa_ref", "edge_graphs", "mdt_ref_m")
 
 
 def online_scores(
@@ -135,7 +136,7 @@ def online_scores(
     label_grid: tuple[tuple[float, float], float],
     key: jax.Array,
 ) -> jax.Array:
-    """float32[1 + R, 5]: one decision's ranking (``ONLINE_FIELDS``) of the
+    """float32[1 + R, F]: one decision's ranking (``ONLINE_FIELDS``) of the
     value function's ``values`` and of every feature-free rule, against the
     oracle's values of the candidates ``cand`` it chose between; all 0 when
     the chosen ``target`` has no label (no navigable cell near it)."""
@@ -146,7 +147,12 @@ def online_scores(
     scored = cand & known
     m = jax.vmap(lambda sc: ranking.ranking(sc, v, scored, known, ovg.edges, ovg.pos))(scores)
     ok = known[target] & cand[target]
-    rows = jnp.stack([m.nrs, m.mdt_m, m.has_candidate.astype(jnp.float32), m.esa_correct, m.esa_pairs], -1)
+    edged = (m.edge_pairs > 0).astype(jnp.float32)
+    rows = jnp.stack(
+        [m.nrs, m.mdt_m, m.has_candidate.astype(jnp.float32), m.esa_correct, m.esa_pairs, m.esa_ref * edged, edged]
+        + [m.mdt_ref_m],
+        -1,
+    )
     return jnp.where(ok, rows, 0.0)
 
 

@@ -11,6 +11,11 @@ agent's own decisions ("online", ``ovgjax.nav.ovgnav``).
     MDT = distance (m, Euclidean in the start frame) from n_k to the oracle
           top-1 candidate.
 
+The reference code's definitions, where they differ, are kept beside them:
+ESA per graph (the mean over its directed edges, a tie of either difference
+counted wrong), then averaged over graphs; MDT between the highest-scored
+and the truly best of *all* scored nodes, visited ones included.
+
 The rules use no feature of the nodes' views, only the graph's bookkeeping;
 ties are broken at random:
 
@@ -35,7 +40,9 @@ class Ranking(NamedTuple):
     """One graph's ranking metrics (float32[] each; has_candidate bool[]).
 
     nrs and mdt_m are 0 without a candidate; esa_correct / esa_pairs count
-    the adjacent pairs.
+    the adjacent pairs. In the reference code's definitions: esa_ref the
+    graph's own ESA (0 where ``edge_pairs``, its directed edges, is 0) and
+    mdt_ref_m over all scored nodes.
     """
 
     nrs: jax.Array
@@ -43,6 +50,9 @@ class Ranking(NamedTuple):
     has_candidate: jax.Array
     esa_correct: jax.Array
     esa_pairs: jax.Array
+    esa_ref: jax.Array
+    edge_pairs: jax.Array
+    mdt_ref_m: jax.Array
 
 
 def ranking(
@@ -67,12 +77,19 @@ def ranking(
     counted = real & (dv != 0)
     correct = counted & (jnp.sign(dv) == jnp.sign(ds))
     has = n_c > 0
+    pairs = real.sum().astype(jnp.float32)
+    esa_ref = jnp.sum(real & (dv * ds > 0)) / jnp.maximum(pairs, 1.0)
+    top_score = jnp.argmax(jnp.where(scored, score, -jnp.inf))
+    top_v = jnp.argmax(jnp.where(scored, v, -jnp.inf))
     return Ranking(
         jnp.where(has, nrs, 0.0),
         jnp.where(has, mdt, 0.0),
         has,
         correct.sum().astype(jnp.float32),
         counted.sum().astype(jnp.float32),
+        esa_ref.astype(jnp.float32),
+        pairs,
+        jnp.where(scored.any(), jnp.linalg.norm(pos[top_score] - pos[top_v]), 0.0),
     )
 
 

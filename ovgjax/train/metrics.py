@@ -19,14 +19,18 @@ from ovgjax.ovg import ranking as rk
 
 
 class OVGNetMetrics(NamedTuple):
-    """Per snapshot: nrs, mdt_m float32[B]; has_candidate bool[B]; and the ESA
-    counts correct, pairs float32[B]."""
+    """Per snapshot: nrs, mdt_m float32[B]; has_candidate bool[B]; the ESA
+    counts correct, pairs float32[B]; and the reference code's definitions
+    (``ovgjax.ovg.ranking``): esa_ref, edge_pairs, mdt_ref_m float32[B]."""
 
     nrs: jnp.ndarray
     mdt_m: jnp.ndarray
     has_candidate: jnp.ndarray
     esa_correct: jnp.ndarray
     esa_pairs: jnp.ndarray
+    esa_ref: jnp.ndarray
+    edge_pairs: jnp.ndarray
+    mdt_ref_m: jnp.ndarray
 
 
 def _scored(batch: GraphBatch, known: jnp.ndarray | None) -> jnp.ndarray:
@@ -56,13 +60,19 @@ def rule_metrics(snap: Snapshots, key: jnp.ndarray, keep_unlabelled: bool = Fals
 
 
 def summarise(m: OVGNetMetrics) -> dict[str, float]:
-    """Means over the snapshots that have candidates; ESA pooled over pairs."""
+    """Means over the snapshots that have candidates; ESA pooled over pairs.
+    In the reference code's definitions: ``esa_ref`` the mean of each
+    snapshot's own ESA over the snapshots with an edge, ``mdt_ref_m`` over
+    all scored nodes."""
     has = m.has_candidate
     k = jnp.maximum(has.sum(), 1)
+    edged = (m.edge_pairs > 0) & has
     return {
         "nrs": float((m.nrs * has).sum() / k),
         "mdt_m": float((m.mdt_m * has).sum() / k),
         "esa": float(m.esa_correct.sum() / jnp.maximum(m.esa_pairs.sum(), 1)),
+        "esa_ref": float((m.esa_ref * edged).sum() / jnp.maximum(edged.sum(), 1)),
+        "mdt_ref_m": float((m.mdt_ref_m * has).sum() / k),
         "snapshots": int(has.sum()),
     }
 
