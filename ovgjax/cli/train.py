@@ -58,7 +58,7 @@ def train(argv: list[str]) -> dict:
     parser = argparse.ArgumentParser(
         prog="ovgjax train",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0].strip("`"),
+        description=__doc__.split("\n")[0].replace("``", ""),
     )
     parser.add_argument("--data", default="results/ovgs/tiny", help="folder with train/ and val/ stores")
     parser.add_argument(
