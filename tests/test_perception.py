@@ -18,16 +18,17 @@ from ovgjax.perception import (
     commonsense_score,
     confirm,
     detect_goal,
+    forget,
     goal_tables,
     import_files,
     make_semantic_encoder,
+    no_sightings,
     node_features,
     object_value_labels,
     parse_line,
     text_table,
     vocabulary,
 )
-from ovgjax.perception.features import forget, no_sightings
 from ovgjax.perception.minilm import embed
 from ovgjax.scene import PRESETS, prepare_house
 from ovgjax.scene.arrays import scene_arrays

@@ -206,7 +206,8 @@ def evaluate_command(argv: list[str]) -> dict:
 
     def write_report(final: bool = True) -> dict:
         # Written after every batch, so a run cut short keeps what it measured.
-        report = markdown_report(summaries, tuple(settings))
+        pairs = paired_comparisons(summaries)  # once for the report and the JSON (bootstraps are not free)
+        report = markdown_report(summaries, tuple(settings), pairs)
         so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
         header = (
             f"{args.episodes or f'{args.preset} {args.split}'}: {len(episodes)} episodes, max {max_steps} steps, "
@@ -230,7 +231,7 @@ def evaluate_command(argv: list[str]) -> dict:
             "settings": settings,
             "agents": agents,
             "summaries": summaries,
-            "paired": paired_comparisons(summaries),
+            "paired": pairs,
             "timings": timings,
             "incomplete": so_far,
             "detector": dataclasses.asdict(args.detector_spec),

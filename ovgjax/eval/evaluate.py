@@ -378,17 +378,22 @@ def _points(v: float) -> str:
     return f"{100 * v:+.1f}"
 
 
-def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...] = ("clean",)) -> str:
+def paper_tables(
+    summaries: dict[str, dict[str, Any]], settings: tuple[str, ...] = ("clean",), pairs: dict | None = None
+) -> str:
     """Tables I-III of the paper, ours beside its published MP3D numbers
     (``config.PAPER_RESULTS``), each with the gain over random subgoals on the
     same episodes (paired, ± the 95% half-width): the comparison that carries
-    over between their houses and ours. Empty where none of their agents ran."""
+    over between their houses and ours. Empty where none of their agents ran.
+    ``pairs``: :func:`paired_comparisons` where already computed (a reference
+    missing from it is computed here)."""
     text = []
+    pairs = pairs or {}
     paired = {st: {} for st in settings}
     for st in settings:
         ref = _key(summaries, "random", st, settings)
         if ref is not None:
-            paired[st] = paired_differences(summaries, ref)
+            paired[st] = pairs[ref] if ref in pairs else paired_differences(summaries, ref)
     # Table I: OVG-Nav clean and noisy.
     rows = []
     papers = {"clean": PAPER_RESULTS.ovgnav_clean, "noisy": PAPER_RESULTS.ovgnav_noisy}
@@ -417,8 +422,18 @@ def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...]
             "Table I (OVG-Nav; the paper: MP3D val). SR / SPL in %; gain = SR minus random subgoals' on the same "
             "episodes (the paper: from its Table III, clean only):\n\n"
             + markdown_table(
-                ["setting", "episodes", "SR", "SPL", "DTS m", "paper SR", "paper SPL", "paper DTS m", "SR gain"]
-                + ["paper"],
+                [
+                    "setting",
+                    "episodes",
+                    "SR",
+                    "SPL",
+                    "DTS m",
+                    "paper SR",
+                    "paper SPL",
+                    "paper DTS m",
+                    "SR gain",
+                    "paper",
+                ],
                 rows,
             )
         )
@@ -455,8 +470,17 @@ def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...]
             "code computes them: ESA per graph with ties wrong, MDT over all nodes), beside the best "
             "feature-free rule on the same decisions; the paper's offline, on its validation graphs:\n\n"
             + markdown_table(
-                ["OVGNet", "decisions", "NRS", "ESA", "MDT m", "ESA / MDT m (reference code's)", "best rule NRS"]
-                + ["paper NRS", "paper ESA"],
+                [
+                    "OVGNet",
+                    "decisions",
+                    "NRS",
+                    "ESA",
+                    "MDT m",
+                    "ESA / MDT m (reference code's)",
+                    "best rule NRS",
+                    "paper NRS",
+                    "paper ESA",
+                ],
                 rows,
             )
         )
@@ -486,18 +510,33 @@ def paper_tables(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...]
             "Table III (ablation, clean). SR / SPL in %; gains over random subgoals on the same episodes "
             "(paired), the paper's beside:\n\n"
             + markdown_table(
-                ["value function", "episodes", "SR", "SPL", "paper SR", "paper SPL", "SR gain", "SPL gain"] + ["paper"],
+                [
+                    "value function",
+                    "episodes",
+                    "SR",
+                    "SPL",
+                    "paper SR",
+                    "paper SPL",
+                    "SR gain",
+                    "SPL gain",
+                    "paper",
+                ],
                 rows,
             )
         )
     return "".join(t + "\n\n" for t in text) + ("All agents:\n\n" if text else "")
 
 
-def markdown_report(summaries: dict[str, dict[str, Any]], settings: tuple[str, ...] = ("clean",)) -> str:
+def markdown_report(
+    summaries: dict[str, dict[str, Any]], settings: tuple[str, ...] = ("clean",), pairs: dict | None = None
+) -> str:
     """Tables of several agents: the paper-shaped Tables I-III (where their
     agents ran), overall, paired differences against the first agent, by
     distance and by category, online ranking, failure causes. ``settings``:
-    the settings run (with two, the names carry them: ``"ovgnav (noisy)"``)."""
+    the settings run (with two, the names carry them: ``"ovgnav (noisy)"``);
+    ``pairs``: :func:`paired_comparisons` of ``summaries`` where the caller
+    has it (computed here otherwise)."""
+    pairs = paired_comparisons(summaries) if pairs is None else pairs
     rows = [
         [
             name,
@@ -508,7 +547,7 @@ def markdown_report(summaries: dict[str, dict[str, Any]], settings: tuple[str, .
         ]
         for name, s in summaries.items()
     ]
-    text = paper_tables(summaries, settings)
+    text = paper_tables(summaries, settings, pairs)
     text += markdown_table(["agent", "episodes", "SR %", "SPL %", "DTS m"], rows)
     seeds = [
         [
@@ -527,7 +566,7 @@ def markdown_report(summaries: dict[str, dict[str, Any]], settings: tuple[str, .
             "with model e mod k):\n\n"
         )
         text += markdown_table(["agent", "models", "SR % per model", "SR spread (sd) %", "SPL % per model"], seeds)
-    for ref, paired in paired_comparisons(summaries).items():
+    for ref, paired in pairs.items():
         prows = [
             [
                 name,

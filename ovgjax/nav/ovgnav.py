@@ -166,8 +166,8 @@ def detect_panorama(
     of a view's image.
     """
     min_px = max(3, round(spec.min_area_px / front_pixels * pano_camera.width * pano_camera.height))
-    kw = dict(max_range_m=spec.max_range_m, miss_rate=spec.miss_rate, false_positive_rate=spec.false_positive_rate)
-    dets = jax.vmap(lambda v, k: detect_goal(v, goal, pano_camera, k, min_area_px=min_px, **kw))(
+    kw = {**spec.frame_kw(), "min_area_px": min_px}
+    dets = jax.vmap(lambda v, k: detect_goal(v, goal, pano_camera, k, **kw))(
         pano, jax.random.split(key, pano.depth.shape[0])
     )
     best = jnp.argmax(jnp.where(dets.found, dets.area, -1))
