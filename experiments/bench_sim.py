@@ -7,9 +7,13 @@ step alone; step + front RGB-D (with segmentation); step + front RGB-D + the
 default. Memory is XLA's compiled-program figure (arguments + outputs +
 temporaries) and, on a GPU, the device's peak bytes in use.
 
-Also the raw ray-box intersection rate of the front camera, as a number to
-beat: tests/s and FLOP/s (``FLOPS_PER_RAY_BOX`` operations a test) against
-the card's FP32 peak.
+The sensors run the culled kernel (each image column tests its
+``render_candidates`` nearest boxes); ``--reference-render`` also times the
+full workload with every ray tested against every box, the kernel it
+replaced (same images). Then the front camera's ray casting alone with both
+kernels: rays/s, ray-box tests/s and FLOP/s (``FLOPS_PER_RAY_BOX`` a test,
+``FLOPS_PER_COLUMN_BOX`` a column's footprint test) against the card's FP32
+peak, the share of views that fell back to the reference, and the speed-up.
 
     python experiments/bench_sim.py [--batches 1,16,64] [--scenes houses.npz]
 
@@ -33,7 +37,17 @@ from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
 from ovgjax.cli.checks import int_list, positive_float, positive_int
 from ovgjax.files import write_npz
 from ovgjax.scene.arrays import SceneArrays
-from ovgjax.sim import FLOPS_PER_RAY_BOX, SimConfig, SimParams, camera_rays, cast_rays, load_scene, make_sim
+from ovgjax.sim import (
+    FLOPS_PER_COLUMN_BOX,
+    FLOPS_PER_RAY_BOX,
+    SimConfig,
+    SimParams,
+    camera_rays,
+    cast_rays,
+    cast_view,
+    load_scene,
+    make_sim,
+)
 
 # FP32 (non-tensor) peak of the cards this project is measured on, FLOP/s.
 FP32_PEAK = {"H100": 66.9e12, "H200": 66.9e12}
@@ -156,35 +170,67 @@ def bench_batch(
     return out
 
 
-def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -> dict:
+def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -> list[dict]:
+    """The front camera's ray casting alone, both kernels: every ray against
+    every box (``cast_rays``, the reference) and each column's candidates
+    (``cast_view``, what the simulator runs when ``render_candidates`` > 0)."""
     cfg = sim.config
     idx = [i % len(loaded) for i in range(batch)]
     render = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i].render for i in idx])
     poses = jnp.asarray(_start_poses(scenes, batch))
     dirs_cam, _ = camera_rays(cfg.camera)
+    cam = cfg.camera
+    k = cfg.render_candidates or 16
+    peak = _card_peak()
 
-    def one(scene, pose):
+    def rays(pose):
         c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
         rot = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        origin = jnp.array([pose[0], pose[1], cfg.camera.mount_height_m])
-        return cast_rays(scene, origin, jnp.asarray(dirs_cam) @ rot.T, cfg.render_chunk)
+        origin = jnp.array([pose[0], pose[1], cam.mount_height_m])
+        return origin, jnp.asarray(dirs_cam) @ rot.T
 
-    fn = jax.jit(jax.vmap(one))
-    t = time_call(lambda: fn(render, poses), repeats, budget_s)
-    tests = batch * dirs_cam.shape[0] * cfg.max_boxes
-    rate = tests / t["median_s"]
-    peak = _card_peak()
-    return {
-        "batch": batch,
-        "rays_per_env": int(dirs_cam.shape[0]),
-        "boxes": cfg.max_boxes,
-        "tests_per_s": rate,
-        "flops_per_test": FLOPS_PER_RAY_BOX,
-        "flop_per_s": rate * FLOPS_PER_RAY_BOX,
-        "fp32_peak_flop_per_s": peak,
-        "fraction_of_peak": None if peak is None else rate * FLOPS_PER_RAY_BOX / peak,
-        "time": t,
-    }
+    def every_box(scene, pose):
+        origin, dirs = rays(pose)
+        t, box = cast_rays(scene, origin, dirs, cfg.render_chunk)
+        return t, box, jnp.array(False)
+
+    def culled(scene, pose):
+        origin, dirs = rays(pose)
+        return cast_view(scene, origin, dirs.reshape(cam.height, cam.width, 3), k, cfg.render_chunk)
+
+    n_rays = batch * dirs_cam.shape[0]
+    kernels = [
+        ("every box", every_box, n_rays * cfg.max_boxes, n_rays * cfg.max_boxes * FLOPS_PER_RAY_BOX),
+        (
+            f"{k} per column",
+            culled,
+            n_rays * k,
+            n_rays * k * FLOPS_PER_RAY_BOX + batch * cam.width * cfg.max_boxes * FLOPS_PER_COLUMN_BOX,
+        ),
+    ]
+    out = []
+    for name, one, tests, flops in kernels:
+        fn = jax.jit(jax.vmap(one))
+        t = time_call(lambda fn=fn: fn(render, poses), repeats, budget_s)
+        _, _, fell_back = fn(render, poses)
+        sec = t["median_s"]
+        out.append(
+            {
+                "kernel": name,
+                "batch": batch,
+                "rays_per_env": int(dirs_cam.shape[0]),
+                "boxes": cfg.max_boxes,
+                "rays_per_s": n_rays / sec,
+                "tests_per_s": tests / sec,
+                "flop_per_s": flops / sec,
+                "fp32_peak_flop_per_s": peak,
+                "fraction_of_peak": None if peak is None else flops / sec / peak,
+                "fallback_views": float(np.mean(np.asarray(fell_back))),
+                "time": t,
+            }
+        )
+    out[1]["speedup"] = out[0]["time"]["median_s"] / out[1]["time"]["median_s"]
+    return out
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -211,6 +257,12 @@ def main(argv: list[str] | None = None) -> dict:
         default="100,50",
         help="IT,LS: also time the physics step with this solver (MuJoCo's default); 'none' skips",
     )
+    parser.add_argument(
+        "--reference-render",
+        choices=("on", "off"),
+        default="on",
+        help="also time step+front+pano with every ray tested against every box",
+    )
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
@@ -235,6 +287,7 @@ def main(argv: list[str] | None = None) -> dict:
         )
         ref_label = f" [solver {it}/{ls}]"
     sim = make_sim(cfg)
+    brute = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference_render == "on" else None
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
     for b in batches:
@@ -242,9 +295,16 @@ def main(argv: list[str] | None = None) -> dict:
         results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s, modes)
         if ref_sim is not None:
             results += bench_batch(ref_sim, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step",), ref_label)
+        if brute is not None and "step+front+pano" in modes:
+            results += bench_batch(
+                brute, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step+front+pano",), " [every box]"
+            )
         # Written after every batch, so a run stopped at a time limit keeps what it measured.
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
-    rays = bench_rays(sim, loaded, scenes, batches[-1], args.repeats, args.budget_s)
+    rays = []
+    for b in batches:
+        rays += bench_rays(sim, loaded, scenes, b, args.repeats, args.budget_s)
+        write_json(args.out, {"benchmark": "sim", "partial": True, "results": results, "rays": rays})
     rows = []
     for r in results:
         mib = "-" if r["program_bytes"] is None else r["program_bytes"] / 2**20
@@ -264,15 +324,20 @@ def main(argv: list[str] | None = None) -> dict:
     table = markdown_table(
         ["workload", "batch", "env-steps/s", "ms per batched step", "program MiB", "device peak MiB"], rows
     )
-    ray_row = [
+    ray_rows = [
         [
-            rays["batch"],
-            rays["rays_per_env"],
-            rays["boxes"],
-            rays["tests_per_s"],
-            rays["flop_per_s"] / 1e12,
-            "-" if rays["fp32_peak_flop_per_s"] is None else f"{rays['fraction_of_peak']:.1%}",
+            r["kernel"],
+            r["batch"],
+            r["rays_per_env"],
+            r["boxes"],
+            r["rays_per_s"],
+            r["tests_per_s"],
+            r["flop_per_s"] / 1e12,
+            "-" if r["fp32_peak_flop_per_s"] is None else f"{r['fraction_of_peak']:.1%}",
+            f"{r['fallback_views']:.1%}",
+            f"{r['speedup']:.2f}x" if "speedup" in r else "1x",
         ]
+        for r in rays
     ]
     own = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}"
     rate = {(r["mode"], r["batch"]): r["env_steps_per_s"] for r in results if "error" not in r}
@@ -281,7 +346,21 @@ def main(argv: list[str] | None = None) -> dict:
         for b in batches
         if ref_sim is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()
     ]
-    ray_table = markdown_table(["batch", "rays/env", "boxes", "ray-box tests/s", "TFLOP/s", "of FP32 peak"], ray_row)
+    ray_table = markdown_table(
+        [
+            "kernel",
+            "batch",
+            "rays/env",
+            "boxes",
+            "rays/s",
+            "ray-box tests/s",
+            "TFLOP/s",
+            "of FP32 peak",
+            "views fallen back",
+            "speed-up",
+        ],
+        ray_rows,
+    )
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
@@ -290,9 +369,13 @@ def main(argv: list[str] | None = None) -> dict:
         f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps"
     )
     print(table)
+    for b in batches:
+        pair = ("step+front+pano", b), ("step+front+pano [every box]", b)
+        if set(pair) <= rate.keys():
+            print(f"sensors' culled ray casting against every box: {rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}")
     for sp in speedups:
         print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
-    print("\nraw ray-box intersection rate (front camera):")
+    print("\nray casting alone, front camera (both kernels give the same image):")
     print(ray_table)
     payload = {
         "benchmark": "sim",

@@ -189,6 +189,41 @@ def test_panorama_view_k_looks_at_heading_30k(sim, offset_deg):
     assert seen == [k_expected]
 
 
+def test_culled_ray_casting_equals_every_box_on_tiny_houses():
+    """Each column's candidate boxes give the brute-force image bit for bit:
+    depth, class, instance, material and RGB, on real houses; with too few
+    candidates the views fall back to the brute-force kernel and still agree."""
+    from ovgjax.scene import PRESETS, generate_house, house_seeds, rasterise, scene_arrays
+    from ovgjax.sim.render import View, _rotation_z, camera_rays, cast_view, render_scene, render_view
+
+    preset = PRESETS["tiny"]
+    cam = CameraSpec(width=48, height=36)
+    scenes, poses = [], []
+    for seed in house_seeds(preset, "val")[:3]:
+        house = generate_house(seed, preset.house)
+        grids = rasterise(house)
+        cells = np.argwhere(grids.navigable)
+        rng = np.random.default_rng(seed)
+        for c in rng.choice(len(cells), 6, replace=False):
+            scenes.append(render_scene(scene_arrays(house, 96)))
+            poses.append([*grids.transform.cell_to_world(cells[c]), rng.uniform(-math.pi, math.pi)])
+    scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
+    poses = jnp.asarray(poses, jnp.float32)
+    views = {k: jax.jit(jax.vmap(lambda sc, p, k=k: render_view(sc, p, cam, 32, k)))(scene, poses) for k in (0, 16, 3)}
+    for k in (16, 3):
+        for name in View._fields:
+            got, want = np.asarray(getattr(views[k], name)), np.asarray(getattr(views[0], name))
+            np.testing.assert_array_equal(got, want, name)
+    dirs_cam, _ = camera_rays(cam)
+
+    def fell_back(sc, p, k):
+        dirs = (jnp.asarray(dirs_cam) @ _rotation_z(p[2]).T).reshape(cam.height, cam.width, 3)
+        return cast_view(sc, jnp.array([p[0], p[1], cam.mount_height_m]), dirs, k)[2]
+
+    back = {k: np.asarray(jax.jit(jax.vmap(lambda sc, p, k=k: fell_back(sc, p, k)))(scene, poses)) for k in (16, 3)}
+    assert back[3].any() and not back[16].all()  # both paths ran
+
+
 def test_batched_equals_single(sim):
     s, reset, step, observe = sim
     extra = [

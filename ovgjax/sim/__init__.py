@@ -15,12 +15,14 @@ from ovgjax.sim.env import (
     start_poses,
 )
 from ovgjax.sim.render import (
+    FLOPS_PER_COLUMN_BOX,
     FLOPS_PER_RAY_BOX,
     CameraSpec,
     RenderScene,
     View,
     camera_rays,
     cast_rays,
+    cast_view,
     panorama_headings,
     panorama_view_spec,
     render_panorama,
@@ -30,6 +32,7 @@ from ovgjax.sim.render import (
 from ovgjax.sim.world import PhysicsBoxes, PhysicsConfig, make_template, physics_boxes
 
 __all__ = [
+    "FLOPS_PER_COLUMN_BOX",
     "FLOPS_PER_RAY_BOX",
     "CameraSpec",
     "EnvScene",
@@ -45,6 +48,7 @@ __all__ = [
     "View",
     "camera_rays",
     "cast_rays",
+    "cast_view",
     "load_scene",
     "load_scenes",
     "make_sim",

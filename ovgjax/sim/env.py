@@ -57,13 +57,17 @@ class SimConfig:
     Attributes:
       physics: physics model and sub-stepping; camera: the front RGB-D camera;
       panorama_view: one of the 12 panorama views; render_chunk: boxes per
-      ray-casting scan step; max_boxes: padding of the scene arrays.
+      ray-casting scan step; render_candidates: boxes each image column
+      tests (``ovgjax.sim.render.cast_view``), 0 to test every box (the
+      brute-force reference, same images); max_boxes: padding of the scene
+      arrays.
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     camera: CameraSpec = field(default_factory=CameraSpec)
     panorama_view: CameraSpec = field(default_factory=panorama_view_spec)
     render_chunk: int = 64
+    render_candidates: int = 16
     max_boxes: int = DEFAULT_MAX_BOXES
 
 
@@ -228,14 +232,15 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
 
     def observe_front(state: SimState, key: jax.Array) -> View:
         """Render the front RGB-D camera (depth noise from ``key``)."""
-        front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk)
+        front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk, cfg.render_candidates)
         return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise, cfg.camera))
 
     def observe(state: SimState, key: jax.Array) -> Observation:
         """Render the front camera and the panorama at the current pose."""
         k_front, k_pano = jax.random.split(key)
         front = observe_front(state, k_front)
-        pano = render_panorama(state.scene.render, state.pose[:2], state.pose[2], cfg.panorama_view, cfg.render_chunk)
+        scene, view = state.scene.render, cfg.panorama_view
+        pano = render_panorama(scene, state.pose[:2], state.pose[2], view, cfg.render_chunk, cfg.render_candidates)
         keys = jax.random.split(k_pano, pano.depth.shape[0])
         pano_depth = jax.vmap(_noisy_depth, in_axes=(0, 0, None, None))(
             keys, pano.depth, state.params.depth_noise, cfg.panorama_view

@@ -34,6 +34,10 @@ from ovgjax.scene.vocab import vocab
 # rotated direction, 3 div, 6 sub + 6 mul for the slabs, 9 min/max for the
 # interval, 2 compares): the figure ``ovgjax bench sim`` divides by.
 FLOPS_PER_RAY_BOX = 41
+# The same for one column-footprint test in ``column_candidates`` (4 mul + 2
+# add for the rotated direction, 4 sub + 4 div for the slabs, 4 min/max and
+# 2 more for the interval, 3 compares).
+FLOPS_PER_COLUMN_BOX = 23
 
 _PATTERNS = ("noise", "planks", "tiles", "checker", "stripes", "bricks", "veins")
 
@@ -151,41 +155,156 @@ def _slab(o, d, centre, half, cos_yaw, sin_yaw):
     return t_near, t_far, jnp.argmax(near, -1), lo_d
 
 
-def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array, chunk: int = 64) -> tuple[jax.Array, jax.Array]:
-    """Nearest box hit of each ray.
-
-    Args:
-      scene: one house; origin: float32[3] world ray origin; dirs: float32[R, 3]
-        world unit directions; chunk: static boxes per scan step.
-
-    Returns:
-      (t float32[R] distance to the hit, +inf for none; box int32[R], -1 none).
-    """
+def _box_chunks(scene: RenderScene, chunk: int):
+    """The house's boxes padded to a multiple of ``chunk`` and split into
+    chunks: (centre, half, cos yaw, sin yaw, valid, index), each [n/chunk, chunk, ...]."""
     n = scene.centre.shape[0]
     pad = (-n) % chunk
     cy, sy = jnp.cos(scene.yaw), jnp.sin(scene.yaw)
     fields = [scene.centre, scene.half, cy, sy, scene.valid]
     if pad:
         fields = [jnp.concatenate([f, jnp.zeros((pad, *f.shape[1:]), f.dtype)]) for f in fields]
-    chunks = [f.reshape(-1, chunk, *f.shape[1:]) for f in fields]
-    ids = jnp.arange(n + pad, dtype=jnp.int32).reshape(-1, chunk)
+    ids = jnp.arange(n + pad, dtype=jnp.int32)
+    return tuple(f.reshape(-1, chunk, *f.shape[1:]) for f in (*fields, ids))
 
-    def body(carry, xs):
-        best_t, best_i = carry
-        centre, half, c, s, valid, idx = xs
-        t_near, t_far, _, _ = _slab(origin[None, None], dirs[:, None], centre[None], half[None], c[None], s[None])
-        hit = valid[None] & (t_far >= t_near) & (t_near > 1e-4)
-        t = jnp.where(hit, t_near, jnp.inf)
-        # Two reductions rather than argmin + gather: each fuses with the slab
-        # test, so no [rays, chunk] array has to be written to memory.
-        t_min = jnp.min(t, axis=1)
-        k = jnp.argmin(t, axis=1)
-        better = t_min < best_t
-        return (jnp.where(better, t_min, best_t), jnp.where(better, idx[k], best_i)), None
 
-    init = (jnp.full(dirs.shape[0], jnp.inf, jnp.float32), jnp.full(dirs.shape[0], -1, jnp.int32))
-    (t, box), _ = jax.lax.scan(body, init, (*chunks, ids))
-    return t, box
+def _nearest_in_chunk(origin, dirs, best, xs):
+    """Fold one chunk of boxes into the nearest hit so far (t float32[R], box int32[R])."""
+    best_t, best_i = best
+    centre, half, c, s, valid, idx = xs
+    t_near, t_far, _, _ = _slab(origin[None, None], dirs[:, None], centre[None], half[None], c[None], s[None])
+    hit = valid[None] & (t_far >= t_near) & (t_near > 1e-4)
+    t = jnp.where(hit, t_near, jnp.inf)
+    # Two reductions rather than argmin + gather: each fuses with the slab
+    # test, so no [rays, chunk] array has to be written to memory.
+    t_min = jnp.min(t, axis=1)
+    k = jnp.argmin(t, axis=1)
+    better = t_min < best_t
+    return jnp.where(better, t_min, best_t), jnp.where(better, idx[k], best_i)
+
+
+def _no_hits(rays: int) -> tuple[jax.Array, jax.Array]:
+    return jnp.full(rays, jnp.inf, jnp.float32), jnp.full(rays, -1, jnp.int32)
+
+
+def cast_rays(scene: RenderScene, origin: jax.Array, dirs: jax.Array, chunk: int = 64) -> tuple[jax.Array, jax.Array]:
+    """Nearest box hit of each ray, every ray tested against every box: the
+    reference kernel (``cast_view`` is the culled one).
+
+    Args:
+      scene: one house; origin: float32[3] world ray origin; dirs: float32[R, 3]
+        world unit directions; chunk: static boxes per scan step.
+
+    Returns:
+      (t float32[R] distance to the hit, +inf for none; box int32[R], -1 none;
+      of boxes hit at the same distance, the lowest index).
+    """
+    best, _ = jax.lax.scan(
+        lambda b, xs: (_nearest_in_chunk(origin, dirs, b, xs), None), _no_hits(dirs.shape[0]), _box_chunks(scene, chunk)
+    )
+    return best
+
+
+# Footprints are widened by this much (m) when choosing a column's candidate
+# boxes, so rounding can only add candidates, never drop one, and a box left
+# out lies strictly beyond the certified distance.
+_COLUMN_MARGIN_M = 1e-3
+
+
+def column_candidates(scene: RenderScene, origin_xy: jax.Array, col_dirs: jax.Array, k: int):
+    """The ``k`` boxes whose footprints each image column's vertical plane
+    meets first, nearest entry first.
+
+    Houses are 2.5-D (boxes turn only about z), and the rays of one pinhole
+    column share one horizontal direction, so a box can be hit by a pixel of
+    the column only if the column's 2-D ray crosses the box's footprint.
+
+    Args:
+      scene: one house; origin_xy: float32[2]; col_dirs: float32[W, 2] unit
+        horizontal directions of the columns; k: static candidates per column.
+
+    Returns:
+      (box int32[W, k], used bool[W, k] False where fewer than k boxes are
+      crossed, beyond float32[W] the horizontal entry distance of the nearest
+      box left out, +inf when none is).
+    """
+    cy, sy = jnp.cos(scene.yaw), jnp.sin(scene.yaw)
+    rel = origin_xy[None] - scene.centre[:, :2]
+    ox = cy * rel[:, 0] + sy * rel[:, 1]
+    oy = -sy * rel[:, 0] + cy * rel[:, 1]
+    dx = cy[None] * col_dirs[:, :1] + sy[None] * col_dirs[:, 1:]
+    dy = -sy[None] * col_dirs[:, :1] + cy[None] * col_dirs[:, 1:]
+    h = scene.half[:, :2] + _COLUMN_MARGIN_M
+
+    def slab(o, d, half):
+        safe = jnp.where(jnp.abs(d) < 1e-9, jnp.where(d < 0, -1e-9, 1e-9), d)
+        t1, t2 = (-half - o) / safe, (half - o) / safe
+        return jnp.minimum(t1, t2), jnp.maximum(t1, t2)
+
+    nx, fx = slab(ox[None], dx, h[None, :, 0])
+    ny, fy = slab(oy[None], dy, h[None, :, 1])
+    s_in, s_out = jnp.maximum(nx, ny), jnp.minimum(fx, fy)
+    crossed = scene.valid[None] & (s_out >= s_in) & (s_out > 0)
+    entry = jnp.where(crossed, jnp.maximum(s_in, 0.0), jnp.inf)
+    k1 = min(k + 1, entry.shape[1])
+    neg, box = jax.lax.top_k(-entry, k1)
+    beyond = -neg[:, k] if k1 > k else jnp.full(entry.shape[0], jnp.inf)
+    return box[:, :k], jnp.isfinite(neg[:, :k]), beyond
+
+
+def cast_view(
+    scene: RenderScene, origin: jax.Array, dirs: jax.Array, k: int, chunk: int = 64
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Nearest box hit of each pixel of one pinhole view, testing only each
+    column's ``k`` candidate boxes (``column_candidates``); equal to
+    ``cast_rays``.
+
+    A pixel's hit is certified when it lies nearer than the column's nearest
+    box left out. Where a view has a pixel that is not, the whole view falls
+    back to ``cast_rays`` (a loop that runs no iteration when every view of a
+    batch is certified), so the result is always the brute-force one.
+
+    Args:
+      scene: one house; origin: float32[3]; dirs: float32[H, W, 3] world unit
+        directions with a positive horizontal part; k: static candidates per
+        column; chunk: static boxes per step of the fallback.
+
+    Returns:
+      (t float32[H*W], box int32[H*W], fell_back bool[] the view needed the fallback).
+    """
+    hw = dirs.shape[0] * dirs.shape[1]
+    horiz = jnp.linalg.norm(dirs[..., :2], axis=-1)
+    col = dirs[0, :, :2] / horiz[0, :, None]
+    box, used, beyond = column_candidates(scene, origin[:2], col, k)
+    # Candidates in box order, so the first of equal distances is the lowest
+    # index, as the reference's scan keeps (unused slots sort last).
+    box = jnp.sort(jnp.where(used, box, jnp.iinfo(jnp.int32).max), axis=-1)
+    used = box < jnp.iinfo(jnp.int32).max
+    box = jnp.where(used, box, 0)
+    cy, sy = jnp.cos(scene.yaw[box]), jnp.sin(scene.yaw[box])
+    t_near, t_far, _, _ = _slab(
+        origin[None, None, None], dirs[:, :, None], scene.centre[box][None], scene.half[box][None], cy[None], sy[None]
+    )
+    hit = used[None] & (t_far >= t_near) & (t_near > 1e-4)
+    t = jnp.where(hit, t_near, jnp.inf)
+    t_min = jnp.min(t, axis=-1)
+    first = jnp.take_along_axis(jnp.broadcast_to(box[None], t.shape), jnp.argmin(t, axis=-1)[..., None], -1)[..., 0]
+    box_min = jnp.where(jnp.isfinite(t_min), first, -1)
+    certified = t_min * horiz <= beyond[None]
+    t_min, box_min, certified = t_min.reshape(hw), box_min.reshape(hw), certified.reshape(hw)
+    fell_back = ~jnp.all(certified)
+    flat = dirs.reshape(hw, 3)
+    chunks = _box_chunks(scene, chunk)
+
+    def more(c):
+        return fell_back & (c[0] < chunks[0].shape[0])
+
+    def step(c):
+        i, best = c
+        return i + 1, _nearest_in_chunk(origin, flat, best, tuple(x[i] for x in chunks))
+
+    _, (t_ref, box_ref) = jax.lax.while_loop(more, step, (jnp.int32(0), _no_hits(hw)))
+    return jnp.where(certified, t_min, t_ref), jnp.where(certified, box_min, box_ref), fell_back
 
 
 def _hash2(i, j):
@@ -243,20 +362,27 @@ def _rotation_z(heading):
     return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "chunk"))
-def render_view(scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSpec(), chunk: int = 64) -> View:
+@functools.partial(jax.jit, static_argnames=("spec", "chunk", "candidates"))
+def render_view(
+    scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSpec(), chunk: int = 64, candidates: int = 0
+) -> View:
     """Render one camera at ``pose``.
 
     Args:
       scene: one house; pose: float32[3] (x m, y m, heading rad) of the camera
         (mounted at ``spec.mount_height_m``); spec: static camera; chunk:
-        static boxes per scan step.
+        static boxes per scan step; candidates: static boxes tested per image
+        column (``cast_view``), 0 to test every box (``cast_rays``); both
+        give the same image.
     """
     dirs_cam, cos = camera_rays(spec)
     rot = _rotation_z(pose[2])
     dirs = jnp.asarray(dirs_cam) @ rot.T
     origin = jnp.array([pose[0], pose[1], spec.mount_height_m], jnp.float32)
-    t, box = cast_rays(scene, origin, dirs, chunk)
+    if candidates:
+        t, box, _ = cast_view(scene, origin, dirs.reshape(spec.height, spec.width, 3), candidates, chunk)
+    else:
+        t, box = cast_rays(scene, origin, dirs, chunk)
     rgb, _ = shade(scene, origin, dirs, t, box)
     depth = jnp.clip(t * jnp.asarray(cos), spec.min_depth_m, spec.max_depth_m)
     hw = (spec.height, spec.width)
@@ -278,9 +404,14 @@ def panorama_headings(offset_rad: jax.Array) -> jax.Array:
     return offset_rad + jnp.arange(PANORAMA.num_views, dtype=jnp.float32) * math.radians(PANORAMA.view_deg)
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "chunk"))
+@functools.partial(jax.jit, static_argnames=("spec", "chunk", "candidates"))
 def render_panorama(
-    scene: RenderScene, xy: jax.Array, offset_rad: jax.Array, spec: CameraSpec = panorama_view_spec(), chunk: int = 64
+    scene: RenderScene,
+    xy: jax.Array,
+    offset_rad: jax.Array,
+    spec: CameraSpec = panorama_view_spec(),
+    chunk: int = 64,
+    candidates: int = 0,
 ) -> View:
     """The 12-view panorama from ``xy``: view k looks at ``offset + 30 deg * k``.
 
@@ -289,4 +420,4 @@ def render_panorama(
       instance [12, h, w].
     """
     poses = jnp.concatenate([jnp.broadcast_to(xy, (PANORAMA.num_views, 2)), panorama_headings(offset_rad)[:, None]], -1)
-    return jax.vmap(lambda p: render_view(scene, p, spec, chunk))(poses)
+    return jax.vmap(lambda p: render_view(scene, p, spec, chunk, candidates))(poses)
