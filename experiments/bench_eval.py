@@ -9,12 +9,22 @@ weights: the cost does not depend on them, since every branch is computed
 every step. Batches 1 and 64 on a CPU and 256, 1024, 4096 on a GPU by
 default.
 
+The loop runs as ``ovgjax eval`` runs it: culled ray casting
+(``SimConfig.render_candidates``) and gated decisions (``--decide-share``:
+the panorama, the OVG update and OVGNet only for the environments deciding
+at a step). ``--reference on`` also times the configuration they replaced
+(every ray against every box, every stage for every environment every step)
+in the same run and prints the loop's speed-up. Every episode starts at
+step 0 with a decision, so a short gated run waits more than a long one
+does (the waits are reported).
+
     python experiments/bench_eval.py [--batches 1,64] [--scenes houses.npz]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -26,7 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.cli.checks import int_list, positive_float, positive_int
+from ovgjax.cli.checks import int_list, positive_float, positive_int, unit_interval  # noqa: E402
+from ovgjax.config import DECIDE_SHARE  # noqa: E402
 from ovgjax.geometry import world_to_start_frame  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
 from ovgjax.model import ovgnet  # noqa: E402
@@ -63,6 +74,18 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--layers", type=positive_int, default=10, help="OVGNet GCN layers")
     parser.add_argument("--width", type=positive_int, default=512, help="OVGNet GCN width")
     parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
+    parser.add_argument(
+        "--decide-share",
+        type=unit_interval,
+        default=DECIDE_SHARE,
+        help="decision slots as a share of the batch (0: every environment decides every step)",
+    )
+    parser.add_argument(
+        "--reference",
+        choices=("on", "off"),
+        default="on",
+        help="also time the loop with every ray against every box and ungated decisions",
+    )
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
@@ -86,6 +109,8 @@ def main(argv: list[str] | None = None) -> dict:
         cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav, pano_camera=cfg.panorama_view
     )
     sim = make_sim(cfg)
+    reference = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference == "on" else None
+    share = args.decide_share or None
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
     for b in batches:
@@ -97,17 +122,30 @@ def main(argv: list[str] | None = None) -> dict:
         params_sim = SimParams(jnp.zeros(b), jnp.zeros(b))
         row = {"batch": b, "steps": steps}
         try:
-            run = make_rollout(sim, policy, steps)
+            run = make_rollout(sim, policy, steps, decide_share=share)
             t_loop = time_call(
                 lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
             )
+            waits = int(run(env, starts, params_sim, inputs, jax.random.key(1)).waits.sum())
+            if reference is not None:
+                ref_run = make_rollout(reference, policy, steps)
+                t_ref = time_call(
+                    lambda: ref_run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
+                )
         except Exception as err:  # an out-of-memory batch is a result, not a crash
             if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
                 raise
             results.append({**row, "error": "out of memory"})
             continue
         row["loop"] = t_loop
-        row["env_steps_per_s"] = b * steps / t_loop["median_s"]
+        # Steps spent waiting for a decision slot are not env-steps.
+        row["env_steps_per_s"] = (b * steps - waits) / t_loop["median_s"]
+        row["waits"] = waits
+        row["wait_share"] = waits / (b * steps)
+        if reference is not None:
+            row["reference_loop"] = t_ref
+            row["reference_env_steps_per_s"] = b * steps / t_ref["median_s"]
+            row["speedup"] = row["env_steps_per_s"] / row["reference_env_steps_per_s"]
         print(f"  loop: {row['env_steps_per_s']:.1f} env-steps/s; timing the stages", file=sys.stderr, flush=True)
         # The stages compile six more programs: keep the loop's figure if the run is stopped meanwhile.
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results + [row]})
@@ -166,21 +204,27 @@ def main(argv: list[str] | None = None) -> dict:
     rows, srows = [], []
     for r in results:
         if "error" in r:
-            rows.append([r["batch"], r["error"], "-"])
+            rows.append([r["batch"], r["error"], "-", "-", "-", "-"])
             continue
-        rows.append([r["batch"], r["env_steps_per_s"], 1e3 * r["loop"]["median_s"] / r["steps"]])
+        ref = [r["reference_env_steps_per_s"], f"{r['speedup']:.2f}x"] if "speedup" in r else ["-", "-"]
+        rows.append(
+            [r["batch"], r["env_steps_per_s"], 1e3 * r["loop"]["median_s"] / r["steps"], f"{r['wait_share']:.1%}", *ref]
+        )
         total = sum(s["median_s"] for s in r["stages"].values())
         srows += [
             [r["batch"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"] for name, s in r["stages"].items()
         ]
-    table_loop = markdown_table(["batch", "env-steps/s", "ms per batched step"], rows)
+    table_loop = markdown_table(
+        ["batch", "env-steps/s", "ms per batched step", "steps waited", "reference env-steps/s", "speed-up"], rows
+    )
     table_stages = markdown_table(["batch", "stage", "ms per batched step", "share"], srows)
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
         f"{machine['backend']} ({', '.join(machine['devices'])}); camera {cfg.camera.width}x{cfg.camera.height}, "
         f"panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} boxes, "
-        f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}"
+        f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}; {cfg.render_candidates} boxes per image "
+        f"column, decision slots {args.decide_share:g} of the batch (reference: every box, every environment)"
     )
     print(table_loop)
     print("\nstages on their own:")

@@ -43,6 +43,11 @@ NUM_GOAL_CATEGORIES: int = len(GOAL_CATEGORIES)
 # Success regions (``ovgjax.scene.geodesic``): the cells near a goal instance
 # that see it (ObjectNav's view points), or every navigable cell near it.
 SUCCESS_RULES: tuple[str, ...] = ("view-points", "distance")
+# Decision slots of a gated rollout (``ovgjax.rollout.make_rollout``), as a
+# share of the batch: the panorama, the OVG update and the values run for at
+# most this many environments a step. Not the paper's: a throughput setting
+# (docs/design.md gives the waits it causes).
+DECIDE_SHARE: float = 0.25
 
 
 @dataclass(frozen=True)

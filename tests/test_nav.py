@@ -130,8 +130,9 @@ def tiny_nav():
     )
     # Traced as a recording keeps it, so the recording test needs no compile of its own.
     run = make_rollout(make_sim(cfg), policy, max_steps=300, trace=nav_trace)
-    out = run(scenes, starts, SimParams(jnp.zeros(len(both)), jnp.zeros(len(both))), inputs, jax.random.key(0))
-    return episodes, houses, fields, t, out
+    clean = SimParams(jnp.zeros(len(both)), jnp.zeros(len(both)))
+    out = run(scenes, starts, clean, inputs, jax.random.key(0))
+    return episodes, houses, fields, t, out, (make_sim(cfg), policy, scenes, starts, clean, inputs)
 
 
 def _scores(episodes, fields, t, out, sl):
@@ -147,7 +148,7 @@ def _scores(episodes, fields, t, out, sl):
 
 
 def test_oracle_value_agent_succeeds_on_nearly_all_and_random_scores_below(tiny_nav):
-    episodes, _, fields, t, out = tiny_nav
+    episodes, _, fields, t, out, _ = tiny_nav
     n = len(episodes)
     oracle = _scores(episodes, fields, t, out, slice(0, n))
     rand = _scores(episodes, fields, t, out, slice(n, 2 * n))
@@ -161,7 +162,7 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
     from ovgjax.eval.evaluate import online_summary
     from ovgjax.ovg.ranking import RULES
 
-    episodes, _, _, _, out = tiny_nav
+    episodes, _, _, _, out, _ = tiny_nav
     n = len(episodes)
     online = np.asarray(out.policy_state.online)
     oracle, rand = online_summary(online[:n]), online_summary(online[n:])
@@ -175,8 +176,31 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
     assert np.all(np.asarray(out.policy_state.changes) <= np.asarray(out.policy_state.decisions))
 
 
+def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):
+    """With a slot for every environment, the rollout that renders the
+    panorama and runs the OVG update and the values only where a decision is
+    due takes the same actions, grows the same OVGs and scores the same
+    decisions as the one that runs them everywhere. It is another XLA
+    program, so floats agree to rounding (measured: 1-2 ulp in node
+    positions and edge lengths), not to the bit."""
+    _, _, _, _, out, (sim, policy, scenes, starts, clean, inputs) = tiny_nav
+    gated = make_rollout(sim, policy, max_steps=300, decide_share=1.0)(scenes, starts, clean, inputs, jax.random.key(0))
+    assert np.asarray(gated.waits).sum() == 0
+    for name in ("actions", "stopped", "stop_step"):
+        np.testing.assert_array_equal(np.asarray(getattr(gated, name)), np.asarray(getattr(out, name)), name)
+    np.testing.assert_allclose(np.asarray(gated.poses), np.asarray(out.poses), atol=1e-5)
+    flat = jax.tree_util.tree_flatten_with_path(out.policy_state)[0]
+    for (path, want), got in zip(flat, jax.tree_util.tree_leaves(gated.policy_state)):
+        want, got = np.asarray(want), np.asarray(got)
+        if np.issubdtype(want.dtype, np.floating):
+            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5, err_msg=jax.tree_util.keystr(path))
+        else:
+            np.testing.assert_array_equal(got, want, jax.tree_util.keystr(path))
+    assert np.asarray(out.policy_state.decisions).sum() > 2 * len(np.asarray(out.stopped))
+
+
 def test_last_mile_stops_within_1m_of_a_visible_goal(tiny_nav):
-    episodes, _, fields, t, out = tiny_nav
+    episodes, _, fields, t, out, _ = tiny_nav
     n = len(episodes)
     seen_at_start = np.asarray(out.policy_state.decisions)[:n] == 1
     stopped = np.asarray(out.stopped)[:n]
@@ -202,7 +226,7 @@ def test_recording_and_picture_show_the_episode_with_the_papers_node_colours(tin
 
     from ovgjax.viz.ovg import COLOURS_BGR
 
-    episodes, houses, _, _, out = tiny_nav
+    episodes, houses, _, _, out, _ = tiny_nav
     i = 0  # the oracle-value agent on the longest episode
     res = {**keep_recording(out), "stop_step": np.asarray(out.stop_step)}
     one = {k: v[i : i + 1] for k, v in res.items()}

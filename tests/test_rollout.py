@@ -1,10 +1,13 @@
 """The batched rollout with the shortest-path oracle, and the ObjectNav metrics."""
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from ovgjax.config import ACTIONS
 from ovgjax.eval import episode_metrics, field_at, mean_ci
 from ovgjax.nav import OracleInputs, make_oracle_policy
 from ovgjax.ovg import OVGSpec
@@ -100,3 +103,54 @@ def test_batched_rollout_keeps_environments_apart_and_grows_an_ovg(tiny_val):
     again = run(moved[0], moved[1], _clean(3), OracleInputs(moved[2], moved[1]), jax.random.key(1))
     np.testing.assert_array_equal(np.asarray(again.poses)[:, np.argsort(order)], np.asarray(out.poses))
     np.testing.assert_array_equal(np.asarray(again.policy_state.ovg.count)[np.argsort(order)], np.asarray(ovg.count))
+
+
+def test_gated_rollout_serves_deciders_in_batch_order_and_the_rest_wait(tiny_val):
+    """Four environments that decide every third step of their own, with two
+    decision slots: at step 0 all four are due, the first two are served and
+    the others wait one step (no action, pose unchanged), then decide at
+    step 1. A decision reads the panorama, rendered only for those served."""
+    from ovgjax.rollout import Policy
+
+    episodes, houses = tiny_val
+    scenes, starts, _, _ = _batch(episodes[:4], houses)
+
+    def init(inputs, key):
+        return {"t": jnp.int32(0), "decisions": jnp.int32(0), "depth": jnp.float32(0.0)}
+
+    class Info(NamedTuple):
+        due: jax.Array
+
+    def prepare(ps, obs):
+        return ps, Info(ps["t"] % 3 == 0)
+
+    def decide(ps, obs, key):
+        return jnp.mean(obs.panorama.depth)
+
+    def finish(ps, obs, key, info, depth):
+        due = info.due
+        ps = {"t": ps["t"] + 1, "decisions": ps["decisions"] + due, "depth": jnp.where(due, depth, ps["depth"])}
+        return ps, jnp.int32(ACTIONS.turn_left)
+
+    def act(ps, obs, key):
+        ps, info = prepare(ps, obs)
+        return finish(ps, obs, key, info, decide(ps, obs, key))
+
+    run = make_rollout(make_sim(CFG), Policy(init, act, prepare, decide, finish), max_steps=7, decide_share=0.5)
+    out = run(scenes, starts, _clean(4), jnp.zeros(4), jax.random.key(0))
+    np.testing.assert_array_equal(np.asarray(out.waits), [0, 0, 1, 1])
+    ps = out.policy_state
+    np.testing.assert_array_equal(np.asarray(ps["t"]), [7, 7, 6, 6])
+    np.testing.assert_array_equal(np.asarray(ps["decisions"]), [3, 3, 2, 2])  # own steps 0, 3, 6 / 0, 3
+    poses, actions = np.asarray(out.poses), np.asarray(out.actions)
+    np.testing.assert_array_equal(actions[0], [ACTIONS.turn_left] * 2 + [ACTIONS.stop] * 2)
+    np.testing.assert_allclose(poses[1, 2:], poses[0, 2:], atol=1e-6)  # the waiting ones did not move (reset wraps)
+    assert np.all(np.abs(poses[1, :2, 2] - poses[0, :2, 2]) > 0.4)  # the served ones turned
+    # Each one's last decision saw the panorama from where it stood then: before scan step 6
+    # (own step 6) for the first two, before scan step 4 (own step 3) for the others.
+    sim = make_sim(CFG)
+    at = jnp.asarray(poses[[6, 6, 4, 4], np.arange(4)])
+    seen = jax.vmap(
+        lambda sc, p: jnp.mean(sim.observe_panorama(sim.reset(sc, p, SimParams.clean()), jax.random.key(0)).depth)
+    )
+    np.testing.assert_allclose(np.asarray(ps["depth"]), np.asarray(jax.jit(seen)(scenes, at)), rtol=1e-5)

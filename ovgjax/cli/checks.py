@@ -41,6 +41,7 @@ count = _ranged(int, lambda v: v >= 0, "an integer >= 0")
 positive_float = _ranged(float, lambda v: v > 0, "a finite number > 0")
 nonneg_float = _ranged(float, lambda v: v >= 0, "a finite number >= 0")
 fraction = _ranged(float, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
+unit_interval = _ranged(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 
 
 def at_least(low: int):

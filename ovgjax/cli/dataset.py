@@ -7,8 +7,8 @@ import dataclasses
 import time
 from pathlib import Path
 
-from ovgjax.cli.checks import positive_float, positive_int
-from ovgjax.config import PAPER_DATASET
+from ovgjax.cli.checks import positive_float, positive_int, unit_interval
+from ovgjax.config import DECIDE_SHARE, PAPER_DATASET
 from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, label_stats, parse_mix, step_budget
 from ovgjax.dataset.snapshots import concat, nbytes
 from ovgjax.dataset.storage import check_append, save_store
@@ -77,6 +77,13 @@ def generate_ovgs(argv: list[str]) -> dict:
         action="store_true",
         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
     )
+    parser.add_argument(
+        "--decide-share",
+        type=unit_interval,
+        default=DECIDE_SHARE,
+        help="decision slots of the exploring policies as a share of the batch (as in ovgjax eval; 0: every "
+        "environment every step)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the rollouts and the policy assignment")
     args = parser.parse_args(argv)
     try:
@@ -131,6 +138,7 @@ def generate_ovgs(argv: list[str]) -> dict:
             seed=args.seed,
             policy=name,
             value_fn=value_fn,
+            decide_share=args.decide_share or None,
         )
         for name in mix
     }

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.cli.checks import count, positive_int
-from ovgjax.config import EPISODE, SUCCESS_RULES
+from ovgjax.cli.checks import count, positive_int, unit_interval
+from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
 from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.files import write_atomic, write_json
@@ -82,6 +82,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
     parser.add_argument("--batch", type=positive_int, default=8, help="environments per rollout")
     parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
+    parser.add_argument(
+        "--decide-share",
+        type=unit_interval,
+        default=DECIDE_SHARE,
+        help="decision slots as a share of the batch: the panorama, OVG update and values run only for the "
+        "environments deciding at a step, at most this share (others wait a step, counted); 0: every "
+        "environment every step",
+    )
     parser.add_argument(
         "--front-candidates-only",
         action="store_true",
@@ -338,11 +346,22 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
         progress=lambda d, t: bar.update(d),
         shape=shape,
         each_batch=each_batch,
+        decide_share=args.decide_share or None,
     )
     bar.close()
     dt = time.perf_counter() - t0
-    steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum())
-    timing = {"seconds": dt, "env_steps": steps, "env_steps_per_s": steps / dt, "batch": batch, "program": names}
+    waits = float(res["waits"].sum())
+    steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum()) - waits
+    timing = {
+        "seconds": dt,
+        "env_steps": steps,
+        "env_steps_per_s": steps / dt,
+        "batch": batch,
+        "program": names,
+        "decide_share": args.decide_share,
+        "waits": waits,
+        "episodes_that_waited": int((res["waits"] > 0).sum()),
+    }
     if vo_stats is not None:
         timing["visual_odometry"] = dict(vo_stats)
         print(
@@ -350,6 +369,11 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
             f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action"
         )
     print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}", flush=True)
+    if args.decide_share:
+        print(
+            f"  decision slots {args.decide_share:g} of the batch: {timing['episodes_that_waited']} of "
+            f"{len(jobs)} episodes waited, {waits:.0f} steps in all ({waits / max(steps + waits, 1):.2%} of the steps)"
+        )
     return res, timing
 
 

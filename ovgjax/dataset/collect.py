@@ -81,6 +81,7 @@ def make_collector(
     seed: int = 0,
     policy: str = "oracle",
     value_fn=None,
+    decide_share: float | None = None,
 ):
     """``collect(episodes, houses, progress=None, deadline=None) -> (store, n_done, counts)``:
     the OVGs ``policy`` grows (``POLICIES``), labelled by the oracle's
@@ -91,20 +92,24 @@ def make_collector(
     once passed; ``n_done`` episodes (a prefix of ``episodes``) were
     collected; ``counts`` adds up :func:`ovgjax.dataset.from_ovgs`' counts,
     the graphs that filled up (``node_overflow``) and the agent steps of the
-    collected episodes, each up to its stop (``env_steps``).
+    collected episodes, each up to its stop (``env_steps``), and the steps
+    they waited for a decision slot (``waits``; ``decide_share`` runs the
+    exploring policies gated, ``make_rollout``).
     """
     sim = make_sim(cfg)
     t = transform
     spec = dataclasses.replace(spec, history=history_size(spec))
     acting, make_inputs = collecting_policy(policy, transform, table, cfg, spec, value_fn)
-    run = make_rollout(sim, acting, max_steps, trace=lambda obs, ps: (ps.decisions, ps.ovg.current))
+    run = make_rollout(
+        sim, acting, max_steps, trace=lambda obs, ps: (ps.decisions, ps.ovg.current), decide_share=decide_share
+    )
     labels_fn = jax.jit(jax.vmap(lambda o, f, s: object_value_labels(o, f, t.origin_xy, t.cell_size_m, s)))
     source = POLICIES.index(policy)
 
     def collect(
         episodes: list[Episode], houses: dict[int, PreparedHouse], progress=None, deadline: float | None = None
     ) -> tuple[TrajectoryStore, int, dict]:
-        counts = {"taken": 0, "dropped": 0, "overflowed": 0, "node_overflow": 0, "env_steps": 0}
+        counts = {"taken": 0, "dropped": 0, "overflowed": 0, "node_overflow": 0, "env_steps": 0, "waits": 0}
         stores, done = [], 0
         goals_of = lambda eps: jnp.array([e.goal_category for e in eps], jnp.int32)
         inputs = lambda eps, starts, fields, rows: make_inputs(goals_of(eps), starts, fields)
@@ -128,7 +133,9 @@ def make_collector(
                 counts[name] += c[name]
             counts["node_overflow"] += int((np.asarray(ovgs.overflow)[:n] > 0).sum())
             # Agent steps of the real episodes, each up to its stop (as ovgjax eval counts them).
-            counts["env_steps"] += int(np.minimum(np.asarray(out.stop_step)[:n] + 1, max_steps).sum())
+            waits = np.asarray(out.waits)[:n]
+            counts["env_steps"] += int(np.minimum(np.asarray(out.stop_step)[:n] + 1, max_steps).sum() - waits.sum())
+            counts["waits"] += int(waits.sum())
             done = part.start + n
             if progress:
                 progress(done, len(episodes))
@@ -150,6 +157,7 @@ def fitted_collector(
     seed: int = 0,
     policy: str = "oracle",
     value_fn=None,
+    decide_share: float | None = None,
 ):
     """:func:`make_collector` with box slots, field shape and grid transform
     fitted to every house of ``episodes`` (pass all the splits that will be
@@ -166,6 +174,7 @@ def fitted_collector(
         seed,
         policy,
         value_fn,
+        decide_share,
     )
 
 

@@ -43,6 +43,7 @@ def run_episodes(
     progress=None,
     shape: tuple[int, int] | None = None,
     each_batch: Callable[[dict[str, np.ndarray]], None] | None = None,
+    decide_share: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Per-episode results of ``episodes`` run with one policy.
 
@@ -59,15 +60,19 @@ def run_episodes(
       shape: the geodesic-field shape of every batch (default: all of
         ``episodes``' houses), so that one compile serves every batch;
       each_batch: called after every batch with the results of the episodes
-        run so far (the same dict as the return value, for a prefix).
+        run so far (the same dict as the return value, for a prefix);
+      decide_share: run the policy gated (``make_rollout``; None: ungated).
 
     Returns:
       dict of arrays over episodes: called_stop, final_dist_m, shortest_m,
-      travelled_m, stop_step, goal, plus what ``keep`` returns.
+      travelled_m, stop_step, waits (steps spent waiting for a decision
+      slot), goal, plus what ``keep`` returns.
     """
     sim = make_sim(cfg)
     t = houses[episodes[0].house_seed].grids.transform
-    run = make_rollout(sim, make_policy(t), max_steps, pose_estimator=pose_estimator, trace=trace)
+    run = make_rollout(
+        sim, make_policy(t), max_steps, pose_estimator=pose_estimator, trace=trace, decide_share=decide_share
+    )
     shape = shape or field_shape(episodes, houses)
     dist_at = jax.jit(jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m)))
     parts: list[dict[str, np.ndarray]] = []
@@ -78,6 +83,7 @@ def run_episodes(
             "final_dist_m": dist_at(part.fields, out.final.pose[:, :2]),
             "travelled_m": out.travelled_m,
             "stop_step": out.stop_step,
+            "waits": out.waits,
         }
         if keep is not None:
             res.update(keep(out))

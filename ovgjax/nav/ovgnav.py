@@ -189,6 +189,30 @@ def detect_panorama(
     return Detection(dets.found[best], rotate(dets.point[best], ang), dets.area[best], dets.false_positive[best])
 
 
+class Due(NamedTuple):
+    """Where the hop stands before a step's decision (``Policy.prepare``):
+    due bool[] a global decision is due; reached bool[] the subgoal was reached."""
+
+    due: jax.Array
+    reached: jax.Array
+
+
+class Decision(NamedTuple):
+    """What a global decision computes (``Policy.decide``), used only where one
+    is due: the grown OVG, its values float32[N], the target and the first
+    hop int32[], any candidate / any visited node to go back to bool[], the
+    decision's online scores, and the goal as the panorama's detector saw it."""
+
+    ovg: graph.OVG
+    values: jax.Array
+    target: jax.Array
+    hop: jax.Array
+    any_cand: jax.Array
+    any_back: jax.Array
+    online: jax.Array
+    pano: Detection
+
+
 def make_ovgnav_policy(
     camera: CameraSpec,
     encoder,
@@ -278,11 +302,11 @@ def make_ovgnav_policy(
         failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile
         return s._replace(blocked=s.blocked | (failed & (jnp.arange(n) == s.subgoal))), due, reached
 
-    def global_step(s: NavState, obs, xy, heading, due, reached, key):
+    def global_step(s: NavState, xy, due, reached, d: Decision):
         """Stage 2, the global decision where one is due: (s with the grown
         OVG, its values, target and first hop; look: turn to look around;
         boxed_in: no candidate and no visited node to go back to)."""
-        ovg, values, target, hop, any_cand, any_back, online = decide(s, obs, xy, heading, key)
+        ovg, values, target, hop, any_cand, any_back, online = d[:7]
         changed = any_cand & (s.decisions > 0) & (target != s.target)
         exhausted = due & ~any_cand
         # A fresh arrival (not a turn of looking around) may look around again.
@@ -313,14 +337,12 @@ def make_ovgnav_policy(
         s = s._replace(spins=jnp.where(look, spins + 1, jnp.where(due & any_cand, 0, spins)))
         return s, look, boxed_in
 
-    def goal_detection(s: NavState, obs, xy, heading, due, key):
+    def goal_detection(s: NavState, obs, xy, heading, due, pano: Detection, key):
         """Stage 3, the last mile's goal point from the detector (front view
-        every step; the panorama too where the agent has just decided), once
-        its place is confirmed (``DetectorSpec.confirmations``), on a fresh
-        map the first time."""
-        k_front, k_pano = jax.random.split(key)
-        det = detect_goal(obs.front, s.inputs.goal, camera, k_front, **front_kw)
-        pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
+        every step; the panorama's detection too where the agent has just
+        decided), once its place is confirmed (``DetectorSpec.confirmations``),
+        on a fresh map the first time."""
+        det = detect_goal(obs.front, s.inputs.goal, camera, key, **front_kw)
         det = select(due & ~det.found & pano.found, pano, det)
         point = point_ahead(xy, heading, det.point)
         places, seen = confirm(s.detections, det.found & (s.suppress == 0), point, detector)
@@ -365,15 +387,38 @@ def make_ovgnav_policy(
         )
         return new, action.astype(jnp.int32)
 
-    def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
-        """One step, in the four stages above."""
-        k_dec, k_det = jax.random.split(key)
-        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
+    # A step is prepare -> decide -> finish. ``act`` runs the three on every
+    # environment; the rollout may instead run ``decide`` (the panorama's
+    # uses, the OVG update, the encoder and the values) only on the
+    # environments whose decision is due (``make_rollout``'s ``decide_slots``).
+    def prepare(s: NavState, obs) -> tuple[NavState, Due]:
+        """Stage 1: progress bookkeeping and where the hop stands."""
+        xy, _ = geometry.world_to_start_frame(obs.pose, s.inputs.start)
         moved = jnp.linalg.norm(xy - s.stretch_xy) >= PROGRESS_M
         s = s._replace(stretch_xy=jnp.where(moved, xy, s.stretch_xy), still=jnp.where(moved, 0, s.still + 1))
         s, due, reached = hop_status(s, xy)
-        s, look, boxed_in = global_step(s, obs, xy, heading, due, reached, k_dec)
-        s = goal_detection(s, obs, xy, heading, due, k_det)
+        return s, Due(due, reached)
+
+    def decide_step(s: NavState, obs, key: jax.Array) -> Decision:
+        """The global decision at this step (its result is used only where due)."""
+        k_dec, k_det = jax.random.split(key)
+        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
+        d = decide(s, obs, xy, heading, k_dec)
+        k_pano = jax.random.split(k_det)[1]
+        pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
+        return Decision(*d, pano)
+
+    def finish(s: NavState, obs, key: jax.Array, due: Due, d: Decision) -> tuple[NavState, jax.Array]:
+        """Stages 2-4 given the decision; reads only the front view and the pose."""
+        k_front = jax.random.split(jax.random.split(key)[1])[0]
+        xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
+        s, look, boxed_in = global_step(s, xy, due.due, due.reached, d)
+        s = goal_detection(s, obs, xy, heading, due.due, d.pano, k_front)
         return local_step(s, obs, xy, heading, look, boxed_in)
 
-    return Policy(init, act)
+    def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
+        """One step, in the four stages above."""
+        s, due = prepare(s, obs)
+        return finish(s, obs, key, due, decide_step(s, obs, key))
+
+    return Policy(init, act, prepare, decide_step, finish)

@@ -22,10 +22,22 @@ __all__ = ["Observation", "Policy", "PoseEstimator", "Sim", "SimState"]
 
 
 class Policy(NamedTuple):
-    """``init(inputs, key) -> pstate`` and ``act(pstate, obs, key) -> (pstate, action)``."""
+    """``init(inputs, key) -> pstate`` and ``act(pstate, obs, key) -> (pstate, action)``.
+
+    A policy that decides now and then (OVG-Nav) may also split ``act`` into
+    three, so the rollout can run the costly middle one only where a decision
+    is due: ``prepare(pstate, obs) -> (pstate, info)`` with ``info.due``
+    bool[]; ``decide(pstate, obs, key) -> decision``, the only one that reads
+    ``obs.panorama``; ``finish(pstate, obs, key, info, decision) -> (pstate,
+    action)``, which reads ``decision`` only where ``info.due``. ``act`` must
+    equal ``finish`` after ``decide`` after ``prepare`` with the same key.
+    """
 
     init: Callable[[Any, Any], Any]
     act: Callable[[Any, Any, Any], tuple[Any, Any]]
+    prepare: Callable[[Any, Any], tuple[Any, Any]] | None = None
+    decide: Callable[[Any, Any, Any], Any] | None = None
+    finish: Callable[[Any, Any, Any, Any, Any], tuple[Any, Any]] | None = None
 
 
 class PoseEstimator(NamedTuple):

@@ -7,6 +7,15 @@ each step observes, lets the policy act and steps the simulator, all vmapped
 over environments. An environment that called ``stop`` is frozen (its state
 and the policy's stay as they were) until the batch ends.
 
+A policy that splits its step (``Policy.prepare``/``decide``/``finish``)
+can be run gated (``decide_share``): the panorama is rendered, and the
+policy's ``decide`` run, only for the environments whose decision is due,
+gathered into a sub-batch of ``ceil(share * B)`` slots and scattered back. Where more
+environments are due than there are slots, the first ones in batch order
+are served and the others wait: they stay as they are for that step (no
+action, no estimator update) and are counted (``RolloutOutput.waits``).
+With share 1 nothing waits and the rollout equals the ungated one.
+
 The agent sees the pose its *estimator* gives: ground truth by default, or a
 ``PoseEstimator`` (visual odometry) that works on the whole batch at once, so
 a host-side estimator costs one callback per step, not one per environment.
@@ -14,6 +23,7 @@ a host-side estimator costs one callback per step, not one per environment.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import jax
@@ -21,7 +31,7 @@ import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS
 from ovgjax.rollout.base import Policy, PoseEstimator
-from ovgjax.sim.env import Sim, SimState
+from ovgjax.sim.env import Observation, Sim, SimState
 
 
 class RolloutOutput(NamedTuple):
@@ -29,14 +39,16 @@ class RolloutOutput(NamedTuple):
 
     Attributes:
       poses: float32[T + 1, B, 3] ground-truth poses (start first).
-      actions: int32[T, B] actions taken (stop repeats once stopped).
+      actions: int32[T, B] actions taken (stop repeats once stopped, and
+        stands where the environment waited for a decision slot).
       stopped: bool[B] the policy called stop; stop_step: int32[B] actions
         taken before stopping (T if never).
       travelled_m: float32[B] path length; final: the last SimState;
       policy_state: the policy's final state (an OVG for collection);
       est_poses: float32[T + 1, B, 3] the poses the agent was given;
       trace: what ``trace(obs, policy_state)`` returned at each step (leading
-        axis T), or None.
+        axis T), or None; waits: int32[B] steps the environment waited for a
+        decision slot (0 ungated).
     """
 
     poses: jax.Array
@@ -48,6 +60,7 @@ class RolloutOutput(NamedTuple):
     policy_state: Any
     est_poses: jax.Array
     trace: Any = None
+    waits: Any = None
 
 
 def _select(flag, new, old):
@@ -56,16 +69,57 @@ def _select(flag, new, old):
     )
 
 
-def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseEstimator | None = None, trace=None):
+def decide_slots(batch: int, share: float) -> int:
+    """Decision slots of a gated rollout of ``batch`` environments."""
+    return max(1, min(batch, math.ceil(share * batch - 1e-9)))
+
+
+def _gather(tree, idx):
+    return jax.tree_util.tree_map(lambda x: x[idx], tree)
+
+
+def make_rollout(
+    sim: Sim,
+    policy: Policy,
+    max_steps: int,
+    pose_estimator: PoseEstimator | None = None,
+    trace=None,
+    decide_share: float | None = None,
+):
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
 
     ``trace(obs, policy_state)`` (batched, optional) picks what to keep of
-    every step, for recordings.
+    every step, for recordings; it sees no panorama when gated.
+    ``decide_share``: run the policy gated with decision slots for this share
+    of the batch, in (0, 1] (module doc; None, or a policy that does not
+    split its step: ungated).
 
     Args (of ``run``, each with a leading batch axis B):
       scenes: EnvScene; starts: float32[B, 3]; params: SimParams;
       policy_inputs: the policy's per-episode inputs; key: one PRNG key.
     """
+    gated = decide_share is not None and policy.decide is not None
+    if decide_share is not None and not 0.0 < decide_share <= 1.0:
+        raise ValueError(f"decide_share must be in (0, 1], got {decide_share}")
+
+    def act_gated(state, pstate, obs, done, k_obs, k_act):
+        """(pstate, action, waiting) with the decision on the due environments only."""
+        b = done.shape[0]
+        slots = decide_slots(b, decide_share)
+        pre, info = jax.vmap(policy.prepare)(pstate, obs)
+        due = info.due & ~done
+        served = due & (jnp.cumsum(due) <= slots)
+        idx = jnp.nonzero(served, size=slots, fill_value=b)[0]
+        take = jnp.minimum(idx, b - 1)  # empty slots compute a copy of the last row, never used
+        k_pano = jax.vmap(lambda k: jax.random.split(k)[1])(k_obs[take])
+        pano = jax.vmap(sim.observe_panorama)(_gather(state, take), k_pano)
+        sub_obs = Observation(_gather(obs.front, take), pano, obs.pose[take])
+        sub = jax.vmap(policy.decide)(_gather(pre, take), sub_obs, k_act[take])
+        decision = jax.tree_util.tree_map(
+            lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype).at[idx].set(v, mode="drop"), sub
+        )
+        new_p, action = jax.vmap(policy.finish)(pre, obs, k_act, info, decision)
+        return new_p, action, due & ~served
 
     @jax.jit
     def run(scenes, starts, params, policy_inputs, key) -> RolloutOutput:
@@ -80,25 +134,41 @@ def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseE
             estate = pose_estimator.init(starts.astype(jnp.float32), obs0)
 
         def body(carry, key):
-            state, pstate, estate, last, done, stop_step, t = carry
+            state, pstate, estate, last, done, stop_step, waits, t = carry
             k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
-            obs = jax.vmap(sim.observe)(state, k_obs)
+            if gated:
+                k_front = jax.vmap(lambda k: jax.random.split(k)[0])(k_obs)
+                obs = Observation(jax.vmap(sim.observe_front)(state, k_front), None, state.pose)
+            else:
+                obs = jax.vmap(sim.observe)(state, k_obs)
+            new_e = estate
             if pose_estimator is not None:
                 new_e, est = pose_estimator.update(estate, obs, last)
-                estate = _select(done, estate, new_e)
                 obs = obs._replace(pose=est)
-            new_p, action = jax.vmap(policy.act)(pstate, obs, k_act)
+            if gated:
+                obs_now = obs
+                new_p, action, waiting = act_gated(state, pstate, obs, done, k_obs, k_act)
+            else:
+                new_p, action = jax.vmap(policy.act)(pstate, obs, k_act)
+                obs_now, waiting = obs, jnp.zeros(b, bool)
+            frozen = done | waiting
+            if pose_estimator is not None:
+                estate = _select(frozen, estate, new_e)
             action = jnp.where(done, ACTIONS.stop, action)
             new_state, _ = jax.vmap(sim.step)(state, action, k_step)
-            stopping = ~done & (action == ACTIONS.stop)
-            state = _select(done | stopping, state, new_state)
-            pstate = _select(done, pstate, new_p)
+            stopping = ~frozen & (action == ACTIONS.stop)
+            state = _select(frozen | stopping, state, new_state)
+            pstate = _select(frozen, pstate, new_p)
             stop_step = jnp.where(stopping, t, stop_step)
-            carry = (state, pstate, estate, action, done | stopping, stop_step, t + 1)
-            return carry, (state.pose, action, obs.pose, None if trace is None else trace(obs, pstate))
+            last = jnp.where(waiting, last, action)
+            waits = waits + waiting.astype(jnp.int32)
+            carry = (state, pstate, estate, last, done | stopping, stop_step, waits, t + 1)
+            shown = jnp.where(waiting, ACTIONS.stop, action)
+            return carry, (state.pose, shown, obs_now.pose, None if trace is None else trace(obs_now, pstate))
 
-        init = (state, pstate, estate, jnp.zeros(b, jnp.int32), done, jnp.full(b, max_steps, jnp.int32), jnp.int32(0))
-        (state, pstate, estate, last, done, stop_step, _), (poses, actions, seen, traced) = jax.lax.scan(
+        zeros = jnp.zeros(b, jnp.int32)
+        init = (state, pstate, estate, zeros, done, jnp.full(b, max_steps, jnp.int32), zeros, jnp.int32(0))
+        (state, pstate, estate, last, done, stop_step, waits, _), (poses, actions, seen, traced) = jax.lax.scan(
             body, init, jax.random.split(k_loop, max_steps)
         )
         start = starts[None].astype(jnp.float32)
@@ -110,6 +180,6 @@ def make_rollout(sim: Sim, policy: Policy, max_steps: int, pose_estimator: PoseE
             # A stopped environment's estimate was frozen where it stopped; stop moves nothing.
             _, final_est = pose_estimator.update(estate, obs, jnp.where(done, ACTIONS.stop, last))
         est = jnp.concatenate([seen, final_est[None]])
-        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate, est, traced)
+        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate, est, traced, waits)
 
     return run

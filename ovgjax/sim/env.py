@@ -145,6 +145,7 @@ class Sim(NamedTuple):
     step: Callable[[SimState, jax.Array, jax.Array], tuple[SimState, StepInfo]]  # (state, action, key)
     observe: Callable[[SimState, jax.Array], Observation]  # (state, key): front view, panorama, pose
     observe_front: Callable[[SimState, jax.Array], View]  # the front view alone
+    observe_panorama: Callable[[SimState, jax.Array], View]  # the panorama alone
 
 
 def load_scene(scene: SceneArrays, cfg: SimConfig) -> EnvScene:
@@ -235,19 +236,23 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk, cfg.render_candidates)
         return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise, cfg.camera))
 
-    def observe(state: SimState, key: jax.Array) -> Observation:
-        """Render the front camera and the panorama at the current pose."""
-        k_front, k_pano = jax.random.split(key)
-        front = observe_front(state, k_front)
+    def observe_panorama(state: SimState, key: jax.Array) -> View:
+        """Render the 12-view panorama (depth noise from ``key``)."""
         scene, view = state.scene.render, cfg.panorama_view
         pano = render_panorama(scene, state.pose[:2], state.pose[2], view, cfg.render_chunk, cfg.render_candidates)
-        keys = jax.random.split(k_pano, pano.depth.shape[0])
+        keys = jax.random.split(key, pano.depth.shape[0])
         pano_depth = jax.vmap(_noisy_depth, in_axes=(0, 0, None, None))(
             keys, pano.depth, state.params.depth_noise, cfg.panorama_view
         )
-        return Observation(front, pano._replace(depth=pano_depth), state.pose)
+        return pano._replace(depth=pano_depth)
 
-    return Sim(cfg, template, reset, step, observe, observe_front)
+    def observe(state: SimState, key: jax.Array) -> Observation:
+        """Render the front camera and the panorama at the current pose
+        (``observe_front`` and ``observe_panorama`` with the two halves of ``key``)."""
+        k_front, k_pano = jax.random.split(key)
+        return Observation(observe_front(state, k_front), observe_panorama(state, k_pano), state.pose)
+
+    return Sim(cfg, template, reset, step, observe, observe_front, observe_panorama)
 
 
 def start_poses(episodes) -> np.ndarray:
