@@ -7,7 +7,9 @@ step alone; step + front RGB-D (with segmentation); step + front RGB-D + the
 default. Memory is XLA's compiled-program figure (arguments + outputs +
 temporaries) and, on a GPU, the device's peak bytes in use.
 
-The sensors run the culled kernel (each image column tests its
+The physics model of an action holds the ``PhysicsConfig.contact_boxes``
+pieces nearest the base; ``--reference-contacts`` also times the step with
+every piece in it. The sensors run the culled kernel (each image column tests its
 ``render_candidates`` nearest boxes); ``--reference-render`` also times the
 full workload with every ray tested against every box, the kernel it
 replaced (same images). Then the front camera's ray casting alone with both
@@ -258,6 +260,12 @@ def main(argv: list[str] | None = None) -> dict:
         help="IT,LS: also time the physics step with this solver (MuJoCo's default); 'none' skips",
     )
     parser.add_argument(
+        "--reference-contacts",
+        choices=("on", "off"),
+        default="on",
+        help="also time the physics step with every physics piece in the model (not the nearest)",
+    )
+    parser.add_argument(
         "--reference-render",
         choices=("on", "off"),
         default="on",
@@ -288,6 +296,9 @@ def main(argv: list[str] | None = None) -> dict:
         ref_label = f" [solver {it}/{ls}]"
     sim = make_sim(cfg)
     brute = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference_render == "on" else None
+    every_piece = None
+    if args.reference_contacts == "on":
+        every_piece = make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, contact_boxes=0)))
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
     for b in batches:
@@ -295,6 +306,10 @@ def main(argv: list[str] | None = None) -> dict:
         results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s, modes)
         if ref_sim is not None:
             results += bench_batch(ref_sim, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step",), ref_label)
+        if every_piece is not None and "step" in modes:
+            results += bench_batch(
+                every_piece, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step",), " [every piece]"
+            )
         if brute is not None and "step+front+pano" in modes:
             results += bench_batch(
                 brute, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step+front+pano",), " [every box]"
@@ -373,6 +388,13 @@ def main(argv: list[str] | None = None) -> dict:
         pair = ("step+front+pano", b), ("step+front+pano [every box]", b)
         if set(pair) <= rate.keys():
             print(f"sensors' culled ray casting against every box: {rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}")
+    for b in batches:
+        pair = ("step", b), ("step [every piece]", b)
+        if set(pair) <= rate.keys():
+            print(
+                f"physics step, the {cfg.physics.contact_boxes} pieces nearest the base against every piece: "
+                f"{rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}"
+            )
     for sp in speedups:
         print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
     print("\nray casting alone, front camera (both kernels give the same image):")

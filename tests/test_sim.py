@@ -105,17 +105,27 @@ def test_slides_along_a_wall(sim):
 
 
 def test_solver_settings_stay_within_the_contacts_own_sensitivity():
-    """The project's few solver iterations against MuJoCo's 100 / 50: a
-    batch wandering into walls and a pillar ends where the converged solver
-    puts it, to within what a 1 mm change of the start does to the converged
+    """The project's physics against MuJoCo's 100 / 50 solver with every
+    piece of the house in the model: a batch wandering into walls, a pillar
+    and two rows of posts (41 pieces, so the project's model of an action
+    holds only the 32 nearest the base) ends where the converged solver puts
+    it, to within what a 1 mm change of the start does to the converged
     solver itself (sliding contact is chaotic; 6 / 6 iterations is 50x
     further off)."""
-    scene = load_scene(_room([((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)]), CFG)
+    posts = [(x, -2.0) for x in np.arange(-2.4, 2.45, 0.6)] + [(-2.0, y) for y in np.arange(-1.4, 2.45, 0.6)]
+    extra = [((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)] + [
+        ((x, y, 0.5), (0.1, 0.1, 0.5), 0.0, V.wall_id, WALL_MAT, 20 + k) for k, (x, y) in enumerate(posts)
+    ]
+    scene = load_scene(_room(extra), CFG)
+    assert int(scene.physics.valid.sum()) > CFG.physics.contact_boxes
     b = 16
     rng = np.random.default_rng(0)
     actions = rng.choice([ACTIONS.move_forward] * 5 + [ACTIONS.turn_left, ACTIONS.turn_right], size=(30, b))
-    xy = rng.uniform(-2.5, 2.5, (4 * b, 2))
-    xy = xy[np.abs(xy - [1.0, 0.5]).max(1) > 0.7][:b]  # clear of the pillar
+    xy = rng.uniform(-2.5, 2.5, (8 * b, 2))
+    clear = (np.abs(xy - [1.0, 0.5]).max(1) > 0.7) & (
+        np.linalg.norm(xy[:, None] - np.array(posts)[None], axis=-1) > 0.4
+    ).all(1)
+    xy = xy[clear][:b]  # clear of the pillar and the posts
     starts = np.column_stack([xy, rng.uniform(-np.pi, np.pi, b)]).astype(np.float32)
     scenes = jax.tree_util.tree_map(lambda x: jnp.stack([x] * b), scene)
     params = SimParams(jnp.zeros(b), jnp.zeros(b))
@@ -134,11 +144,8 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
 
         return final
 
-    converged = runner(
-        make_sim(
-            dataclasses.replace(CFG, physics=dataclasses.replace(CFG.physics, solver_iterations=100, ls_iterations=50))
-        )
-    )
+    every_piece = dataclasses.replace(CFG.physics, solver_iterations=100, ls_iterations=50, contact_boxes=0)
+    converged = runner(make_sim(dataclasses.replace(CFG, physics=every_piece)))
     ref, touched = converged()
     assert touched > 60  # the batch spends much of its time in contact
     own = np.abs(runner(make_sim(CFG))()[0] - ref).mean()

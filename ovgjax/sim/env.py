@@ -45,6 +45,7 @@ from ovgjax.sim.world import (
     contact_active,
     house_model,
     make_template,
+    nearest_pieces,
     physics_boxes,
     to_device,
 )
@@ -206,7 +207,10 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         q0 = state.data.qpos
         body = jnp.stack([fwd + d_body[0], d_body[1]])
         target = jnp.concatenate([q0[:2] + rotate(body, q0[2]), (q0[2] + turn + d_yaw)[None]])
-        model = house_model(template, state.scene.physics)
+        pieces = state.scene.physics
+        if phys.contact_boxes and phys.contact_boxes < pieces.pos.shape[0]:
+            pieces = nearest_pieces(pieces, q0[:2], phys.contact_boxes)
+        model = house_model(template, pieces)
 
         def sub(carry, i):
             data, touched = carry

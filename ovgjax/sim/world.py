@@ -17,7 +17,11 @@ wall-mounted objects above the base are rendered but not simulated. Unused
 geoms are parked 100 m below the floor with a 1 cm size.
 
 Boxes collide only with the agent (contype/conaffinity bits), never with each
-other.
+other. The model of one action holds only the ``contact_boxes`` pieces
+nearest the base (:func:`nearest_pieces`): an action moves the base well
+under a metre, so the pieces beyond those can take no part in its contacts,
+and MJX's kinematics and broad phase then cost per nearby piece, not per
+piece of the house.
 """
 
 from __future__ import annotations
@@ -60,6 +64,8 @@ class PhysicsConfig:
       friction: sliding friction of every contact (low: the base slides along
         walls).
       solref_timeconst_s, solimp: contact softness (MuJoCo solref / solimp).
+      contact_boxes: box geoms in the template: each action's model holds
+        the pieces nearest the base (0: every piece, ``max_physics_boxes``).
       max_geom_pairs, max_contact_points: MJX broad-phase and contact caps.
       solver_iterations, ls_iterations: MJX's constraint solver runs at most
         ``solver_iterations`` Newton iterations, each with a line search of
@@ -73,6 +79,7 @@ class PhysicsConfig:
     """
 
     max_physics_boxes: int = 640
+    contact_boxes: int = 32
     max_piece_m: float = 1.0
     clip_top_m: float = 1.0
     timestep_s: float = 0.01
@@ -116,7 +123,7 @@ def template_xml(cfg: PhysicsConfig) -> str:
     boxes = "\n".join(
         f'    <geom name="box{i}" type="box" size="{_PARK_SIZE} {_PARK_SIZE} {_PARK_SIZE}" '
         f'pos="0 0 {_PARK_Z}" contype="1" conaffinity="2" material="surface"/>'
-        for i in range(cfg.max_physics_boxes)
+        for i in range(cfg.contact_boxes or cfg.max_physics_boxes)
     )
     f = cfg.force_limit_n
     s0, s1, s2 = cfg.solimp
@@ -195,6 +202,14 @@ def physics_boxes(scene: SceneArrays, cfg: PhysicsConfig) -> PhysicsBoxes:
         pos[k], size[k], valid[k] = centre, half, True
         quat[k] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     return PhysicsBoxes(pos, quat, size, np.linalg.norm(size, axis=1).astype(np.float32), valid)
+
+
+def nearest_pieces(boxes: PhysicsBoxes, xy: jax.Array, k: int) -> PhysicsBoxes:
+    """The ``k`` pieces whose bounding circles come nearest ``xy`` float32[2]
+    (parked ones last), as a PhysicsBoxes of k rows (jit/vmap-able)."""
+    gap = jnp.linalg.norm(boxes.pos[:, :2] - xy, axis=-1) - boxes.rbound
+    _, idx = jax.lax.top_k(-jnp.where(boxes.valid, gap, jnp.inf), k)
+    return PhysicsBoxes(*(x[idx] for x in boxes))
 
 
 def house_model(template: mjx.Model, boxes: PhysicsBoxes) -> mjx.Model:
