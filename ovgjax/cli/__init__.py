@@ -2,6 +2,7 @@
 
 ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
 ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
+ovgjax bench odometry [...]          visual odometry's frame pairs/s, drift and fallbacks
 ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
 ovgjax generate ovgs --preset P      OVGs of the oracle and exploring agents, stored as shards
 ovgjax train --data DIR              OVGNet on a stored OVG data set
@@ -22,7 +23,13 @@ import sys
 from pathlib import Path
 
 _EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
-_BENCHES = {"kernels": "bench_kernels.py", "sim": "bench_sim.py", "eval": "bench_eval.py", "train": "bench_train.py"}
+_BENCHES = {
+    "kernels": "bench_kernels.py",
+    "sim": "bench_sim.py",
+    "eval": "bench_eval.py",
+    "train": "bench_train.py",
+    "odometry": "bench_odometry.py",
+}
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {
     ("generate", "episodes"): "ovgjax.cli.scene:generate_episodes",
