@@ -25,7 +25,8 @@ from ovgjax.sim.env import SimConfig, SimParams, load_scenes, start_poses
 
 def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, PreparedHouse]) -> SimConfig:
     """``cfg`` with box slots for the largest house of ``episodes`` (rounded to the
-    render chunk): every ray tests every slot, so unused ones cost as much."""
+    render chunk): every image column tests every slot's footprint (and a
+    view that falls back tests every slot per ray), so unused ones cost as much."""
     most = max(len(houses[e.house_seed].house.boxes) for e in episodes)
     return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
 
