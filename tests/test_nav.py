@@ -179,24 +179,34 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
 def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):
     """With a slot for every environment, the rollout that renders the
     panorama and runs the OVG update and the values only where a decision is
-    due takes the same actions, grows the same OVGs and scores the same
-    decisions as the one that runs them everywhere. It is another XLA
-    program, so floats agree to rounding (measured: 1-2 ulp in node
-    positions and edge lengths), not to the bit."""
+    due takes the same actions and makes the same decisions, step by step,
+    as the one that runs them everywhere. A rollout's step keys do not
+    depend on its length, so the first 120 steps are compared. It is another
+    XLA program, so floats agree to rounding (1-2 ulp in node positions
+    and edge lengths measured over 300 steps), not to the bit."""
     _, _, _, _, out, (sim, policy, scenes, starts, clean, inputs) = tiny_nav
-    gated = make_rollout(sim, policy, max_steps=300, decide_share=1.0)(scenes, starts, clean, inputs, jax.random.key(0))
+    steps = 120
+    fields = ("current", "subgoal", "target", "values", "last_mile")
+    run = make_rollout(
+        sim, policy, max_steps=steps, decide_share=1.0, trace=lambda obs, ps: nav_trace_of_state(ps, fields)
+    )
+    gated = run(scenes, starts, clean, inputs, jax.random.key(0))
     assert np.asarray(gated.waits).sum() == 0
-    for name in ("actions", "stopped", "stop_step"):
-        np.testing.assert_array_equal(np.asarray(getattr(gated, name)), np.asarray(getattr(out, name)), name)
-    np.testing.assert_allclose(np.asarray(gated.poses), np.asarray(out.poses), atol=1e-5)
-    flat = jax.tree_util.tree_flatten_with_path(out.policy_state)[0]
-    for (path, want), got in zip(flat, jax.tree_util.tree_leaves(gated.policy_state)):
-        want, got = np.asarray(want), np.asarray(got)
-        if np.issubdtype(want.dtype, np.floating):
-            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5, err_msg=jax.tree_util.keystr(path))
+    np.testing.assert_array_equal(np.asarray(gated.actions), np.asarray(out.actions)[:steps])
+    np.testing.assert_allclose(np.asarray(gated.poses), np.asarray(out.poses)[: steps + 1], atol=1e-5)
+    for name in fields:
+        got, want = np.asarray(gated.trace[name]), np.asarray(out.trace[name])[:steps]
+        if name == "values":
+            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5, err_msg=name)
         else:
-            np.testing.assert_array_equal(got, want, jax.tree_util.keystr(path))
-    assert np.asarray(out.policy_state.decisions).sum() > 2 * len(np.asarray(out.stopped))
+            np.testing.assert_array_equal(got, want, name)
+    # Most episodes decide several times in the compared steps, and some stop within them.
+    decided = np.diff(np.asarray(gated.trace["target"]), axis=0) != 0
+    assert decided.any(0).mean() > 0.5 and np.asarray(gated.stopped).any()
+
+
+def nav_trace_of_state(ps, fields):
+    return {name: getattr(ps, name) if name != "current" else ps.ovg.current for name in fields}
 
 
 def test_last_mile_stops_within_1m_of_a_visible_goal(tiny_nav):

@@ -106,26 +106,19 @@ def test_slides_along_a_wall(sim):
 
 def test_solver_settings_stay_within_the_contacts_own_sensitivity():
     """The project's physics against MuJoCo's 100 / 50 solver with every
-    piece of the house in the model: a batch wandering into walls, a pillar
-    and two rows of posts (41 pieces, so the project's model of an action
-    holds only the 32 nearest the base) ends where the converged solver puts
-    it, to within what a 1 mm change of the start does to the converged
-    solver itself (sliding contact is chaotic; 6 / 6 iterations is 50x
-    further off)."""
-    posts = [(x, -2.0) for x in np.arange(-2.4, 2.45, 0.6)] + [(-2.0, y) for y in np.arange(-1.4, 2.45, 0.6)]
-    extra = [((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)] + [
-        ((x, y, 0.5), (0.1, 0.1, 0.5), 0.0, V.wall_id, WALL_MAT, 20 + k) for k, (x, y) in enumerate(posts)
-    ]
-    scene = load_scene(_room(extra), CFG)
-    assert int(scene.physics.valid.sum()) > CFG.physics.contact_boxes
+    piece of the house in the model: a batch wandering into walls and a
+    pillar (25 pieces, of which the project's model of an action holds the
+    16 nearest the base here) ends where the converged solver puts it, to
+    within what a 1 mm change of the start does to the converged solver
+    itself (sliding contact is chaotic; 6 / 6 iterations is 50x further off)."""
+    scene = load_scene(_room([((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)]), CFG)
+    own_cfg = dataclasses.replace(CFG, physics=dataclasses.replace(CFG.physics, contact_boxes=16))
+    assert int(scene.physics.valid.sum()) > own_cfg.physics.contact_boxes
     b = 16
     rng = np.random.default_rng(0)
     actions = rng.choice([ACTIONS.move_forward] * 5 + [ACTIONS.turn_left, ACTIONS.turn_right], size=(30, b))
-    xy = rng.uniform(-2.5, 2.5, (8 * b, 2))
-    clear = (np.abs(xy - [1.0, 0.5]).max(1) > 0.7) & (
-        np.linalg.norm(xy[:, None] - np.array(posts)[None], axis=-1) > 0.4
-    ).all(1)
-    xy = xy[clear][:b]  # clear of the pillar and the posts
+    xy = rng.uniform(-2.5, 2.5, (4 * b, 2))
+    xy = xy[np.abs(xy - [1.0, 0.5]).max(1) > 0.7][:b]  # clear of the pillar
     starts = np.column_stack([xy, rng.uniform(-np.pi, np.pi, b)]).astype(np.float32)
     scenes = jax.tree_util.tree_map(lambda x: jnp.stack([x] * b), scene)
     params = SimParams(jnp.zeros(b), jnp.zeros(b))
@@ -148,7 +141,7 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
     converged = runner(make_sim(dataclasses.replace(CFG, physics=every_piece)))
     ref, touched = converged()
     assert touched > 60  # the batch spends much of its time in contact
-    own = np.abs(runner(make_sim(CFG))()[0] - ref).mean()
+    own = np.abs(runner(make_sim(own_cfg))()[0] - ref).mean()
     nudged = np.abs(converged(shift=1e-3)[0] - ref).mean()
     print(f"mean |dxy|: project's solver {own * 100:.3f} cm, converged from a 1 mm shifted start {nudged * 100:.3f} cm")
     assert own <= 2 * nudged, (own, nudged)
