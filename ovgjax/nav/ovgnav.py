@@ -390,7 +390,13 @@ def make_ovgnav_policy(
     # A step is prepare -> decide -> finish. ``act`` runs the three on every
     # environment; the rollout may instead run ``decide`` (the panorama's
     # uses, the OVG update, the encoder and the values) only on the
-    # environments whose decision is due (``make_rollout``'s ``decide_slots``).
+    # environments whose decision is due (``make_rollout``'s ``decide_share``).
+    def step_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(decision, front detector, panorama detector) keys of one step."""
+        k_dec, k_det = jax.random.split(key)
+        k_front, k_pano = jax.random.split(k_det)
+        return k_dec, k_front, k_pano
+
     def prepare(s: NavState, obs) -> tuple[NavState, Due]:
         """Stage 1: progress bookkeeping and where the hop stands."""
         xy, _ = geometry.world_to_start_frame(obs.pose, s.inputs.start)
@@ -401,16 +407,15 @@ def make_ovgnav_policy(
 
     def decide_step(s: NavState, obs, key: jax.Array) -> Decision:
         """The global decision at this step (its result is used only where due)."""
-        k_dec, k_det = jax.random.split(key)
+        k_dec, _, k_pano = step_keys(key)
         xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
         d = decide(s, obs, xy, heading, k_dec)
-        k_pano = jax.random.split(k_det)[1]
         pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
         return Decision(*d, pano)
 
     def finish(s: NavState, obs, key: jax.Array, due: Due, d: Decision) -> tuple[NavState, jax.Array]:
         """Stages 2-4 given the decision; reads only the front view and the pose."""
-        k_front = jax.random.split(jax.random.split(key)[1])[0]
+        _, k_front, _ = step_keys(key)
         xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
         s, look, boxed_in = global_step(s, xy, due.due, due.reached, d)
         s = goal_detection(s, obs, xy, heading, due.due, d.pano, k_front)
