@@ -31,7 +31,7 @@ import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS
 from ovgjax.rollout.base import Policy, PoseEstimator
-from ovgjax.sim.env import Observation, Sim, SimState
+from ovgjax.sim.env import Observation, Sim, SimState, observe_keys
 
 
 class RolloutOutput(NamedTuple):
@@ -102,7 +102,7 @@ def make_rollout(
     if decide_share is not None and not 0.0 < decide_share <= 1.0:
         raise ValueError(f"decide_share must be in (0, 1], got {decide_share}")
 
-    def act_gated(state, pstate, obs, done, k_obs, k_act):
+    def act_gated(state, pstate, obs, done, k_pano, k_act):
         """(pstate, action, waiting) with the decision on the due environments only."""
         b = done.shape[0]
         slots = decide_slots(b, decide_share)
@@ -111,8 +111,7 @@ def make_rollout(
         served = due & (jnp.cumsum(due) <= slots)
         idx = jnp.nonzero(served, size=slots, fill_value=b)[0]
         take = jnp.minimum(idx, b - 1)  # empty slots compute a copy of the last row, never used
-        k_pano = jax.vmap(lambda k: jax.random.split(k)[1])(k_obs[take])
-        pano = jax.vmap(sim.observe_panorama)(_gather(state, take), k_pano)
+        pano = jax.vmap(sim.observe_panorama)(_gather(state, take), k_pano[take])
         sub_obs = Observation(_gather(obs.front, take), pano, obs.pose[take])
         sub = jax.vmap(policy.decide)(_gather(pre, take), sub_obs, k_act[take])
         decision = jax.tree_util.tree_map(
@@ -137,7 +136,7 @@ def make_rollout(
             state, pstate, estate, last, done, stop_step, waits, t = carry
             k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
             if gated:
-                k_front = jax.vmap(lambda k: jax.random.split(k)[0])(k_obs)
+                k_front, k_pano = jax.vmap(observe_keys)(k_obs)
                 obs = Observation(jax.vmap(sim.observe_front)(state, k_front), None, state.pose)
             else:
                 obs = jax.vmap(sim.observe)(state, k_obs)
@@ -147,7 +146,7 @@ def make_rollout(
                 obs = obs._replace(pose=est)
             if gated:
                 obs_now = obs
-                new_p, action, waiting = act_gated(state, pstate, obs, done, k_obs, k_act)
+                new_p, action, waiting = act_gated(state, pstate, obs, done, k_pano, k_act)
             else:
                 new_p, action = jax.vmap(policy.act)(pstate, obs, k_act)
                 obs_now, waiting = obs, jnp.zeros(b, bool)

@@ -171,6 +171,12 @@ def _noisy_depth(key, depth, multiplier, spec: CameraSpec):
     return jnp.where(noisy > 0, jnp.clip(noisy, spec.min_depth_m, spec.max_depth_m), 0.0)
 
 
+def observe_keys(key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The (front, panorama) noise keys that ``Sim.observe`` draws from ``key``."""
+    k_front, k_pano = jax.random.split(key)
+    return k_front, k_pano
+
+
 def make_sim(cfg: SimConfig | None = None) -> Sim:
     """Build the simulator for ``cfg`` (compile-time constants closed over)."""
     cfg = cfg or SimConfig()
@@ -252,8 +258,8 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
 
     def observe(state: SimState, key: jax.Array) -> Observation:
         """Render the front camera and the panorama at the current pose
-        (``observe_front`` and ``observe_panorama`` with the two halves of ``key``)."""
-        k_front, k_pano = jax.random.split(key)
+        (``observe_front`` and ``observe_panorama`` with ``observe_keys(key)``)."""
+        k_front, k_pano = observe_keys(key)
         return Observation(observe_front(state, k_front), observe_panorama(state, k_pano), state.pose)
 
     return Sim(cfg, template, reset, step, observe, observe_front, observe_panorama)
