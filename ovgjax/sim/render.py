@@ -135,6 +135,11 @@ def camera_rays(spec: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
     return d.astype(np.float32), d[:, 0].astype(np.float32)
 
 
+def _away_from_zero(d):
+    """``d`` with components nearer 0 than 1e-9 moved to +-1e-9 (slab divisions)."""
+    return jnp.where(jnp.abs(d) < 1e-9, jnp.where(d < 0, -1e-9, 1e-9), d)
+
+
 def _slab(o, d, centre, half, cos_yaw, sin_yaw):
     """Entry/exit distances of rays in boxes (broadcasting), and entry axis."""
     rel = o - centre
@@ -144,8 +149,7 @@ def _slab(o, d, centre, half, cos_yaw, sin_yaw):
     dy = -sin_yaw * d[..., 0] + cos_yaw * d[..., 1]
     lo_o = jnp.stack([ox, oy, rel[..., 2]], -1)
     lo_d = jnp.stack([dx, dy, jnp.broadcast_to(d[..., 2], dx.shape)], -1)
-    safe = jnp.where(jnp.abs(lo_d) < 1e-9, jnp.where(lo_d < 0, -1e-9, 1e-9), lo_d)
-    inv = 1.0 / safe
+    inv = 1.0 / _away_from_zero(lo_d)
     t1 = (-half - lo_o) * inv
     t2 = (half - lo_o) * inv
     near = jnp.minimum(t1, t2)
@@ -237,7 +241,7 @@ def column_candidates(scene: RenderScene, origin_xy: jax.Array, col_dirs: jax.Ar
     h = scene.half[:, :2] + _COLUMN_MARGIN_M
 
     def slab(o, d, half):
-        safe = jnp.where(jnp.abs(d) < 1e-9, jnp.where(d < 0, -1e-9, 1e-9), d)
+        safe = _away_from_zero(d)
         t1, t2 = (-half - o) / safe, (half - o) / safe
         return jnp.minimum(t1, t2), jnp.maximum(t1, t2)
 
