@@ -19,7 +19,7 @@ from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import DETECTORS
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
-from ovgjax.rollout import field_shape, fit_boxes
+from ovgjax.rollout import agent_steps, field_shape, fit_boxes
 from ovgjax.scene.episodes import (
     PRESETS,
     check_in_houses,
@@ -351,7 +351,7 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
     bar.close()
     dt = time.perf_counter() - t0
     waits = float(res["waits"].sum())
-    steps = float(np.minimum(res["stop_step"] + 1, max_steps).sum()) - waits
+    steps = float(agent_steps(res["stop_step"], res["waits"], max_steps).sum())
     timing = {
         "seconds": dt,
         "env_steps": steps,

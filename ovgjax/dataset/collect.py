@@ -27,7 +27,7 @@ from ovgjax.nav.values import random_values
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import make_semantic_encoder, object_value_labels
 from ovgjax.perception.text import TextTable
-from ovgjax.rollout import Policy, field_shape, fit_boxes, make_rollout, run_batches
+from ovgjax.rollout import Policy, agent_steps, field_shape, fit_boxes, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.sim.env import SimConfig, make_sim
 
@@ -134,7 +134,7 @@ def make_collector(
             counts["node_overflow"] += int((np.asarray(ovgs.overflow)[:n] > 0).sum())
             # Agent steps of the real episodes, each up to its stop (as ovgjax eval counts them).
             waits = np.asarray(out.waits)[:n]
-            counts["env_steps"] += int(np.minimum(np.asarray(out.stop_step)[:n] + 1, max_steps).sum() - waits.sum())
+            counts["env_steps"] += int(agent_steps(np.asarray(out.stop_step)[:n], waits, max_steps).sum())
             counts["waits"] += int(waits.sum())
             done = part.start + n
             if progress:

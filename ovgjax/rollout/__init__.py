@@ -7,7 +7,7 @@ host side that runs episode lists through it in fixed-size batches
 """
 
 from ovgjax.rollout.base import Observation, Policy, PoseEstimator, Sim, SimState
-from ovgjax.rollout.batches import Batch, batch_inputs, field_shape, fit_boxes, run_batches
+from ovgjax.rollout.batches import Batch, agent_steps, batch_inputs, field_shape, fit_boxes, run_batches
 from ovgjax.rollout.loop import RolloutOutput, make_rollout
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "RolloutOutput",
     "Sim",
     "SimState",
+    "agent_steps",
     "batch_inputs",
     "field_shape",
     "fit_boxes",

@@ -31,6 +31,13 @@ def fit_boxes(cfg: SimConfig, episodes: list[Episode], houses: dict[int, Prepare
     return dataclasses.replace(cfg, max_boxes=-(-most // cfg.render_chunk) * cfg.render_chunk)
 
 
+def agent_steps(stop_step, waits, max_steps: int) -> np.ndarray:
+    """int[B] actions each episode took: its steps up to and including its
+    stop (``max_steps`` if it never stopped), less the steps it waited for a
+    decision slot (``RolloutOutput.stop_step``, ``.waits``)."""
+    return np.minimum(np.asarray(stop_step) + 1, max_steps) - np.asarray(waits)
+
+
 def field_shape(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> tuple[int, int]:
     """The geodesic-field shape that holds every house of ``episodes``: pad
     every batch to it and one compiled rollout serves them all."""
