@@ -123,10 +123,11 @@ def main(argv: list[str] | None = None) -> dict:
         row = {"batch": b, "steps": steps}
         try:
             run = make_rollout(sim, policy, steps, decide_share=share)
-            t_loop = time_call(
-                lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
-            )
+            # The untimed first call (compile and warm-up) also gives the waits.
             waits = int(run(env, starts, params_sim, inputs, jax.random.key(1)).waits.sum())
+            t_loop = time_call(
+                lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s, warmup=0
+            )
             if reference is not None:
                 ref_run = make_rollout(reference, policy, steps)
                 t_ref = time_call(
