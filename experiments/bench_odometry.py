@@ -21,8 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -32,11 +30,11 @@ from ovgjax.benchmark import machine_info, markdown_table, write_json
 from ovgjax.cli.checks import positive_int
 from ovgjax.config import ACTIONS
 from ovgjax.geometry import rotate
-from ovgjax.nav.odometry import MIN_INLIERS, _Keypoints, _nominal
+from ovgjax.nav.odometry import _nominal, make_visual_odometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.scene import PRESETS, generate_split
-from ovgjax.sim import SimConfig, SimParams, make_sim
+from ovgjax.sim import Observation, SimConfig, SimParams, View, make_sim
 
 
 def drive(episodes: int, steps: int, seed: int) -> dict[str, np.ndarray]:
@@ -68,36 +66,40 @@ def episode_pairs(actions: np.ndarray) -> int:
     return min(end, len(actions) - 1)
 
 
-def estimate(kind: str | None, camera, rgb, depth, actions) -> tuple[np.ndarray, int, int]:
-    """(relative motions float[P, 3], fallbacks, pairs) of one episode; kind
-    None is dead reckoning."""
-    p = episode_pairs(actions)
-    rel = np.zeros((p, 3))
-    fallbacks = 0
-    kp = _Keypoints(camera, kind) if kind else None
-    feats = kp.detect(rgb[0]) if kp else None
-    for i in range(p):
-        inliers = 0
-        if kp is not None:
-            nxt = kp.detect(rgb[i + 1])
-            r, inliers = kp.relative(feats, depth[i], nxt)
-            feats = nxt
-        if inliers < MIN_INLIERS:
-            r = _nominal(int(actions[i]))
-            fallbacks += kind is not None
-        rel[i] = r
-    return rel, fallbacks, p
+def odometry_poses(kind: str, threads: int, d: dict) -> tuple[np.ndarray, dict]:
+    """(estimated poses float[B, T, 3], the estimator's stats) of the driven
+    batch, through ``make_visual_odometry``'s own estimator, one update a
+    step as the rollout calls it (stopped episodes pass no pair)."""
+    est, stats = make_visual_odometry(d["camera"], kind, threads)
+
+    def frame(t):
+        return Observation(
+            View(jnp.asarray(d["rgb"][:, t]), jnp.asarray(d["depth"][:, t]), None, None, None), None, None
+        )
+
+    state = est.init(jnp.asarray(d["poses"][:, 0], jnp.float32), frame(0))
+    poses = [d["poses"][:, 0]]
+    for t in range(d["rgb"].shape[1] - 1):
+        state, pose = est.update(state, frame(t + 1), jnp.asarray(d["actions"][:, t], jnp.int32))
+        poses.append(np.asarray(pose))
+    return np.stack(poses, 1), stats
 
 
-def drift(rel: np.ndarray, poses: np.ndarray) -> tuple[float, float, float]:
-    """(position error m, heading error rad, path m) at the episode's end."""
-    est = poses[0].astype(np.float64).copy()
-    for r in rel:
-        est[:2] += rotate(r[:2], est[2], np)
-        est[2] += r[2]
-    true = poses[len(rel)]
-    path = float(np.linalg.norm(np.diff(poses[: len(rel) + 1, :2], axis=0), axis=-1).sum())
-    return float(np.linalg.norm(est[:2] - true[:2])), abs(float((est[2] - true[2] + np.pi) % (2 * np.pi) - np.pi)), path
+def dead_reckoning_poses(d: dict) -> np.ndarray:
+    """float[B, T, 3]: every action's nominal motion from the start pose."""
+    out = d["poses"][:, :1].astype(np.float64).repeat(d["rgb"].shape[1], 1)
+    for t in range(1, out.shape[1]):
+        rel = np.array([_nominal(int(a)) for a in d["actions"][:, t - 1]])
+        out[:, t, :2] = out[:, t - 1, :2] + rotate(rel[:, :2], out[:, t - 1, 2], np)
+        out[:, t, 2] = out[:, t - 1, 2] + rel[:, 2]
+    return out
+
+
+def drift(est: np.ndarray, poses: np.ndarray, pairs: int) -> tuple[float, float, float]:
+    """(position error m, heading error rad, path m) of one episode after its ``pairs`` moves."""
+    e, true = est[pairs], poses[pairs]
+    path = float(np.linalg.norm(np.diff(poses[: pairs + 1, :2], axis=0), axis=-1).sum())
+    return float(np.linalg.norm(e[:2] - true[:2])), abs(float((e[2] - true[2] + np.pi) % (2 * np.pi) - np.pi)), path
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -118,30 +120,27 @@ def main(argv: list[str] | None = None) -> dict:
     rows, results = [], []
     import cv2
 
+    pairs_of = [episode_pairs(d["actions"][i]) for i in range(n)]
     for kind in ("sift", "orb", None):
         name = kind or "dead reckoning"
-        t0 = time.perf_counter()
-        single = [estimate(kind, cam, d["rgb"][i], d["depth"][i], d["actions"][i]) for i in range(n)]
-        one_s = time.perf_counter() - t0
-        pairs = sum(s[2] for s in single)
-        many_s = None
-        if kind is not None and args.threads > 1:
-            cv2.setNumThreads(1)
-            t0 = time.perf_counter()
-            with ThreadPoolExecutor(args.threads) as pool:
-                list(pool.map(lambda i: estimate(kind, cam, d["rgb"][i], d["depth"][i], d["actions"][i]), range(n)))
-            many_s = time.perf_counter() - t0
-        errs = [drift(rel, d["poses"][i]) for i, (rel, _, _) in enumerate(single)]
+        rates = {}
+        if kind is None:
+            est = dead_reckoning_poses(d)
+        else:
+            for threads in sorted({1, args.threads}):
+                est, stats = odometry_poses(kind, threads, d)
+                rates[threads] = stats["frames"] / max(stats["seconds"], 1e-9)
+        pairs = sum(pairs_of)
+        errs = [drift(est[i], d["poses"][i], pairs_of[i]) for i in range(n)]
         per_m = np.array([e[0] / max(e[2], 1e-9) for e in errs])
         yaw_per_m = np.array([np.degrees(e[1]) / max(e[2], 1e-9) for e in errs])
-        fallbacks = sum(s[1] for s in single)
         r = {
             "keypoints": name,
             "pairs": pairs,
-            "pairs_per_s_one_thread": pairs / one_s if kind else None,
-            "pairs_per_s_threads": None if many_s is None else pairs / many_s,
+            "pairs_per_s_one_thread": rates.get(1),
+            "pairs_per_s_threads": rates.get(args.threads) if args.threads > 1 else None,
             "threads": args.threads,
-            "fallback_share": fallbacks / max(pairs, 1) if kind else None,
+            "fallback_share": stats["fallbacks"] / max(stats["frames"], 1) if kind else None,
             "drift_cm_per_m_median": float(np.median(per_m) * 100),
             "drift_cm_per_m_p90": float(np.percentile(per_m, 90) * 100),
             "heading_deg_per_m_median": float(np.median(yaw_per_m)),
