@@ -172,13 +172,17 @@ def _box_chunks(scene: RenderScene, chunk: int):
     return tuple(f.reshape(-1, chunk, *f.shape[1:]) for f in (*fields, ids))
 
 
+def _hit_distance(t_near, t_far, valid):
+    """Distance to each box a ray enters ahead of it (``_slab``'s interval), +inf where it misses."""
+    return jnp.where(valid & (t_far >= t_near) & (t_near > 1e-4), t_near, jnp.inf)
+
+
 def _nearest_in_chunk(origin, dirs, best, xs):
     """Fold one chunk of boxes into the nearest hit so far (t float32[R], box int32[R])."""
     best_t, best_i = best
     centre, half, c, s, valid, idx = xs
     t_near, t_far, _, _ = _slab(origin[None, None], dirs[:, None], centre[None], half[None], c[None], s[None])
-    hit = valid[None] & (t_far >= t_near) & (t_near > 1e-4)
-    t = jnp.where(hit, t_near, jnp.inf)
+    t = _hit_distance(t_near, t_far, valid[None])
     # Two reductions rather than argmin + gather: each fuses with the slab
     # test, so no [rays, chunk] array has to be written to memory.
     t_min = jnp.min(t, axis=1)
@@ -289,8 +293,7 @@ def cast_view(
     t_near, t_far, _, _ = _slab(
         origin[None, None, None], dirs[:, :, None], scene.centre[box][None], scene.half[box][None], cy[None], sy[None]
     )
-    hit = used[None] & (t_far >= t_near) & (t_near > 1e-4)
-    t = jnp.where(hit, t_near, jnp.inf)
+    t = _hit_distance(t_near, t_far, used[None])
     t_min = jnp.min(t, axis=-1)
     first = jnp.take_along_axis(jnp.broadcast_to(box[None], t.shape), jnp.argmin(t, axis=-1)[..., None], -1)[..., 0]
     box_min = jnp.where(jnp.isfinite(t_min), first, -1)
