@@ -16,7 +16,9 @@ at a step). ``--reference on`` also times the configuration they replaced
 (every ray against every box, every stage for every environment every step)
 in the same run and prints the loop's speed-up. Every episode starts at
 step 0 with a decision, so a short gated run waits more than a long one
-does (the waits are reported).
+does (the waits are reported). ``--odometry depth`` (or ``sift``) runs the
+loop noisy, as ``ovgjax eval --settings noisy`` does, with that pose
+estimator, and times the estimator as a stage of its own.
 
     python experiments/bench_eval.py [--batches 1,64] [--scenes houses.npz]
 """
@@ -44,6 +46,7 @@ from ovgjax.model import ovgnet  # noqa: E402
 from ovgjax.model.ovgnet import OVGNetConfig  # noqa: E402
 from ovgjax.nav.grow import arrive  # noqa: E402
 from ovgjax.nav.local import NavSpec, plan_step  # noqa: E402
+from ovgjax.nav.odometry import ODOMETRY_KINDS, make_odometry  # noqa: E402
 from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy  # noqa: E402
 from ovgjax.nav.values import graph_batch, ovgnet_values  # noqa: E402
 from ovgjax.ovg.graph import OVGSpec  # noqa: E402
@@ -86,6 +89,12 @@ def main(argv: list[str] | None = None) -> dict:
         default="on",
         help="also time the loop with every ray against every box and ungated decisions",
     )
+    parser.add_argument(
+        "--odometry",
+        choices=("none", *ODOMETRY_KINDS),
+        default="none",
+        help="run the loop noisy with this pose estimator (none: clean, true poses) and time it as a stage",
+    )
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
@@ -111,6 +120,7 @@ def main(argv: list[str] | None = None) -> dict:
     sim = make_sim(cfg)
     reference = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference == "on" else None
     share = args.decide_share or None
+    estimator = None if args.odometry == "none" else make_odometry(args.odometry, cfg.camera)[0]
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
     for b in batches:
@@ -119,17 +129,18 @@ def main(argv: list[str] | None = None) -> dict:
         env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
         starts = jnp.asarray(_start_poses(scenes, b))
         inputs = NavInputs(jnp.arange(b, dtype=jnp.int32) % 21, starts, jnp.full((b, 8, 8), jnp.inf))
-        params_sim = SimParams(jnp.zeros(b), jnp.zeros(b))
+        noise = 0.0 if estimator is None else 1.0
+        params_sim = SimParams(jnp.full(b, noise), jnp.full(b, noise))
         row = {"batch": b, "steps": steps}
         try:
-            run = make_rollout(sim, policy, steps, decide_share=share)
+            run = make_rollout(sim, policy, steps, decide_share=share, pose_estimator=estimator)
             # The untimed first call (compile and warm-up) also gives the waits.
             waits = int(run(env, starts, params_sim, inputs, jax.random.key(1)).waits.sum())
             t_loop = time_call(
                 lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s, warmup=0
             )
             if reference is not None:
-                ref_run = make_rollout(reference, policy, steps)
+                ref_run = make_rollout(reference, policy, steps, pose_estimator=estimator)
                 t_ref = time_call(
                     lambda: ref_run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
                 )
@@ -195,6 +206,10 @@ def main(argv: list[str] | None = None) -> dict:
             "Dijkstra": (pstate,),
             "local map + FMM planner": (pstate, obs),
         }
+        if estimator is not None:
+            name = f"pose estimator ({args.odometry} odometry)"
+            stages[name] = jax.jit(estimator.update)
+            stage_args[name] = (estimator.init(state.pose, obs), obs, acts)
         row["stages"] = {
             name: time_call(lambda f=f, a=stage_args[name]: f(*a), args.repeats, args.budget_s)
             for name, f in stages.items()
@@ -225,13 +240,15 @@ def main(argv: list[str] | None = None) -> dict:
         f"{machine['backend']} ({', '.join(machine['devices'])}); camera {cfg.camera.width}x{cfg.camera.height}, "
         f"panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} boxes, "
         f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}; {cfg.render_candidates} boxes per image "
-        f"column, decision slots {args.decide_share:g} of the batch (reference: every box, every environment)"
+        f"column, decision slots {args.decide_share:g} of the batch (reference: every box, every environment); "
+        + ("clean, true poses" if estimator is None else f"noisy, {args.odometry} odometry")
     )
     print(table_loop)
     print("\nstages on their own:")
     print(table_stages)
     payload = {
         "benchmark": "eval",
+        "odometry": args.odometry,
         "machine": machine,
         "results": results,
         "table": table_loop,

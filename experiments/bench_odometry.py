@@ -2,18 +2,21 @@
 
 The shortest-path oracle drives a batch of tiny validation episodes in the
 noisy setting (actuation and depth noise on, the default 160x120 camera) and
-keeps every front frame; then each keypoint choice of
-``ovgjax.nav.odometry`` (SIFT, the default, and ORB) estimates the motion
-between consecutive frames as the estimator does (keypoints of a frame kept
-for the next pair, a pair with too few inliers falling back to the action's
-nominal motion). Reported per choice: frame pairs/s on one thread and on
-every core (episodes spread over threads, as the rollout's callback spreads
-a batch), the share of pairs that fell back, and the drift: the position
-error at the episode's end per metre travelled (median and 90th percentile
-over episodes) and the heading error per metre. Dead reckoning (the nominal
-motion of every action) is the row to beat.
+keeps every front frame; then each estimator of ``ovgjax.nav.odometry``
+estimates the motion between consecutive frames, through the estimator the
+rollout runs (one batched update a step): depth ICP on the device (the
+default) and the keypoint estimators on the host, SIFT and ORB (keypoints of
+a frame kept for the next pair, a pair with too few inliers falling back to
+the action's nominal motion). Reported per estimator: frame pairs/s (the
+host estimators on one thread and on every core, episodes spread over
+threads as the rollout's callback spreads a batch; depth ICP as one batched
+update of ``--rate-batch`` pairs tiled from the driven frames), the share of
+pairs that fell back, and the drift: the position error at the episode's
+end per metre travelled (median and 90th percentile over episodes) and the
+heading error per metre. Dead reckoning (the nominal motion of every action)
+is the row to beat.
 
-    python experiments/bench_odometry.py [--episodes 8] [--steps 80]
+    python experiments/bench_odometry.py [--episodes 8] [--steps 80] [--rate-batch 64]
 """
 
 from __future__ import annotations
@@ -26,11 +29,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.benchmark import machine_info, markdown_table, write_json
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
 from ovgjax.cli.checks import positive_int
 from ovgjax.config import ACTIONS
 from ovgjax.geometry import rotate
-from ovgjax.nav.odometry import _nominal, make_visual_odometry
+from ovgjax.nav.odometry import _nominal, make_odometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.scene import PRESETS, generate_split
@@ -66,23 +69,51 @@ def episode_pairs(actions: np.ndarray) -> int:
     return min(end, len(actions) - 1)
 
 
+def _frame(d: dict, t, rows=None) -> Observation:
+    rows = slice(None) if rows is None else rows
+    return Observation(
+        View(jnp.asarray(d["rgb"][rows, t]), jnp.asarray(d["depth"][rows, t]), None, None, None), None, None
+    )
+
+
 def odometry_poses(kind: str, threads: int, d: dict) -> tuple[np.ndarray, dict]:
-    """(estimated poses float[B, T, 3], the estimator's stats) of the driven
-    batch, through ``make_visual_odometry``'s own estimator, one update a
-    step as the rollout calls it (stopped episodes pass no pair)."""
-    est, stats = make_visual_odometry(d["camera"], kind, threads)
+    """(estimated poses float[B, T, 3], stats: frames and fallbacks, and for
+    a host estimator its seconds) of the driven batch, through
+    ``make_odometry``'s estimator, one update a step as the rollout calls it
+    (stopped episodes pass no pair)."""
+    if kind == "depth":
+        est, stats = make_odometry(kind, d["camera"])
+    else:
+        from ovgjax.nav.odometry import make_visual_odometry
 
-    def frame(t):
-        return Observation(
-            View(jnp.asarray(d["rgb"][:, t]), jnp.asarray(d["depth"][:, t]), None, None, None), None, None
-        )
-
-    state = est.init(jnp.asarray(d["poses"][:, 0], jnp.float32), frame(0))
+        est, stats = make_visual_odometry(d["camera"], kind, threads)
+    update = jax.jit(est.update) if kind == "depth" else est.update
+    state = est.init(jnp.asarray(d["poses"][:, 0], jnp.float32), _frame(d, 0))
     poses = [d["poses"][:, 0]]
     for t in range(d["rgb"].shape[1] - 1):
-        state, pose = est.update(state, frame(t + 1), jnp.asarray(d["actions"][:, t], jnp.int32))
+        state, pose = update(state, _frame(d, t + 1), jnp.asarray(d["actions"][:, t], jnp.int32))
         poses.append(np.asarray(pose))
+    if est.counts is not None:
+        moves, fallbacks = (int(np.asarray(x).sum()) for x in est.counts(state))
+        stats = {"frames": moves, "fallbacks": fallbacks}
     return np.stack(poses, 1), stats
+
+
+def batched_rate(d: dict, batch: int, repeats: int) -> float:
+    """Depth ICP's frame pairs/s as one batched update of ``batch`` pairs
+    (the driven frames tiled; each pair a move)."""
+    est, _ = make_odometry("depth", d["camera"])
+    n, frames = d["rgb"].shape[:2]
+    env = np.arange(batch) % n
+    step = (np.arange(batch) // n) % (frames - 1)
+    prev = Observation(View(None, jnp.asarray(d["depth"][env, step]), None, None, None), None, None)
+    state = est.init(jnp.asarray(d["poses"][env, step], jnp.float32), prev)
+    obs = Observation(View(None, jnp.asarray(d["depth"][env, step + 1]), None, None, None), None, None)
+    taken = d["actions"][env, step]
+    moves = jnp.asarray(np.where(taken == ACTIONS.stop, ACTIONS.move_forward, taken))
+    update = jax.jit(est.update)
+    t = time_call(lambda: update(state, obs, moves), repeats, 30.0)
+    return batch / t["median_s"]
 
 
 def dead_reckoning_poses(d: dict) -> np.ndarray:
@@ -113,6 +144,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--steps", type=positive_int, default=80, help="steps of each episode driven")
     parser.add_argument("--threads", type=positive_int, default=os.cpu_count() or 1, help="threads of the parallel run")
     parser.add_argument("--seed", type=int, default=0, help="seed of the noisy rollout")
+    parser.add_argument(
+        "--rate-batch", type=positive_int, default=None, help="pairs of depth ICP's batched update (64 CPU, 4096 GPU)"
+    )
+    parser.add_argument(
+        "--repeats", type=positive_int, default=5, help="timed batched updates (the median is reported)"
+    )
     args = parser.parse_args(argv)
     print(f"driving {args.episodes} episodes for {args.steps} steps (noisy, 160x120)", file=sys.stderr, flush=True)
     d = drive(args.episodes, args.steps, args.seed)
@@ -121,11 +158,15 @@ def main(argv: list[str] | None = None) -> dict:
     import cv2
 
     pairs_of = [episode_pairs(d["actions"][i]) for i in range(n)]
-    for kind in ("sift", "orb", None):
-        name = kind or "dead reckoning"
-        rates = {}
+    rate_batch = args.rate_batch or (4096 if jax.default_backend() == "gpu" else 64)
+    for kind in ("depth", "sift", "orb", None):
+        name = {"depth": f"depth ICP ({jax.default_backend()})", None: "dead reckoning"}.get(kind, kind)
+        rates, batched = {}, None
         if kind is None:
             est = dead_reckoning_poses(d)
+        elif kind == "depth":
+            est, stats = odometry_poses(kind, 1, d)
+            batched = batched_rate(d, rate_batch, args.repeats)
         else:
             for threads in sorted({1, args.threads}):
                 est, stats = odometry_poses(kind, threads, d)
@@ -135,11 +176,13 @@ def main(argv: list[str] | None = None) -> dict:
         per_m = np.array([e[0] / max(e[2], 1e-9) for e in errs])
         yaw_per_m = np.array([np.degrees(e[1]) / max(e[2], 1e-9) for e in errs])
         r = {
-            "keypoints": name,
+            "estimator": name,
             "pairs": pairs,
             "pairs_per_s_one_thread": rates.get(1),
             "pairs_per_s_threads": rates.get(args.threads) if args.threads > 1 else None,
             "threads": args.threads,
+            "pairs_per_s_batched": batched,
+            "rate_batch": rate_batch if batched else None,
             "fallback_share": stats["fallbacks"] / max(stats["frames"], 1) if kind else None,
             "drift_cm_per_m_median": float(np.median(per_m) * 100),
             "drift_cm_per_m_p90": float(np.percentile(per_m, 90) * 100),
@@ -153,6 +196,7 @@ def main(argv: list[str] | None = None) -> dict:
                 pairs,
                 "-" if r["pairs_per_s_one_thread"] is None else r["pairs_per_s_one_thread"],
                 "-" if r["pairs_per_s_threads"] is None else r["pairs_per_s_threads"],
+                "-" if batched is None else batched,
                 "-" if r["fallback_share"] is None else f"{r['fallback_share']:.1%}",
                 r["drift_cm_per_m_median"],
                 r["drift_cm_per_m_p90"],
@@ -162,10 +206,11 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  {name}: {pairs} pairs", file=sys.stderr, flush=True)
     table = markdown_table(
         [
-            "keypoints",
+            "estimator",
             "frame pairs",
             "pairs/s, 1 thread",
             f"pairs/s, {args.threads} threads",
+            f"pairs/s, batch of {rate_batch}",
             "fell back",
             "drift cm/m (median)",
             "drift cm/m (p90)",

@@ -275,6 +275,49 @@ class DepthNoise:
 
 
 @dataclass(frozen=True)
+class DepthOdometry:
+    """Depth odometry on the device (``ovgjax.nav.depth_odometry``).
+
+    Frame pairs are aligned in the plane (forward, left, yaw) by
+    point-to-plane ICP with projective association, coarse to fine: at each
+    ``(scale, gates_m)`` of ``levels`` the depth is averaged over
+    ``scale x scale`` blocks and one Gauss-Newton iteration runs per gate
+    (a correspondence counts when its points lie nearer than the gate).
+    Before the first level, ``search_count`` headings spread over
+    ``search_sigmas`` standard deviations of the action's yaw noise are
+    scored at ``search_scale`` (residuals truncated at ``search_truncate_m``)
+    and the best one starts ICP.
+
+    A point's residual has the standard deviation ``sigma_m + sigma_per_m2 *
+    depth**2`` (the Redwood model's quantisation grows with depth squared),
+    Huber-weighted beyond ``huber_sigmas`` of it; neighbouring points share
+    their noise, so each counts ``point_weight`` of one independent reading.
+    The action's nominal motion with the actuation noise's variance is the
+    prior, which fixes what the depth cannot see (sliding along a flat wall).
+    A pair falls back to the nominal motion when fewer than ``min_points``
+    correspondences remain, or the estimate lies beyond ``gate_sigmas``
+    standard deviations of it (forward: only above, since a blocked move
+    travels less). A point's normal comes from its four neighbours, and only
+    where their depths differ by less than ``edge_m + edge_per_m * depth``
+    (not across an object's edge).
+    """
+
+    levels: tuple[tuple[int, tuple[float, ...]], ...] = ((4, (0.4, 0.3, 0.2, 0.15)), (2, (0.15, 0.1, 0.08, 0.08)))
+    search_scale: int = 4
+    search_count: int = 17
+    search_sigmas: float = 3.0
+    search_truncate_m: float = 0.1
+    sigma_m: float = 0.01
+    sigma_per_m2: float = 0.003
+    huber_sigmas: float = 2.0
+    point_weight: float = 0.1
+    min_points: int = 30
+    gate_sigmas: float = 3.2
+    edge_m: float = 0.05
+    edge_per_m: float = 0.1
+
+
+@dataclass(frozen=True)
 class Grid:
     """Rasterisation of scenes and local maps."""
 
@@ -311,5 +354,6 @@ PAPER_DATASET = PaperDataset()
 EPISODE = Episode()
 ACTUATION_NOISE = ActuationNoise()
 DEPTH_NOISE = DepthNoise()
+DEPTH_ODOMETRY = DepthOdometry()
 GRID = Grid()
 PAPER_RESULTS = PaperResults()

@@ -314,6 +314,113 @@ def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre():
     assert stats["frames"] == 2 * 8 and stats["seconds"] > 0
 
 
+def _moved(pose, motion):
+    """The pose after a (forward, left, yaw) motion in its own frame."""
+    x, y, h = pose
+    fwd, left, yaw = motion
+    return (x + fwd * np.cos(h) - left * np.sin(h), y + fwd * np.sin(h) + left * np.cos(h), h + yaw)
+
+
+def test_depth_odometry_recovers_known_motions_from_clean_and_noisy_depth():
+    """Rendered frame pairs at known planar motions (a forward step that also
+    slid and turned, turns past the nominal 30 deg): ICP of the depth finds
+    them within 1 cm and 0.3 deg from clean depth, 2 cm and 1 deg from
+    Redwood-noisy depth. A frame with no valid reading falls back to the
+    action's nominal motion; stop moves nothing."""
+    from ovgjax.nav.depth_odometry import nominal_motion, relative_motion
+    from ovgjax.scene import generate_house, house_seeds, rasterise, scene_arrays
+    from ovgjax.sim.noise import redwood_depth
+    from ovgjax.sim.render import render_scene, render_view
+
+    cam = CameraSpec()  # the default 160x120 front camera
+    preset = PRESETS["tiny"]
+    motions = {
+        ACTIONS.move_forward: (0.22, 0.04, 0.05),
+        ACTIONS.turn_left: (0.01, -0.02, 0.64),
+        ACTIONS.turn_right: (0.0, 0.02, -0.6),
+    }
+    scenes, starts, ends, actions, truth = [], [], [], [], []
+    for seed in house_seeds(preset, "val")[:3]:
+        house = generate_house(seed, preset.house)
+        grids = rasterise(house)
+        cells = np.argwhere(grids.navigable)
+        rng = np.random.default_rng(seed)
+        for c in rng.choice(len(cells), 4, replace=False):
+            pose = (*grids.transform.cell_to_world(cells[c]), rng.uniform(-np.pi, np.pi))
+            for action, motion in motions.items():
+                scenes.append(render_scene(scene_arrays(house, 96)))
+                starts.append(pose)
+                ends.append(_moved(pose, motion))
+                actions.append(action)
+                truth.append(motion)
+    scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
+    render = jax.jit(jax.vmap(lambda sc, p: render_view(sc, p, cam, 64, 16).depth))
+    d0 = render(scene, jnp.asarray(starts, jnp.float32))
+    d1 = render(scene, jnp.asarray(ends, jnp.float32))
+    actions = jnp.asarray(actions, jnp.int32)
+    estimate = jax.jit(jax.vmap(lambda a, b, act: relative_motion(a, b, act, cam)))
+
+    def in_range(d):
+        return np.asarray(((d > cam.min_depth_m + 1e-3) & (d < cam.max_depth_m - 1e-3)).mean((1, 2)))
+
+    # Pairs where both views see the room (not a pose inside furniture or facing it closer than 0.5 m).
+    seen = (in_range(d0) > 0.8) & (in_range(d1) > 0.8)
+    assert seen.sum() >= 15, seen.sum()
+    keys = jax.random.split(jax.random.key(0), 2)
+    noisy = jax.vmap(lambda k, d: redwood_depth(k, d, jnp.float32(1.0)))
+
+    def clipped(d):
+        return jnp.where(d > 0, jnp.clip(d, cam.min_depth_m, cam.max_depth_m), 0.0)
+
+    n = len(truth)
+    for (a, b), tol_m, tol_deg in (
+        ((d0, d1), 0.01, 0.3),
+        (
+            (clipped(noisy(jax.random.split(keys[0], n), d0)), clipped(noisy(jax.random.split(keys[1], n), d1))),
+            0.02,
+            1.0,
+        ),
+    ):
+        motion, fell_back = (np.asarray(x) for x in estimate(a, b, actions))
+        err = motion - np.asarray(truth)
+        assert not fell_back[seen].any()
+        assert (np.linalg.norm(err[seen, :2], axis=-1) < tol_m).all(), err[seen]
+        assert (np.degrees(np.abs(err[seen, 2])) < tol_deg).all(), err[seen]
+    blank = jnp.zeros_like(d0[:3])  # no reading at all: nothing to align
+    motion, fell_back = estimate(blank, blank, actions[:3])
+    assert np.asarray(fell_back).all()
+    np.testing.assert_allclose(np.asarray(motion), np.asarray(jax.vmap(nominal_motion)(actions[:3])))
+    motion, fell_back = estimate(d0[:1], d1[:1], jnp.full(1, ACTIONS.stop, jnp.int32))
+    assert not np.asarray(fell_back).any() and not np.asarray(motion).any()
+
+
+def test_depth_odometry_in_a_noisy_rollout_tracks_the_pose_and_counts_its_pairs():
+    """Eight forward actions with actuation and depth noise on: one run is
+    blocked by furniture after a metre, the other slides along a flat wall at
+    the end, where depth cannot see the slide and the estimate keeps the
+    action's nominal (zero) sideways motion. Both stay nearer the truth than
+    dead reckoning, the heading to a hundredth of a radian."""
+    from ovgjax.nav.depth_odometry import make_depth_odometry
+
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    cfg = SimConfig()  # the default 160x120 camera
+    eps = episodes[:2]
+    scenes, starts, _, _ = batch_inputs(eps, houses, cfg)
+    forward = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s + 1, jnp.int32(ACTIONS.move_forward)))
+    out = make_rollout(make_sim(cfg), forward, 8, pose_estimator=make_depth_odometry(cfg.camera))(
+        scenes, starts, SimParams(jnp.ones(2), jnp.ones(2)), jnp.zeros(2, jnp.int32), jax.random.key(0)
+    )
+    true, est = np.asarray(out.poses[-1]), np.asarray(out.est_poses[-1])
+    start = np.asarray(starts)
+    reckoned = start[:, :2] + 8 * ACTIONS.forward_m * np.stack([np.cos(start[:, 2]), np.sin(start[:, 2])], -1)
+    err = np.linalg.norm(true[:, :2] - est[:, :2], axis=-1)
+    assert (err < 0.8 * np.linalg.norm(true[:, :2] - reckoned, axis=-1)).all(), err
+    assert (np.abs(true[:, 2] - est[:, 2]) < 0.01).all() and (np.abs(true[:, 2] - start[:, 2]) > 0.03).all()
+    moves, fallbacks = (np.asarray(x) for x in out.odometry)
+    np.testing.assert_array_equal(moves, [8, 8])
+    assert (fallbacks <= moves).all()
+
+
 def test_model_files_round_trip_and_name_a_mismatch(tmp_path):
     cfg = OVGNetConfig(visual_dim=24, psi_dim=2, mu_dim=5, num_layers=2, width=8, head_width=8, out_hidden=8)
     params = init(jax.random.key(0), cfg)

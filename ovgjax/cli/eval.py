@@ -15,6 +15,7 @@ from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders,
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.files import write_atomic, write_json
 from ovgjax.model.io import load_model
+from ovgjax.nav.odometry import ODOMETRY_KINDS, make_odometry
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import DETECTORS
 from ovgjax.perception.text import text_table
@@ -66,6 +67,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--settings", default="clean", help="comma-separated: clean, noisy (noise x1 + visual odometry)"
+    )
+    parser.add_argument(
+        "--odometry",
+        default="depth",
+        choices=ODOMETRY_KINDS,
+        help="the noisy setting's pose estimator: depth (ICP of the depth frames, on the device) or the "
+        "keypoint estimators on the host, sift or orb (its reference)",
     )
     parser.add_argument(
         "--max-episodes",
@@ -310,6 +318,7 @@ def evaluate_command(argv: list[str]) -> dict:
                         setting,
                         out / "recordings",
                         f"{agent}-{setting}",
+                        args.odometry,
                     )
                     print("  wrote " + ", ".join(str(p) for p in written))
             write_report(final=False)
@@ -323,9 +332,7 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
     noise = 1.0 if setting == "noisy" else 0.0
     estimator, vo_stats = None, None
     if setting == "noisy":
-        from ovgjax.nav.odometry import make_visual_odometry
-
-        estimator, vo_stats = make_visual_odometry(cfg.camera)
+        estimator, vo_stats = make_odometry(args.odometry, cfg.camera)
     make_policy, make_inputs = make_agents(group, cfg, table, spec, models, args.detector_spec)
     jobs = [e for e in episodes for _ in group]
     bar = Progress(len(jobs), ", ".join(names))
@@ -365,9 +372,13 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
     if vo_stats is not None:
         timing["visual_odometry"] = dict(vo_stats)
         print(
-            f"  visual odometry: {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
+            f"  visual odometry ({args.odometry}): {vo_stats['seconds']:.1f} s of {dt:.1f} s on the host, "
             f"{vo_stats['frames']} frame pairs, {vo_stats['fallbacks']} fell back to the action"
         )
+    elif "odometry_moves" in res:
+        moves, fell = int(res["odometry_moves"].sum()), int(res["odometry_fallbacks"].sum())
+        timing["visual_odometry"] = {"kind": args.odometry, "frames": moves, "fallbacks": fell}
+        print(f"  {args.odometry} odometry on the device: {moves} frame pairs, {fell} fell back to the action")
     print(f"  {steps:.0f} env-steps in {dt:.1f} s ({steps / dt:.1f}/s, compile included), batch {batch}", flush=True)
     if args.decide_share:
         print(
@@ -389,17 +400,14 @@ def record(
     setting: str,
     folder: Path,
     name: str,
+    odometry: str = "depth",
 ) -> list[Path]:
     """The recorded configuration of the rollout: the same episodes (and
     seed) again, alone in their batch, keeping every step's images and
     decisions (an agent's random draws may differ from its scored run's)."""
     from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
 
-    estimator = None
-    if setting == "noisy":
-        from ovgjax.nav.odometry import make_visual_odometry
-
-        estimator, _ = make_visual_odometry(cfg.camera)
+    estimator = make_odometry(odometry, cfg.camera)[0] if setting == "noisy" else None
     res = run_episodes(
         episodes,
         houses,

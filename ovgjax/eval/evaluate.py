@@ -66,7 +66,9 @@ def run_episodes(
     Returns:
       dict of arrays over episodes: called_stop, final_dist_m, shortest_m,
       travelled_m, stop_step, waits (steps spent waiting for a decision
-      slot), goal, plus what ``keep`` returns.
+      slot), goal, odometry_moves and odometry_fallbacks (frame pairs the
+      pose estimator estimated, and fell back on, where it counts them),
+      plus what ``keep`` returns.
     """
     sim = make_sim(cfg)
     t = houses[episodes[0].house_seed].grids.transform
@@ -85,6 +87,8 @@ def run_episodes(
             "stop_step": out.stop_step,
             "waits": out.waits,
         }
+        if out.odometry is not None:
+            res["odometry_moves"], res["odometry_fallbacks"] = out.odometry
         if keep is not None:
             res.update(keep(out))
         parts.append({name: np.asarray(v)[:n] for name, v in res.items()})

@@ -17,6 +17,10 @@ It runs on the host (OpenCV): one ``jax.pure_callback`` per rollout step
 handles the whole batch, its frame pairs spread over threads, so the rest of
 the loop stays one batched program.
 The time spent in it is accumulated in the returned ``stats``.
+
+``make_odometry`` picks an estimator by name: ``depth`` (the default; ICP of
+the depth frames on the device, ``ovgjax.nav.depth_odometry``), or these
+keypoint estimators, ``sift`` and ``orb``, kept as its reference.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from ovgjax.rollout.base import PoseEstimator
 from ovgjax.sim.render import CameraSpec
 
 MIN_INLIERS = 8
+ODOMETRY_KINDS = ("depth", "sift", "orb")
 RATIO = 0.8  # Lowe's ratio for a keypoint match
 
 
@@ -197,3 +202,17 @@ def make_visual_odometry(
         return (obs.front.rgb, obs.front.depth, new), new
 
     return PoseEstimator(init, update), stats
+
+
+def make_odometry(kind: str, camera: CameraSpec) -> tuple[PoseEstimator, dict | None]:
+    """(estimator, host stats or None) of one of ``ODOMETRY_KINDS``: ``depth``
+    runs on the device and counts its fallbacks itself
+    (``PoseEstimator.counts``); ``sift`` and ``orb`` are host estimators
+    (``make_visual_odometry``)."""
+    if kind == "depth":
+        from ovgjax.nav.depth_odometry import make_depth_odometry
+
+        return make_depth_odometry(camera), None
+    if kind not in ODOMETRY_KINDS:
+        raise ValueError(f"odometry must be one of {', '.join(ODOMETRY_KINDS)}, got {kind!r}")
+    return make_visual_odometry(camera, kind)

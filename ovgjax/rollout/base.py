@@ -47,7 +47,12 @@ class PoseEstimator(NamedTuple):
     ``update(estate, obs, last_action int32[B]) -> (estate, pose float32[B, 3])``
     where ``obs`` is the batch's Observation (leading axis B) and the pose is
     in world coordinates (the estimate accumulated from the start pose).
+    An estimator that runs on the device may also give ``counts(estate) ->
+    (moves int32[B], fallbacks int32[B])``: the frame pairs it estimated and
+    how many of them fell back to the action's nominal motion (the rollout
+    returns them as ``RolloutOutput.odometry``).
     """
 
     init: Callable[[Any, Any], Any]
     update: Callable[[Any, Any, Any], tuple[Any, Any]]
+    counts: Callable[[Any], tuple[Any, Any]] | None = None

@@ -48,7 +48,9 @@ class RolloutOutput(NamedTuple):
       est_poses: float32[T + 1, B, 3] the poses the agent was given;
       trace: what ``trace(obs, policy_state)`` returned at each step (leading
         axis T), or None; waits: int32[B] steps the environment waited for a
-        decision slot (0 ungated).
+        decision slot (0 ungated); odometry: (moves int32[B], fallbacks
+        int32[B]) of a pose estimator that counts them
+        (``PoseEstimator.counts``), else None.
     """
 
     poses: jax.Array
@@ -61,6 +63,7 @@ class RolloutOutput(NamedTuple):
     est_poses: jax.Array
     trace: Any = None
     waits: Any = None
+    odometry: Any = None
 
 
 def _select(flag, new, old):
@@ -173,12 +176,16 @@ def make_rollout(
         start = starts[None].astype(jnp.float32)
         poses = jnp.concatenate([start, poses])
         # The pose the agent acted on at each step, and the estimate after its last action.
-        final_est = state.pose
+        final_est, odometry = state.pose, None
         if pose_estimator is not None:
             obs = jax.vmap(sim.observe)(state, jax.random.split(k_init, b))
             # A stopped environment's estimate was frozen where it stopped; stop moves nothing.
-            _, final_est = pose_estimator.update(estate, obs, jnp.where(done, ACTIONS.stop, last))
+            estate, final_est = pose_estimator.update(estate, obs, jnp.where(done, ACTIONS.stop, last))
+            if pose_estimator.counts is not None:
+                odometry = pose_estimator.counts(estate)
         est = jnp.concatenate([seen, final_est[None]])
-        return RolloutOutput(poses, actions, done, stop_step, state.travelled_m, state, pstate, est, traced, waits)
+        return RolloutOutput(
+            poses, actions, done, stop_step, state.travelled_m, state, pstate, est, traced, waits, odometry
+        )
 
     return run
