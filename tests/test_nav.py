@@ -177,29 +177,43 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
 
 
 def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):
-    """With a slot for every environment, the rollout that renders the
-    panorama and runs the OVG update and the values only where a decision is
-    due takes the same actions and makes the same decisions, step by step,
-    as the one that runs them everywhere. A rollout's step keys do not
-    depend on its length, so the first 120 steps are compared. It is another
-    XLA program, so floats agree to rounding (1-2 ulp in node positions
-    and edge lengths measured over 300 steps), not to the bit."""
+    """The rollout that renders the panorama and runs the OVG update and the
+    values only where a decision is due, in 4 slots for 16 environments (all
+    16 decide at step 0, so many wait), takes the same actions and makes the
+    same decisions, step by step, as the one that runs them everywhere, once
+    each environment's waiting steps are left out: an environment draws by
+    its own step, so waiting only delays it. A rollout's step keys do not
+    depend on its length, so 120 loop steps are compared with the fixture's
+    300. It is another XLA program, so floats agree to rounding (1-2 ulp in
+    node positions and edge lengths measured over 300 steps), not to the bit."""
     _, _, _, _, out, (sim, policy, scenes, starts, clean, inputs) = tiny_nav
     steps = 120
     fields = ("current", "subgoal", "target", "values", "last_mile")
     run = make_rollout(
-        sim, policy, max_steps=steps, decide_share=1.0, trace=lambda obs, ps: nav_trace_of_state(ps, fields)
+        sim, policy, max_steps=steps, decide_share=0.25, trace=lambda obs, ps: nav_trace_of_state(ps, fields)
     )
     gated = run(scenes, starts, clean, inputs, jax.random.key(0))
-    assert np.asarray(gated.waits).sum() == 0
-    np.testing.assert_array_equal(np.asarray(gated.actions), np.asarray(out.actions)[:steps])
-    np.testing.assert_allclose(np.asarray(gated.poses), np.asarray(out.poses)[: steps + 1], atol=1e-5)
-    for name in fields:
-        got, want = np.asarray(gated.trace[name]), np.asarray(out.trace[name])[:steps]
-        if name == "values":
-            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5, err_msg=name)
-        else:
-            np.testing.assert_array_equal(got, want, name)
+    waits = np.asarray(gated.waits)
+    assert (waits > 0).sum() >= 8, waits
+    actions, stop_step = np.asarray(gated.actions), np.asarray(gated.stop_step)
+    full_actions, full_poses = np.asarray(out.actions), np.asarray(out.poses)
+    for env in range(actions.shape[1]):
+        # Before its stop, a stop in the record is a waiting step.
+        t = np.arange(steps)
+        acted = (t <= stop_step[env]) & ~((actions[:, env] == ACTIONS.stop) & (t < stop_step[env]))
+        assert (~acted[: min(stop_step[env], steps)]).sum() == waits[env]
+        own = np.flatnonzero(acted)
+        np.testing.assert_array_equal(actions[own, env], full_actions[: len(own), env], f"env {env}")
+        np.testing.assert_allclose(
+            np.asarray(gated.poses)[own + 1, env], full_poses[1 : len(own) + 1, env], atol=1e-5, err_msg=f"env {env}"
+        )
+        for name in fields:
+            got = np.asarray(gated.trace[name])[own, env]
+            want = np.asarray(out.trace[name])[: len(own), env]
+            if name == "values":
+                np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5, err_msg=name)
+            else:
+                np.testing.assert_array_equal(got, want, f"{name}, env {env}")
     # Most episodes decide several times in the compared steps, and some stop within them.
     decided = np.diff(np.asarray(gated.trace["target"]), axis=0) != 0
     assert decided.any(0).mean() > 0.5 and np.asarray(gated.stopped).any()

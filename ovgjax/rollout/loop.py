@@ -14,7 +14,11 @@ gathered into a sub-batch of ``ceil(share * B)`` slots and scattered back. Where
 environments are due than there are slots, the first ones in batch order
 are served and the others wait: they stay as they are for that step (no
 action, no estimator update) and are counted (``RolloutOutput.waits``).
-With share 1 nothing waits and the rollout equals the ungated one.
+An environment's random draws are keyed by its own step (the loop's step
+less its waits), so waiting only delays its episode: with its waiting steps
+left out, it is the ungated episode (cut short where the waits used up
+the step budget). With share 1 nothing waits and the rollout equals the
+ungated one.
 
 The agent sees the pose its *estimator* gives: ground truth by default, or a
 ``PoseEstimator`` (visual odometry) that works on the whole batch at once, so
@@ -135,9 +139,18 @@ def make_rollout(
             obs0 = jax.vmap(sim.observe)(state, jax.random.split(k_init, b))
             estate = pose_estimator.init(starts.astype(jnp.float32), obs0)
 
+        step_keys = jax.random.split(k_loop, max_steps)
+        if gated:
+            # Each environment draws by its own step (loop step less its waits),
+            # so waiting delays its episode without changing its draws.
+            table = jax.vmap(lambda k: jnp.stack([jax.random.split(x, b) for x in jax.random.split(k, 3)]))(step_keys)
+
         def body(carry, key):
             state, pstate, estate, last, done, stop_step, waits, t = carry
-            k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
+            if gated:
+                k_obs, k_act, k_step = jnp.moveaxis(table[t - waits, :, jnp.arange(b)], 1, 0)
+            else:
+                k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
             if gated:
                 k_front, k_pano = jax.vmap(observe_keys)(k_obs)
                 obs = Observation(jax.vmap(sim.observe_front)(state, k_front), None, state.pose)
@@ -171,7 +184,7 @@ def make_rollout(
         zeros = jnp.zeros(b, jnp.int32)
         init = (state, pstate, estate, zeros, done, jnp.full(b, max_steps, jnp.int32), zeros, jnp.int32(0))
         (state, pstate, estate, last, done, stop_step, waits, _), (poses, actions, seen, traced) = jax.lax.scan(
-            body, init, jax.random.split(k_loop, max_steps)
+            body, init, step_keys
         )
         start = starts[None].astype(jnp.float32)
         poses = jnp.concatenate([start, poses])
