@@ -1,7 +1,8 @@
 """``ovgjax bench odometry``: visual odometry's frame pairs/s, drift and fallbacks.
 
-The shortest-path oracle drives a batch of tiny validation episodes in the
-noisy setting (actuation and depth noise on, the default 160x120 camera) and
+The shortest-path oracle (or, ``--driver random-walk``, a random walk that
+keeps running into walls and furniture) drives a batch of tiny validation
+episodes in the noisy setting (actuation and depth noise on, the default 160x120 camera) and
 keeps every front frame; then each estimator of ``ovgjax.nav.odometry``
 estimates the motion between consecutive frames, through the estimator the
 rollout runs (one batched update a step): depth ICP on the device (the
@@ -35,22 +36,37 @@ from ovgjax.config import ACTIONS
 from ovgjax.geometry import rotate
 from ovgjax.nav.odometry import _nominal, make_odometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
-from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
+from ovgjax.rollout import Policy, batch_inputs, fit_boxes, make_rollout
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import Observation, SimConfig, SimParams, View, make_sim
 
 
-def drive(episodes: int, steps: int, seed: int) -> dict[str, np.ndarray]:
-    """Front frames, true poses and actions of the oracle in the noisy setting."""
+def random_walk() -> Policy:
+    """Forward 60% of the steps, each turn 20%, never stop: it runs into
+    walls and furniture, and slides along them, far more than the oracle."""
+    logits = jnp.log(jnp.array([1e-9, 0.6, 0.2, 0.2]))
+
+    def act(state, obs, key):
+        return state, jax.random.categorical(key, logits).astype(jnp.int32)
+
+    return Policy(lambda inputs, key: jnp.int32(0), act)
+
+
+def drive(episodes: int, steps: int, seed: int, driver: str = "oracle") -> dict[str, np.ndarray]:
+    """Front frames, true poses and actions of the oracle (or a random walk)
+    in the noisy setting."""
     eps, houses, _ = generate_split(PRESETS["tiny"], "val")
     eps = sorted(eps, key=lambda e: -e.geodesic_distance_m)[:episodes]
     cfg = fit_boxes(SimConfig(), eps, houses)
     scenes, starts, fields, t = batch_inputs(eps, houses, cfg)
-    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera)
-    run = make_rollout(make_sim(cfg), policy, steps, trace=lambda obs, ps: (obs.front.rgb, obs.front.depth))
     n = len(eps)
+    if driver == "oracle":
+        policy, inputs = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera), OracleInputs(fields, starts)
+    else:
+        policy, inputs = random_walk(), jnp.zeros(n, jnp.int32)
+    run = make_rollout(make_sim(cfg), policy, steps, trace=lambda obs, ps: (obs.front.rgb, obs.front.depth))
     params = SimParams(jnp.ones(n), jnp.ones(n))
-    out = run(scenes, starts, params, OracleInputs(fields, starts), jax.random.key(seed))
+    out = run(scenes, starts, params, inputs, jax.random.key(seed))
     rgb, depth = (np.swapaxes(np.asarray(x), 0, 1) for x in out.trace)
     return {
         "rgb": rgb,
@@ -145,14 +161,25 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--threads", type=positive_int, default=os.cpu_count() or 1, help="threads of the parallel run")
     parser.add_argument("--seed", type=int, default=0, help="seed of the noisy rollout")
     parser.add_argument(
+        "--driver",
+        choices=("oracle", "random-walk"),
+        default="oracle",
+        help="who drives: the shortest-path oracle, or a random walk (forward 60%%, turns 20%% each) that "
+        "keeps running into things",
+    )
+    parser.add_argument(
         "--rate-batch", type=positive_int, default=None, help="pairs of depth ICP's batched update (64 CPU, 4096 GPU)"
     )
     parser.add_argument(
         "--repeats", type=positive_int, default=5, help="timed batched updates (the median is reported)"
     )
     args = parser.parse_args(argv)
-    print(f"driving {args.episodes} episodes for {args.steps} steps (noisy, 160x120)", file=sys.stderr, flush=True)
-    d = drive(args.episodes, args.steps, args.seed)
+    print(
+        f"driving {args.episodes} episodes for {args.steps} steps ({args.driver}, noisy, 160x120)",
+        file=sys.stderr,
+        flush=True,
+    )
+    d = drive(args.episodes, args.steps, args.seed, args.driver)
     cam, n = d["camera"], d["rgb"].shape[0]
     rows, results = [], []
     import cv2
@@ -221,10 +248,10 @@ def main(argv: list[str] | None = None) -> dict:
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores; OpenCV {cv2.__version__}; "
-        f"{n} tiny episodes, noisy, camera {cam.width}x{cam.height}"
+        f"{n} tiny episodes driven by the {args.driver}, noisy, camera {cam.width}x{cam.height}"
     )
     print(table)
-    payload = {"benchmark": "odometry", "machine": machine, "results": results, "table": table}
+    payload = {"benchmark": "odometry", "driver": args.driver, "machine": machine, "results": results, "table": table}
     print(f"\nwrote {write_json(args.out, payload)}")
     return payload
 
