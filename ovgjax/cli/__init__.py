@@ -3,6 +3,7 @@
 ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
 ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
 ovgjax bench odometry [...]          visual odometry's frame pairs/s, drift and fallbacks
+ovgjax bench warp [...]              the front camera through MJX-Warp against the JAX kernel (warp extra)
 ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
 ovgjax generate ovgs --preset P      OVGs of the oracle and exploring agents, stored as shards
 ovgjax train --data DIR              OVGNet on a stored OVG data set
@@ -29,6 +30,7 @@ _BENCHES = {
     "eval": "bench_eval.py",
     "train": "bench_train.py",
     "odometry": "bench_odometry.py",
+    "warp": "bench_warp.py",
 }
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {
