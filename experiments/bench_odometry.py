@@ -38,7 +38,8 @@ from ovgjax.nav.odometry import _nominal, make_odometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.rollout import Policy, batch_inputs, fit_boxes, make_rollout
 from ovgjax.scene import PRESETS, generate_split
-from ovgjax.sim import Observation, SimConfig, SimParams, View, make_sim
+from ovgjax.sim import Observation, SimParams, View, make_sim
+from ovgjax.sim.env import sim_config
 
 
 def random_walk() -> Policy:
@@ -52,12 +53,12 @@ def random_walk() -> Policy:
     return Policy(lambda inputs, key: jnp.int32(0), act)
 
 
-def drive(episodes: int, steps: int, seed: int, driver: str = "oracle") -> dict[str, np.ndarray]:
+def drive(episodes: int, steps: int, seed: int, driver: str = "oracle", small: bool = False) -> dict[str, np.ndarray]:
     """Front frames, true poses and actions of the oracle (or a random walk)
-    in the noisy setting."""
+    in the noisy setting (``small``: the 64x48 camera of ``--small-cameras``)."""
     eps, houses, _ = generate_split(PRESETS["tiny"], "val")
     eps = sorted(eps, key=lambda e: -e.geodesic_distance_m)[:episodes]
-    cfg = fit_boxes(SimConfig(), eps, houses)
+    cfg = fit_boxes(sim_config(small), eps, houses)
     scenes, starts, fields, t = batch_inputs(eps, houses, cfg)
     n = len(eps)
     if driver == "oracle":
@@ -160,6 +161,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--steps", type=positive_int, default=80, help="steps of each episode driven")
     parser.add_argument("--threads", type=positive_int, default=os.cpu_count() or 1, help="threads of the parallel run")
     parser.add_argument("--seed", type=int, default=0, help="seed of the noisy rollout")
+    parser.add_argument("--small-cameras", action="store_true", help="the 64x48 front camera (CPU runs)")
     parser.add_argument(
         "--driver",
         choices=("oracle", "random-walk"),
@@ -175,11 +177,12 @@ def main(argv: list[str] | None = None) -> dict:
     )
     args = parser.parse_args(argv)
     print(
-        f"driving {args.episodes} episodes for {args.steps} steps ({args.driver}, noisy, 160x120)",
+        f"driving {args.episodes} episodes for {args.steps} steps ({args.driver}, noisy, "
+        f"{'64x48' if args.small_cameras else '160x120'})",
         file=sys.stderr,
         flush=True,
     )
-    d = drive(args.episodes, args.steps, args.seed, args.driver)
+    d = drive(args.episodes, args.steps, args.seed, args.driver, args.small_cameras)
     cam, n = d["camera"], d["rgb"].shape[0]
     rows, results = [], []
     import cv2
