@@ -23,6 +23,8 @@ COMMANDS = [
     (["bench", "sim"], "--batches"),
     (["bench", "eval"], "--batches"),
     (["bench", "train"], "--batches"),
+    (["bench", "odometry"], "--driver"),
+    (["bench", "warp"], "--batches"),
 ]
 
 
