@@ -341,9 +341,9 @@ def test_depth_odometry_recovers_known_motions_from_clean_and_noisy_depth():
     them within 1 cm and 0.3 deg from clean depth, 2 cm and 1 deg from
     Redwood-noisy depth. A frame with no valid reading falls back to the
     action's nominal motion; stop moves nothing."""
-    from ovgjax.nav.depth_odometry import nominal_motion, relative_motion
+    from ovgjax.nav.depth_odometry import relative_motion
     from ovgjax.scene import generate_house, house_seeds, rasterise, scene_arrays
-    from ovgjax.sim.noise import redwood_depth
+    from ovgjax.sim.noise import commanded_motion, redwood_depth
     from ovgjax.sim.render import render_scene, render_view
 
     cam = CameraSpec()  # the default 160x120 front camera
@@ -403,7 +403,7 @@ def test_depth_odometry_recovers_known_motions_from_clean_and_noisy_depth():
     blank = jnp.zeros_like(d0[:3])  # no reading at all: nothing to align
     motion, fell_back = estimate(blank, blank, actions[:3])
     assert np.asarray(fell_back).all()
-    np.testing.assert_allclose(np.asarray(motion), np.asarray(jax.vmap(nominal_motion)(actions[:3])))
+    np.testing.assert_allclose(np.asarray(motion), np.asarray(jax.vmap(commanded_motion)(actions[:3])))
     motion, fell_back = estimate(d0[:1], d1[:1], jnp.full(1, ACTIONS.stop, jnp.int32))
     assert not np.asarray(fell_back).any() and not np.asarray(motion).any()
 

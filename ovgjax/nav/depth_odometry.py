@@ -37,6 +37,7 @@ import jax.numpy as jnp
 from ovgjax.config import ACTIONS, ACTUATION_NOISE, DEPTH_ODOMETRY, ActuationNoise, DepthOdometry
 from ovgjax.geometry import rotate
 from ovgjax.rollout.base import PoseEstimator
+from ovgjax.sim.noise import commanded_motion
 from ovgjax.sim.render import CameraSpec
 
 
@@ -137,15 +138,6 @@ def _search_cost(motion, frames, focal_px, truncate_m):
     return jnp.sum(jnp.where(valid, jnp.minimum(residual**2, truncate_m**2), truncate_m**2))
 
 
-def nominal_motion(action: jax.Array) -> jax.Array:
-    """float32[3] (forward m, left m, yaw rad) an action commands."""
-    forward = jnp.where(action == ACTIONS.move_forward, ACTIONS.forward_m, 0.0)
-    yaw = jnp.where(
-        action == ACTIONS.turn_left, ACTIONS.turn_rad, jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0)
-    )
-    return jnp.stack([forward, jnp.zeros_like(forward), yaw]).astype(jnp.float32)
-
-
 def motion_sigma(action: jax.Array, noise: ActuationNoise = ACTUATION_NOISE) -> jax.Array:
     """float32[3]: the actuation noise's standard deviations of an action (at multiplier 1)."""
     fwd, turn = noise.forward, noise.turn
@@ -171,7 +163,7 @@ def relative_motion(
       bool[] the pair fell back to the action's nominal motion). ``stop``
       moves nothing and never falls back.
     """
-    prior = nominal_motion(action)
+    prior = commanded_motion(action)
     sigma = motion_sigma(action)
     prior_info = jnp.diag(1.0 / sigma**2)
 

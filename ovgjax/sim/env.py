@@ -24,7 +24,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.config import ACTIONS
 from ovgjax.geometry import rotate
 from ovgjax.kernels import wrap_angle
 from ovgjax.scene.arrays import DEFAULT_MAX_BOXES, SceneArrays
@@ -204,12 +203,8 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         """Apply one discrete action (int32[] id) with physics sub-steps."""
         action = jnp.asarray(action, jnp.int32)
         d_body, d_yaw = noise_lib.actuation_noise(key, action, state.params.actuation_noise)
-        fwd = jnp.where(action == ACTIONS.move_forward, ACTIONS.forward_m, 0.0)
-        turn = jnp.where(
-            action == ACTIONS.turn_left,
-            ACTIONS.turn_rad,
-            jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0),
-        )
+        command = noise_lib.commanded_motion(action)
+        fwd, turn = command[0], command[2]
         q0 = state.data.qpos
         body = jnp.stack([fwd + d_body[0], d_body[1]])
         target = jnp.concatenate([q0[:2] + rotate(body, q0[2]), (q0[2] + turn + d_yaw)[None]])

@@ -31,6 +31,17 @@ def _truncated_normal(key, mean, var, truncate_sigma, shape=()):
     return jnp.asarray(mean, jnp.float32) + std * z
 
 
+def commanded_motion(action: jax.Array) -> jax.Array:
+    """float32[3] (forward m, left m, yaw rad) an action commands before any
+    noise: ``move_forward`` ``ACTIONS.forward_m`` ahead, the turns
+    ``+-ACTIONS.turn_rad``, ``stop`` nothing."""
+    forward = jnp.where(action == ACTIONS.move_forward, ACTIONS.forward_m, 0.0)
+    yaw = jnp.where(
+        action == ACTIONS.turn_left, ACTIONS.turn_rad, jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0)
+    )
+    return jnp.stack([forward, jnp.zeros_like(forward), yaw]).astype(jnp.float32)
+
+
 def actuation_noise(
     key: jax.Array, action: jax.Array, multiplier: jax.Array, noise: ActuationNoise = ACTUATION_NOISE
 ) -> tuple[jax.Array, jax.Array]:
@@ -52,10 +63,8 @@ def actuation_noise(
     r_t = _truncated_normal(jax.random.fold_in(k_turn, 1), trn.rot_mean_rad, trn.rot_var_rad2, noise.truncate_sigma)
     is_fwd = action == ACTIONS.move_forward
     is_turn = (action == ACTIONS.turn_left) | (action == ACTIONS.turn_right)
-    command_t = jnp.where(is_fwd, ACTIONS.forward_m, 0.0)
-    command_r = jnp.where(
-        action == ACTIONS.turn_left, ACTIONS.turn_rad, jnp.where(action == ACTIONS.turn_right, -ACTIONS.turn_rad, 0.0)
-    )
+    command = commanded_motion(action)
+    command_t, command_r = command[0], command[2]
     trans = multiplier * jnp.where(is_fwd, t_f, t_t) * jnp.sign(command_t + 1e-8)
     trans = trans.at[0].set(jnp.maximum(trans[0], -noise.max_cancel * jnp.abs(command_t)))
     rot = multiplier * jnp.where(is_fwd, r_f, r_t) * jnp.sign(command_r + 1e-8)
