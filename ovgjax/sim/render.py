@@ -369,6 +369,18 @@ def _rotation_z(heading):
     return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(semantic, instance, material) int32 of the boxes ``box`` (int32, any
+    shape; -1 for none) shows in one house: -1, 0 and -1 where it shows none."""
+    b = jnp.maximum(box, 0)
+    hit = box >= 0
+    return (
+        jnp.where(hit, scene.class_id[b], -1),
+        jnp.where(hit, scene.instance_id[b], 0),
+        jnp.where(hit, scene.material_id[b], -1),
+    )
+
+
 @functools.partial(jax.jit, static_argnames=("spec", "chunk", "candidates"))
 def render_view(
     scene: RenderScene, pose: jax.Array, spec: CameraSpec = CameraSpec(), chunk: int = 64, candidates: int = 0
@@ -393,10 +405,7 @@ def render_view(
     rgb, _ = shade(scene, origin, dirs, t, box)
     depth = jnp.clip(t * jnp.asarray(cos), spec.min_depth_m, spec.max_depth_m)
     hw = (spec.height, spec.width)
-    b = jnp.maximum(box, 0)
-    semantic = jnp.where(box >= 0, scene.class_id[b], -1)
-    instance = jnp.where(box >= 0, scene.instance_id[b], 0)
-    material = jnp.where(box >= 0, scene.material_id[b], -1)
+    semantic, instance, material = box_ids(scene, box)
     return View(
         rgb=(rgb.reshape(*hw, 3) * 255.0 + 0.5).astype(jnp.uint8),
         depth=depth.reshape(hw).astype(jnp.float32),

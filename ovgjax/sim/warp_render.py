@@ -28,7 +28,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-from ovgjax.sim.render import CameraSpec, RenderScene
+from ovgjax.sim.render import CameraSpec, RenderScene, _rotation_z
+from ovgjax.sim.render import box_ids as house_box_ids
 
 PARK_Z_M = -10.0
 PARK_HALF_M = 1e-3
@@ -36,6 +37,8 @@ PARK_HALF_M = 1e-3
 # runs after the Python call returns, and its FFI callback finds the context
 # by key (a context collected meanwhile fails it with a KeyError).
 _CONTEXTS: list = []
+# The camera's (right, up, backward) axes as columns, at heading 0 (looking along +x).
+_CAMERA_AT_HEADING_0 = jnp.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def _template_xml(max_boxes: int, camera: CameraSpec) -> str:
@@ -77,21 +80,14 @@ def make_warp_front(max_boxes: int, camera: CameraSpec, nworld: int):
         valid = scene.valid[..., None]
         centre = jnp.where(valid, scene.centre, jnp.array([0.0, 0.0, PARK_Z_M]))
         half = jnp.where(valid, scene.half, PARK_HALF_M)
-        c, s = jnp.cos(scene.yaw), jnp.sin(scene.yaw)
-        zero, one = jnp.zeros_like(c), jnp.ones_like(c)
-        rows = (jnp.stack([c, -s, zero], -1), jnp.stack([s, c, zero], -1), jnp.stack([zero, zero, one], -1))
-        geom_xmat = jnp.stack(rows, -2)
-        h = poses[:, 2]
-        zero, one = jnp.zeros_like(h), jnp.ones_like(h)
-        # Columns: the camera's right, up and backward axes in the world.
-        right = jnp.stack([jnp.sin(h), -jnp.cos(h), zero], -1)
-        up = jnp.stack([zero, zero, one], -1)
-        back = jnp.stack([-jnp.cos(h), -jnp.sin(h), zero], -1)
-        cam_xmat = jnp.stack([right, up, back], -1)[:, None]
-        cam_xpos = jnp.concatenate([poses[:, :2], jnp.full_like(h, camera.mount_height_m)[:, None]], -1)[:, None]
+        geom_xmat = jax.vmap(jax.vmap(_rotation_z))(scene.yaw)
+        # Columns: the camera's right, up and backward axes, turned to its heading.
+        cam_xmat = (jax.vmap(_rotation_z)(poses[:, 2]) @ _CAMERA_AT_HEADING_0)[:, None]
+        cam_xpos = jnp.concatenate([poses[:, :2], jnp.full_like(poses[:, :1], camera.mount_height_m)], -1)[:, None]
         # The BVH's bounds read the quaternions (Warp's own data), the ray tests the matrices.
         half_yaw = scene.yaw / 2
-        geom_xquat = jnp.stack([jnp.cos(half_yaw), jnp.zeros_like(c), jnp.zeros_like(c), jnp.sin(half_yaw)], -1)
+        zero = jnp.zeros_like(half_yaw)
+        geom_xquat = jnp.stack([jnp.cos(half_yaw), zero, zero, jnp.sin(half_yaw)], -1)
         d = data.replace(geom_xpos=centre, geom_xmat=geom_xmat, cam_xpos=cam_xpos, cam_xmat=cam_xmat)
         d = d.replace(_impl=d._impl.replace(geom_xquat=geom_xquat))
         m = mx.replace(geom_size=half)
@@ -109,15 +105,8 @@ def make_warp_front(max_boxes: int, camera: CameraSpec, nworld: int):
 
 def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(semantic, instance, material) int32[N, H, W] of the boxes ``box`` shows
-    (-1, 0, -1 where it shows none), as ``render_view`` gives them."""
-    b = jnp.maximum(box, 0)
-    pick = jax.vmap(lambda ids, bb: ids[bb])
-    hit = box >= 0
-    return (
-        jnp.where(hit, pick(scene.class_id, b), -1),
-        jnp.where(hit, pick(scene.instance_id, b), 0),
-        jnp.where(hit, pick(scene.material_id, b), -1),
-    )
+    in each world's house, as ``render_view`` gives them (``render.box_ids``)."""
+    return jax.vmap(house_box_ids)(scene, box)
 
 
 def available() -> bool:
