@@ -375,7 +375,7 @@ def test_depth_odometry_recovers_known_motions_from_clean_and_noisy_depth():
     estimate = jax.jit(jax.vmap(lambda a, b, act: relative_motion(a, b, act, cam)))
 
     def in_range(d):
-        return np.asarray(((d > cam.min_depth_m + 1e-3) & (d < cam.max_depth_m - 1e-3)).mean((1, 2)))
+        return np.asarray(cam.measured(d).mean((1, 2)))
 
     # Pairs where both views see the room (not a pose inside furniture or facing it closer than 0.5 m).
     seen = (in_range(d0) > 0.8) & (in_range(d1) > 0.8)

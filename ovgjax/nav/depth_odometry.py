@@ -62,7 +62,7 @@ def block_depth(depth: jax.Array, camera: CameraSpec, scale: int) -> jax.Array:
     block whose readings are all valid, 0 elsewhere. Readings at the range's
     ends are clipped, not measured, and noise's missing readings are 0."""
     h, w = depth.shape
-    valid = (depth > camera.min_depth_m + 1e-3) & (depth < camera.max_depth_m - 1e-3)
+    valid = camera.measured(depth)
     blocks = (h // scale, scale, w // scale, scale)
     total = jnp.where(valid, depth, 0.0)[: blocks[0] * scale, : blocks[2] * scale].reshape(blocks).sum((1, 3))
     count = valid[: blocks[0] * scale, : blocks[2] * scale].reshape(blocks).sum((1, 3))

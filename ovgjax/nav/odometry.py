@@ -76,7 +76,7 @@ class _Keypoints:
             self.matcher = cv2.BFMatcher(cv2.NORM_L2)
         else:
             raise ValueError(f"keypoints must be 'orb' or 'sift', got {kind!r}")
-        self.near, self.far = camera.min_depth_m + 1e-3, camera.max_depth_m - 1e-3
+        self.camera = camera
         f = camera.focal_px
         # OpenCV puts pixel centres at integers; the renderer at half-integers.
         self.k = np.array([[f, 0.0, 0.5 * camera.width - 0.5], [0.0, f, 0.5 * camera.height - 0.5], [0, 0, 1]])
@@ -103,7 +103,7 @@ class _Keypoints:
             u, v = kp0[m.queryIdx].pt
             z = depth0[min(h - 1, int(round(v))), min(w - 1, int(round(u)))]
             # Readings at the range's ends are clipped, not measured.
-            if not self.near < z < self.far:
+            if not self.camera.measured(z):
                 continue
             obj.append([(u - self.k[0, 2]) * z / self.k[0, 0], (v - self.k[1, 2]) * z / self.k[1, 1], z])
             img.append(kp1[m.trainIdx].pt)

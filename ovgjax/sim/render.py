@@ -57,6 +57,11 @@ class CameraSpec:
     def focal_px(self) -> float:
         return 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2)
 
+    def measured(self, depth):
+        """Where a depth reading (array or scalar, numpy or jax) was measured:
+        inside the range, not clipped at its ends (nor 0, noise's no reading)."""
+        return (depth > self.min_depth_m + 1e-3) & (depth < self.max_depth_m - 1e-3)
+
 
 def panorama_view_spec(view_width: int = 32, view_height: int = 48) -> CameraSpec:
     """One panorama view: ``PANORAMA.view_deg`` wide, square pixels."""
