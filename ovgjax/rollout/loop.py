@@ -149,12 +149,10 @@ def make_rollout(
             state, pstate, estate, last, done, stop_step, waits, t = carry
             if gated:
                 k_obs, k_act, k_step = jnp.moveaxis(table[t - waits, :, jnp.arange(b)], 1, 0)
-            else:
-                k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
-            if gated:
                 k_front, k_pano = jax.vmap(observe_keys)(k_obs)
                 obs = Observation(jax.vmap(sim.observe_front)(state, k_front), None, state.pose)
             else:
+                k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
                 obs = jax.vmap(sim.observe)(state, k_obs)
             new_e = estate
             if pose_estimator is not None:
