@@ -86,11 +86,14 @@ def episode_pairs(actions: np.ndarray) -> int:
     return min(end, len(actions) - 1)
 
 
-def _frame(d: dict, t, rows=None) -> Observation:
-    rows = slice(None) if rows is None else rows
-    return Observation(
-        View(jnp.asarray(d["rgb"][rows, t]), jnp.asarray(d["depth"][rows, t]), None, None, None), None, None
-    )
+def _front(rgb, depth) -> Observation:
+    """An Observation holding only front frames (what the estimators read)."""
+    view = View(None if rgb is None else jnp.asarray(rgb), jnp.asarray(depth), None, None, None)
+    return Observation(view, None, None)
+
+
+def _frame(d: dict, t) -> Observation:
+    return _front(d["rgb"][:, t], d["depth"][:, t])
 
 
 def odometry_poses(kind: str, threads: int, d: dict) -> tuple[np.ndarray, dict]:
@@ -98,12 +101,7 @@ def odometry_poses(kind: str, threads: int, d: dict) -> tuple[np.ndarray, dict]:
     a host estimator its seconds) of the driven batch, through
     ``make_odometry``'s estimator, one update a step as the rollout calls it
     (stopped episodes pass no pair)."""
-    if kind == "depth":
-        est, stats = make_odometry(kind, d["camera"])
-    else:
-        from ovgjax.nav.odometry import make_visual_odometry
-
-        est, stats = make_visual_odometry(d["camera"], kind, threads)
+    est, stats = make_odometry(kind, d["camera"], threads)
     update = jax.jit(est.update) if kind == "depth" else est.update
     state = est.init(jnp.asarray(d["poses"][:, 0], jnp.float32), _frame(d, 0))
     poses = [d["poses"][:, 0]]
@@ -123,9 +121,8 @@ def batched_rate(d: dict, batch: int, repeats: int) -> float:
     n, frames = d["rgb"].shape[:2]
     env = np.arange(batch) % n
     step = (np.arange(batch) // n) % (frames - 1)
-    prev = Observation(View(None, jnp.asarray(d["depth"][env, step]), None, None, None), None, None)
-    state = est.init(jnp.asarray(d["poses"][env, step], jnp.float32), prev)
-    obs = Observation(View(None, jnp.asarray(d["depth"][env, step + 1]), None, None, None), None, None)
+    state = est.init(jnp.asarray(d["poses"][env, step], jnp.float32), _front(None, d["depth"][env, step]))
+    obs = _front(None, d["depth"][env, step + 1])
     taken = d["actions"][env, step]
     moves = jnp.asarray(np.where(taken == ACTIONS.stop, ACTIONS.move_forward, taken))
     update = jax.jit(est.update)

@@ -204,15 +204,15 @@ def make_visual_odometry(
     return PoseEstimator(init, update), stats
 
 
-def make_odometry(kind: str, camera: CameraSpec) -> tuple[PoseEstimator, dict | None]:
+def make_odometry(kind: str, camera: CameraSpec, threads: int | None = None) -> tuple[PoseEstimator, dict | None]:
     """(estimator, host stats or None) of one of ``ODOMETRY_KINDS``: ``depth``
     runs on the device and counts its fallbacks itself
     (``PoseEstimator.counts``); ``sift`` and ``orb`` are host estimators
-    (``make_visual_odometry``)."""
+    (``make_visual_odometry``, on ``threads`` threads)."""
     if kind == "depth":
         from ovgjax.nav.depth_odometry import make_depth_odometry
 
         return make_depth_odometry(camera), None
     if kind not in ODOMETRY_KINDS:
         raise ValueError(f"odometry must be one of {', '.join(ODOMETRY_KINDS)}, got {kind!r}")
-    return make_visual_odometry(camera, kind)
+    return make_visual_odometry(camera, kind, threads)
