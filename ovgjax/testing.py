@@ -162,3 +162,25 @@ def geometric_graph(n: int, n_valid: int, seed: int, link_m: float = 1.5) -> tup
     w = np.where((d < link_m) & ~np.eye(n, dtype=bool), d, np.inf).astype(np.float32)
     valid = np.arange(n) < n_valid
     return w, valid
+
+
+def tiny_house_poses(houses: int, per_house: int, max_boxes: int = 96) -> tuple[list, list]:
+    """(scenes, poses): ``per_house`` navigable cells drawn in each of the
+    first ``houses`` tiny validation houses (each house's seed draws them),
+    with random headings; for each pose its house's ``RenderScene`` (stack
+    them for a batch) and (x m, y m, heading rad)."""
+    from ovgjax.scene import PRESETS, generate_house, house_seeds, rasterise, scene_arrays
+    from ovgjax.sim.render import render_scene
+
+    preset = PRESETS["tiny"]
+    scenes, poses = [], []
+    for seed in house_seeds(preset, "val")[:houses]:
+        house = generate_house(seed, preset.house)
+        grids = rasterise(house)
+        scene = render_scene(scene_arrays(house, max_boxes))
+        cells = np.argwhere(grids.navigable)
+        rng = np.random.default_rng(seed)
+        for c in rng.choice(len(cells), per_house, replace=False):
+            scenes.append(scene)
+            poses.append((*grids.transform.cell_to_world(cells[c]), rng.uniform(-np.pi, np.pi)))
+    return scenes, poses

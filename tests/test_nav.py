@@ -342,31 +342,24 @@ def test_depth_odometry_recovers_known_motions_from_clean_and_noisy_depth():
     Redwood-noisy depth. A frame with no valid reading falls back to the
     action's nominal motion; stop moves nothing."""
     from ovgjax.nav.depth_odometry import relative_motion
-    from ovgjax.scene import generate_house, house_seeds, rasterise, scene_arrays
     from ovgjax.sim.noise import commanded_motion, redwood_depth
-    from ovgjax.sim.render import render_scene, render_view
+    from ovgjax.sim.render import render_view
+    from ovgjax.testing import tiny_house_poses
 
     cam = CameraSpec()  # the default 160x120 front camera
-    preset = PRESETS["tiny"]
     motions = {
         ACTIONS.move_forward: (0.22, 0.04, 0.05),
         ACTIONS.turn_left: (0.01, -0.02, 0.64),
         ACTIONS.turn_right: (0.0, 0.02, -0.6),
     }
     scenes, starts, ends, actions, truth = [], [], [], [], []
-    for seed in house_seeds(preset, "val")[:3]:
-        house = generate_house(seed, preset.house)
-        grids = rasterise(house)
-        cells = np.argwhere(grids.navigable)
-        rng = np.random.default_rng(seed)
-        for c in rng.choice(len(cells), 4, replace=False):
-            pose = (*grids.transform.cell_to_world(cells[c]), rng.uniform(-np.pi, np.pi))
-            for action, motion in motions.items():
-                scenes.append(render_scene(scene_arrays(house, 96)))
-                starts.append(pose)
-                ends.append(_moved(pose, motion))
-                actions.append(action)
-                truth.append(motion)
+    for house_scene, pose in zip(*tiny_house_poses(3, 4)):
+        for action, motion in motions.items():
+            scenes.append(house_scene)
+            starts.append(pose)
+            ends.append(_moved(pose, motion))
+            actions.append(action)
+            truth.append(motion)
     scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
     render = jax.jit(jax.vmap(lambda sc, p: render_view(sc, p, cam, 64, 16).depth))
     d0 = render(scene, jnp.asarray(starts, jnp.float32))

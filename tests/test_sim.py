@@ -193,20 +193,11 @@ def test_culled_ray_casting_equals_every_box_on_tiny_houses():
     """Each column's candidate boxes give the brute-force image bit for bit:
     depth, class, instance, material and RGB, on real houses; with too few
     candidates the views fall back to the brute-force kernel and still agree."""
-    from ovgjax.scene import PRESETS, generate_house, house_seeds, rasterise, scene_arrays
-    from ovgjax.sim.render import View, _rotation_z, camera_rays, cast_view, render_scene, render_view
+    from ovgjax.sim.render import View, _rotation_z, camera_rays, cast_view, render_view
+    from ovgjax.testing import tiny_house_poses
 
-    preset = PRESETS["tiny"]
     cam = CameraSpec(width=48, height=36)
-    scenes, poses = [], []
-    for seed in house_seeds(preset, "val")[:3]:
-        house = generate_house(seed, preset.house)
-        grids = rasterise(house)
-        cells = np.argwhere(grids.navigable)
-        rng = np.random.default_rng(seed)
-        for c in rng.choice(len(cells), 6, replace=False):
-            scenes.append(render_scene(scene_arrays(house, 96)))
-            poses.append([*grids.transform.cell_to_world(cells[c]), rng.uniform(-math.pi, math.pi)])
+    scenes, poses = tiny_house_poses(3, 6)
     scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
     poses = jnp.asarray(poses, jnp.float32)
     views = {k: jax.jit(jax.vmap(lambda sc, p, k=k: render_view(sc, p, cam, 32, k)))(scene, poses) for k in (0, 16, 3)}

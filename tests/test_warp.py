@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.scene import PRESETS, generate_house, house_seeds, rasterise, scene_arrays
-from ovgjax.sim.render import CameraSpec, render_scene, render_view
+from ovgjax.sim.render import CameraSpec, render_view
 from ovgjax.sim.warp_render import available, box_ids, make_warp_front
+from ovgjax.testing import tiny_house_poses
 
 pytestmark = pytest.mark.skipif(not available(), reason="MJX's Warp implementation is not installed (ovgjax[warp])")
 
@@ -17,16 +17,7 @@ def test_warp_front_camera_equals_the_jax_kernel_in_different_houses_per_world()
     """One tiny house per world, the default 160x120 camera: depth within
     1e-5 m and the same semantic, instance and material ids at every pixel."""
     cam = CameraSpec()
-    preset = PRESETS["tiny"]
-    scenes, poses = [], []
-    for seed in house_seeds(preset, "val")[:2]:
-        house = generate_house(seed, preset.house)
-        grids = rasterise(house)
-        cells = np.argwhere(grids.navigable)
-        rng = np.random.default_rng(seed)
-        for c in rng.choice(len(cells), 3, replace=False):
-            scenes.append(render_scene(scene_arrays(house, 96)))
-            poses.append([*grids.transform.cell_to_world(cells[c]), rng.uniform(-np.pi, np.pi)])
+    scenes, poses = tiny_house_poses(2, 3)
     scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
     poses = jnp.asarray(poses, jnp.float32)
     want = jax.jit(jax.vmap(lambda sc, p: render_view(sc, p, cam, 32, 16)))(scene, poses)
