@@ -18,7 +18,9 @@ in the same run and prints the loop's speed-up. Every episode starts at
 step 0 with a decision, so a short gated run waits more than a long one
 does (the waits are reported). ``--odometry depth`` (or ``sift``) runs the
 loop noisy, as ``ovgjax eval --settings noisy`` does, with that pose
-estimator, and times the estimator as a stage of its own.
+estimator, and times the estimator as a stage of its own. ``--renderers
+jax,warp`` times the loop and its stages once with each ray caster
+(``SimConfig.renderer``), the reference beside the first.
 
     python experiments/bench_eval.py [--batches 1,64] [--scenes houses.npz]
 """
@@ -38,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.cli.checks import int_list, positive_float, positive_int, unit_interval  # noqa: E402
+from ovgjax.cli.checks import int_list, positive_float, positive_int, renderer_list, unit_interval  # noqa: E402
 from ovgjax.config import DECIDE_SHARE  # noqa: E402
 from ovgjax.geometry import world_to_start_frame  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
@@ -95,6 +97,12 @@ def main(argv: list[str] | None = None) -> dict:
         default="none",
         help="run the loop noisy with this pose estimator (none: clean, true poses) and time it as a stage",
     )
+    parser.add_argument(
+        "--renderers",
+        type=renderer_list,
+        default=["jax"],
+        help="comma-separated ray casters, each timing the loop once (jax, warp: MJX-Warp's, the warp extra)",
+    )
     args = parser.parse_args(argv)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
@@ -117,21 +125,24 @@ def main(argv: list[str] | None = None) -> dict:
     policy = make_ovgnav_policy(
         cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav, pano_camera=cfg.panorama_view
     )
-    sim = make_sim(cfg)
+    sims = {name: make_sim(dataclasses.replace(cfg, renderer=name)) for name in args.renderers}
     reference = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference == "on" else None
     share = args.decide_share or None
     estimator = None if args.odometry == "none" else make_odometry(args.odometry, cfg.camera)[0]
     loaded = [load_scene(s, cfg) for s in scenes]
     results = []
-    for b in batches:
-        print(f"batch {b}", file=sys.stderr, flush=True)
+    for b, name in [(b, name) for b in batches for name in args.renderers]:
+        print(f"batch {b}, {name} ray caster", file=sys.stderr, flush=True)
+        sim = sims[name]
         idx = [i % len(loaded) for i in range(b)]
         env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
         starts = jnp.asarray(_start_poses(scenes, b))
         inputs = NavInputs(jnp.arange(b, dtype=jnp.int32) % 21, starts, jnp.full((b, 8, 8), jnp.inf))
         noise = 0.0 if estimator is None else 1.0
         params_sim = SimParams(jnp.full(b, noise), jnp.full(b, noise))
-        row = {"batch": b, "steps": steps}
+        row = {"batch": b, "steps": steps, "renderer": name}
+        # The landed configuration is timed once per batch, beside the first ray caster.
+        time_reference = reference is not None and name == args.renderers[0]
         try:
             run = make_rollout(sim, policy, steps, decide_share=share, pose_estimator=estimator)
             # The untimed first call (compile and warm-up) also gives the waits.
@@ -139,7 +150,7 @@ def main(argv: list[str] | None = None) -> dict:
             t_loop = time_call(
                 lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s, warmup=0
             )
-            if reference is not None:
+            if time_reference:
                 ref_run = make_rollout(reference, policy, steps, pose_estimator=estimator)
                 t_ref = time_call(
                     lambda: ref_run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
@@ -154,10 +165,13 @@ def main(argv: list[str] | None = None) -> dict:
         row["env_steps_per_s"] = (b * steps - waits) / t_loop["median_s"]
         row["waits"] = waits
         row["wait_share"] = waits / (b * steps)
-        if reference is not None:
+        if time_reference:
             row["reference_loop"] = t_ref
             row["reference_env_steps_per_s"] = b * steps / t_ref["median_s"]
-            row["speedup"] = row["env_steps_per_s"] / row["reference_env_steps_per_s"]
+        ref_rate = next((r.get("reference_env_steps_per_s") for r in results if r["batch"] == b), None)
+        ref_rate = row.get("reference_env_steps_per_s", ref_rate)
+        if ref_rate:
+            row["speedup"] = row["env_steps_per_s"] / ref_rate
         print(f"  loop: {row['env_steps_per_s']:.1f} env-steps/s; timing the stages", file=sys.stderr, flush=True)
         # The stages compile six more programs: keep the loop's figure if the run is stopped meanwhile.
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results + [row]})
@@ -165,7 +179,7 @@ def main(argv: list[str] | None = None) -> dict:
         out = make_rollout(sim, policy, 3)(env, starts, params_sim, inputs, jax.random.key(2))
         state, pstate = out.final, out.policy_state
         keys = jax.random.split(jax.random.key(3), b)
-        obs = jax.jit(jax.vmap(sim.observe))(state, keys)
+        obs = jax.jit(sim.observe_batch)(state, keys)
         acts = jnp.ones(b, jnp.int32)
 
         def arrive_one(s, o, k):
@@ -180,7 +194,7 @@ def main(argv: list[str] | None = None) -> dict:
 
         stages = {
             "physics step": jax.jit(jax.vmap(sim.step)),
-            "sensors (front + panorama)": jax.jit(jax.vmap(sim.observe)),
+            "sensors (front + panorama)": jax.jit(sim.observe_batch),
             "OVG update (encode, expand, link)": jax.jit(jax.vmap(arrive_one)),
             "OVGNet": jax.jit(
                 lambda s: ovgnet.apply(
@@ -220,20 +234,37 @@ def main(argv: list[str] | None = None) -> dict:
     rows, srows = [], []
     for r in results:
         if "error" in r:
-            rows.append([r["batch"], r["error"], "-", "-", "-", "-"])
+            rows.append([r["batch"], r["renderer"], r["error"], "-", "-", "-", "-"])
             continue
-        ref = [r["reference_env_steps_per_s"], f"{r['speedup']:.2f}x"] if "speedup" in r else ["-", "-"]
+        ref = [r.get("reference_env_steps_per_s", "-"), f"{r['speedup']:.2f}x" if "speedup" in r else "-"]
         rows.append(
-            [r["batch"], r["env_steps_per_s"], 1e3 * r["loop"]["median_s"] / r["steps"], f"{r['wait_share']:.1%}", *ref]
+            [
+                r["batch"],
+                r["renderer"],
+                r["env_steps_per_s"],
+                1e3 * r["loop"]["median_s"] / r["steps"],
+                f"{r['wait_share']:.1%}",
+                *ref,
+            ]
         )
         total = sum(s["median_s"] for s in r["stages"].values())
         srows += [
-            [r["batch"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"] for name, s in r["stages"].items()
+            [r["batch"], r["renderer"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"]
+            for name, s in r["stages"].items()
         ]
     table_loop = markdown_table(
-        ["batch", "env-steps/s", "ms per batched step", "steps waited", "reference env-steps/s", "speed-up"], rows
+        [
+            "batch",
+            "ray caster",
+            "env-steps/s",
+            "ms per batched step",
+            "steps waited",
+            "reference env-steps/s",
+            "speed-up",
+        ],
+        rows,
     )
-    table_stages = markdown_table(["batch", "stage", "ms per batched step", "share"], srows)
+    table_stages = markdown_table(["batch", "ray caster", "stage", "ms per batched step", "share"], srows)
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "

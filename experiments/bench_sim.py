@@ -12,7 +12,9 @@ pieces nearest the base; ``--reference-contacts`` also times the step with
 every piece in it. The sensors run the culled kernel (each image column tests its
 ``render_candidates`` nearest boxes); ``--reference-render`` also times the
 full workload with every ray tested against every box, the kernel it
-replaced (same images). Then the front camera's ray casting alone with both
+replaced (same images); ``--warp on`` times the sensor workloads once more
+with MJX-Warp's BVH ray caster finding the hits (``SimConfig.renderer``).
+Then the front camera's ray casting alone with both
 kernels: rays/s, ray-box tests/s and FLOP/s (``FLOPS_PER_RAY_BOX`` a test,
 ``FLOPS_PER_COLUMN_BOX`` a column's footprint test) against the card's FP32
 peak, the share of views that fell back to the reference, and the speed-up.
@@ -120,9 +122,9 @@ def bench_batch(
                 st, _ = jax.vmap(sim.step)(st, actions, jax.random.split(k_step, batch))
                 keys = jax.random.split(k_obs, batch)
                 if mode == "step+front":
-                    acc = acc + jnp.sum(jax.vmap(sim.observe_front)(st, keys).depth)
+                    acc = acc + jnp.sum(sim.observe_front_batch(st, keys).depth)
                 elif mode == "step+front+pano":
-                    obs = jax.vmap(sim.observe)(st, keys)
+                    obs = sim.observe_batch(st, keys)
                     acc = acc + jnp.sum(obs.front.depth) + jnp.sum(obs.panorama.depth)
                 return (st, acc + jnp.sum(st.pose)), None
 
@@ -271,7 +273,18 @@ def main(argv: list[str] | None = None) -> dict:
         default="on",
         help="also time step+front+pano with every ray tested against every box",
     )
+    parser.add_argument(
+        "--warp",
+        choices=("on", "off"),
+        default="off",
+        help="also time the sensor workloads with MJX-Warp's ray caster (SimConfig.renderer='warp'; the warp extra)",
+    )
     args = parser.parse_args(argv)
+    if args.warp == "on":
+        from ovgjax.sim.warp_render import available
+
+        if not available():
+            parser.exit(2, "ovgjax bench sim: --warp on needs MJX's Warp implementation (pip install 'ovgjax[warp]')\n")
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
     if args.save_scenes:
@@ -296,6 +309,7 @@ def main(argv: list[str] | None = None) -> dict:
         ref_label = f" [solver {it}/{ls}]"
     sim = make_sim(cfg)
     brute = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference_render == "on" else None
+    warp = make_sim(dataclasses.replace(cfg, renderer="warp")) if args.warp == "on" else None
     every_piece = None
     if args.reference_contacts == "on":
         every_piece = make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, contact_boxes=0)))
@@ -314,6 +328,9 @@ def main(argv: list[str] | None = None) -> dict:
             results += bench_batch(
                 brute, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step+front+pano",), " [every box]"
             )
+        sensed = tuple(m for m in modes if m != "step")
+        if warp is not None and sensed:
+            results += bench_batch(warp, loaded, scenes, b, steps, args.repeats, args.budget_s, sensed, " [warp]")
         # Written after every batch, so a run stopped at a time limit keeps what it measured.
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
     rays = []
@@ -388,6 +405,13 @@ def main(argv: list[str] | None = None) -> dict:
         pair = ("step+front+pano", b), ("step+front+pano [every box]", b)
         if set(pair) <= rate.keys():
             print(f"sensors' culled ray casting against every box: {rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}")
+    for b in batches:
+        for mode in ("step+front", "step+front+pano"):
+            pair = (mode, b), (mode + " [warp]", b)
+            if set(pair) <= rate.keys():
+                print(
+                    f"{mode}, MJX-Warp's ray caster against ovgjax's: {rate[pair[1]] / rate[pair[0]]:.2f}x at batch {b}"
+                )
     for b in batches:
         pair = ("step", b), ("step [every piece]", b)
         if set(pair) <= rate.keys():

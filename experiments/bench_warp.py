@@ -1,13 +1,15 @@
-"""``ovgjax bench warp``: the front camera through MJX-Warp's renderer and through ovgjax's JAX kernel.
+"""``ovgjax bench warp``: the sensors through MJX-Warp's ray caster and through ovgjax's JAX kernel.
 
 At each batch size, B houses (tiled from ``--houses`` generated ones, one
-house per world) are rendered at a free pose each by both renderers in the
-same run: ``ovgjax.sim.warp_render`` (MuJoCo Warp's BVH ray caster; depth and
-segmentation, RGB off) and ``render_view`` with culled ray casting (what the
-rollout runs; RGB and every id image). Reported: frames/s of each and their
-ratio, and whether they agree on these very frames (depth's largest
-difference, the share of pixels with equal instance ids). Needs the ``warp``
-extra; on a CPU Warp runs on its (slow) CPU backend.
+house per world) are observed at a free pose each by two simulators in the
+same run, differing only in ``SimConfig.renderer``: ``jax`` (culled ray
+casting, what CPUs run) and ``warp`` (MuJoCo Warp's BVH finds each pixel's
+hit, ovgjax's shading colours it: ``ovgjax.sim.warp_render``). Each view is
+timed alone, the front camera and the 12-view panorama, noise off. Reported:
+frames/s of each and their ratio, and whether they agree on these very
+frames (depth's largest difference, the share of pixels with equal instance
+ids and with equal RGB). Needs the ``warp`` extra; on a CPU Warp runs on its
+(slow) CPU backend.
 
     python experiments/bench_warp.py [--batches 4,16] [--scenes houses.npz]
 """
@@ -15,6 +17,7 @@ extra; on a CPU Warp runs on its (slow) CPU backend.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -28,9 +31,8 @@ from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E4
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
 from ovgjax.cli.checks import int_list, positive_float, positive_int  # noqa: E402
-from ovgjax.sim import SimConfig  # noqa: E402
-from ovgjax.sim.render import render_scene, render_view  # noqa: E402
-from ovgjax.sim.warp_render import available, box_ids, make_warp_front  # noqa: E402
+from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
+from ovgjax.sim.warp_render import available  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -50,61 +52,66 @@ def main(argv: list[str] | None = None) -> dict:
         parser.exit(2, "ovgjax bench warp: MJX's Warp implementation is not installed (pip install 'ovgjax[warp]')\n")
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
-    cam = cfg.camera
+    sims = {name: make_sim(dataclasses.replace(cfg, renderer=name)) for name in ("jax", "warp")}
     scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
-    loaded = [render_scene(s) for s in scenes]
+    loaded = [load_scene(s, cfg) for s in scenes]
     batches = args.batches or ([256, 1024, 4096] if gpu else [4, 16])
-    jax_front = jax.jit(jax.vmap(lambda sc, p: render_view(sc, p, cam, 64, cfg.render_candidates)))
     results, rows = [], []
     for b in batches:
         print(f"batch {b}", file=sys.stderr, flush=True)
-        scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i % len(loaded)] for i in range(b)])
-        poses = jnp.asarray(_start_poses(scenes, b))
-        warp_front = jax.jit(make_warp_front(cfg.max_boxes, cam, b))
-        t_jax = time_call(lambda: jax_front(scene, poses), args.repeats, args.budget_s)
-        t_warp = time_call(lambda: warp_front(scene, poses), args.repeats, args.budget_s)
-        want = jax_front(scene, poses)
-        depth, box = warp_front(scene, poses)
-        _, instance, _ = box_ids(scene, box)
-        row = {
-            "batch": b,
-            "jax": t_jax,
-            "warp": t_warp,
-            "jax_frames_per_s": b / t_jax["median_s"],
-            "warp_frames_per_s": b / t_warp["median_s"],
-            "speedup": t_jax["median_s"] / t_warp["median_s"],
-            "depth_max_abs_diff_m": float(np.abs(np.asarray(depth) - np.asarray(want.depth)).max()),
-            "instance_equal_share": float((np.asarray(instance) == np.asarray(want.instance)).mean()),
-        }
-        results.append(row)
-        rows.append(
-            [
-                b,
-                row["jax_frames_per_s"],
-                row["warp_frames_per_s"],
-                f"{row['speedup']:.2f}x",
-                f"{row['depth_max_abs_diff_m']:.1e}",
-                f"{row['instance_equal_share']:.4%}",
-            ]
-        )
-        write_json(args.out, {"benchmark": "warp", "partial": True, "results": results})
+        env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i % len(loaded)] for i in range(b)])
+        starts = jnp.asarray(_start_poses(scenes, b))
+        clean = SimParams(jnp.zeros(b), jnp.zeros(b))
+        keys = jax.random.split(jax.random.key(0), b)
+        for view in ("front", "panorama"):
+            frames = b * (1 if view == "front" else 12)
+            row = {"batch": b, "view": view, "frames": frames}
+            got = {}
+            for name, sim in sims.items():
+                state = jax.jit(jax.vmap(sim.reset))(env, starts, clean)
+                fn = jax.jit(sim.observe_front_batch if view == "front" else sim.observe_panorama_batch)
+                row[name] = time_call(lambda fn=fn, st=state: fn(st, keys), args.repeats, args.budget_s)
+                row[f"{name}_frames_per_s"] = frames / row[name]["median_s"]
+                got[name] = jax.tree_util.tree_map(np.asarray, fn(state, keys))
+            a, w = got["jax"], got["warp"]
+            row["speedup"] = row["jax"]["median_s"] / row["warp"]["median_s"]
+            row["depth_max_abs_diff_m"] = float(np.abs(a.depth - w.depth).max())
+            row["instance_equal_share"] = float((a.instance == w.instance).mean())
+            row["rgb_equal_share"] = float((a.rgb == w.rgb).all(-1).mean())
+            results.append(row)
+            rows.append(
+                [
+                    b,
+                    view,
+                    row["jax_frames_per_s"],
+                    row["warp_frames_per_s"],
+                    f"{row['speedup']:.2f}x",
+                    f"{row['depth_max_abs_diff_m']:.1e}",
+                    f"{row['instance_equal_share']:.4%}",
+                    f"{row['rgb_equal_share']:.4%}",
+                ]
+            )
+            write_json(args.out, {"benchmark": "warp", "partial": True, "results": results})
     table = markdown_table(
         [
             "batch",
+            "view",
             "JAX kernel frames/s",
             "MJX-Warp frames/s",
             "Warp / JAX",
             "depth max |diff| m",
             "instance ids equal",
+            "RGB equal",
         ],
         rows,
     )
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
-        f"{machine['backend']} ({', '.join(machine['devices'])}); front camera {cam.width}x{cam.height}, "
-        f"{cfg.max_boxes} box slots; JAX kernel with RGB and {cfg.render_candidates} boxes per column, "
-        "Warp depth + segmentation"
+        f"{machine['backend']} ({', '.join(machine['devices'])}); front camera {cfg.camera.width}x"
+        f"{cfg.camera.height}, panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} "
+        f"box slots; JAX kernel with {cfg.render_candidates} boxes per column; Warp depth + segmentation, "
+        "ovgjax's shading"
     )
     print(table)
     payload = {"benchmark": "warp", "machine": machine, "results": results, "table": table}

@@ -5,6 +5,7 @@ import re
 import pytest
 
 from ovgjax.cli import main
+from ovgjax.sim.warp_render import available as warp_available
 
 # (argv, a flag its help must list)
 COMMANDS = [
@@ -95,6 +96,9 @@ BAD_NUMBERS = [
     (["bench", "sim", "--steps", "0"], "--steps: must be a positive integer, got 0"),
     (["bench", "eval", "--budget-s", "-1"], "--budget-s: must be a finite number > 0, got -1.0"),
     (["bench", "train", "--batches", "x"], "--batches: must be comma-separated positive integers, got 'x'"),
+    (["eval", "--renderer", "optix"], "--renderer: must be one of jax, warp, got 'optix'"),
+    (["generate", "ovgs", "--renderer", "optix"], "--renderer: must be one of jax, warp, got 'optix'"),
+    (["bench", "eval", "--renderers", "jax,optix"], "--renderers: must be one of jax, warp, got 'optix'"),
 ]
 
 
@@ -126,3 +130,13 @@ def test_progress_off_a_terminal_writes_lines_and_counts_only_this_calls_work(mo
     assert lines[1].startswith("train: 7/10") and "eta   ?" not in lines[1]
     # After a resume at 6 of 10 the ETA counts the chunks of this call after the first (compile) one.
     assert "9/10" in lines[3] and "eta  10.0s" in lines[3], lines
+
+
+@pytest.mark.skipif(warp_available(), reason="MJX's Warp implementation is installed here")
+@pytest.mark.parametrize("argv", [["eval", "--renderer", "warp"], ["generate", "ovgs", "--renderer", "warp"]])
+def test_the_warp_renderer_without_its_extra_says_how_to_install_it(argv, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as done:
+        main(argv)
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and "pip install 'ovgjax[warp]'" in err and "--renderer" in err, err[-500:]

@@ -66,3 +66,34 @@ def listed(check, what: str):
 
 
 int_list = listed(positive_int, "positive integers")  # batch sizes
+
+
+def renderer(text: str) -> str:
+    """The sensors' ray caster: ``jax`` or ``warp`` (only where MJX's Warp
+    implementation imports: the ``warp`` extra)."""
+    from ovgjax.sim.env import RENDERERS
+
+    if text not in RENDERERS:
+        raise argparse.ArgumentTypeError(f"must be one of {', '.join(RENDERERS)}, got {text!r}")
+    if text == "warp":
+        from ovgjax.sim.warp_render import available
+
+        if not available():
+            raise argparse.ArgumentTypeError(
+                "warp needs MJX's Warp implementation, which is not installed here (pip install 'ovgjax[warp]')"
+            )
+    return text
+
+
+def renderer_list(text: str) -> list[str]:
+    """Comma-separated ray casters, each checked as ``renderer`` checks it."""
+    values = [renderer(x.strip()) for x in text.split(",") if x.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError(f"must be comma-separated ray casters (jax, warp), got {text!r}")
+    return values
+
+
+RENDERER_HELP = (
+    "the sensors' ray caster: jax (ovgjax's, every backend) or warp (MJX-Warp's BVH ray caster with ovgjax's "
+    "shading; NVIDIA GPUs, the warp extra)"
+)

@@ -7,7 +7,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from ovgjax.cli.checks import positive_float, positive_int, unit_interval
+from ovgjax.cli.checks import RENDERER_HELP, positive_float, positive_int, renderer, unit_interval
 from ovgjax.config import DECIDE_SHARE, PAPER_DATASET
 from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, label_stats, parse_mix, step_budget
 from ovgjax.dataset.snapshots import concat, nbytes
@@ -71,6 +71,7 @@ def generate_ovgs(argv: list[str]) -> dict:
         "episodes; each stops after the batch that overruns its share",
     )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
+    parser.add_argument("--renderer", type=renderer, default="jax", help=RENDERER_HELP)
     parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
     parser.add_argument(
         "--front-candidates-only",
@@ -123,7 +124,7 @@ def generate_ovgs(argv: list[str]) -> dict:
         "val": args.max_episodes if args.max_val_episodes is None else args.max_val_episodes,
     }
     chosen = {k: eps[: caps[k]] for k, (eps, _) in splits.items()}
-    cfg = fit_boxes(sim_config(args.small_cameras), every, every_house)
+    cfg = fit_boxes(sim_config(args.small_cameras, args.renderer), every, every_house)
     oracle_steps = step_budget([e for eps in chosen.values() for e in eps], preset.max_steps)
     explore_steps = args.max_steps or preset.max_steps
     collectors = {
@@ -163,6 +164,7 @@ def generate_ovgs(argv: list[str]) -> dict:
     report = {
         "preset": preset.name,
         "small_cameras": args.small_cameras,
+        "renderer": args.renderer,
         "batch": args.batch,
         "policy": mix,
         "model": args.model,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.cli.checks import count, positive_int, unit_interval
+from ovgjax.cli.checks import RENDERER_HELP, count, positive_int, renderer, unit_interval
 from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
 from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
@@ -104,6 +104,7 @@ def _parser() -> argparse.ArgumentParser:
         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
     )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
+    parser.add_argument("--renderer", type=renderer, default="jax", help=RENDERER_HELP)
     parser.add_argument(
         "--detector",
         default="realistic",
@@ -231,7 +232,7 @@ def evaluate_command(argv: list[str]) -> dict:
     args, agents, settings, models = _checked_args(parser, argv)
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
     preset, episodes, houses, max_steps = _episodes(parser, args)
-    cfg = fit_boxes(sim_config(args.small_cameras), episodes, houses)
+    cfg = fit_boxes(sim_config(args.small_cameras, args.renderer), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     out = Path(args.out or f"results/eval/{preset.name}")
@@ -366,6 +367,7 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
         "batch": batch,
         "program": names,
         "decide_share": args.decide_share,
+        "renderer": args.renderer,
         "waits": waits,
         "episodes_that_waited": int((res["waits"] > 0).sum()),
     }

@@ -118,7 +118,7 @@ def make_rollout(
         served = due & (jnp.cumsum(due) <= slots)
         idx = jnp.nonzero(served, size=slots, fill_value=b)[0]
         take = jnp.minimum(idx, b - 1)  # empty slots compute a copy of the last row, never used
-        pano = jax.vmap(sim.observe_panorama)(_gather(state, take), k_pano[take])
+        pano = sim.observe_panorama_batch(_gather(state, take), k_pano[take])
         sub_obs = Observation(_gather(obs.front, take), pano, obs.pose[take])
         sub = jax.vmap(policy.decide)(_gather(pre, take), sub_obs, k_act[take])
         decision = jax.tree_util.tree_map(
@@ -136,7 +136,7 @@ def make_rollout(
         done = jnp.zeros(b, bool)
         estate = None
         if pose_estimator is not None:
-            obs0 = jax.vmap(sim.observe)(state, jax.random.split(k_init, b))
+            obs0 = sim.observe_batch(state, jax.random.split(k_init, b))
             estate = pose_estimator.init(starts.astype(jnp.float32), obs0)
 
         step_keys = jax.random.split(k_loop, max_steps)
@@ -150,10 +150,10 @@ def make_rollout(
             if gated:
                 k_obs, k_act, k_step = jnp.moveaxis(table[t - waits, :, jnp.arange(b)], 1, 0)
                 k_front, k_pano = jax.vmap(observe_keys)(k_obs)
-                obs = Observation(jax.vmap(sim.observe_front)(state, k_front), None, state.pose)
+                obs = Observation(sim.observe_front_batch(state, k_front), None, state.pose)
             else:
                 k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
-                obs = jax.vmap(sim.observe)(state, k_obs)
+                obs = sim.observe_batch(state, k_obs)
             new_e = estate
             if pose_estimator is not None:
                 new_e, est = pose_estimator.update(estate, obs, last)
@@ -189,7 +189,7 @@ def make_rollout(
         # The pose the agent acted on at each step, and the estimate after its last action.
         final_est, odometry = state.pose, None
         if pose_estimator is not None:
-            obs = jax.vmap(sim.observe)(state, jax.random.split(k_init, b))
+            obs = sim.observe_batch(state, jax.random.split(k_init, b))
             # A stopped environment's estimate was frozen where it stopped; stop moves nothing.
             estate, final_est = pose_estimator.update(estate, obs, jnp.where(done, ACTIONS.stop, last))
             if pose_estimator.counts is not None:

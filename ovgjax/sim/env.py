@@ -16,6 +16,7 @@ Everything is a pure function of arrays; static settings are closed over.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -24,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.config import PANORAMA
 from ovgjax.geometry import rotate
 from ovgjax.kernels import wrap_angle
 from ovgjax.scene.arrays import DEFAULT_MAX_BOXES, SceneArrays
@@ -49,6 +51,8 @@ from ovgjax.sim.world import (
     to_device,
 )
 
+RENDERERS = ("jax", "warp")
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -60,7 +64,9 @@ class SimConfig:
       ray-casting scan step; render_candidates: boxes each image column
       tests (``ovgjax.sim.render.cast_view``), 0 to test every box (the
       brute-force reference, same images); max_boxes: padding of the scene
-      arrays.
+      arrays; renderer: "jax" (ovgjax's ray caster, every backend) or
+      "warp" (MJX-Warp's BVH ray caster for the hits, ovgjax's shading;
+      NVIDIA GPUs, the ``warp`` extra; ``ovgjax.sim.warp_render``).
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -69,6 +75,11 @@ class SimConfig:
     render_chunk: int = 64
     render_candidates: int = 16
     max_boxes: int = DEFAULT_MAX_BOXES
+    renderer: str = "jax"
+
+    def __post_init__(self):
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
 
 
 class SimParams(NamedTuple):
@@ -146,6 +157,11 @@ class Sim(NamedTuple):
     observe: Callable[[SimState, jax.Array], Observation]  # (state, key): front view, panorama, pose
     observe_front: Callable[[SimState, jax.Array], View]  # the front view alone
     observe_panorama: Callable[[SimState, jax.Array], View]  # the panorama alone
+    # The same three on a batch of environments (states and keys with a leading
+    # axis): a vmap of the above, or one batched call of the Warp renderer.
+    observe_batch: Callable[[SimState, jax.Array], Observation]
+    observe_front_batch: Callable[[SimState, jax.Array], View]
+    observe_panorama_batch: Callable[[SimState, jax.Array], View]
 
 
 def load_scene(scene: SceneArrays, cfg: SimConfig) -> EnvScene:
@@ -236,20 +252,26 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         )
         return new, StepInfo(target, moved)
 
-    def observe_front(state: SimState, key: jax.Array) -> View:
-        """Render the front RGB-D camera (depth noise from ``key``)."""
-        front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk, cfg.render_candidates)
+    def front_noise(state: SimState, key: jax.Array, front: View) -> View:
         return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise, cfg.camera))
 
-    def observe_panorama(state: SimState, key: jax.Array) -> View:
-        """Render the 12-view panorama (depth noise from ``key``)."""
-        scene, view = state.scene.render, cfg.panorama_view
-        pano = render_panorama(scene, state.pose[:2], state.pose[2], view, cfg.render_chunk, cfg.render_candidates)
+    def panorama_noise(state: SimState, key: jax.Array, pano: View) -> View:
         keys = jax.random.split(key, pano.depth.shape[0])
         pano_depth = jax.vmap(_noisy_depth, in_axes=(0, 0, None, None))(
             keys, pano.depth, state.params.depth_noise, cfg.panorama_view
         )
         return pano._replace(depth=pano_depth)
+
+    def observe_front(state: SimState, key: jax.Array) -> View:
+        """Render the front RGB-D camera (depth noise from ``key``)."""
+        front = render_view(state.scene.render, state.pose, cfg.camera, cfg.render_chunk, cfg.render_candidates)
+        return front_noise(state, key, front)
+
+    def observe_panorama(state: SimState, key: jax.Array) -> View:
+        """Render the 12-view panorama (depth noise from ``key``)."""
+        scene, view = state.scene.render, cfg.panorama_view
+        pano = render_panorama(scene, state.pose[:2], state.pose[2], view, cfg.render_chunk, cfg.render_candidates)
+        return panorama_noise(state, key, pano)
 
     def observe(state: SimState, key: jax.Array) -> Observation:
         """Render the front camera and the panorama at the current pose
@@ -257,7 +279,50 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         k_front, k_pano = observe_keys(key)
         return Observation(observe_front(state, k_front), observe_panorama(state, k_pano), state.pose)
 
-    return Sim(cfg, template, reset, step, observe, observe_front, observe_panorama)
+    if cfg.renderer == "warp":
+        front_batch, panorama_batch = _warp_observers(cfg, front_noise, panorama_noise)
+    else:
+        front_batch, panorama_batch = jax.vmap(observe_front), jax.vmap(observe_panorama)
+
+    def observe_batch(states: SimState, keys: jax.Array) -> Observation:
+        k_front, k_pano = jax.vmap(observe_keys)(keys)
+        return Observation(front_batch(states, k_front), panorama_batch(states, k_pano), states.pose)
+
+    return Sim(
+        cfg, template, reset, step, observe, observe_front, observe_panorama, observe_batch, front_batch, panorama_batch
+    )
+
+
+def _warp_observers(cfg: SimConfig, front_noise, panorama_noise):
+    """Batched (front, panorama) observers on MJX-Warp's renderer. Its render
+    context fixes the number of worlds, so one is made per batch size that
+    comes (a static shape under ``jit``), on first use, and kept."""
+    from ovgjax.sim.warp_render import make_warp_views
+
+    # float32 as ``render.panorama_headings`` adds them, so both paths aim the same views.
+    offsets = tuple(
+        float(k) for k in np.arange(PANORAMA.num_views, dtype=np.float32) * np.float32(math.radians(PANORAMA.view_deg))
+    )
+    made: dict = {}
+
+    def renderer(kind: str, n: int):
+        if (kind, n) not in made:
+            with jax.ensure_compile_time_eval():
+                if kind == "front":
+                    made[kind, n] = make_warp_views(cfg.max_boxes, cfg.camera, n)
+                else:
+                    made[kind, n] = make_warp_views(cfg.max_boxes, cfg.panorama_view, n, offsets)
+        return made[kind, n]
+
+    def front_batch(states: SimState, keys: jax.Array) -> View:
+        views = renderer("front", keys.shape[0])(states.scene.render, states.pose)
+        return jax.vmap(front_noise)(states, keys, jax.tree_util.tree_map(lambda x: x[:, 0], views))
+
+    def panorama_batch(states: SimState, keys: jax.Array) -> View:
+        views = renderer("panorama", keys.shape[0])(states.scene.render, states.pose)
+        return jax.vmap(panorama_noise)(states, keys, views)
+
+    return front_batch, panorama_batch
 
 
 def start_poses(episodes) -> np.ndarray:
@@ -265,11 +330,14 @@ def start_poses(episodes) -> np.ndarray:
     return np.array([[*e.start_xy, e.start_heading_rad] for e in episodes], np.float32)
 
 
-def sim_config(small: bool) -> SimConfig:
+def sim_config(small: bool, renderer: str = "jax") -> SimConfig:
     """The simulator of collection and evaluation; ``small`` shrinks the
-    cameras to 64x48 front and 16x24 panorama views (CPU runs)."""
+    cameras to 64x48 front and 16x24 panorama views (CPU runs); ``renderer``
+    picks the ray caster (``SimConfig.renderer``)."""
     if not small:
-        return SimConfig()
+        return SimConfig(renderer=renderer)
     return SimConfig(
-        camera=CameraSpec(width=64, height=48), panorama_view=CameraSpec(width=16, height=24, hfov_deg=30.0)
+        camera=CameraSpec(width=64, height=48),
+        panorama_view=CameraSpec(width=16, height=24, hfov_deg=30.0),
+        renderer=renderer,
     )

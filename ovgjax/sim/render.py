@@ -374,6 +374,15 @@ def _rotation_z(heading):
     return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def camera_frame(pose: jax.Array, spec: CameraSpec) -> tuple[jax.Array, jax.Array]:
+    """(origin float32[3], world unit ray directions float32[H*W, 3] in pixel
+    order) of a camera at ``pose`` (x m, y m, heading rad), mounted at
+    ``spec.mount_height_m``."""
+    dirs_cam, _ = camera_rays(spec)
+    dirs = jnp.asarray(dirs_cam) @ _rotation_z(pose[2]).T
+    return jnp.array([pose[0], pose[1], spec.mount_height_m], jnp.float32), dirs
+
+
 def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(semantic, instance, material) int32 of the boxes ``box`` (int32, any
     shape; -1 for none) shows in one house: -1, 0 and -1 where it shows none."""
@@ -399,14 +408,25 @@ def render_view(
         column (``cast_view``), 0 to test every box (``cast_rays``); both
         give the same image.
     """
-    dirs_cam, cos = camera_rays(spec)
-    rot = _rotation_z(pose[2])
-    dirs = jnp.asarray(dirs_cam) @ rot.T
-    origin = jnp.array([pose[0], pose[1], spec.mount_height_m], jnp.float32)
+    origin, dirs = camera_frame(pose, spec)
     if candidates:
         t, box, _ = cast_view(scene, origin, dirs.reshape(spec.height, spec.width, 3), candidates, chunk)
     else:
         t, box = cast_rays(scene, origin, dirs, chunk)
+    return view_from_hits(scene, origin, dirs, t, box, spec)
+
+
+def view_from_hits(scene: RenderScene, origin, dirs, t, box, spec: CameraSpec) -> View:
+    """The View of one camera from its rays' nearest hits (whichever ray
+    caster found them): RGB shaded at the hit points, depth along the
+    optical axis clipped to the range, the boxes' ids.
+
+    Args:
+      scene: one house; origin: float32[3]; dirs: float32[H*W, 3] world unit
+        directions in pixel order; t: float32[H*W] distance to the hit (+inf
+        none); box: int32[H*W] the box hit (-1 none); spec: static camera.
+    """
+    _, cos = camera_rays(spec)
     rgb, _ = shade(scene, origin, dirs, t, box)
     depth = jnp.clip(t * jnp.asarray(cos), spec.min_depth_m, spec.max_depth_m)
     hw = (spec.height, spec.width)

@@ -28,7 +28,15 @@ import math
 import jax
 import jax.numpy as jnp
 
-from ovgjax.sim.render import CameraSpec, RenderScene, _rotation_z
+from ovgjax.sim.render import (
+    CameraSpec,
+    RenderScene,
+    View,
+    _rotation_z,
+    camera_frame,
+    camera_rays,
+    view_from_hits,
+)
 from ovgjax.sim.render import box_ids as house_box_ids
 
 PARK_Z_M = -10.0
@@ -41,49 +49,61 @@ _CONTEXTS: list = []
 _CAMERA_AT_HEADING_0 = jnp.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
-def _template_xml(max_boxes: int, camera: CameraSpec) -> str:
+def _template_xml(max_boxes: int, camera: CameraSpec, views: int) -> str:
     vfov = 2 * math.degrees(math.atan(math.tan(math.radians(camera.hfov_deg) / 2) * camera.height / camera.width))
     boxes = "".join(
         f'<geom name="box{i}" type="box" pos="0 0 {PARK_Z_M}" size="{PARK_HALF_M} {PARK_HALF_M} {PARK_HALF_M}"/>'
         for i in range(max_boxes)
     )
-    return (
-        f"<mujoco><worldbody>{boxes}"
-        f'<camera name="front" pos="0 0 0" xyaxes="0 -1 0 0 0 1" fovy="{vfov}" '
-        f'resolution="{camera.width} {camera.height}"/></worldbody></mujoco>'
+    cameras = "".join(
+        f'<camera name="view{k}" pos="0 0 0" xyaxes="0 -1 0 0 0 1" fovy="{vfov}" '
+        f'resolution="{camera.width} {camera.height}"/>'
+        for k in range(views)
     )
+    return f"<mujoco><worldbody>{boxes}{cameras}</worldbody></mujoco>"
 
 
-def make_warp_front(max_boxes: int, camera: CameraSpec, nworld: int):
-    """``render(scene, poses) -> (depth float32[N, H, W], box int32[N, H, W])``
-    of ``nworld`` = N houses at once (jittable, not vmappable).
+def make_warp_cast(max_boxes: int, camera: CameraSpec, nworld: int, view_offsets_rad: tuple[float, ...] = (0.0,)):
+    """``cast(scene, poses) -> (t float32[N, V, H*W], box int32[N, V, H*W])``:
+    the nearest hit of every pixel of V cameras in each of ``nworld`` = N
+    houses at once (jittable, not vmappable).
 
-    Args (of ``render``):
+    Camera k of world i stands at ``poses[i]`` turned by
+    ``view_offsets_rad[k]`` (one camera for the front view, twelve for the
+    panorama); all V share one BVH per world.
+
+    Args (of ``cast``):
       scene: RenderScene with a leading axis N (one house per world);
-      poses: float32[N, 3] (x m, y m, heading rad) of the camera, mounted at
+      poses: float32[N, 3] (x m, y m, heading rad), the cameras mounted at
         ``camera.mount_height_m``.
 
-    ``box`` is the slot of the box each pixel sees, -1 for none.
+    ``t`` is the distance along each pixel's ray (+inf for none), ``box`` the
+    slot of the box it meets (-1 for none), as ``render.cast_rays`` gives them.
     """
     import mujoco
     from mujoco import mjx
 
-    model = mujoco.MjModel.from_xml_string(_template_xml(max_boxes, camera))
+    views = len(view_offsets_rad)
+    model = mujoco.MjModel.from_xml_string(_template_xml(max_boxes, camera, views))
     mx = mjx.put_model(model, impl="warp", batch_sizes={"geom_size": nworld})
     one = mjx.make_data(model, impl="warp")
     data = jax.jit(jax.vmap(lambda _: mjx.forward(mx, one)))(jnp.arange(nworld))  # per-world Data, as MJX batches it
     ctx = mjx.create_render_context(model, nworld, render_rgb=False, render_depth=True, render_seg=True)
     _CONTEXTS.append(ctx)
-    lo, hi = camera.min_depth_m, camera.max_depth_m
+    offsets = jnp.asarray(view_offsets_rad, jnp.float32)
+    # The cosine of each pixel's ray to the optical axis: depth / cos is the ray's length.
+    cos = jnp.asarray(camera_rays(camera)[1])
 
-    def render(scene: RenderScene, poses: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def cast(scene: RenderScene, poses: jax.Array) -> tuple[jax.Array, jax.Array]:
         valid = scene.valid[..., None]
         centre = jnp.where(valid, scene.centre, jnp.array([0.0, 0.0, PARK_Z_M]))
         half = jnp.where(valid, scene.half, PARK_HALF_M)
         geom_xmat = jax.vmap(jax.vmap(_rotation_z))(scene.yaw)
         # Columns: the camera's right, up and backward axes, turned to its heading.
-        cam_xmat = (jax.vmap(_rotation_z)(poses[:, 2]) @ _CAMERA_AT_HEADING_0)[:, None]
-        cam_xpos = jnp.concatenate([poses[:, :2], jnp.full_like(poses[:, :1], camera.mount_height_m)], -1)[:, None]
+        headings = poses[:, 2:3] + offsets[None]
+        cam_xmat = jax.vmap(jax.vmap(_rotation_z))(headings) @ _CAMERA_AT_HEADING_0
+        xyz = jnp.concatenate([poses[:, :2], jnp.full_like(poses[:, :1], camera.mount_height_m)], -1)
+        cam_xpos = jnp.broadcast_to(xyz[:, None], (nworld, views, 3))
         # The BVH's bounds read the quaternions (Warp's own data), the ray tests the matrices.
         half_yaw = scene.yaw / 2
         zero = jnp.zeros_like(half_yaw)
@@ -93,12 +113,36 @@ def make_warp_front(max_boxes: int, camera: CameraSpec, nworld: int):
         m = mx.replace(geom_size=half)
         d = mjx.refit_bvh(m, d, ctx.pytree())  # the BVH follows this batch's houses
         _, depth, seg, _ = mjx.render_with_segmentation(m, d, ctx.pytree())
-        depth = depth.reshape(nworld, camera.height, camera.width)
-        geom = seg.reshape(nworld, camera.height, camera.width, -1)[..., 0]
+        # Packed per world: camera after camera, each row-major (equal sizes).
+        depth = depth.reshape(nworld, views, -1)
+        geom = seg.reshape(nworld, views, depth.shape[-1], -1)[..., 0]
         box = jnp.where(geom >= 0, geom, -1).astype(jnp.int32)
-        # No hit reads 0; the JAX kernel clips a miss to the far end of the range.
-        depth = jnp.where(box >= 0, jnp.clip(depth, lo, hi), hi)
-        return depth.astype(jnp.float32), box
+        t = jnp.where(box >= 0, depth / cos, jnp.inf)
+        return t.astype(jnp.float32), box
+
+    return cast
+
+
+def make_warp_views(max_boxes: int, camera: CameraSpec, nworld: int, view_offsets_rad: tuple[float, ...] = (0.0,)):
+    """``render(scene, poses) -> View`` of V cameras in each of N worlds
+    (fields with leading axes [N, V]), as ``render.render_view`` renders
+    each: MuJoCo Warp finds the hits (``make_warp_cast``), ovgjax's own
+    shading colours them (its textures and light, so RGB and keypoints are
+    the JAX kernel's), and the id images come from the boxes' slots."""
+    cast = make_warp_cast(max_boxes, camera, nworld, view_offsets_rad)
+    offsets = jnp.asarray(view_offsets_rad, jnp.float32)
+
+    def one(scene, pose, t, box):
+        origin, dirs = camera_frame(pose, camera)
+        return view_from_hits(scene, origin, dirs, t, box, camera)
+
+    def per_world(scene, pose, t, box):
+        poses = jnp.concatenate([jnp.broadcast_to(pose[:2], (offsets.shape[0], 2)), (pose[2] + offsets)[:, None]], -1)
+        return jax.vmap(one, in_axes=(None, 0, 0, 0))(scene, poses, t, box)
+
+    def render(scene: RenderScene, poses: jax.Array) -> View:
+        t, box = cast(scene, poses)
+        return jax.vmap(per_world)(scene, poses, t, box)
 
     return render
 
@@ -119,4 +163,4 @@ def available() -> bool:
     return True
 
 
-__all__ = ["available", "box_ids", "make_warp_front"]
+__all__ = ["available", "box_ids", "make_warp_cast", "make_warp_views"]
