@@ -154,13 +154,12 @@ def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, j
 
 
 def available() -> bool:
-    """Whether MJX's Warp implementation can be imported here."""
-    try:
-        import mujoco_warp  # noqa: F401
-        import warp  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether MJX's Warp implementation can run here: the ``warp-lang``
+    package, which MJX's own copy of MuJoCo Warp needs."""
+    from ovgjax.sim._mjx import mjx  # noqa: F401  (imports MJX quietly)
+    from mujoco.mjx import warp as mjx_warp
+
+    return bool(mjx_warp.WARP_INSTALLED) and mjx_warp.mujoco_warp is not None
 
 
 __all__ = ["available", "box_ids", "make_warp_cast", "make_warp_views"]
