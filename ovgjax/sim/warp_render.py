@@ -1,20 +1,20 @@
-"""The front camera through MJX-Warp's batch renderer (optional: ``pip install 'ovgjax[warp]'``).
+"""The sensors' ray casting through MJX-Warp's batch renderer (optional: ``pip install 'ovgjax[warp]'``).
 
 MuJoCo Warp ray-casts a BVH of each world's geoms on NVIDIA GPUs (and, slowly,
 on Warp's CPU backend). Here every world is one house: a template model holds
-``max_boxes`` box geoms and one camera, the boxes' sizes are a per-world
-model field (``mjx.put_model(..., batch_sizes={"geom_size": nworld})``) and
-their poses and the camera's are written straight into each world's data
-(static boxes need no kinematics). Segmentation gives the geom id per pixel,
-which is the box slot, so semantic, instance and material ids come from the
-house's arrays as the JAX kernel's do. Depth is along the optical axis, as
-ovgjax's, clipped to the camera's range the same way.
+``max_boxes`` box geoms and V cameras (one for the front view, twelve for the
+panorama), the boxes' sizes are a per-world model field
+(``mjx.put_model(..., batch_sizes={"geom_size": nworld})``) and their poses
+and the cameras' are written straight into each world's data (static boxes
+need no kinematics). Warp gives each pixel's depth and geom id, which is the
+box slot; ``make_warp_views`` turns them into the ray's hit and lets
+``render.view_from_hits`` shade it and look up its ids, as for the JAX
+kernel's hits, so RGB has ovgjax's textures and every image is the JAX
+kernel's up to float32 rounding (``SimConfig.renderer = "warp"`` runs it in
+the rollout; ``ovgjax bench warp`` checks and times both on the same poses).
 
 MuJoCo Warp's render context fixes the number of worlds and cannot be
-vmapped: ``make_warp_front`` returns a function of the whole batch. RGB is
-MuJoCo's shading of flat colours, not ovgjax's procedural textures, so only
-depth and the id images are the JAX kernel's (``ovgjax bench warp`` checks
-and times both on the same poses).
+vmapped: each maker returns a function of the whole batch.
 
 Padding boxes are parked 10 m below the floor with 1 mm sides: a geom 1 km
 away (where ``scene_arrays`` parks them for the JAX kernel) leaves MuJoCo
@@ -37,7 +37,6 @@ from ovgjax.sim.render import (
     camera_rays,
     view_from_hits,
 )
-from ovgjax.sim.render import box_ids as house_box_ids
 
 PARK_Z_M = -10.0
 PARK_HALF_M = 1e-3
@@ -147,19 +146,12 @@ def make_warp_views(max_boxes: int, camera: CameraSpec, nworld: int, view_offset
     return render
 
 
-def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(semantic, instance, material) int32[N, H, W] of the boxes ``box`` shows
-    in each world's house, as ``render_view`` gives them (``render.box_ids``)."""
-    return jax.vmap(house_box_ids)(scene, box)
-
-
 def available() -> bool:
     """Whether MJX's Warp implementation can run here: the ``warp-lang``
     package, which MJX's own copy of MuJoCo Warp needs."""
-    from ovgjax.sim._mjx import mjx  # noqa: F401  (imports MJX quietly)
-    from mujoco.mjx import warp as mjx_warp
+    from ovgjax.sim._mjx import mjx  # imported quietly
 
-    return bool(mjx_warp.WARP_INSTALLED) and mjx_warp.mujoco_warp is not None
+    return bool(mjx.warp.WARP_INSTALLED) and mjx.warp.mujoco_warp is not None
 
 
-__all__ = ["available", "box_ids", "make_warp_cast", "make_warp_views"]
+__all__ = ["available", "make_warp_cast", "make_warp_views"]
