@@ -63,3 +63,24 @@ def test_an_evaluation_on_the_warp_renderer_equals_the_jax_one(tmp_path):
     for agent in ("random", "oracle"):
         assert warp_run["summaries"][agent] == jax_run["summaries"][agent], agent
     assert warp_run["paired"] == jax_run["paired"]
+
+
+def test_collection_on_the_warp_renderer_stores_the_jax_ones_graphs(tmp_path):
+    """``ovgjax generate ovgs --renderer warp``: oracle and random-subgoal
+    episodes on the tiny preset store the same trajectories, array for array."""
+    from ovgjax.cli.dataset import generate_ovgs
+    from ovgjax.dataset.storage import load_store
+
+    stores = {}
+    for name in ("jax", "warp"):
+        out = tmp_path / name
+        generate_ovgs(
+            ["--preset", "tiny", "--small-cameras", "--policy", "oracle:0.5,random:0.5", "--max-nodes", "24"]
+            + ["--max-steps", "30", "--batch", "4", "--max-episodes", "4", "--renderer", name, "--out", str(out)]
+        )
+        stores[name] = load_store(out / "train")[0]
+    want, got = stores["jax"], stores["warp"]
+    leaves = jax.tree_util.tree_leaves_with_path(want)
+    assert leaves and any(np.asarray(x).size for _, x in leaves)
+    for (path, a), b in zip(leaves, jax.tree_util.tree_leaves(got)):
+        np.testing.assert_array_equal(np.asarray(b), np.asarray(a), jax.tree_util.keystr(path))
