@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict:
     share = args.decide_share or None
     estimator = None if args.odometry == "none" else make_odometry(args.odometry, cfg.camera)[0]
     loaded = [load_scene(s, cfg) for s in scenes]
-    results = []
+    results, reference_rate = [], {}
     for b, name in [(b, name) for b in batches for name in args.renderers]:
         print(f"batch {b}, {name} ray caster", file=sys.stderr, flush=True)
         sim = sims[name]
@@ -167,11 +167,9 @@ def main(argv: list[str] | None = None) -> dict:
         row["wait_share"] = waits / (b * steps)
         if time_reference:
             row["reference_loop"] = t_ref
-            row["reference_env_steps_per_s"] = b * steps / t_ref["median_s"]
-        ref_rate = next((r.get("reference_env_steps_per_s") for r in results if r["batch"] == b), None)
-        ref_rate = row.get("reference_env_steps_per_s", ref_rate)
-        if ref_rate:
-            row["speedup"] = row["env_steps_per_s"] / ref_rate
+            row["reference_env_steps_per_s"] = reference_rate[b] = b * steps / t_ref["median_s"]
+        if b in reference_rate:
+            row["speedup"] = row["env_steps_per_s"] / reference_rate[b]
         print(f"  loop: {row['env_steps_per_s']:.1f} env-steps/s; timing the stages", file=sys.stderr, flush=True)
         # The stages compile six more programs: keep the loop's figure if the run is stopped meanwhile.
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results + [row]})

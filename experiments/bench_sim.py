@@ -281,10 +281,10 @@ def main(argv: list[str] | None = None) -> dict:
     )
     args = parser.parse_args(argv)
     if args.warp == "on":
-        from ovgjax.sim.warp_render import available
+        from ovgjax.sim.warp_render import MISSING, available
 
         if not available():
-            parser.exit(2, "ovgjax bench sim: --warp on needs MJX's Warp implementation (pip install 'ovgjax[warp]')\n")
+            parser.exit(2, f"ovgjax bench sim: --warp on: {MISSING}\n")
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
     if args.save_scenes:

@@ -32,7 +32,7 @@ from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E4
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
 from ovgjax.cli.checks import int_list, positive_float, positive_int  # noqa: E402
 from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
-from ovgjax.sim.warp_render import available  # noqa: E402
+from ovgjax.sim.warp_render import MISSING, available  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
     args = parser.parse_args(argv)
     if not available():
-        parser.exit(2, "ovgjax bench warp: MJX's Warp implementation is not installed (pip install 'ovgjax[warp]')\n")
+        parser.exit(2, f"ovgjax bench warp: {MISSING}\n")
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
     sims = {name: make_sim(dataclasses.replace(cfg, renderer=name)) for name in ("jax", "warp")}

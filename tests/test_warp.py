@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.sim.render import CameraSpec, panorama_headings, panorama_view_spec, render_panorama, render_view
+from ovgjax.sim.render import CameraSpec, panorama_offsets, panorama_view_spec, render_panorama, render_view
 from ovgjax.sim.warp_render import available, make_warp_views
 from ovgjax.testing import tiny_house_poses
 
@@ -38,8 +38,7 @@ def test_warp_views_equal_the_jax_kernel_front_and_panorama_in_different_houses_
     got = jax.jit(make_warp_views(96, cam, len(scenes)))(scene, poses)
     _assert_views_agree(jax.tree_util.tree_map(lambda x: x[:, 0], got), want, 1e-5)
     want = jax.jit(jax.vmap(lambda sc, p: render_panorama(sc, p[:2], p[2], pano, 32, 16)))(scene, poses)
-    offsets = tuple(float(h) for h in np.asarray(panorama_headings(jnp.float32(0.0))))
-    got = jax.jit(make_warp_views(96, pano, len(scenes), offsets))(scene, poses)
+    got = jax.jit(make_warp_views(96, pano, len(scenes), panorama_offsets()))(scene, poses)
     _assert_views_agree(got, want, 2e-5)
 
 

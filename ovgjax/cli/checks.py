@@ -76,12 +76,10 @@ def renderer(text: str) -> str:
     if text not in RENDERERS:
         raise argparse.ArgumentTypeError(f"must be one of {', '.join(RENDERERS)}, got {text!r}")
     if text == "warp":
-        from ovgjax.sim.warp_render import available
+        from ovgjax.sim.warp_render import MISSING, available
 
         if not available():
-            raise argparse.ArgumentTypeError(
-                "warp needs MJX's Warp implementation, which is not installed here (pip install 'ovgjax[warp]')"
-            )
+            raise argparse.ArgumentTypeError(f"warp: {MISSING}")
     return text
 
 

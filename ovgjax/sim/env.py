@@ -16,7 +16,6 @@ Everything is a pure function of arrays; static settings are closed over.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -25,7 +24,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.config import PANORAMA
 from ovgjax.geometry import rotate
 from ovgjax.kernels import wrap_angle
 from ovgjax.scene.arrays import DEFAULT_MAX_BOXES, SceneArrays
@@ -35,6 +33,7 @@ from ovgjax.sim.render import (
     CameraSpec,
     RenderScene,
     View,
+    panorama_offsets,
     panorama_view_spec,
     render_panorama,
     render_scene,
@@ -299,10 +298,7 @@ def _warp_observers(cfg: SimConfig, front_noise, panorama_noise):
     comes (a static shape under ``jit``), on first use, and kept."""
     from ovgjax.sim.warp_render import make_warp_views
 
-    # float32 as ``render.panorama_headings`` adds them, so both paths aim the same views.
-    offsets = tuple(
-        float(k) for k in np.arange(PANORAMA.num_views, dtype=np.float32) * np.float32(math.radians(PANORAMA.view_deg))
-    )
+    offsets = panorama_offsets()  # as the JAX path aims them
     made: dict = {}
 
     def renderer(kind: str, n: int):

@@ -445,6 +445,12 @@ def panorama_headings(offset_rad: jax.Array) -> jax.Array:
     return offset_rad + jnp.arange(PANORAMA.num_views, dtype=jnp.float32) * math.radians(PANORAMA.view_deg)
 
 
+def panorama_offsets() -> tuple[float, ...]:
+    """The 12 views' headings relative to the agent's, the float32 values
+    ``panorama_headings`` adds (for renderers that aim each view themselves)."""
+    return tuple(float(h) for h in np.asarray(panorama_headings(jnp.float32(0.0))))
+
+
 @functools.partial(jax.jit, static_argnames=("spec", "chunk", "candidates"))
 def render_panorama(
     scene: RenderScene,

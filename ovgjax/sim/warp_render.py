@@ -146,6 +146,10 @@ def make_warp_views(max_boxes: int, camera: CameraSpec, nworld: int, view_offset
     return render
 
 
+# What every command that needs the extra says without it.
+MISSING = "MJX's Warp implementation is not installed here (pip install 'ovgjax[warp]')"
+
+
 def available() -> bool:
     """Whether MJX's Warp implementation can run here: the ``warp-lang``
     package, which MJX's own copy of MuJoCo Warp needs."""
@@ -154,4 +158,4 @@ def available() -> bool:
     return bool(mjx.warp.WARP_INSTALLED) and mjx.warp.mujoco_warp is not None
 
 
-__all__ = ["available", "make_warp_cast", "make_warp_views"]
+__all__ = ["MISSING", "available", "make_warp_cast", "make_warp_views"]
