@@ -53,7 +53,7 @@ from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy  # noqa: E402
 from ovgjax.nav.values import graph_batch, ovgnet_values  # noqa: E402
 from ovgjax.ovg.graph import OVGSpec  # noqa: E402
 from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe  # noqa: E402
-from ovgjax.perception.features import goal_tables, make_semantic_encoder  # noqa: E402
+from ovgjax.perception.features import MU_GEOMETRY, goal_tables, make_encoder  # noqa: E402
 from ovgjax.perception.text import text_table  # noqa: E402
 from ovgjax.rollout import make_rollout  # noqa: E402
 from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
@@ -115,12 +115,12 @@ def main(argv: list[str] | None = None) -> dict:
     model = OVGNetConfig(
         visual_dim=spec.num_placeholders * table.dim,
         psi_dim=spec.num_placeholders,
-        mu_dim=3 + table.dim,
+        mu_dim=MU_GEOMETRY + table.dim,
         num_layers=args.layers,
         width=args.width,
     )
     params = ovgnet.init(jax.random.key(0), model)
-    encoder = make_semantic_encoder(table)
+    encoder = make_encoder(table)
     nav = NavSpec()
     policy = make_ovgnav_policy(
         cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav, pano_camera=cfg.panorama_view

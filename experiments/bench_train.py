@@ -31,7 +31,7 @@ from ovgjax.cli.checks import count, int_list, positive_float, positive_int
 from ovgjax.config import PAPER_DATASET
 from ovgjax.dataset.snapshots import TrajectoryStore
 from ovgjax.model.ovgnet import OVGNetConfig
-from ovgjax.perception.features import goal_tables
+from ovgjax.perception.features import MU_GEOMETRY, goal_tables
 from ovgjax.perception.text import text_table
 from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
 
@@ -78,6 +78,7 @@ def synthetic_store(trajectories: int, n: int, p: int, d: int, rows: int, seed: 
         known=np.ones((trajectories, n), bool),
         goal=rng.integers(0, 21, trajectories).astype(np.int32),
         source=np.zeros(trajectories, np.int32),
+        house=np.zeros(trajectories, np.int32),
         table=table,
         snapshots=snaps,
     )
@@ -175,7 +176,7 @@ def scale_devices(args, layers: int, width: int, p: int, d: int, n: int, per_dev
 
     devices = jax.local_devices()
     counts = [k for k in (1, 2, 4, 8, 16) if k <= len(devices)]
-    model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width)
+    model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=MU_GEOMETRY + d, num_layers=layers, width=width)
     hyper = Hyper.default()
     rows, out = [], []
     base = None
@@ -274,7 +275,7 @@ def main(argv: list[str] | None = None) -> dict:
     results = []
     for dtype in args.dtypes.split(","):
         model = OVGNetConfig(
-            visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width, compute_dtype=dtype
+            visual_dim=p * d, psi_dim=p, mu_dim=MU_GEOMETRY + d, num_layers=layers, width=width, compute_dtype=dtype
         )
         for b in batches:
             print(f"{dtype} batch {b}", file=sys.stderr, flush=True)
@@ -304,11 +305,15 @@ def main(argv: list[str] | None = None) -> dict:
             write_json(args.out, {"benchmark": "train", "partial": True, "results": results})
     sweep = None
     if args.sweep > 1:
-        model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=3 + d, num_layers=layers, width=width)
+        model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=MU_GEOMETRY + d, num_layers=layers, width=width)
         cfg = TrainConfig(model=model, batch_size=batches[0], total_steps=1000)
         k = args.sweep
         hypers = Hyper(
-            jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32), jnp.full(k, 1e-4), jnp.ones(k), jnp.full(k, 100.0)
+            jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32),
+            jnp.full(k, 1e-4),
+            jnp.ones(k),
+            jnp.full(k, 100.0),
+            jnp.zeros(k),
         )
         states = jax.vmap(lambda key, h: init_state(key, cfg, h))(jax.random.split(jax.random.key(0), k), hypers)
         run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.steps), in_axes=(0, 0, None)))

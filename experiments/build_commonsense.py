@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 from ovgjax.config import GOAL_CATEGORIES
-from ovgjax.perception.commonsense import import_files
+from ovgjax.perception.commonsense import fold_report, import_files
 
 # Knowledge-base heads that name each goal category (ovgjax's choice: exact
 # names, synonyms and kinds of the object; no merely related objects).
@@ -107,7 +107,6 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--extract", required=True, help="JSON extract of AtLocation rows")
     parser.add_argument("--out", default="data/commonsense.json", help="where to write the table")
-    parser.add_argument("--top-k", type=int, default=6, help="places kept per object")
     args = parser.parse_args(argv)
     extract = json.loads(Path(args.extract).read_text())
     heads = {h: cat for cat, hs in SURFACE_FORMS.items() for h in hs}
@@ -117,25 +116,32 @@ def main(argv: list[str] | None = None) -> None:
             path = Path(tmp) / f"{name}.tsv"
             path.write_text("\n".join(lines) + "\n", encoding="utf-8")
             files.append(path)
-        table = import_files(files, heads, top_k=args.top_k)
+        table = import_files(files, heads)
+        counts = fold_report(files, heads)
     empty = [c for c in GOAL_CATEGORIES if not table[c]]
     for c in empty:  # no home location in the rows: fall back to the object's own name
         table[c] = [(c.replace("_", " "), 1.0)]
     doc = {
-        "about": "ovgjax commonsense prior: for each goal category, AtLocation place phrases inside a home with "
-        "weights summing to 1 (ovgjax.perception.commonsense).",
+        "about": "ovgjax commonsense prior: for each goal category, the room types of a home its AtLocation "
+        "assertions name or imply, with weights summing to 1 (ovgjax.perception.commonsense).",
         "source": "Built by experiments/build_commonsense.py with ovgjax's importer from real AtLocation rows of "
         "ATOMIC-2020 (allenai, CC BY 4.0; via the natural-instructions task1207 and comet-atomic-2020 "
         "system_eval extracts) and ConceptNet 5 (CN-100K, Li et al. 2016; ConceptNet API edges; CC BY-SA "
-        "4.0). Weights are ovgjax's aggregation (supporting rows, ConceptNet weight as a tie-breaker).",
+        "4.0). Folded by ovgjax's importer: one row per assertion, ConceptNet edge weights (1 without), places "
+        "mapped onto room types by PLACE_ROOMS, places that name no room dropped.",
         "fallback_to_name": empty,
         "surface_forms": SURFACE_FORMS,
+        "support": {c: counts[c]._asdict() for c in GOAL_CATEGORIES},
         "locations": table,
     }
     Path(args.out).write_text(json.dumps(doc, indent=1))
     print(f"wrote {args.out}")
     for c in GOAL_CATEGORIES:
-        print(f"  {c:>16}: " + ", ".join(f"{p} {w:.2f}" for p, w in table[c]))
+        n = counts[c]
+        print(
+            f"  {c:>16} ({n.folded} of {n.assertions} assertions in a room, weight {n.weight:.1f}): "
+            + ", ".join(f"{p} {w:.2f}" for p, w in table[c])
+        )
 
 
 if __name__ == "__main__":

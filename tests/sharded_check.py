@@ -14,7 +14,7 @@ import numpy as np
 
 from ovgjax.dataset.snapshots import TrajectoryStore, snapshot_batch
 from ovgjax.model import OVGNetConfig
-from ovgjax.perception.features import GoalTables
+from ovgjax.perception.features import MU_GEOMETRY, GoalTables
 from ovgjax.train import Hyper, TrainConfig, data_mesh, init_state, make_train_chunk, shard_batch
 
 rng = np.random.default_rng(0)
@@ -37,6 +37,7 @@ store = TrajectoryStore(
     known=rng.random((R, N)) < 0.9,
     goal=rng.integers(0, 3, R).astype(np.int32),
     source=np.zeros(R, np.int32),
+    house=np.zeros(R, np.int32),
     table=rng.normal(size=(F, D)).astype(np.float32),
     snapshots=np.array([(r, t, 0) for r in range(R) for t in range(5)], np.int32),
 )
@@ -48,7 +49,16 @@ goals = GoalTables(
     jnp.asarray(rng.normal(size=(3, D)), jnp.float32),
 )
 cfg = TrainConfig(
-    model=OVGNetConfig(visual_dim=P * D, psi_dim=P, mu_dim=3 + D, num_layers=2, width=16, head_width=8, out_hidden=8),
+    model=OVGNetConfig(
+        visual_dim=P * D,
+        psi_dim=P,
+        mu_dim=MU_GEOMETRY + D,
+        num_layers=2,
+        width=16,
+        head_width=8,
+        out_hidden=8,
+        placeholders=P,
+    ),
     batch_size=8,
     total_steps=6,
 )

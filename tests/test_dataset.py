@@ -227,7 +227,7 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
             "--preset",
             "tiny",
             "--agents",
-            "ovgnav",
+            "ovgnav,committed-random,farthest",
             "--model",
             str(model),
             "--small-cameras",
@@ -243,7 +243,7 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp
             str(out),
         ]
     )
-    for agent in ("ovgnav",):
+    for agent in ("ovgnav", "committed-random", "farthest"):  # the rule agents run beside OVG-Nav
         online = doc["summaries"][agent]["online"]
         assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1
         assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)

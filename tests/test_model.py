@@ -197,3 +197,71 @@ def test_bad_model_settings_are_refused():
     for bad in ({"norm": "batch"}, {"edge_weight": "mean"}, {"out_depth": 1}, {"dropout": 1.0}):
         with pytest.raises(ValueError, match="OVGNetConfig"):
             OVGNetConfig(**{**CFG.__dict__, **bad})
+
+
+def _slots_rolled(batch, k):
+    """The batch with every node's 12 placeholders (and psi) turned by k slots: the same
+    graph seen from a start whose heading was 30 * k degrees off."""
+    b, n = batch.valid.shape
+    vis = np.roll(np.asarray(batch.visual).reshape(b, n, 12, -1), k, axis=2).reshape(b, n, -1)
+    return batch._replace(visual=vis, psi=np.roll(np.asarray(batch.psi), k, axis=2))
+
+
+def test_shared_slot_encoder_does_not_see_the_start_heading():
+    batch, _ = _batch(4)
+    vis = np.asarray(batch.visual).reshape(3, 10, 12, -1).copy()
+    vis[:, :, 5:] = 0.0  # unobserved placeholders, as most are
+    batch = batch._replace(visual=vis.reshape(3, 10, -1), psi=np.where(vis.any(-1), batch.psi, 0.0))
+    slot = OVGNetConfig(**{**CFG.__dict__, "slot_width": 8})
+    params = init(jax.random.key(2), slot)
+    assert params["slot"]["w"].shape == (2, 8) and params["gcn"][0]["w"].shape == (16, CFG.width)
+    out = np.asarray(apply(params, batch, slot))
+    np.testing.assert_allclose(np.asarray(apply(params, _slots_rolled(batch, 4), slot)), out, atol=1e-6)
+    flat = init(jax.random.key(2), CFG)
+    assert not np.allclose(np.asarray(apply(flat, _slots_rolled(batch, 4), CFG)), np.asarray(apply(flat, batch, CFG)))
+    # Without the visual input it reads psi alone, not which placeholders were seen.
+    cs_only = OVGNetConfig(**{**slot.__dict__, "use_visual": False})
+    p2 = init(jax.random.key(3), cs_only)
+    base = np.asarray(apply(p2, batch, cs_only))
+    moved = batch._replace(visual=np.where(np.asarray(batch.visual) != 0, 5.0, 0.0))
+    np.testing.assert_allclose(np.asarray(apply(p2, moved, cs_only)), base, atol=1e-6)
+    assert not np.allclose(np.asarray(apply(p2, batch._replace(psi=-np.asarray(batch.psi)), cs_only)), base)
+
+
+@pytest.mark.parametrize("positions, ignored, read", [("distances", (0, 1), (3, 4)), ("xy", (3, 4), (0, 1))])
+def test_positions_pick_the_geometry_the_model_reads(positions, ignored, read):
+    batch, _ = _batch(5)
+    cfg = OVGNetConfig(**{**CFG.__dict__, "positions": positions})
+    params = init(jax.random.key(4), cfg)
+    out = np.asarray(apply(params, batch, cfg))
+    mu = np.asarray(batch.mu).copy()
+    mu[..., list(ignored)] += 3.0
+    np.testing.assert_allclose(np.asarray(apply(params, batch._replace(mu=mu), cfg)), out, atol=1e-6)
+    mu = np.asarray(batch.mu).copy()
+    mu[..., list(read)] += 3.0
+    assert not np.allclose(np.asarray(apply(params, batch._replace(mu=mu), cfg)), out)
+
+
+def test_rank_loss_is_the_listwise_cross_entropy_over_candidates():
+    from ovgjax.model import rank_loss
+
+    rng = np.random.default_rng(6)
+    v, v_hat = rng.random((4, 9)).astype(np.float32), rng.random((4, 9)).astype(np.float32)
+    cand = rng.random((4, 9)) < 0.6
+    cand[3] = False
+    cand[3, 0] = True  # one candidate: nothing to rank
+    t = 0.05
+    per = []
+    for g in range(3):
+        c = cand[g]
+        p = np.exp(v[g, c] / t - (v[g, c] / t).max())
+        p /= p.sum()
+        logq = v_hat[g, c] / t - np.log(np.exp(v_hat[g, c] / t).sum())
+        per.append(-(p * logq).sum())
+    got = float(rank_loss(jnp.asarray(v_hat), jnp.asarray(v), jnp.asarray(cand), t))
+    np.testing.assert_allclose(got, np.mean(per), rtol=1e-4)
+    # The order that matches the truth scores lower than the reverse.
+    assert float(rank_loss(jnp.asarray(v), jnp.asarray(v), jnp.asarray(cand), t)) < float(
+        rank_loss(jnp.asarray(-v), jnp.asarray(v), jnp.asarray(cand), t)
+    )
+    assert float(rank_loss(jnp.asarray(v), jnp.asarray(v), jnp.zeros((4, 9), bool), t)) == 0.0

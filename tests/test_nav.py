@@ -14,11 +14,11 @@ from ovgjax.model.ovgnet import OVGNetConfig, init
 from ovgjax.nav.frontier import frontiers
 from ovgjax.nav.local import NavSpec, plan_step
 from ovgjax.nav.odometry import make_visual_odometry
-from ovgjax.nav.ovgnav import make_ovgnav_policy
+from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
 from ovgjax.nav.values import oracle_values, random_values
 from ovgjax.ovg import OVGSpec
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
-from ovgjax.perception import DetectorSpec, make_semantic_encoder, text_table
+from ovgjax.perception import DetectorSpec, make_encoder, text_table
 from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.rollout.base import Policy
 from ovgjax.scene import PRESETS, generate_split
@@ -114,7 +114,7 @@ def tiny_nav():
 
     policy = make_ovgnav_policy(
         CFG.camera,
-        make_semantic_encoder(table),
+        make_encoder(table),
         mixed,
         spec,
         nav=SMALL_NAV,
@@ -458,3 +458,35 @@ def test_panorama_candidates_appear_in_open_directions_only():
     np.testing.assert_allclose(np.asarray(ovg.pos)[added[0]], [1.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(ovg.pos)[added[3]], [0.0, 1.0], atol=1e-6)
     assert float(ovg.edges[0, added[3]]) == pytest.approx(1.0) and int(ovg.count) == 3
+
+
+def test_rule_and_committed_random_values():
+    """A rule agent's values are the rule's scores (``ovgjax.ovg.ranking``);
+    committed random values are the same at every decision of an episode and
+    differ between episodes, unlike per-decision random values."""
+    from ovgjax.nav.values import committed_random_values, rule_values
+    from ovgjax.ovg import add_node, init, visit
+    from ovgjax.ovg.ranking import RULES, rule_scores
+
+    spec = OVGSpec(max_nodes=8, feat_dim=4)
+    ovg = init(spec)
+    for t, xy in enumerate(([1.0, 0.0], [2.0, 0.5], [0.0, 3.0])):
+        ovg, _ = add_node(ovg, jnp.asarray(xy), 0.3, jnp.int32(t + 1))
+    ovg = visit(ovg, jnp.int32(1), 4)
+    inputs = NavInputs(jnp.int32(3), jnp.array([1.0, 2.0, 0.3]), jnp.zeros((4, 4)))
+    key = jax.random.key(0)
+    for rule in RULES[1:]:
+        got = np.asarray(rule_values(rule)(ovg, inputs, key))
+        want = np.asarray(rule_scores(ovg.pos, ovg.node_time, ovg.observed.sum(-1), ovg.current, key))[
+            RULES.index(rule)
+        ]
+        np.testing.assert_allclose(got, want)
+    with pytest.raises(ValueError, match="unknown rule"):
+        rule_values("random")
+    committed = committed_random_values()
+    a = np.asarray(committed(ovg, inputs, jax.random.key(1)))
+    b = np.asarray(committed(ovg, inputs, jax.random.key(2)))
+    other = np.asarray(committed(ovg, inputs._replace(start=jnp.array([1.0, 2.5, 0.3])), jax.random.key(1)))
+    assert np.array_equal(a, b) and not np.allclose(a, other) and len(set(a.tolist())) == len(a)
+    r1, r2 = (np.asarray(random_values()(ovg, inputs, jax.random.key(k))) for k in (1, 2))
+    assert not np.allclose(r1, r2)

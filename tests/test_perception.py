@@ -1,5 +1,6 @@
 """Perception: MiniLM forward, tables, importer, encoder, psi, labels, detector."""
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -13,19 +14,23 @@ from ovgjax.config import GOAL_CATEGORIES, OBJECT_VALUE
 from ovgjax.data import load_table
 from ovgjax.ovg import OVGSpec, add_node, init, observe_visited
 from ovgjax.perception import (
+    CLEAN_SCENE,
     DETECTORS,
     DetectorSpec,
     commonsense_score,
     confirm,
     detect_goal,
+    fold_report,
     forget,
     goal_tables,
     import_files,
-    make_semantic_encoder,
+    make_area_encoder,
+    make_scene_encoder,
     no_sightings,
     node_features,
     object_value_labels,
     parse_line,
+    room_distribution,
     text_table,
     vocabulary,
 )
@@ -33,7 +38,7 @@ from ovgjax.perception.minilm import embed
 from ovgjax.scene import PRESETS, prepare_house
 from ovgjax.scene.arrays import scene_arrays
 from ovgjax.scene.house import Box, House, Room
-from ovgjax.scene.vocab import vocab
+from ovgjax.scene.vocab import ROOM_TYPES, vocab
 from ovgjax.sim.render import CameraSpec, View, panorama_headings, render_panorama, render_scene, render_view
 
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -71,18 +76,52 @@ def test_parse_line_layouts(tmp_path):
         import_files([bad], {"toilet": "toilet"})
 
 
-def test_importer_keeps_home_places_and_normalises_weights(tmp_path):
-    kb = tmp_path / "atomic.tsv"
-    kb.write_text(
+def test_importer_folds_places_onto_room_types(tmp_path):
+    """One row per assertion (the same tuple in two files counts once, at its
+    largest weight), ConceptNet weights as given (1 without), places folded
+    onto room types, places that name no room dropped, weights summing to 1."""
+    atomic = tmp_path / "atomic.tsv"
+    atomic.write_text(
         "toilet\tAtLocation\tbathroom\ntoilet\tAtLocation\ta bathroom\ntoilet\tAtLocation\tstadium\n"
-        "toilet\tAtLocation\tmotel room\ncommode\tAtLocation\tpost office\n"
+        "toilet\tAtLocation\tmotel room\ncommode\tAtLocation\tpost office\ntoilet\tAtLocation\thouse\n"
+        "bed\tAtLocation\tbedrom\nbed\tAtLocation\tkitchen or bathroom\n"
     )
-    table = import_files([kb], {"toilet": "toilet", "commode": "toilet"})
-    assert table["toilet"] == [
-        ("bathroom", pytest.approx(2 / 3, abs=1e-4)),
-        ("motel room", pytest.approx(1 / 3, abs=1e-4)),
+    conceptnet = tmp_path / "assertions.tsv"
+    conceptnet.write_text(
+        '/a/1\t/r/AtLocation\t/c/en/toilet\t/c/en/bathroom\t{"weight": 3.0}\n'
+        '/a/2\t/r/AtLocation\t/c/en/bed\t/c/en/dresser\t{"weight": 2.0}\n'
+    )
+    heads = {"toilet": "toilet", "commode": "toilet", "bed": "bed"}
+    table = import_files([atomic, conceptnet], heads)
+    # toilet: bathroom 3 (the ATOMIC row and the weighted edge are one assertion), motel room -> bedroom 1.
+    assert table["toilet"] == [("bathroom", pytest.approx(0.75, abs=1e-4)), ("bedroom", pytest.approx(0.25, abs=1e-4))]
+    # bed: "bedrom" mended to bedroom 1, a dresser is bedroom furniture 2, "kitchen or bathroom" split 0.5 / 0.5.
+    assert table["bed"] == [
+        ("bedroom", pytest.approx(0.75, abs=1e-4)),
+        ("bathroom", pytest.approx(0.125, abs=1e-4)),
+        ("kitchen", pytest.approx(0.125, abs=1e-4)),
     ]
-    assert table["bed"] == []
+    assert table["sofa"] == []
+    counts = fold_report([atomic, conceptnet], heads)
+    assert counts["toilet"]._asdict() == dict(assertions=5, folded=2, generic=1, dropped=2, weight=4.0)
+    assert room_distribution(table["toilet"]) == {"bathroom": 0.75, "bedroom": 0.25}
+
+
+def test_shipped_prior_speaks_of_the_rooms_of_a_home():
+    """The shipped table: every category's places are room types of the
+    houses (or, where the knowledge base is silent, the object's own name),
+    weights summing to 1, largest first."""
+    doc = load_table("commonsense.json")
+    names = {r.replace("_", " ") for r in ROOM_TYPES}
+    for cat in GOAL_CATEGORIES:
+        places = doc["locations"][cat]
+        assert abs(sum(w for _, w in places) - 1) < 1e-3
+        assert [w for _, w in places] == sorted((w for _, w in places), reverse=True)
+        if cat in doc["fallback_to_name"]:
+            assert places == [[cat.replace("_", " "), 1.0]]
+        else:
+            assert {p for p, _ in places} <= names, cat
+    assert doc["locations"]["bed"][0][0] == "bedroom" and doc["locations"]["toilet"][0][0] == "bathroom"
 
 
 @pytest.mark.skipif(not SHARED.is_file(), reason="the shared AtLocation extract is not beside this checkout")
@@ -96,26 +135,81 @@ def test_importer_rebuilds_the_shipped_table_from_the_extract(tmp_path):
     assert json.loads(out.read_text())["locations"] == load_table("commonsense.json")["locations"]
 
 
-def _view(sem, mat, depth=None):
+def _view(sem, mat, depth=None, room=None):
     sem, mat = jnp.asarray(sem, jnp.int32), jnp.asarray(mat, jnp.int32)
     depth = jnp.ones(sem.shape, jnp.float32) if depth is None else jnp.asarray(depth, jnp.float32)
-    return View(jnp.zeros((*sem.shape, 3), jnp.uint8), depth, sem, jnp.zeros_like(sem), mat)
+    room = jnp.where(sem >= 0, 0, -1) if room is None else jnp.asarray(room, jnp.int32)
+    return View(jnp.zeros((*sem.shape, 3), jnp.uint8), depth, sem, jnp.zeros_like(sem), mat, room)
 
 
-def test_semantic_encoder_is_the_area_weighted_mean():
+def _unit(x):
+    return x / np.linalg.norm(x)
+
+
+def test_area_encoder_is_the_area_weighted_mean():
     sem = np.full((4, 8), V.floor_id)
     mat = np.full((4, 8), V.material_id("white ceramic tiles"))
     sem[:, :2] = V.class_id("toilet")  # a quarter toilet, the rest tiled floor
-    enc = make_semantic_encoder(TABLE)
+    enc = make_area_encoder(TABLE)
     out = np.asarray(enc(_view(sem, mat), jax.random.key(0)))
     expected = 0.25 * TABLE["toilet"] + 0.75 * TABLE["white ceramic tiles"]
     np.testing.assert_allclose(out, expected / np.linalg.norm(expected), atol=1e-5)
-    noisy = np.asarray(make_semantic_encoder(TABLE, noise_std=0.1)(_view(sem, mat), jax.random.key(0)))
+    noisy = np.asarray(make_area_encoder(TABLE, noise_std=0.1)(_view(sem, mat), jax.random.key(0)))
     assert abs(np.linalg.norm(noisy) - 1) < 1e-5 and 0.5 < noisy @ out < 0.999
-    dropped = make_semantic_encoder(TABLE, class_dropout=1.0)(_view(sem, mat), jax.random.key(0))
+    dropped = make_area_encoder(TABLE, class_dropout=1.0)(_view(sem, mat), jax.random.key(0))
     assert np.all(np.asarray(dropped) == 0)
     empty = enc(_view(np.full((4, 8), -1), np.full((4, 8), -1)), jax.random.key(0))
     assert np.all(np.asarray(empty) == 0)
+
+
+def test_scene_encoder_weighs_room_objects_and_surfaces_as_units():
+    """Without its error model the feature is unit(room + objects + 0.25
+    surfaces), each part a unit vector: a goal of two pixels counts as fully
+    as a large object, walls and floors do not drown it, and the room part
+    is the pixels' shares by room type."""
+    bath, bed = ROOM_TYPES.index("bathroom"), ROOM_TYPES.index("bedroom")
+    sem = np.full((4, 8), V.wall_id)
+    mat = np.full((4, 8), V.material_id("white wall tiles"))
+    sem[0, :2] = V.class_id("toilet")  # 2 of 32 pixels
+    sem[2:, 4:] = V.class_id("bathtub")  # 8 pixels
+    room = np.full((4, 8), bath)
+    room[:, 6:] = bed  # a quarter of the view looks into a bedroom
+    out = np.asarray(make_scene_encoder(TABLE, CLEAN_SCENE)(_view(sem, mat, room=room), jax.random.key(0)))
+    rooms = _unit(0.75 * TABLE["bathroom"] + 0.25 * TABLE["bedroom"])
+    objects = _unit(TABLE["toilet"] + TABLE["bathtub"])
+    expected = _unit(rooms + objects + 0.25 * TABLE["white wall tiles"])
+    np.testing.assert_allclose(out, expected, atol=1e-5)
+    # Every pixel of a class can go, the class with it: dropout 1 leaves no objects.
+    gone = make_scene_encoder(TABLE, dataclasses.replace(CLEAN_SCENE, class_dropout=1.0))
+    np.testing.assert_allclose(
+        np.asarray(gone(_view(sem, mat, room=room), jax.random.key(0))),
+        _unit(rooms + 0.25 * TABLE["white wall tiles"]),
+        atol=1e-5,
+    )
+    empty = make_scene_encoder(TABLE)(_view(np.full((4, 8), -1), np.full((4, 8), -1)), jax.random.key(0))
+    assert np.all(np.asarray(empty) == 0)
+
+
+def test_scene_confusion_follows_its_rates():
+    """Over 2,000 keys the room part is a wrong type at ``scene_confusion``
+    in a view with objects and at ``bare_confusion`` in one of bare walls,
+    within 4 standard errors; the wrong type is never the true one."""
+    bath = ROOM_TYPES.index("bathroom")
+    spec = dataclasses.replace(CLEAN_SCENE, scene_confusion=0.2, bare_confusion=0.7, object_weight=0.0)
+    enc = jax.jit(jax.vmap(make_scene_encoder(TABLE, spec), in_axes=(None, 0)))
+    rooms = np.asarray(TABLE.rows([r.replace("_", " ") for r in ROOM_TYPES]))
+    keys = jax.random.split(jax.random.key(3), 2000)
+    wall = V.material_id("white wall tiles")
+    for has_object, rate in ((True, 0.2), (False, 0.7)):
+        sem = np.full((4, 8), V.wall_id)
+        if has_object:
+            sem[0, 0] = V.class_id("toilet")
+        feats = np.asarray(enc(_view(sem, np.full((4, 8), wall), room=np.full((4, 8), bath)), keys))
+        surf = 0.25 * TABLE["white wall tiles"]
+        # Which room's unit vector, plus the fixed surface part, gives each feature.
+        guess = np.argmax(feats @ np.stack([_unit(r + surf) for r in rooms]).T, axis=1)
+        wrong = float(np.mean(guess != bath))
+        assert abs(wrong - rate) <= 4 * math.sqrt(rate * (1 - rate) / len(keys)), (has_object, wrong)
 
 
 def _room_house(kind):
@@ -143,7 +237,7 @@ def _room_house(kind):
 
 
 def test_psi_prefers_a_bathroom_view_for_a_toilet():
-    enc = make_semantic_encoder(TABLE)
+    enc = make_scene_encoder(TABLE, CLEAN_SCENE)
     spec = OVGSpec(max_nodes=4, feat_dim=TABLE.dim)
     scores = {}
     for kind in ("bathroom", "kitchen"):
@@ -255,6 +349,7 @@ def test_detector_rates_hold_per_frame_and_a_miss_rate_of_1_never_triggers():
             jnp.asarray(sem),
             jnp.asarray((sem >= 0).astype(np.int32)),
             jnp.full((12, 16), -1, jnp.int32),
+            jnp.full((12, 16), -1, jnp.int32),
         )
 
     keys = jax.random.split(jax.random.key(1), 2000)
@@ -295,6 +390,7 @@ def test_a_panorama_is_one_frame_for_the_detectors_rates():
             jnp.full((12, 12, 8), 2.0, jnp.float32),
             jnp.asarray(s),
             jnp.asarray((s >= 0).astype(np.int32)),
+            jnp.full((12, 12, 8), -1, jnp.int32),
             jnp.full((12, 12, 8), -1, jnp.int32),
         )
 

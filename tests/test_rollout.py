@@ -11,7 +11,7 @@ from ovgjax.config import ACTIONS
 from ovgjax.eval import episode_metrics, field_at, mean_ci
 from ovgjax.nav import OracleInputs, make_oracle_policy
 from ovgjax.ovg import OVGSpec
-from ovgjax.perception import make_semantic_encoder, text_table
+from ovgjax.perception import make_encoder, text_table
 from ovgjax.rollout import batch_inputs, make_rollout
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, PhysicsConfig, SimConfig, SimParams, make_sim
@@ -84,7 +84,7 @@ def test_batched_rollout_keeps_environments_apart_and_grows_an_ovg(tiny_val):
     sim = make_sim(CFG)
     table = text_table()
     spec = OVGSpec(max_nodes=32, feat_dim=table.dim)
-    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, CFG.camera, make_semantic_encoder(table), spec)
+    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, CFG.camera, make_encoder(table), spec)
     run = make_rollout(sim, policy, max_steps=40)
     out = run(scenes, starts, _clean(3), OracleInputs(fields, starts), jax.random.key(1))
     ovg = out.policy_state.ovg

@@ -12,6 +12,7 @@ from ovgjax.dataset import fitted_collector, naive_snapshot_bytes, nbytes, snaps
 from ovgjax.model import OVGNetConfig
 from ovgjax.ovg import OVGSpec
 from ovgjax.perception import goal_tables, text_table
+from ovgjax.perception.features import MU_GEOMETRY
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig
 from ovgjax.train import Hyper, TrainConfig, init_state, make_train_chunk, ovgnet_metrics, random_nrs, summarise
@@ -37,7 +38,7 @@ def _cfg(steps, **model):
     m = OVGNetConfig(
         visual_dim=12 * TABLE.dim,
         psi_dim=12,
-        mu_dim=3 + TABLE.dim,
+        mu_dim=MU_GEOMETRY + TABLE.dim,
         num_layers=2,
         width=64,
         head_width=32,
@@ -68,7 +69,9 @@ def test_store_derives_snapshots_and_is_compact(stores):
 def test_sweep_member_equals_the_configuration_alone(stores):
     train = to_device(stores["train"])
     cfg = _cfg(40)
-    hypers = Hyper(jnp.array([1e-3, 3e-3]), jnp.array([1e-4, 0.0]), jnp.array([1.0, 1.0]), jnp.array([100.0, 10.0]))
+    hypers = Hyper(
+        jnp.array([1e-3, 3e-3]), jnp.array([1e-4, 0.0]), jnp.array([1.0, 1.0]), jnp.array([100.0, 10.0]), jnp.zeros(2)
+    )
     keys = jax.random.split(jax.random.key(5), 2)
     states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
     chunk = make_train_chunk(cfg, GOALS, 20)

@@ -31,6 +31,8 @@ _BENCHES = {
     "train": "bench_train.py",
     "odometry": "bench_odometry.py",
     "warp": "bench_warp.py",
+    "signal": "bench_signal.py",
+    "prior": "bench_prior.py",
 }
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+from pathlib import Path
 
 
 def _number(kind, text: str, what: str):
@@ -95,3 +97,30 @@ RENDERER_HELP = (
     "the sensors' ray caster: jax (ovgjax's, every backend) or warp (MJX-Warp's BVH ray caster with ovgjax's "
     "shading; NVIDIA GPUs, the warp extra)"
 )
+
+
+def unwritable(path: str | Path, folder: bool = True) -> str | None:
+    """Why ``path`` cannot take a command's output (None: it can): a file where
+    a folder goes (``folder``) or a folder where a file goes, a parent that is
+    a file, or a folder that cannot be written. Nothing is created."""
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        return "it exists and is not a folder"
+    if not folder and path.is_dir():
+        return "it is a folder, not a file"
+    target = path if folder else path.parent
+    existing = target
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"{existing} is a file, so {target} cannot be made"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"{existing} cannot be written"
+    return None
+
+
+def fail_unwritable(parser: argparse.ArgumentParser, flag: str, path: str | Path, folder: bool = True) -> None:
+    """Exit 2 naming ``flag`` and ``path`` where :func:`unwritable` says why it cannot be written."""
+    why = unwritable(path, folder)
+    if why:
+        parser.exit(2, f"{parser.prog}: {flag} {path}: {why}\n")

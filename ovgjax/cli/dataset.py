@@ -14,6 +14,7 @@ from ovgjax.dataset.snapshots import concat, nbytes
 from ovgjax.dataset.storage import check_append, save_store
 from ovgjax.files import write_json
 from ovgjax.ovg.graph import OVGSpec
+from ovgjax.perception.features import SceneEncoderSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
 from ovgjax.rollout import fit_boxes
@@ -151,6 +152,7 @@ def generate_ovgs(argv: list[str]) -> dict:
             "sim": repr(cfg),
             "ovg": dataclasses.asdict(spec),
             "text_table_dim": table.dim,
+            "encoder": {"name": "scene", **dataclasses.asdict(SceneEncoderSpec())},
             "policies": list(POLICIES),
         }
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ovgjax.cli.checks import RENDERER_HELP, count, positive_int, renderer, unit_interval
 from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
-from ovgjax.eval.agents import AGENTS, agent_groups, make_agents, model_folders, parse_variants, per_agent
+from ovgjax.eval.agents import AGENTS, NO_MODEL, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.files import write_atomic, write_json
 from ovgjax.model.io import load_model
@@ -166,7 +166,7 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
     }
     for agent in agents:  # every model is found before anything is built or compiled
         for folder in model_folders(models, agent):
-            if agent in ("random", "oracle", "frontier"):
+            if agent in NO_MODEL:
                 continue
             flag = {
                 "ovgnav": "--model",

@@ -10,13 +10,13 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from ovgjax.cli.checks import at_least, fraction, listed, nonneg_float, positive_float, positive_int
+from ovgjax.cli.checks import at_least, count, fraction, listed, nonneg_float, positive_float, positive_int
 from ovgjax.config import LOSS, OVGNET, TRAINING
 from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import load_store
 from ovgjax.files import write_json
 from ovgjax.model.io import save_model
-from ovgjax.model.ovgnet import OVGNetConfig
+from ovgjax.model.ovgnet import POSITIONS, OVGNetConfig
 from ovgjax.perception.features import goal_tables
 from ovgjax.perception.text import text_table
 from ovgjax.train.loop import fit
@@ -83,6 +83,13 @@ def train(argv: list[str]) -> dict:
     parser.add_argument("--weight-decay", type=nonneg_float, default=TRAINING.weight_decay, help="AdamW weight decay")
     parser.add_argument("--alpha", type=nonneg_float, default=LOSS.alpha, help="weight of the L2 value loss")
     parser.add_argument("--beta", type=nonneg_float, default=LOSS.beta, help="weight of the adjacency-difference loss")
+    parser.add_argument(
+        "--rank-weight",
+        type=nonneg_float,
+        default=0.0,
+        help="weight of a listwise ranking term over each snapshot's candidates beside the L2 + adjacency loss "
+        "(0: the paper's loss)",
+    )
     parser.add_argument("--layers", type=positive_int, default=OVGNET.num_layers, help="GCN layers")
     parser.add_argument("--width", type=positive_int, default=OVGNET.width, help="GCN width")
     parser.add_argument("--head-width", type=positive_int, default=OVGNetConfig.head_width, help="per-hop FCN width")
@@ -93,6 +100,20 @@ def train(argv: list[str]) -> dict:
     )
     parser.add_argument("--dropout", type=fraction, default=OVGNetConfig.dropout, help="output FCN dropout in training")
     parser.add_argument("--residual", action="store_true", help="residual GCN layers")
+    parser.add_argument(
+        "--slot-width",
+        type=count,
+        default=OVGNetConfig.slot_width,
+        help="one encoder of this width shared by the 12 placeholders, pooled over the observed ones "
+        "(0: the flattened placeholders, as the paper)",
+    )
+    parser.add_argument(
+        "--positions",
+        default=OVGNetConfig.positions,
+        choices=POSITIONS,
+        help="the node geometry the model reads: xy in the start frame (the paper's), distances from the start "
+        "and from the agent's node, or both",
+    )
     parser.add_argument("--norm", default=OVGNetConfig.norm, choices=("none", "layer"), help="per-layer normalisation")
     parser.add_argument(
         "--edge-weight",
@@ -119,6 +140,19 @@ def train(argv: list[str]) -> dict:
     parser.add_argument("--no-commonsense", action="store_true", help="train without psi (Table II)")
     parser.add_argument("--no-visual", action="store_true", help="train without phi")
     parser.add_argument("--bf16", action="store_true", help="bf16 compute, f32 parameters and loss")
+    parser.add_argument(
+        "--dev-houses",
+        type=count,
+        default=0,
+        help="hold this many training houses out of the batches and keep the model of the chunk that ranks "
+        "their snapshots best (NRS); 0: keep the last",
+    )
+    parser.add_argument(
+        "--early-stop",
+        type=positive_int,
+        default=None,
+        help="with --dev-houses: stop after this many chunks without a better one",
+    )
     parser.add_argument("--devices", default="1", help="'all' for data parallelism over local devices")
     parser.add_argument(
         "--seed", type=int, default=0, help="initialisation and batch-order seed (one run; see --seeds)"
@@ -145,11 +179,21 @@ def train(argv: list[str]) -> dict:
             parser.error("--seeds and --devices all together are not supported")
     if args.epochs is None and args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
+    if args.early_stop is not None and not args.dev_houses:
+        parser.error("--early-stop needs --dev-houses (the held-out houses it selects on)")
     if args.reference_model:
         args.residual, args.norm, args.head_depth, args.head_width = True, "layer", 3, 512
         args.out_depth, args.dropout, args.edge_weight, args.stop_neighbour = 4, 0.5, "sigmoid_plus_i", True
     data = Path(args.data)
     train_store, val_store, table, data_digest = _load_data(data, "ovgjax train")
+    select_store = None
+    if args.dev_houses:
+        from ovgjax.dataset.snapshots import split_houses
+
+        try:
+            train_store, select_store = split_houses(train_store, args.dev_houses)
+        except ValueError as err:
+            parser.error(f"--dev-houses {args.dev_houses}: {data / 'train'}: {err}")
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
     model = model_config(
@@ -168,6 +212,8 @@ def train(argv: list[str]) -> dict:
         residual=args.residual,
         norm=args.norm,
         edge_weight=args.edge_weight,
+        slot_width=args.slot_width,
+        positions=args.positions,
     )
     cfg = TrainConfig(
         model=model,
@@ -176,7 +222,13 @@ def train(argv: list[str]) -> dict:
         keep_unlabelled=args.keep_unlabelled,
         stop_neighbour=args.stop_neighbour,
     )
-    hyper = Hyper(jnp.float32(args.lr), jnp.float32(args.weight_decay), jnp.float32(args.alpha), jnp.float32(args.beta))
+    hyper = Hyper(
+        jnp.float32(args.lr),
+        jnp.float32(args.weight_decay),
+        jnp.float32(args.alpha),
+        jnp.float32(args.beta),
+        jnp.float32(args.rank_weight),
+    )
     mesh = data_mesh() if args.devices == "all" and len(jax.local_devices()) > 1 else None
     variant = _variant_name(args)
     out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
@@ -191,8 +243,10 @@ def train(argv: list[str]) -> dict:
             val_store=to_device(val_store),
             seed=args.seed if seeds is None else seeds,
             mesh=mesh,
-            identity={"data": data_digest},
+            identity={"data": data_digest, "dev_houses": args.dev_houses, "early_stop": args.early_stop},
             fresh=args.fresh,
+            select_store=None if select_store is None else to_device(select_store),
+            patience=args.early_stop,
         )
     except ValueError as err:
         raise SystemExit(f"ovgjax train: {err}") from err
@@ -203,13 +257,16 @@ def train(argv: list[str]) -> dict:
         print(f"ovgjax train: {summary['stopped']} before any step; nothing written. {_NAN_HINT}", file=sys.stderr)
         raise SystemExit(1)
     sizes = dict(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]))
+    if select_store is not None:
+        sizes["dev_snapshots"] = int(select_store.snapshots.shape[0])
+    kept = summary.pop("best_params", state.params)  # the selected chunk's, with --dev-houses
     if seeds is None:
-        runs = [(out, state.params, summary)]
+        runs = [(out, kept, summary)]
     else:
         runs = [
             (
                 out / f"seed-{s}",
-                jax.tree_util.tree_map(lambda x, i=i: x[i], state.params),
+                jax.tree_util.tree_map(lambda x, i=i: x[i], kept),
                 {"stopped": summary["stopped"], **summary["runs"][i]},
             )
             for i, s in enumerate(seeds)
@@ -238,6 +295,13 @@ _NAN_HINT = "Lower the learning rate (--lr) and train again with --fresh."
 def _print_summary(summary: dict, folder: Path) -> None:
     val = summary.get("val", {})
     nan = float("nan")
+    if "best_step" in summary:
+        sel = summary.get("select", {})
+        print(
+            f"kept the model of step {summary['best_step']}, the best on the held-out training houses "
+            f"(NRS {sel.get('nrs', nan):.3f}; random {sel.get('random_nrs', nan):.3f}, best feature-free rule "
+            f"{sel.get('best_rule_nrs', nan):.3f}); its metrics:"
+        )
     print(
         f"{summary['stopped']} at step {summary['step']}: train loss {summary.get('loss', nan):.4f}; "
         f"val loss {val.get('loss', nan):.4f} (a constant: {val.get('const_loss', nan):.4f}), "
@@ -292,6 +356,7 @@ def sweep(argv: list[str]) -> dict:
         jnp.full(len(grid), TRAINING.weight_decay),
         jnp.full(len(grid), LOSS.alpha),
         jnp.array([g[1] for g in grid], jnp.float32),
+        jnp.zeros(len(grid), jnp.float32),
     )
     keys = jax.vmap(jax.random.key)(jnp.array([g[2] for g in grid]))
     states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)

@@ -25,7 +25,7 @@ from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
 from ovgjax.nav.values import random_values
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.features import make_semantic_encoder, object_value_labels
+from ovgjax.perception.features import make_encoder, object_value_labels
 from ovgjax.perception.text import TextTable
 from ovgjax.rollout import Policy, agent_steps, field_shape, fit_boxes, make_rollout, run_batches
 from ovgjax.scene.episodes import Episode, PreparedHouse
@@ -50,7 +50,7 @@ def collecting_policy(
     ``value_fn`` is OVGNet's (``ovgjax.nav.values.ovgnet_values``), needed by
     ``ovgnav`` alone.
     """
-    encoder = make_semantic_encoder(table)
+    encoder = make_encoder(table)
     if name == "oracle":
         t = transform
         policy = make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera, encoder, spec)
@@ -127,6 +127,7 @@ def make_collector(
                 decision_steps(decisions),
                 current,
                 source,
+                np.array([e.house_seed for e in part.episodes], np.int32)[:n],
             )
             stores.append(store)
             for name in ("taken", "dropped", "overflowed"):

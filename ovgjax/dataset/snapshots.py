@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.model.ovgnet import GraphBatch
-from ovgjax.perception.features import GoalTables
+from ovgjax.perception.features import GoalTables, geometry_columns
 
 
 class TrajectoryStore(NamedTuple):
@@ -49,7 +49,9 @@ class TrajectoryStore(NamedTuple):
       value was read from the geodesic field (False: no navigable cell within
       the snap radius, the value fell back to 0); goal: int32[R] goal
       category; source: int32[R] index of the collecting policy (the
-      manifest names them); table: float32[F, D] distinct features;
+      manifest names them); house: int32[R] the house's seed (training can
+      hold some houses out to select its model on); table: float32[F, D]
+      distinct features;
       snapshots: int32[S, 3] (trajectory, step, current node) of every
       snapshot.
     """
@@ -69,6 +71,7 @@ class TrajectoryStore(NamedTuple):
     known: jax.Array
     goal: jax.Array
     source: jax.Array
+    house: jax.Array
     table: jax.Array
     snapshots: jax.Array
 
@@ -101,6 +104,7 @@ def from_ovgs(
     decisions: np.ndarray,
     current: np.ndarray,
     source: int | np.ndarray = 0,
+    house: int | np.ndarray = -1,
 ) -> tuple[TrajectoryStore, dict]:
     """Host side: a store from a batch of final OVGs (leading axis R).
 
@@ -109,7 +113,8 @@ def from_ovgs(
       values: float32[R, N] oracle object values; known: bool[R, N];
       goals: int32[R]; decisions: bool[T, R] the steps at which each
       trajectory decided; current: int32[T, R] the agent's node at each step;
-      source: the collecting policy's index (one, or int32[R]).
+      source: the collecting policy's index (one, or int32[R]); house: the
+      house seed (one, or int32[R]; -1 unknown).
 
     Returns:
       (store, counts): counts of snapshots ``taken`` and ``dropped`` (after
@@ -155,6 +160,7 @@ def from_ovgs(
         known=np.asarray(known, bool) & np.asarray(ovgs.valid, bool),
         goal=np.asarray(goals, np.int32),
         source=np.broadcast_to(np.asarray(source, np.int32), (r,)).copy(),
+        house=np.broadcast_to(np.asarray(house, np.int32), (r,)).copy(),
         table=table.astype(np.float32) if table.size else np.zeros((1, d), np.float32),
         snapshots=np.array(snaps, np.int32).reshape(-1, 3),
     )
@@ -236,7 +242,8 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     """The snapshots ``store.snapshots[idx]`` (int32[B]) as OVGNet's input.
 
     psi is the aggregated commonsense score of each placeholder (0 where
-    unobserved); mu is (x, y, visited, goal embedding), as
+    unobserved); mu is (x, y, visited, distance from the start, distance
+    from the agent's node, goal embedding), as
     ``ovgjax.nav.values.graph_batch`` builds them from a live OVG.
     """
     tr, t, current = store.snapshots[idx, 0], store.snapshots[idx, 1], store.snapshots[idx, 2]
@@ -257,8 +264,7 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     pos = jnp.where(valid[..., None], store.pos[tr], 0.0)
     mu = jnp.concatenate(
         [
-            pos,
-            visited[..., None].astype(jnp.float32),
+            geometry_columns(pos, visited, current),
             jnp.broadcast_to(goals.goal_emb[goal][:, None], (b, n, goals.goal_emb.shape[1])),
         ],
         -1,
@@ -286,6 +292,25 @@ def to_device(store: TrajectoryStore) -> TrajectoryStore:
     return TrajectoryStore(*(jnp.asarray(x) for x in store))
 
 
+def split_houses(store: TrajectoryStore, held_out: int) -> tuple[TrajectoryStore, TrajectoryStore]:
+    """(kept, held out): the same arrays with the snapshots of the last
+    ``held_out`` houses (by seed) moved to a second store, whose snapshots
+    training never draws (a selection set from houses it does not learn).
+
+    Raises:
+      ValueError: when the store holds fewer than ``held_out + 1`` houses.
+    """
+    seeds = np.unique(np.asarray(store.house))
+    if held_out < 1 or len(seeds) <= held_out:
+        raise ValueError(
+            f"cannot hold out {held_out} of the store's {len(seeds)} houses: keep at least one to train on"
+        )
+    out = np.isin(np.asarray(store.house), seeds[-held_out:])
+    snaps = np.asarray(store.snapshots)
+    away = out[snaps[:, 0]]
+    return store._replace(snapshots=snaps[~away]), store._replace(snapshots=snaps[away])
+
+
 __all__ = [
     "HISTORY_FIELDS",
     "Snapshots",
@@ -299,5 +324,6 @@ __all__ = [
     "naive_snapshot_bytes",
     "nbytes",
     "snapshot_batch",
+    "split_houses",
     "to_device",
 ]

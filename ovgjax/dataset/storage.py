@@ -19,7 +19,9 @@ from ovgjax.dataset.snapshots import TrajectoryStore, concat, naive_snapshot_byt
 from ovgjax.files import read_npz, write_json, write_npz
 
 FORMAT = "ovgjax-ovg-store"
-VERSION = 2  # 2: superseded placeholder values, decision-step snapshots, label masks, sources
+# 2: superseded placeholder values, decision-step snapshots, label masks, sources;
+# 3: the scene encoder's features (ovgjax.perception.make_scene_encoder), each trajectory's house.
+VERSION = 3
 
 
 def _sha256(path: Path) -> str:
@@ -123,8 +125,9 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
     if manifest.get("version") != VERSION:
         raise ValueError(
             f"{path}: store version {manifest.get('version')!r}, this ovgjax reads version {VERSION} "
-            "(version 1 stores hid every placeholder value a later write replaced, so their "
-            "snapshots leak the future); re-collect it with `ovgjax generate ovgs`"
+            "(version 1 stores hid every placeholder value a later write replaced, so their snapshots leak "
+            "the future; version 2 stores hold the earlier pixel-area features and no houses); re-collect it "
+            "with `ovgjax generate ovgs`"
         )
     for key in ("shards", "config"):
         if key not in manifest:

@@ -18,9 +18,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.features import DetectorSpec, goal_tables, make_semantic_encoder
+from ovgjax.perception.features import DetectorSpec, goal_tables, make_encoder
 
-AGENTS = ("ovgnav", "random", "oracle", "commonsense-only", "visual-only", "frontier")
+# The feature-free rules as agents (agent name -> ``ovgjax.ovg.ranking`` rule).
+RULE_AGENTS = {"farthest": "farthest", "newest": "newest", "nearest": "nearest", "least-observed": "least_observed"}
+AGENTS = (
+    "ovgnav",
+    "random",
+    "committed-random",
+    *RULE_AGENTS,
+    "oracle",
+    "commonsense-only",
+    "visual-only",
+    "frontier",
+)
+# The agents that need no trained model.
+NO_MODEL = ("random", "committed-random", *RULE_AGENTS, "oracle", "frontier")
 
 
 def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
@@ -29,7 +42,7 @@ def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]
     which holds ``seed-<s>/`` models and no model of its own, stands for its
     seeds in order); [None] for the agents without one."""
     folders = models.get(agent)
-    if agent in ("random", "oracle", "frontier") or folders is None:
+    if agent in NO_MODEL or folders is None:
         return [None]
     out = []
     for f in (f.strip() for f in folders.split(",")):
@@ -68,10 +81,14 @@ def parse_variants(specs: list[str], taken: list[str]) -> dict[str, str]:
 def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> list:
     """One value function per model of ``agent`` (one for random and oracle)."""
     from ovgjax.model.io import load_model
-    from ovgjax.nav.values import oracle_values, ovgnet_values, random_values
+    from ovgjax.nav.values import committed_random_values, oracle_values, ovgnet_values, random_values, rule_values
 
     if agent == "random":
         return [random_values()]
+    if agent == "committed-random":
+        return [committed_random_values()]
+    if agent in RULE_AGENTS:
+        return [rule_values(RULE_AGENTS[agent])]
     if agent == "oracle":
         return [oracle_values(transform.origin_xy, transform.cell_size_m)]
     fns = []
@@ -110,7 +127,7 @@ def make_agents(
     a different policy and runs alone. Every agent uses ``detector``."""
     from ovgjax.nav.ovgnav import make_ovgnav_policy
 
-    encoder = make_semantic_encoder(table)
+    encoder = make_encoder(table)
     goals = goal_tables(table)
     counts = np.array([len(model_folders(models, a)) for a in group])
     offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])

@@ -1,6 +1,7 @@
 """OVGNet: a GCN over the OVG that predicts each node's object value.
 
-    H_0 = phi (the node's 12 visual placeholders, flattened)
+    H_0 = phi (the node's 12 visual placeholders, flattened; or, with
+          ``slot_width``, the shared slot encoder's pooled output)
     H_i = relu(norm(A_hat H_{i-1} W_i + b_i)) [+ H_{i-1}]   i = 1..m
     z_i = FCN_i(concat(H_i, psi, mu))                      (the per-layer FCN)
     v_hat = sigmoid(FCN_out(concat(z_1, ..., z_m)))
@@ -23,6 +24,21 @@ training only: pass a key to :func:`apply`). Parameters are a plain dict of
 arrays; the static configuration is a frozen dataclass. With
 ``compute_dtype=bfloat16`` the matrix products run in bf16 while parameters,
 the normalisation and the output stay float32.
+
+Two options read the inputs so that the start's heading does not matter
+(the placeholders are slots of global heading in the start frame, whose
+heading is the episode's arbitrary first one):
+
+- ``slot_width`` > 0: one encoder shared by the 12 placeholders,
+  relu(phi_k W + b) for each observed slot k, pooled over the node's
+  observed slots by mean and max (H_0 = [mean, max], 2 * slot_width); psi
+  enters the per-hop FCNs pooled the same way ([max, mean] over observed
+  slots) instead of slot by slot. The slots differ only by heading, so one
+  encoder sees twelve times the examples of one of twelve.
+- ``positions``: which geometry of mu the model reads (``MU_GEOMETRY``
+  columns of ``ovgjax.perception.info_feature``): ``"xy"`` the position in
+  the start frame (the paper's), ``"distances"`` the distance from the
+  start and from the agent's node instead, ``"both"``.
 """
 
 from __future__ import annotations
@@ -34,6 +50,12 @@ import jax
 import jax.numpy as jnp
 
 from ovgjax.config import LOSS, OVGNET
+
+# The geometry columns ahead of the goal embedding in mu (``ovgjax.perception.info_feature``:
+# x, y, visited, distance from the start, distance from the agent's node).
+MU_GEOMETRY = 5
+POSITIONS = ("xy", "distances", "both")
+_POSITION_COLUMNS = {"xy": (0, 1), "distances": (3, 4), "both": (0, 1, 3, 4)}
 
 
 @dataclass(frozen=True)
@@ -49,7 +71,8 @@ class OVGNetConfig:
       ``"layer"``), head_depth (layers of each per-hop FCN), out_depth
       (layers of the output FCN, the last of width 1), dropout (rate on the
       output FCN's hidden layers in training), edge_weight
-      (``"symmetric"`` or ``"sigmoid_plus_i"``): module doc.
+      (``"symmetric"`` or ``"sigmoid_plus_i"``), placeholders (P, the slots
+      of ``visual_dim`` = P * D), slot_width (0: off), positions: module doc.
     """
 
     visual_dim: int
@@ -68,12 +91,16 @@ class OVGNetConfig:
     out_depth: int = 2
     dropout: float = 0.0
     edge_weight: str = "symmetric"
+    placeholders: int = 12
+    slot_width: int = 0
+    positions: str = "xy"
 
     def __post_init__(self):
         choices = {
             "norm": ("none", "layer"),
             "edge_weight": ("symmetric", "sigmoid_plus_i"),
             "compute_dtype": ("float32", "bfloat16"),
+            "positions": POSITIONS,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -85,6 +112,23 @@ class OVGNetConfig:
             )
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"OVGNetConfig.dropout={self.dropout}; it must lie in [0, 1)")
+        if self.placeholders < 1 or self.visual_dim % self.placeholders or self.slot_width < 0:
+            raise ValueError(
+                f"OVGNetConfig: visual_dim ({self.visual_dim}) must split into placeholders "
+                f"({self.placeholders}) and slot_width must be >= 0, got {self.slot_width}"
+            )
+        if self.mu_dim < MU_GEOMETRY:
+            raise ValueError(f"OVGNetConfig.mu_dim={self.mu_dim}; mu holds at least the {MU_GEOMETRY} geometry columns")
+
+    @property
+    def input_dim(self) -> int:
+        """Width of H_0: the flattened placeholders, or the pooled slot encoder."""
+        return 2 * self.slot_width if self.slot_width else self.visual_dim
+
+    @property
+    def side_dim(self) -> int:
+        """Width of the side input of each per-hop FCN (psi, mu)."""
+        return (2 if self.slot_width else self.psi_dim) + self.mu_dim
 
 
 class GraphBatch(NamedTuple):
@@ -113,13 +157,16 @@ def init(key: jax.Array, cfg: OVGNetConfig) -> dict:
 
     ``gcn``, ``head`` (each per-hop FCN's first layer), ``out1`` and
     ``out2`` always; ``norm`` (gain, offset per layer), ``head_more`` and
-    ``out_more`` (the further layers) only where the configuration has them.
+    ``out_more`` (the further layers) and ``slot`` (the shared slot
+    encoder) only where the configuration has them.
     """
-    keys = iter(jax.random.split(key, 2 * cfg.num_layers * cfg.head_depth + cfg.out_depth + 2))
-    side = cfg.psi_dim + cfg.mu_dim
+    keys = iter(jax.random.split(key, 2 * cfg.num_layers * cfg.head_depth + cfg.out_depth + 3))
+    side = cfg.side_dim
     params = {"gcn": [], "head": []}
+    if cfg.slot_width:
+        params["slot"] = _dense_init(next(keys), cfg.visual_dim // cfg.placeholders, cfg.slot_width)
     for i in range(cfg.num_layers):
-        n_in = cfg.visual_dim if i == 0 else cfg.width
+        n_in = cfg.input_dim if i == 0 else cfg.width
         params["gcn"].append(_dense_init(next(keys), n_in, cfg.width))
         params["head"].append(_dense_init(next(keys), cfg.width + side, cfg.head_width))
     if cfg.head_depth > 1:
@@ -170,11 +217,15 @@ def apply(params: dict, batch: GraphBatch, cfg: OVGNetConfig, key: jax.Array | N
     valid = batch.valid
     adj = normalised_adjacency(batch.edges, valid, cfg.edge_weight).astype(dt)
     mask = valid[..., None]
+    dense = lambda x, p: x @ p["w"].astype(dt) + p["b"].astype(dt)
     h = jnp.where(mask, batch.visual, 0.0) * (1.0 if cfg.use_visual else 0.0)
     psi = batch.psi * (1.0 if cfg.use_commonsense else 0.0)
-    side = jnp.where(mask, jnp.concatenate([psi, batch.mu], -1), 0.0).astype(dt)
+    if cfg.slot_width:
+        seen = jnp.any(batch.visual.reshape(*valid.shape, cfg.placeholders, -1) != 0, -1) & mask
+        h, psi = _pooled_slots(params["slot"], h.astype(dt), psi, seen, cfg, dense)
+        h = h * (1.0 if cfg.use_visual else 0.0)  # no "which slots were seen" without the visual input
+    side = jnp.where(mask, jnp.concatenate([psi, _positions(batch.mu, cfg.positions)], -1), 0.0).astype(dt)
     h = h.astype(dt)
-    dense = lambda x, p: x @ p["w"].astype(dt) + p["b"].astype(dt)
     heads = []
     for i, (layer, head) in enumerate(zip(params["gcn"], params["head"])):
         z = jnp.einsum("bij,bjf->bif", adj, h @ layer["w"].astype(dt)) + layer["b"].astype(dt)
@@ -199,6 +250,29 @@ def apply(params: dict, batch: GraphBatch, cfg: OVGNetConfig, key: jax.Array | N
             hidden = jnp.where(keep, hidden / (1.0 - cfg.dropout), 0).astype(dt)
     out = (hidden @ params["out2"]["w"].astype(dt)).astype(jnp.float32)[..., 0] + params["out2"]["b"][0]
     return jnp.where(valid, jax.nn.sigmoid(out), 0.0)
+
+
+def _positions(mu: jax.Array, positions: str) -> jax.Array:
+    """mu with the geometry columns the model does not read zeroed (``positions``)."""
+    keep = jnp.zeros(mu.shape[-1], bool).at[jnp.asarray(_POSITION_COLUMNS[positions])].set(True)
+    keep = keep.at[2].set(True).at[MU_GEOMETRY:].set(True)  # the visited flag and the goal
+    return jnp.where(keep, mu, 0.0)
+
+
+def _pooled_slots(p: dict, visual: jax.Array, psi: jax.Array, seen: jax.Array, cfg: OVGNetConfig, dense):
+    """(H_0 [B, N, 2 * slot_width], pooled psi [B, N, 2]): the shared slot
+    encoder over each node's observed placeholders (``seen`` bool[B, N, P]),
+    pooled by mean and max (0 for a node with none observed)."""
+    b, n = visual.shape[:2]
+    slots = visual.reshape(b, n, cfg.placeholders, -1)
+    count = jnp.maximum(seen.sum(-1, keepdims=True), 1).astype(jnp.float32)
+    e = jnp.where(seen[..., None], jax.nn.relu(dense(slots, p)), 0).astype(jnp.float32)
+    mean = e.sum(-2) / count
+    top = jnp.where(seen.any(-1, keepdims=True), jnp.where(seen[..., None], e, -jnp.inf).max(-2), 0.0)
+    psi_seen = psi.reshape(b, n, cfg.placeholders, -1).mean(-1)  # per slot (per-phrase psi averaged)
+    psi_max = jnp.where(seen.any(-1), jnp.where(seen, psi_seen, -jnp.inf).max(-1), 0.0)
+    psi_mean = jnp.where(seen, psi_seen, 0.0).sum(-1) / count[..., 0]
+    return jnp.concatenate([mean, top], -1), jnp.stack([psi_max, psi_mean], -1)
 
 
 class LossParts(NamedTuple):
@@ -239,3 +313,19 @@ def loss(
     dh = v_hat[..., :, None] - neighbour[..., None, :]
     adj = jnp.where(real, (dv - dh) ** 2, 0.0).sum() / jnp.maximum(real.sum(), 1)
     return LossParts(alpha * l2 + beta * adj, l2, adj)
+
+
+def rank_loss(v_hat: jax.Array, v: jax.Array, cand: jax.Array, temperature: float = 0.02) -> jax.Array:
+    """A listwise ranking term over each graph's candidates: the cross-entropy
+    of softmax(v_hat / T) against softmax(v / T) over the candidates (both
+    float32[B, N], ``cand`` bool[B, N]), averaged over the graphs with at
+    least two candidates (0 with none). It asks for what the planner uses,
+    the order of the candidates within a graph, which the L2 term weighs
+    little when most of the values' spread is between graphs. T = 0.02 is
+    0.6 m of geodesic distance at d_max = 30 m."""
+    neg = jnp.float32(-1e9)
+    target = jax.nn.softmax(jnp.where(cand, v / temperature, neg), axis=-1)
+    logp = jax.nn.log_softmax(jnp.where(cand, v_hat / temperature, neg), axis=-1)
+    per = -jnp.sum(jnp.where(cand, target * logp, 0.0), -1)
+    many = cand.sum(-1) >= 2
+    return jnp.where(many, per, 0.0).sum() / jnp.maximum(many.sum(), 1)

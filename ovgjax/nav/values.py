@@ -5,7 +5,12 @@ node; the agent heads for the candidate with the highest one. OVGNet is the
 method; the others are the baselines and bounds of the evaluation (paper
 Table III): random values, the oracle's true object values, and OVGNet
 trained without visual or without commonsense input (the same function with
-a model trained with those switches).
+a model trained with those switches). Beside them, the baselines that
+isolate what learned values add: each feature-free rule of
+``ovgjax.ovg.ranking`` as a value (farthest from the start, newest,
+nearest, least observed), and *committed* random values, drawn once per
+node and kept for the episode, so the agent commits to a target as a
+learned model does instead of changing it at every decision.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import jax.numpy as jnp
 from ovgjax.model import ovgnet
 from ovgjax.model.ovgnet import GraphBatch, OVGNetConfig
 from ovgjax.ovg.graph import OVG
+from ovgjax.ovg.ranking import RULES, rule_scores
 from ovgjax.perception.features import GoalTables, commonsense_score, info_feature, object_value_labels
 
 ValueFn = Callable[[OVG, object, jax.Array], jax.Array]
@@ -56,5 +62,34 @@ def oracle_values(origin_xy: tuple[float, float], cell_size_m: float) -> ValueFn
 
     def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
         return object_value_labels(ovg, inputs.field, origin_xy, cell_size_m, inputs.start)[0]
+
+    return values
+
+
+def rule_values(rule: str) -> ValueFn:
+    """A feature-free rule's score as the value (``ovgjax.ovg.ranking.rule_scores``;
+    ties broken at random at each decision)."""
+    if rule not in RULES or rule == "random":
+        raise ValueError(f"unknown rule {rule!r}; choose from {', '.join(r for r in RULES if r != 'random')}")
+    i = RULES.index(rule)
+
+    def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
+        return rule_scores(ovg.pos, ovg.node_time, ovg.observed.sum(-1).astype(jnp.int32), ovg.current, key)[i]
+
+    return values
+
+
+def committed_random_values() -> ValueFn:
+    """Random values drawn once per node and kept for the episode: node i's
+    value is a uniform draw keyed by the episode (its start pose and goal)
+    and i, the same at every decision."""
+
+    def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
+        bits = jax.lax.bitcast_convert_type(jnp.asarray(inputs.start, jnp.float32), jnp.uint32)
+        episode = jax.random.key(0)
+        for b in (*bits, jnp.asarray(inputs.goal, jnp.uint32)):
+            episode = jax.random.fold_in(episode, b)
+        n = ovg.valid.shape[0]
+        return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(episode, i)))(jnp.arange(n))
 
     return values

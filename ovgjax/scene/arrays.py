@@ -26,6 +26,9 @@ class SceneArrays(NamedTuple):
       material_id: int32[B] material; -1 padding.
       instance_id: int32[B] instance (unique within the house); 0 padding.
       valid: bool[B] False for padding.
+      room_type: int32[B] type (``ROOM_TYPES``) of the room the box belongs to
+        (walls and floors: the room they bound); -1 padding, boxes of no
+        room and rooms of a type ``ROOM_TYPES`` does not name.
     """
 
     centre: np.ndarray
@@ -35,6 +38,7 @@ class SceneArrays(NamedTuple):
     material_id: np.ndarray
     instance_id: np.ndarray
     valid: np.ndarray
+    room_type: np.ndarray
 
 
 def scene_arrays(house: House, max_boxes: int = DEFAULT_MAX_BOXES) -> SceneArrays:
@@ -60,10 +64,13 @@ def scene_arrays(house: House, max_boxes: int = DEFAULT_MAX_BOXES) -> SceneArray
     mat = np.full(max_boxes, -1, np.int32)
     inst = np.zeros(max_boxes, np.int32)
     valid = np.zeros(max_boxes, bool)
+    room = np.full(max_boxes, -1, np.int32)
+    types = [ROOM_TYPES.index(r.room_type) if r.room_type in ROOM_TYPES else -1 for r in house.rooms]
     for i, b in enumerate(house.boxes):
         centre[i], half[i], yaw[i] = b.centre, b.half, b.yaw
         cls[i], mat[i], inst[i], valid[i] = b.class_id, b.material_id, b.instance_id, True
-    return SceneArrays(centre, half, yaw, cls, mat, inst, valid)
+        room[i] = types[b.room] if 0 <= b.room < len(types) else -1
+    return SceneArrays(centre, half, yaw, cls, mat, inst, valid, room)
 
 
 class HouseGrids(NamedTuple):

@@ -573,3 +573,15 @@ def generate_house(seed: int, config: HouseConfig | None = None) -> House:
     walls = _wall_boxes(house, cfg, next_id, v)
     house.boxes = walls + _place_objects(rng, house, cfg, next_id, v, walls)
     return house
+
+
+def room_shares(houses: list[House]) -> np.ndarray:
+    """float64[G, T]: the share of each goal category's instances in
+    ``houses`` that stand in a room of each type (``ROOM_TYPES``); a row of
+    zeros for a category without an instance."""
+    counts = np.zeros((len(GOAL_CATEGORIES), len(ROOM_TYPES)))
+    for house in houses:
+        for b in house.objects():
+            if b.class_id < len(GOAL_CATEGORIES):
+                counts[b.class_id, ROOM_TYPES.index(house.rooms[b.room].room_type)] += 1
+    return counts / np.maximum(counts.sum(1, keepdims=True), 1)

@@ -73,8 +73,8 @@ class RenderScene(NamedTuple):
 
     Attributes:
       centre, half: float32[B, 3]; yaw: float32[B]; class_id, instance_id,
-      material_id: int32[B]; valid: bool[B]; rgb: float32[B, 3] material colour in [0, 1];
-      pattern: int32[B] texture pattern id; scale: float32[B] texture period (m).
+      material_id, room_type: int32[B]; valid: bool[B]; rgb: float32[B, 3] material colour in
+      [0, 1]; pattern: int32[B] texture pattern id; scale: float32[B] texture period (m).
     """
 
     centre: jax.Array
@@ -83,6 +83,7 @@ class RenderScene(NamedTuple):
     class_id: jax.Array
     instance_id: jax.Array
     material_id: jax.Array
+    room_type: jax.Array
     valid: jax.Array
     rgb: jax.Array
     pattern: jax.Array
@@ -101,6 +102,7 @@ def render_scene(scene: SceneArrays) -> RenderScene:
         class_id=jnp.asarray(scene.class_id),
         instance_id=jnp.asarray(scene.instance_id),
         material_id=jnp.asarray(scene.material_id),
+        room_type=jnp.asarray(scene.room_type),
         valid=jnp.asarray(scene.valid),
         rgb=jnp.asarray(v.material_rgb[mat].astype(np.float32) / 255.0),
         pattern=jnp.asarray(pattern_ids[mat]),
@@ -115,7 +117,11 @@ class View(NamedTuple):
       rgb: uint8[H, W, 3]; depth: float32[H, W] metres along the optical axis,
       clipped to the camera's range (no hit reads the maximum);
       semantic: int32[H, W] class id (-1: no hit); instance: int32[H, W]
-      (0: no hit); material: int32[H, W] material id (-1: no hit).
+      (0: no hit); material: int32[H, W] material id (-1: no hit); room:
+      int32[H, W] type (``ROOM_TYPES``) of the room the hit box belongs to
+      (-1: no hit, or a box of no room). The ids are the simulation's
+      truth: encoders and detectors stand in for perception of them, an
+      agent reads none directly.
     """
 
     rgb: jax.Array
@@ -123,6 +129,7 @@ class View(NamedTuple):
     semantic: jax.Array
     instance: jax.Array
     material: jax.Array
+    room: jax.Array
 
 
 def camera_rays(spec: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -383,15 +390,17 @@ def camera_frame(pose: jax.Array, spec: CameraSpec) -> tuple[jax.Array, jax.Arra
     return jnp.array([pose[0], pose[1], spec.mount_height_m], jnp.float32), dirs
 
 
-def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(semantic, instance, material) int32 of the boxes ``box`` (int32, any
-    shape; -1 for none) shows in one house: -1, 0 and -1 where it shows none."""
+def box_ids(scene: RenderScene, box: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """(semantic, instance, material, room type) int32 of the boxes ``box``
+    (int32, any shape; -1 for none) shows in one house: -1, 0, -1 and -1
+    where it shows none."""
     b = jnp.maximum(box, 0)
     hit = box >= 0
     return (
         jnp.where(hit, scene.class_id[b], -1),
         jnp.where(hit, scene.instance_id[b], 0),
         jnp.where(hit, scene.material_id[b], -1),
+        jnp.where(hit, scene.room_type[b], -1),
     )
 
 
@@ -430,13 +439,14 @@ def view_from_hits(scene: RenderScene, origin, dirs, t, box, spec: CameraSpec) -
     rgb, _ = shade(scene, origin, dirs, t, box)
     depth = jnp.clip(t * jnp.asarray(cos), spec.min_depth_m, spec.max_depth_m)
     hw = (spec.height, spec.width)
-    semantic, instance, material = box_ids(scene, box)
+    semantic, instance, material, room = box_ids(scene, box)
     return View(
         rgb=(rgb.reshape(*hw, 3) * 255.0 + 0.5).astype(jnp.uint8),
         depth=depth.reshape(hw).astype(jnp.float32),
         semantic=semantic.reshape(hw).astype(jnp.int32),
         instance=instance.reshape(hw).astype(jnp.int32),
         material=material.reshape(hw).astype(jnp.int32),
+        room=room.reshape(hw).astype(jnp.int32),
     )
 
 

@@ -9,6 +9,13 @@ temporary file and renamed, so a crash never leaves a half-written one; a run
 started on a folder that holds one resumes from it and ends with the same
 parameters as a run that was never interrupted. A chunk with a non-finite
 step stops the run; the last good checkpoint stays.
+
+With a selection store (snapshots of training houses that the batches never
+draw, ``ovgjax.dataset.split_houses``), every chunk is also scored there and
+the parameters of the chunk with the best selection NRS are kept
+(``best.npz``, written as the checkpoint is); with ``patience`` the run ends
+once that many chunks in a row bring no better one (early stopping). The
+validation houses are never used to choose anything.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from ovgjax.train.metrics import ovgnet_metrics, random_nrs, rule_metrics, summa
 from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, loss_mask, make_train_chunk, predict
 
 CHECKPOINT = "checkpoint.npz"
+BEST = "best.npz"
 _rule_metrics = jax.jit(rule_metrics, static_argnums=2)
 
 
@@ -200,6 +208,38 @@ def evaluate(
     return out
 
 
+def _keep_best(best_params, params, improved: np.ndarray, many: bool):
+    """The kept parameters with those of the ``improved`` seeds replaced by ``params``."""
+    if best_params is None or not many:
+        return jax.device_get(params)
+    pick = jnp.asarray(improved)
+    return jax.device_get(
+        jax.tree_util.tree_map(
+            lambda new, old: jnp.where(pick.reshape((-1,) + (1,) * (new.ndim - 1)), new, old), params, best_params
+        )
+    )
+
+
+def _write_best(path: Path, params, best: list) -> None:
+    leaves = jax.tree_util.tree_leaves(params)
+    arrays = {f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    arrays["best"] = np.asarray(json.dumps([None if b is None else [b[0], b[1], b[2]] for b in best]))
+    write_npz(path, arrays)
+
+
+def _read_best(path: Path, like, seeds: int):
+    """(best per seed, parameters) from ``best.npz`` in the structure of ``like``."""
+    data = read_npz(path, "delete it or pass --fresh to start the run over")
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
+    if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)) or "best" not in data:
+        raise ValueError(f"{path}: the kept best parameters do not match this run; pass --fresh")
+    best = [None if b is None else (b[0], b[1], b[2]) for b in json.loads(str(data["best"]))]
+    if len(best) != seeds:
+        raise ValueError(f"{path}: kept for {len(best)} seeds, this run has {seeds}; pass --fresh")
+    return best, jax.tree_util.tree_unflatten(treedef, stored)
+
+
 def fit(
     cfg: TrainConfig,
     hyper: Hyper,
@@ -215,6 +255,8 @@ def fit(
     mesh=None,
     identity: dict | None = None,
     fresh: bool = False,
+    select_store: TrajectoryStore | None = None,
+    patience: int | None = None,
 ) -> tuple[TrainState, dict]:
     """Train for ``cfg.total_steps`` steps (resuming from ``out_dir`` if it holds a checkpoint).
 
@@ -232,12 +274,16 @@ def fit(
     stacked along axis 0. ``max_chunks`` ends this call after that many
     chunks (a time-sliced run: call again on the same folder to go on);
     ``mesh`` splits each batch over its devices (``ovgjax.train.data_mesh``;
-    one seed only).
+    one seed only). ``select_store`` and ``patience``: model selection and
+    early stopping (module doc).
 
     Returns:
       (final state, summary dict with the last metrics and why it stopped;
       with several seeds, ``runs`` holds each seed's metrics). After a
-      non-finite chunk the state and metrics are the last good ones.
+      non-finite chunk the state and metrics are the last good ones. With a
+      selection store the summary's metrics are those of each seed's best
+      chunk, ``best_step`` names it, and ``summary["best_params"]`` holds the
+      parameters to keep (stacked like the state's).
     """
     if cfg.total_steps % chunk_steps:
         raise ValueError(f"total_steps={cfg.total_steps} must be a multiple of chunk_steps={chunk_steps}")
@@ -251,8 +297,9 @@ def fit(
     folders = [out / f"seed-{s}" for s in seeds] if many else [out]
     ckpt = out / CHECKPOINT
     run = run_identity(cfg, hyper, chunk_steps, seeds if many else seeds[0], identity)
+    best_file = out / BEST
     if fresh:
-        for f in [ckpt, *(f / "metrics.jsonl" for f in folders)]:
+        for f in [ckpt, best_file, *(f / "metrics.jsonl" for f in folders)]:
             f.unlink(missing_ok=True)
     saved = _read_checkpoint(ckpt) if ckpt.is_file() else None  # read once: its run, then its state
     if saved is not None:
@@ -274,21 +321,32 @@ def fit(
         chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
     if saved is not None:
         state = _state_of(saved, state, ckpt)
+    # The best chunk on the selection houses so far, per seed: (score, step, log row), and its parameters.
+    best, best_params = [None] * len(seeds), None
+    if select_store is not None and best_file.is_file() and saved is not None:
+        best, best_params = _read_best(best_file, state.params, len(seeds))
     step_of = lambda st: int(np.max(np.asarray(st.step)))
     n_chunks = cfg.total_steps // chunk_steps
     done = step_of(state) // chunk_steps
     rows = [_trim_log(f / "metrics.jsonl", step_of(state)) for f in folders]
-    if done >= n_chunks:
-        return state, {"stopped": "already finished", "step": step_of(state)}
-    summarise_run = lambda stopped: (
-        {"stopped": stopped, "step": step_of(state), **(rows[0] or {})}
-        if not many
-        else {
-            "stopped": stopped,
-            "step": step_of(state),
-            "runs": [{"seed": s, **(r or {})} for s, r in zip(seeds, rows)],
-        }
+    stale = lambda: (
+        bool(patience) and all(b is not None and step_of(state) - b[1] >= patience * chunk_steps for b in best)
     )
+    if done >= n_chunks or stale():
+        return state, {"stopped": "already finished", "step": step_of(state)}
+
+    def summarise_run(stopped):
+        kept = rows if select_store is None else [b[2] if b else r for b, r in zip(best, rows)]
+        extra = lambda i: {} if select_store is None or not best[i] else {"best_step": best[i][1]}
+        if not many:
+            doc = {"stopped": stopped, "step": step_of(state), **(kept[0] or {}), **extra(0)}
+        else:
+            runs = [{"seed": s, **(r or {}), **extra(i)} for i, (s, r) in enumerate(zip(seeds, kept))]
+            doc = {"stopped": stopped, "step": step_of(state), "runs": runs}
+        if select_store is not None:
+            doc["best_params"] = best_params if best_params is not None else state.params
+        return doc
+
     # The constant baseline of validation is fitted to the training set.
     constant = None if val_store is None else mean_value(store, goals, keep_unlabelled=cfg.keep_unlabelled)
     bar = None
@@ -309,6 +367,7 @@ def fit(
                 summary = summarise_run(f"non-finite loss in the chunk ending at step {step_of(new)}{which}")
                 break
             state = new
+            improved = np.zeros(len(seeds), bool)
             for i, log in enumerate(logs):
                 pick = (lambda x, i=i: x[i]) if many else (lambda x: x)
                 mi = jax.tree_util.tree_map(pick, m)
@@ -317,16 +376,33 @@ def fit(
                     "loss": float(np.mean(mi.loss)),
                     "l2": float(np.mean(mi.l2)),
                     "adj": float(np.mean(mi.adj)),
+                    "rank": float(np.mean(mi.rank)),
                     "graphs_per_s": len(seeds) * chunk_steps * cfg.batch_size / dt,
                 }
+                params = jax.tree_util.tree_map(pick, state.params)
                 if val_store is not None:
-                    params = jax.tree_util.tree_map(pick, state.params)
                     row["val"] = evaluate(params, cfg, val_store, goals, hyper, constant=constant)
+                if select_store is not None:
+                    row["select"] = evaluate(params, cfg, select_store, goals, hyper, constant=constant)
+                    score = row["select"]["nrs"]
+                    if best[i] is None or score > best[i][0]:
+                        best[i], improved[i] = (score, row["step"], row), True
                 log.write(json.dumps(row) + "\n")
                 log.flush()
                 rows[i] = row
+            if improved.any():
+                best_params = _keep_best(best_params, state.params, improved, many)
+                _write_best(best_file, best_params, best)
             if (k + 1) % checkpoint_every == 0 or k + 1 == last:
                 save_checkpoint(ckpt, state, run)
+            stale = (
+                [b is not None and step_of(state) - b[1] >= patience * chunk_steps for b in best] if patience else []
+            )
+            if stale and all(stale) and k + 1 < n_chunks:
+                summary = summarise_run(f"early stop: {patience} chunks without a better selection NRS")
+                if bar:
+                    bar.update(k + 1, "early stop")
+                break
             summary = summarise_run("finished" if k + 1 == n_chunks else "paused")
             if bar:
                 losses = " ".join(f"{r['loss']:.4f}" for r in rows)

@@ -21,9 +21,9 @@ import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ovgjax.config import LOSS, TRAINING
-from ovgjax.dataset.snapshots import TrajectoryStore, fitted, snapshot_batch
-from ovgjax.model.ovgnet import OVGNetConfig, apply, init, loss
-from ovgjax.perception.features import GoalTables
+from ovgjax.dataset.snapshots import TrajectoryStore, candidates, fitted, snapshot_batch
+from ovgjax.model.ovgnet import OVGNetConfig, apply, init, loss, rank_loss
+from ovgjax.perception.features import MU_GEOMETRY, GoalTables
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,9 @@ class TrainConfig:
       keep_unlabelled: also fit the nodes whose label fell back to 0 (no
       navigable cell within the snap radius; left out by default);
       stop_neighbour: no gradient through the neighbour's prediction in the
-      adjacency loss (``ovgjax.model.ovgnet.loss``).
+      adjacency loss (``ovgjax.model.ovgnet.loss``); rank_temperature: T of
+      the ranking term (``ovgjax.model.ovgnet.rank_loss``, weighted by
+      ``Hyper.gamma``).
     """
 
     model: OVGNetConfig
@@ -47,6 +49,7 @@ class TrainConfig:
     lr_decay: float = TRAINING.lr_decay
     keep_unlabelled: bool = False
     stop_neighbour: bool = False
+    rank_temperature: float = 0.02
 
 
 def loss_mask(cfg: TrainConfig, snap) -> jax.Array:
@@ -55,12 +58,15 @@ def loss_mask(cfg: TrainConfig, snap) -> jax.Array:
 
 
 class Hyper(NamedTuple):
-    """Traced hyperparameters (float32[] each; stack them to sweep)."""
+    """Traced hyperparameters (float32[] each; stack them to sweep): the
+    learning rate, weight decay, and the weights of the loss's L2 (alpha),
+    adjacency-difference (beta) and ranking (gamma; 0 = the paper's loss) terms."""
 
     learning_rate: jax.Array
     weight_decay: jax.Array
     alpha: jax.Array
     beta: jax.Array
+    gamma: jax.Array
 
     @staticmethod
     def default() -> Hyper:
@@ -69,6 +75,7 @@ class Hyper(NamedTuple):
             jnp.float32(TRAINING.weight_decay),
             jnp.float32(LOSS.alpha),
             jnp.float32(LOSS.beta),
+            jnp.float32(0.0),
         )
 
 
@@ -101,11 +108,12 @@ def init_state(key: jax.Array, cfg: TrainConfig, hyper: Hyper) -> TrainState:
 
 
 class StepMetrics(NamedTuple):
-    """Per step: loss, l2, adj (float32[]), finite bool[]."""
+    """Per step: loss, l2, adj, rank (float32[]), finite bool[]."""
 
     loss: jax.Array
     l2: jax.Array
     adj: jax.Array
+    rank: jax.Array
     finite: jax.Array
 
 
@@ -138,10 +146,10 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
 
     def objective(params, snap, hyper, k_drop):
         v_hat = apply(params, snap.graphs, cfg.model, key=k_drop)
-        parts = loss(
-            v_hat, snap.labels, snap.graphs.edges, loss_mask(cfg, snap), hyper.alpha, hyper.beta, cfg.stop_neighbour
-        )
-        return parts.total, parts
+        mask = loss_mask(cfg, snap)
+        parts = loss(v_hat, snap.labels, snap.graphs.edges, mask, hyper.alpha, hyper.beta, cfg.stop_neighbour)
+        rank = rank_loss(v_hat, snap.labels, candidates(snap.graphs) & mask, cfg.rank_temperature)
+        return parts.total + hyper.gamma * rank, (parts, rank)
 
     def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
         key, k_batch = jax.random.split(state.key)
@@ -150,7 +158,7 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
             key, k_drop = jax.random.split(key)
         idx = jax.random.randint(k_batch, (cfg.batch_size,), 0, store.snapshots.shape[0])
         snap = shard_batch(snapshot_batch(store, idx, goals), mesh)
-        (_, parts), grads = jax.value_and_grad(objective, has_aux=True)(state.params, snap, hyper, k_drop)
+        (total, (parts, rank)), grads = jax.value_and_grad(objective, has_aux=True)(state.params, snap, hyper, k_drop)
         opt = optimizer(cfg, hyper)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
@@ -159,10 +167,10 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
         all_finite = lambda tree: jnp.all(
             jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)])
         )
-        finite = jnp.isfinite(parts.total) & all_finite(grads) & all_finite(params)
+        finite = jnp.isfinite(total) & all_finite(grads) & all_finite(params)
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
         new = TrainState(keep(params, state.params), keep(opt_state, state.opt_state), state.step + 1, key)
-        return new, StepMetrics(parts.total, parts.l2, parts.adj, finite)
+        return new, StepMetrics(total, parts.l2, parts.adj, rank, finite)
 
     if mesh is not None and cfg.batch_size % mesh.size:
         raise ValueError(f"batch_size={cfg.batch_size} does not split over {mesh.size} devices")
@@ -184,7 +192,13 @@ def model_config(store: TrajectoryStore, table, layers: int, width: int, **switc
     embeddings (``switches``: the other ``OVGNetConfig`` fields)."""
     p = store.feat_idx.shape[2]
     return OVGNetConfig(
-        visual_dim=p * table.dim, psi_dim=p, mu_dim=3 + table.dim, num_layers=layers, width=width, **switches
+        visual_dim=p * table.dim,
+        psi_dim=p,
+        mu_dim=MU_GEOMETRY + table.dim,
+        num_layers=layers,
+        width=width,
+        placeholders=p,
+        **switches,
     )
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from ovgjax import geometry
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
 from ovgjax.ovg import graph
-from ovgjax.perception import make_semantic_encoder, object_value_labels, text_table
+from ovgjax.perception import make_encoder, object_value_labels, text_table
 from ovgjax.rollout import batch_inputs, make_rollout
 from ovgjax.scene import HouseConfig, Preset, prepare_house, sample_episodes
 from ovgjax.sim import SimConfig, SimParams, make_sim
@@ -48,7 +48,7 @@ def build_along_oracle(seed: int, steps: int, max_rooms: int = 5):
     t = prep.grids.transform
     scenes, starts, fields, _ = batch_inputs([ep], {seed: prep}, cfg)
     policy = make_oracle_policy(
-        t.origin_xy, t.cell_size_m, cfg.camera, make_semantic_encoder(table), graph.OVGSpec(feat_dim=table.dim)
+        t.origin_xy, t.cell_size_m, cfg.camera, make_encoder(table), graph.OVGSpec(feat_dim=table.dim)
     )
     run = make_rollout(make_sim(cfg), policy, steps)
     out = run(scenes, starts, SimParams(jnp.zeros(1), jnp.zeros(1)), OracleInputs(fields, starts), jax.random.key(seed))

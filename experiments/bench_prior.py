@@ -1,0 +1,106 @@
+"""``ovgjax bench prior``: the commonsense prior's rooms beside the houses'.
+
+For each goal category: the room-type distribution of the shipped prior
+(``data/commonsense.json``, folded from ATOMIC-2020 / ConceptNet rows) and
+the share of the category's instances by room type in a preset's houses
+(both splits), the prior's first room type and whether it is among the
+houses' two most frequent, Spearman's rank correlation of the two over the
+ten room types, and how many of the category's knowledge-base assertions
+the fold placed in a room (the thin categories: fewer than ``--thin``, or
+none, where the prior falls back to the object's own name). Host only, no
+compilation.
+
+    python experiments/bench_prior.py [--preset mp3d-like]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from ovgjax.benchmark import machine_info, markdown_table, write_json
+from ovgjax.cli.checks import fail_unwritable, positive_int
+from ovgjax.data import load_table
+from ovgjax.eval.signal import prior_agreement
+from ovgjax.perception.commonsense import commonsense_table
+from ovgjax.progress import Progress
+from ovgjax.scene import PRESETS, generate_house, house_seeds
+from ovgjax.scene.house import room_shares
+
+
+def _top(dist: dict[str, float], k: int = 3) -> str:
+    return ", ".join(f"{r.replace('_', ' ')} {w:.2f}" for r, w in sorted(dist.items(), key=lambda kv: -kv[1])[:k])
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(
+        prog="ovgjax bench prior",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0],
+    )
+    parser.add_argument("--out", default="results/bench/prior.json", help="JSON file to write")
+    parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="whose houses")
+    parser.add_argument("--thin", type=positive_int, default=3, help="fewer folded assertions than this is thin")
+    args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", Path(args.out), folder=False)
+    preset = PRESETS[args.preset]
+    seeds = house_seeds(preset, "train") + house_seeds(preset, "val")
+    bar = Progress(len(seeds), "houses", waiting="generating")
+    houses = []
+    for i, seed in enumerate(seeds):
+        houses.append(generate_house(seed, preset.house))
+        bar.update(i + 1)
+    bar.close()
+    shares = room_shares(houses)
+    rows = prior_agreement(commonsense_table(), shares)
+    doc_table = load_table("commonsense.json")
+    support = doc_table.get("support", {})
+    fallback = set(doc_table.get("fallback_to_name", []))
+    table_rows = []
+    for r in rows:
+        s = support.get(r["goal"], {})
+        folded = s.get("folded", 0)
+        r["folded_assertions"], r["assertions"] = folded, s.get("assertions", 0)
+        r["thin"] = r["goal"] in fallback or folded < args.thin
+        table_rows.append(
+            [
+                r["goal"],
+                f"{folded} / {r['assertions']}" + (" (thin)" if r["thin"] else ""),
+                _top(r["prior"]) if r["prior"] else f"(its own name: {r['goal'].replace('_', ' ')})",
+                _top(r["houses"]),
+                "yes" if r["agrees"] else "no",
+                "-" if not np.isfinite(r["spearman"]) else f"{r['spearman']:+.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            ["goal", "assertions in a room", "prior (top 3)", "houses (top 3)", "first in houses' top 2", "Spearman"],
+            table_rows,
+        )
+    )
+    agree = sum(r["agrees"] for r in rows)
+    rho = np.array([r["spearman"] for r in rows], np.float64)
+    thin = [r["goal"] for r in rows if r["thin"]]
+    print(
+        f"the prior's first room type is among the houses' two most frequent for {agree} of {len(rows)} goals; "
+        f"median Spearman {np.nanmedian(rho):+.2f} over {np.isfinite(rho).sum()} goals; thin: {', '.join(thin)}; "
+        f"{len(houses)} houses"
+    )
+    doc = {
+        "benchmark": "prior",
+        "preset": args.preset,
+        "houses": len(houses),
+        "agrees": agree,
+        "goals": rows,
+        "median_spearman": float(np.nanmedian(rho)),
+        "thin": thin,
+        "machine": machine_info(),
+    }
+    write_json(args.out, doc)
+    return doc
+
+
+if __name__ == "__main__":
+    main()
