@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.cli.checks import int_list, positive_float, positive_int, renderer_list, unit_interval  # noqa: E402
+from ovgjax.cli.checks import fail_unwritable, int_list, positive_float, positive_int, renderer_list, unit_interval  # noqa: E402
 from ovgjax.config import DECIDE_SHARE  # noqa: E402
 from ovgjax.geometry import world_to_start_frame  # noqa: E402
 from ovgjax.kernels import dijkstra  # noqa: E402
@@ -104,6 +104,7 @@ def main(argv: list[str] | None = None) -> dict:
         help="comma-separated ray casters, each timing the loop once (jax, warp: MJX-Warp's, the warp extra)",
     )
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
     gpu = jax.default_backend() == "gpu"
     cfg = SimConfig()
     scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)

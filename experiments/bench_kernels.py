@@ -20,7 +20,7 @@ import jax
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import int_list, positive_float, positive_int
+from ovgjax.cli.checks import fail_unwritable, int_list, positive_float, positive_int
 from ovgjax.config import GRID
 from ovgjax.kernels import dijkstra, fmm_distance
 from ovgjax.testing import (
@@ -162,6 +162,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--batches", type=int_list, default="1,64,256", help="comma-separated batch sizes")
     parser.add_argument("--quick", action="store_true", help="small set: batches 1 and 64, houses at batch 1")
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
     batches = args.batches
     if args.quick:
         batches = [1, 64]

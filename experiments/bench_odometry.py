@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import positive_int
+from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.config import ACTIONS
 from ovgjax.geometry import rotate
 from ovgjax.nav.odometry import _nominal, make_odometry
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--episodes", type=positive_int, default=8, help="tiny validation episodes (the longest)")
     parser.add_argument("--steps", type=positive_int, default=80, help="steps of each episode driven")
     parser.add_argument("--threads", type=positive_int, default=os.cpu_count() or 1, help="threads of the parallel run")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the noisy rollout")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the noisy rollout")
     parser.add_argument("--small-cameras", action="store_true", help="the 64x48 front camera (CPU runs)")
     parser.add_argument(
         "--driver",
@@ -173,6 +173,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--repeats", type=positive_int, default=5, help="timed batched updates (the median is reported)"
     )
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
     print(
         f"driving {args.episodes} episodes for {args.steps} steps ({args.driver}, noisy, "
         f"{'64x48' if args.small_cameras else '160x120'})",

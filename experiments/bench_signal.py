@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.cli.checks import fail_unwritable, positive_int
+from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.eval import signal as sg
 from ovgjax.perception import ENCODERS, goal_tables, make_encoder, text_table
 from ovgjax.progress import Progress
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--encoders", type=_encoders, default=["scene", "area-mean"], help="comma-separated")
     parser.add_argument("--model", default=None, help="a trained OVGNet folder: adds the model cue (first encoder)")
     parser.add_argument("--full-cameras", action="store_true", help="the full 32x48 panorama views (default 16x24)")
-    parser.add_argument("--seed", type=int, default=0, help="pair draws and encoder noise")
+    parser.add_argument("--seed", type=seed_int, default=0, help="pair draws and encoder noise")
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", Path(args.out), folder=False)
     model = None

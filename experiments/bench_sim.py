@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import int_list, positive_float, positive_int
+from ovgjax.cli.checks import fail_unwritable, input_error, int_list, positive_float, positive_int
 from ovgjax.files import write_npz
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.sim import (
@@ -77,8 +77,26 @@ def save_scenes(path: str, scenes: list[SceneArrays]) -> None:
 
 
 def load_scenes_npz(path: str) -> list[SceneArrays]:
-    data = np.load(path)
-    n = data["valid"].shape[0]
+    """The houses of a ``--save-scenes`` file.
+
+    Raises:
+      SystemExit (2): naming the file when it is damaged, lacks a field of
+        ``SceneArrays`` (another program's file, or one saved before a field
+        was added) or holds no house.
+    """
+    from ovgjax.files import read_npz
+
+    remedy = "save the scenes again with `ovgjax bench sim --save-scenes FILE`"
+    try:
+        data = read_npz(path, remedy)
+    except ValueError as err:
+        raise input_error(f"ovgjax bench: --scenes {err}") from None
+    absent = [f for f in SceneArrays._fields if f not in data]
+    if absent:
+        raise input_error(f"ovgjax bench: --scenes {path}: not ovgjax scene arrays (no {', '.join(absent)}); {remedy}")
+    n = data["valid"].shape[0] if data["valid"].ndim == 2 else 0
+    if n == 0 or any(data[f].shape[:1] != (n,) for f in SceneArrays._fields):
+        raise input_error(f"ovgjax bench: --scenes {path}: holds no house (or fields of unequal counts); {remedy}")
     return [SceneArrays(*(data[f][i] for f in SceneArrays._fields)) for i in range(n)]
 
 
@@ -280,6 +298,7 @@ def main(argv: list[str] | None = None) -> dict:
         help="also time the sensor workloads with MJX-Warp's ray caster (SimConfig.renderer='warp'; the warp extra)",
     )
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
     if args.warp == "on":
         from ovgjax.sim.warp_render import MISSING, available
 
@@ -300,9 +319,9 @@ def main(argv: list[str] | None = None) -> dict:
     ref_sim, ref_label = None, ""
     if args.reference_solver != "none":
         try:
-            it, ls = (int(x) for x in args.reference_solver.split(","))
-        except ValueError:
-            parser.error(f"--reference-solver takes IT,LS or none, got {args.reference_solver!r}")
+            it, ls = (positive_int(x) for x in args.reference_solver.split(","))
+        except (ValueError, argparse.ArgumentTypeError):
+            parser.error(f"--reference-solver takes IT,LS (positive integers) or none, got {args.reference_solver!r}")
         ref_sim = make_sim(
             dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, solver_iterations=it, ls_iterations=ls))
         )

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import count, int_list, positive_float, positive_int
+from ovgjax.cli.checks import count, fail_unwritable, int_list, positive_float, positive_int
 from ovgjax.config import PAPER_DATASET
 from ovgjax.dataset.snapshots import TrajectoryStore
 from ovgjax.model.ovgnet import OVGNetConfig
@@ -263,6 +263,10 @@ def main(argv: list[str] | None = None) -> dict:
         help="'all': data-parallel scaling over 1, 2, 4, ... local devices (first batch per device)",
     )
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
+    dtypes = [d.strip() for d in args.dtypes.split(",") if d.strip()]
+    if not dtypes or any(d not in ("float32", "bfloat16") for d in dtypes):
+        parser.error(f"--dtypes takes float32 and/or bfloat16, got {args.dtypes!r}")
     gpu = jax.default_backend() == "gpu"
     layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
     batches = args.batches or ([512, 2048] if gpu else [32, 128])
@@ -273,7 +277,7 @@ def main(argv: list[str] | None = None) -> dict:
     kind = jax.devices()[0].device_kind
     peaks = next((v for k, v in PEAK.items() if k in kind), None)
     results = []
-    for dtype in args.dtypes.split(","):
+    for dtype in dtypes:
         model = OVGNetConfig(
             visual_dim=p * d, psi_dim=p, mu_dim=MU_GEOMETRY + d, num_layers=layers, width=width, compute_dtype=dtype
         )

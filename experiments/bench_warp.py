@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
 
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.cli.checks import int_list, positive_float, positive_int  # noqa: E402
+from ovgjax.cli.checks import fail_unwritable, int_list, positive_float, positive_int  # noqa: E402
 from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
 from ovgjax.sim.warp_render import MISSING, available  # noqa: E402
 
@@ -48,6 +48,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--houses", type=positive_int, default=8, help="distinct houses in the batch")
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
     if not available():
         parser.exit(2, f"ovgjax bench warp: {MISSING}\n")
     gpu = jax.default_backend() == "gpu"

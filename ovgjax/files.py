@@ -33,9 +33,29 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
     return path
 
 
+def _plain(x):
+    """``x`` as JSON holds it: numpy numbers as Python ones, and NaN or
+    infinite numbers as None (null), which JSON has no other spelling for."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, (str, type(None))):
+        return x
+    return _plain(float(x))  # other numbers (jax scalars)
+
+
 def write_json(path: str | Path, doc) -> Path:
-    """``doc`` as indented JSON (numbers that are not plain floats via ``float``), atomically."""
-    return write_atomic(path, json.dumps(doc, indent=1, default=float) + "\n")
+    """``doc`` as indented, valid JSON (a NaN or infinity becomes null), atomically."""
+    return write_atomic(path, json.dumps(_plain(doc), indent=1, allow_nan=False) + "\n")
 
 
 def write_npz(path: str | Path, arrays: dict, compressed: bool = False) -> Path:

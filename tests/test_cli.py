@@ -18,7 +18,7 @@ COMMANDS = [
     (["view", "house"], "--seed"),
     (["view", "episode"], "--seed"),
     (["view", "ovg"], "--seed"),
-    (["build", "commonsense"], "--top-k"),
+    (["build", "commonsense"], "--fallback-to-name"),
     (["build", "text-table"], "out"),
     (["bench", "kernels"], "--"),
     (["bench", "sim"], "--batches"),
@@ -26,6 +26,8 @@ COMMANDS = [
     (["bench", "train"], "--batches"),
     (["bench", "odometry"], "--driver"),
     (["bench", "warp"], "--batches"),
+    (["bench", "signal"], "--encoders"),
+    (["bench", "prior"], "--thin"),
 ]
 
 
@@ -91,7 +93,26 @@ BAD_NUMBERS = [
     (["view", "episode", "--noise", "-1"], "--noise: must be a finite number >= 0, got -1.0"),
     (["view", "house", "--seed", "1", "--max-rooms", "0"], "--max-rooms: must be a positive integer, got 0"),
     (["view", "ovg", "--steps", "-1"], "--steps: must be a positive integer, got -1"),
-    (["build", "commonsense", "x.tsv", "--top-k", "0"], "--top-k: must be a positive integer, got 0"),
+    (["build", "commonsense", "x.tsv"], "the following arguments are required: --out"),
+    (["build", "commonsense", "nowhere.tsv", "--out", "x.json"], "no such file: nowhere.tsv"),
+    (["build", "text-table"], "the following arguments are required: out"),
+    (["eval", "--agents", " , "], "--agents ' , ' names no agent"),
+    (["eval", "--settings", ","], "--settings takes clean and/or noisy, got ','"),
+    (["eval", "--agents", "random", "--record-agents", "bogus"], "--record-agents 'bogus': record only agents of"),
+    (["train", "--lr", "-1e-3"], "--lr: must be a finite number > 0, got -0.001"),
+    (["sweep", "--lr", "-1e-3"], "--lr and --beta take comma-separated numbers"),
+    (["train", "--seed", "18446744073709551617"], "--seed: must be at most 4294967295 (seeds are 32-bit)"),
+    (["train", "--seeds", "0,18446744073709551617"], "--seeds must be comma-separated integers in [0, 2^32)"),
+    (["eval", "--seed", "-1"], "--seed: must be an integer >= 0, got -1"),
+    (["generate", "ovgs", "--seed", str(2**70)], "--seed: must be at most 4294967295"),
+    (["train", "--steps", "10000000000"], "--steps: must be at most 2147483647"),
+    (["train", "--batch", "10000000000"], "--batch: must be at most 2147483647"),
+    (["eval", "--max-steps", "3000000000"], "--max-steps: must be at most 2147483647"),
+    (["train", "--devices", "foo"], "--devices: invalid choice: 'foo'"),
+    (["train", "--early-stop", "3"], "--early-stop needs --dev-houses"),
+    (["bench", "train", "--dtypes", "float16"], "--dtypes takes float32 and/or bfloat16, got 'float16'"),
+    (["bench", "sim", "--reference-solver=-1,-1"], "--reference-solver takes IT,LS (positive integers) or none"),
+    (["bench", "signal", "--encoders", "clip"], "--encoders: choose from scene, area-mean, got 'clip'"),
     (["bench", "kernels", "--batches", "1,0"], "--batches: must be comma-separated positive integers, got '1,0'"),
     (["bench", "sim", "--steps", "0"], "--steps: must be a positive integer, got 0"),
     (["bench", "eval", "--budget-s", "-1"], "--budget-s: must be a finite number > 0, got -1.0"),
@@ -140,3 +161,120 @@ def test_the_warp_renderer_without_its_extra_says_how_to_install_it(argv, capsys
         main(argv)
     err = capsys.readouterr().err
     assert done.value.code == 2 and "pip install 'ovgjax[warp]'" in err and "--renderer" in err, err[-500:]
+
+
+@pytest.fixture(scope="module")
+def bad_files(tmp_path_factory):
+    """Files a user might hand the commands, each wrong in one way: an episode
+    set of the tiny preset with one field spoiled per copy, a store whose
+    manifest lists its shards wrongly, a model folder with a string where a
+    number belongs, scene files that are empty or another program's, a
+    knowledge-base file with no AtLocation row, a file where a folder goes."""
+    import gzip
+    import json
+
+    import numpy as np
+
+    from ovgjax.model.io import save_model
+    from ovgjax.model.ovgnet import OVGNetConfig, init
+    from ovgjax.scene import PRESETS, episodes_to_json, generate_split, save_episodes
+
+    root = tmp_path_factory.mktemp("bad")
+    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
+    good = episodes_to_json(episodes[:2], houses, PRESETS["tiny"], "val")
+    save_episodes(root / "good.json", good)
+
+    def spoiled(name, change):
+        doc = json.loads(json.dumps(good))
+        change(doc)
+        save_episodes(root / name, doc)
+
+    spoiled("far.json", lambda d: d["episodes"][0]["info"].update(geodesic_distance=1e9))
+    first_goals = lambda d: next(iter(d["goals_by_category"].values()))
+    spoiled("goal.json", lambda d: first_goals(d)[0].update(position=[1e9, 0.0, 1e9]))
+    spoiled("view.json", lambda d: first_goals(d)[0]["view_points"][0]["agent_state"].update(position=[-50, 0, 50]))
+    spoiled("rooms.json", lambda d: d["house_config"].update(max_rooms=-4))
+    (root / "damaged.json.gz").write_bytes(gzip.compress(b'{"episodes": []}' * 40)[:30] + b"\x00" * 20)
+    store = root / "store"
+    for split in ("train", "val"):
+        (store / split).mkdir(parents=True)
+        (store / split / "manifest.json").write_text(
+            json.dumps({"format": "ovgjax-ovg-store", "version": 3, "shards": {"file": None}, "config": {}})
+        )
+    model = root / "model"
+    cfg = OVGNetConfig(visual_dim=24, psi_dim=12, mu_dim=7, num_layers=1, width=4, head_width=4, out_hidden=4)
+    save_model(model, init(__import__("jax").random.key(0), cfg), cfg)
+    (model / "model.json").write_text(
+        (model / "model.json").read_text().replace('"num_layers": 1', '"num_layers": "1"')
+    )
+    np.savez(root / "foreign.npz", x=np.zeros(3))
+    np.savez(root / "empty.npz", **{f: np.zeros((0,)) for f in __import__("ovgjax").scene.SceneArrays._fields})
+    (root / "junk.tsv").write_text("this\tis\tnot\tAtLocation\nnor\tthis\tone\n")
+    (root / "a-file").write_text("not a folder\n")
+    (root / "a-folder").mkdir()
+    return root
+
+
+# (argv with {root} for the files above, a phrase the one-line message must hold): each exits 2
+# before anything compiles, and no file under {root} changes or appears.
+BAD_FILES = [
+    (["train", "--out", "{root}/a-file"], "--out {root}/a-file: it exists and is not a folder"),
+    (["sweep", "--out", "{root}/a-file"], "--out {root}/a-file: it exists and is not a folder"),
+    (["eval", "--agents", "random", "--out", "{root}/a-file"], "--out {root}/a-file: it exists and is not a folder"),
+    (["generate", "ovgs", "--out", "{root}/a-file/x"], "{root}/a-file is a file, so {root}/a-file/x cannot be made"),
+    (["generate", "episodes", "--out", "{root}/a-file"], "it exists and is not a folder"),
+    (["bench", "kernels", "--out", "{root}/a-folder"], "--out {root}/a-folder: it is a folder, not a file"),
+    (["bench", "signal", "--out", "{root}/a-folder"], "it is a folder, not a file"),
+    (["eval", "--agents", "random", "--episodes", "{root}/far.json"], "differs from the house's"),
+    (["eval", "--agents", "random", "--episodes", "{root}/goal.json"], "is farther than 0.5 m from every"),
+    (["eval", "--agents", "random", "--episodes", "{root}/view.json"], "is not in the object's success region"),
+    (
+        ["eval", "--agents", "random", "--episodes", "{root}/rooms.json"],
+        "{root}/rooms.json: house settings out of range",
+    ),
+    (["eval", "--agents", "random", "--episodes", "{root}/damaged.json.gz"], "cannot read the episode set"),
+    (["eval", "--agents", "ovgnav", "--model", "{root}/model"], "num_layers must be int, got '1'"),
+    (["train", "--data", "{root}/store", "--out", "{root}/run"], "the manifest's 'shards' must be a list"),
+    (["bench", "sim", "--scenes", "{root}/foreign.npz"], "not ovgjax scene arrays"),
+    (["bench", "sim", "--scenes", "{root}/empty.npz"], "holds no house"),
+    (
+        ["build", "commonsense", "{root}/junk.tsv", "--out", "{root}/cs.json"],
+        "21 of the 21 goals get no place in a home",
+    ),
+]
+
+
+@pytest.mark.parametrize("argv,message", BAD_FILES, ids=[" ".join(c).replace("{root}/", "") for c, _ in BAD_FILES])
+def test_bad_files_and_outputs_exit_2_naming_them_and_change_nothing(argv, message, bad_files, capsys, monkeypatch):
+    monkeypatch.chdir(bad_files)
+    before = {p: p.stat().st_mtime_ns for p in bad_files.rglob("*")}
+    with pytest.raises(SystemExit) as done:
+        main([a.format(root=bad_files) for a in argv])
+    err = capsys.readouterr().err
+    assert done.value.code == 2, err[-500:]
+    assert message.format(root=bad_files) in err and "Traceback" not in err, err[-800:]
+    assert {p: p.stat().st_mtime_ns for p in bad_files.rglob("*")} == before
+
+
+def test_the_good_episode_file_passes_the_same_checks(bad_files):
+    from ovgjax.scene import PRESETS, check_in_houses, load_episodes, prepare_houses
+
+    episodes, cfg, _ = load_episodes(bad_files / "good.json", PRESETS["tiny"].house)
+    check_in_houses(episodes, prepare_houses([e.house_seed for e in episodes], cfg), "good.json")
+    assert all(e.goals for e in episodes)
+    far, cfg, _ = load_episodes(bad_files / "far.json", PRESETS["tiny"].house)
+    check_in_houses(far, prepare_houses([e.house_seed for e in far], cfg), "far.json", trust_file=True)
+
+
+def test_ctrl_c_ends_with_one_line_and_status_130(monkeypatch, capsys):
+    import ovgjax.cli as cli
+
+    def interrupted(argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_main", interrupted)
+    with pytest.raises(SystemExit) as done:
+        cli.main(["train"])
+    err = capsys.readouterr().err
+    assert done.value.code == 130 and "interrupted" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

@@ -1,6 +1,7 @@
 """OVG-Nav: local planner, last mile, value functions in the rollout, visual
 odometry, the frontier map, panorama candidates and trained-model files."""
 
+import re
 from typing import NamedTuple
 
 import jax
@@ -429,19 +430,33 @@ def test_depth_odometry_in_a_noisy_rollout_tracks_the_pose_and_counts_its_pairs(
 
 
 def test_model_files_round_trip_and_name_a_mismatch(tmp_path):
-    cfg = OVGNetConfig(visual_dim=24, psi_dim=2, mu_dim=5, num_layers=2, width=8, head_width=8, out_hidden=8)
+    cfg = OVGNetConfig(
+        visual_dim=24, psi_dim=12, mu_dim=7, num_layers=2, width=8, head_width=8, out_hidden=8, placeholders=12
+    )
     params = init(jax.random.key(0), cfg)
     save_model(tmp_path / "m", params, cfg)
     loaded, cfg2 = load_model(tmp_path / "m")
     assert cfg2 == cfg
     jax.tree_util.tree_map(np.testing.assert_array_equal, params, loaded)
-    (tmp_path / "m" / "model.json").write_text(
-        (tmp_path / "m" / "model.json").read_text().replace('"width": 8', '"width": 16')
-    )
+    path = tmp_path / "m" / "model.json"
+    text = path.read_text()
+    path.write_text(text.replace('"width": 8', '"width": 16'))
     with pytest.raises(ValueError, match="params.npz"):
         load_model(tmp_path / "m")
     with pytest.raises(ValueError, match="missing"):
         load_model(tmp_path / "nothing")
+    # Each field is read as what it is: a file that holds something else is named with the field.
+    for old, new, said in (
+        ('"num_layers": 2', '"num_layers": "ten"', "num_layers must be int, got 'ten'"),
+        ('"num_layers": 2', '"num_layers": -3', "num_layers >= 1"),
+        ('"dropout": 0.0', '"dropout": true', "dropout must be float, got True"),
+        ('"mu_dim": 7', '"mu_dim": 5', "mu_dim 5 is not the 5 geometry columns plus a 2-d goal embedding"),
+        ('"width": 8', '"witdh": 8', "unknown field 'witdh'"),
+    ):
+        path.write_text(text.replace(old, new))
+        with pytest.raises(ValueError, match=re.escape(said)) as err:
+            load_model(tmp_path / "m")
+        assert str(path) in str(err.value)
 
 
 def test_panorama_candidates_appear_in_open_directions_only():

@@ -368,6 +368,20 @@ def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir
     code, _, err = _main(["train", "--data", data_dir, "--out", bad, "--steps", 2, *SMALL, "--lr", "1e39"], capsys)
     assert code == 1 and "non-finite" in err and "Lower the learning rate" in err
     assert not (bad / "params.npz").exists() and not (bad / "summary.json").exists()
+    # A log line that is not a metrics row is named, with the remedy, before anything compiles.
+    import shutil
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(run, damaged)
+    with open(damaged / "metrics.jsonl", "a") as f:
+        f.write("[1, 2]\n")
+    code, _, err = _main(["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL], capsys)
+    assert code == 2 and f"{damaged / 'metrics.jsonl'}:3: not a metrics row" in err and "--fresh" in err
+    # --fresh, then a run that fails: no earlier model is left looking current.
+    code, _, err = _main(
+        ["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL, "--lr", "1e39", "--fresh"], capsys
+    )
+    assert code == 1 and not any((damaged / n).exists() for n in ("params.npz", "model.json", "summary.json"))
 
 
 def _truncate(path):
@@ -489,3 +503,18 @@ def test_kill_9_during_training_then_resume_equals_an_uninterrupted_run(data_dir
     for k in whole.files:
         np.testing.assert_array_equal(whole[k], killed[k], err_msg=k)
     assert [json.loads(x)["step"] for x in log.read_text().splitlines()] == [1, 2]
+
+
+def test_a_diverged_sweep_member_is_never_ranked_and_the_json_stays_json(data_dir, tmp_path, capsys):
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--data", data_dir, "--out", out, "--lr", "3e-4,1e39", "--beta", "100", "--seeds", 1]
+    code, text, err = _main([*argv, "--steps", 2, "--chunk", 1, "--batch", 8, "--layers", 1, "--width", 16], capsys)
+    assert code == 0, err
+
+    def no_nan(name):
+        raise AssertionError(f"sweep.json holds {name}, which is not JSON")
+
+    doc = json.loads((out / "sweep.json").read_text(), parse_constant=no_nan)
+    diverged = [r for r in doc["configs"] if r["diverged"]]
+    assert [r["lr"] for r in diverged] == [1e39] and "not finite" in diverged[0]["reason"]
+    assert doc["best"]["lr"] == 3e-4 and "1 diverged configuration left out" in text

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import runpy
 import sys
 from pathlib import Path
@@ -150,27 +151,60 @@ def _demo(argv: list[str]) -> None:
 
 
 def _build_commonsense(argv: list[str]) -> None:
-    from ovgjax.cli.checks import positive_int
+    from ovgjax.cli.checks import fail_unwritable
 
     parser = argparse.ArgumentParser(
         prog="ovgjax build commonsense",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description="Commonsense table from ATOMIC-2020 / ConceptNet TSV files.",
+        description="Commonsense table from ATOMIC-2020 / ConceptNet TSV files, folded onto a home's room types.",
     )
     parser.add_argument("files", nargs="+", help="tab-separated knowledge-base files")
-    parser.add_argument("--out", default="data/commonsense.json", help="where to write the table")
-    parser.add_argument("--top-k", type=positive_int, default=6, help="places kept per object")
-    parser.add_argument("--all-places", action="store_true", help="keep places outside a home too")
+    parser.add_argument(
+        "--out",
+        required=True,
+        help="where to write the table (point OVGJAX_DATA at its folder to use it; the shipped "
+        "data/commonsense.json is rebuilt only by experiments/build_commonsense.py)",
+    )
+    parser.add_argument(
+        "--fallback-to-name",
+        action="store_true",
+        help="a goal none of whose assertions names a place in a home keeps its own name as its place (as "
+        "the shipped table does); without it such an import is refused",
+    )
     args = parser.parse_args(argv)
+    missing = [f for f in args.files if not Path(f).is_file()]
+    if missing:
+        parser.exit(2, f"{parser.prog}: no such file: {', '.join(missing)}\n")
+    fail_unwritable(parser, "--out", args.out, folder=False)
+    from ovgjax.config import GOAL_CATEGORIES
     from ovgjax.data import load_table
     from ovgjax.files import write_json
-    from ovgjax.perception.commonsense import import_files
+    from ovgjax.perception.commonsense import fold_report, import_files
 
-    table = import_files(args.files, top_k=args.top_k, home_only=not args.all_places)
+    try:
+        table = import_files(args.files)
+        counts = fold_report(args.files)
+    except ValueError as err:
+        parser.exit(2, f"{parser.prog}: {err}\n")
+    empty = [c for c in GOAL_CATEGORIES if not table[c]]
+    if empty and not args.fallback_to_name:
+        parser.exit(
+            2,
+            f"{parser.prog}: {len(empty)} of the {len(GOAL_CATEGORIES)} goals get no place in a home from "
+            f"{', '.join(args.files)} ({', '.join(empty)}); nothing written (check the files' layout and heads, "
+            "or pass --fallback-to-name to give those goals their own name)\n",
+        )
+    for c in empty:
+        table[c] = [(c.replace("_", " "), 1.0)]
     doc = dict(load_table("commonsense.json"))
-    doc.update(source=f"imported by `ovgjax build commonsense` from {', '.join(args.files)}", locations=table)
+    doc.update(
+        source=f"imported by `ovgjax build commonsense` from {', '.join(args.files)}",
+        locations=table,
+        fallback_to_name=empty,
+        support={c: counts[c]._asdict() for c in GOAL_CATEGORIES},
+    )
     write_json(args.out, doc)
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out} ({len(GOAL_CATEGORIES) - len(empty)} goals placed in rooms, {len(empty)} by name)")
 
 
 def _compilation_cache() -> None:
@@ -188,8 +222,36 @@ def _compilation_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+# A negative number in scientific notation ("-1e-3"), which argparse takes for a flag.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def _joined_negatives(argv: list[str]) -> list[str]:
+    """``--flag -1e-3`` as ``--flag=-1e-3``, so that every negative number
+    reaches the flag's own range check (argparse reads "-1e-3" as a flag)."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("--") and "=" not in a and i + 1 < len(argv) and _NEGATIVE_NUMBER.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(a)
+            i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """The ``ovgjax`` command; Ctrl-C ends it with one line and exit status 130."""
+    try:
+        _main(list(sys.argv[1:] if argv is None else argv))
+    except KeyboardInterrupt:
+        print("\novgjax: interrupted (Ctrl-C); every file it wrote is whole", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+def _main(argv: list[str]) -> None:
+    argv = _joined_negatives(argv)
     _compilation_cache()
     parser = argparse.ArgumentParser(
         prog="ovgjax",
@@ -225,12 +287,18 @@ def main(argv: list[str] | None = None) -> None:
         _build_commonsense(rest)
     elif key == ("build", "text-table"):
         text = argparse.ArgumentParser(
-            prog="ovgjax build text-table", description="Rebuild data/text_embeddings.npz with the packaged MiniLM."
+            prog="ovgjax build text-table",
+            description="Embed ovgjax's vocabulary with the packaged MiniLM into a text table.",
         )
-        text.add_argument("out", nargs="?", default=None, help="file to write (default: the shipped table)")
+        text.add_argument(
+            "out", help="file to write (the shipped one is data/text_embeddings.npz: name it to rebuild it)"
+        )
+        target = text.parse_args(rest).out
+        from ovgjax.cli.checks import fail_unwritable
         from ovgjax.perception.text import build_text_table
 
-        print(f"wrote {build_text_table(text.parse_args(rest).out)}")
+        fail_unwritable(text, "out", target, folder=False)
+        print(f"wrote {build_text_table(target)}")
     elif key == ("demo", None):
         _demo(rest)
     else:

@@ -23,23 +23,33 @@ def _number(kind, text: str, what: str):
     return value
 
 
-def _ranged(kind, ok, what: str):
-    """An argparse type: ``kind`` (int or float, finite) whose value passes ``ok``."""
+def _ranged(kind, ok, what: str, most: int | None = None, why: str = ""):
+    """An argparse type: ``kind`` (int or float, finite) whose value passes
+    ``ok`` and, where given, is at most ``most`` (``why`` says what bounds it)."""
 
     def check(text: str):
         value = _number(kind, text, what)
         if not ok(value):
             raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        if most is not None and value > most:
+            raise argparse.ArgumentTypeError(f"must be at most {most}{why}, got {value}")
         return value
 
     check.__name__ = what  # argparse names the type by it
     return check
 
 
+# The largest count a device program holds (int32 steps, batches, indices).
+INT32_MAX = 2**31 - 1
+# Seeds: what ``jax.random.key`` and numpy's generators take.
+SEED_LIMIT = 2**32
+
 # Batches, steps, chunks, episodes, sizes; how many of something (none allowed);
 # learning rates, epochs, time budgets; loss weights, weight decay, noise; dropout.
-positive_int = _ranged(int, lambda v: v >= 1, "a positive integer")
-count = _ranged(int, lambda v: v >= 0, "an integer >= 0")
+_INT32 = " (a count the device holds in int32)"
+positive_int = _ranged(int, lambda v: v >= 1, "a positive integer", INT32_MAX, _INT32)
+count = _ranged(int, lambda v: v >= 0, "an integer >= 0", INT32_MAX, _INT32)
+seed_int = _ranged(int, lambda v: v >= 0, "an integer >= 0", SEED_LIMIT - 1, " (seeds are 32-bit)")
 positive_float = _ranged(float, lambda v: v > 0, "a finite number > 0")
 nonneg_float = _ranged(float, lambda v: v >= 0, "a finite number >= 0")
 fraction = _ranged(float, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
@@ -47,8 +57,8 @@ unit_interval = _ranged(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 
 
 def at_least(low: int):
-    """An integer >= ``low``."""
-    return _ranged(int, lambda v: v >= low, f"an integer >= {low}")
+    """An integer >= ``low`` (and what int32 holds)."""
+    return _ranged(int, lambda v: v >= low, f"an integer >= {low}", INT32_MAX, _INT32)
 
 
 def listed(check, what: str):
@@ -68,6 +78,17 @@ def listed(check, what: str):
 
 
 int_list = listed(positive_int, "positive integers")  # batch sizes
+seed_list = listed(seed_int, "integers in [0, 2^32)")
+
+
+def fits_int32(parser: argparse.ArgumentParser, **counts: int) -> None:
+    """Exit 2 where a derived count (``name=value``: steps from epochs, steps
+    times batch, ...) would overflow the device's int32."""
+    for name, value in counts.items():
+        if value > INT32_MAX:
+            parser.error(
+                f"{name.replace('_', ' ')} comes to {value}, more than int32 holds ({INT32_MAX}); ask for less"
+            )
 
 
 def renderer(text: str) -> str:
@@ -124,3 +145,34 @@ def fail_unwritable(parser: argparse.ArgumentParser, flag: str, path: str | Path
     why = unwritable(path, folder)
     if why:
         parser.exit(2, f"{parser.prog}: {flag} {path}: {why}\n")
+
+
+def device_memory_bytes() -> int:
+    """Memory of the default device: the accelerator's limit where JAX
+    reports one, else the host's physical memory."""
+    import jax
+
+    stats = getattr(jax.devices()[0], "memory_stats", lambda: None)()
+    if stats and stats.get("bytes_limit"):
+        return int(stats["bytes_limit"])
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def fits_memory(parser: argparse.ArgumentParser, what: str, needed_bytes: float) -> None:
+    """Exit 2 where an estimate of a program's arrays (``needed_bytes``, a
+    lower bound from the flags) exceeds the device's memory."""
+    have = device_memory_bytes()
+    if needed_bytes > have:
+        parser.error(
+            f"{what} needs at least {needed_bytes / 2**30:.1f} GiB of arrays, more than the device's "
+            f"{have / 2**30:.1f} GiB; ask for less"
+        )
+
+
+def input_error(message: str) -> SystemExit:
+    """A bad input named in one line on stderr, as exit status 2 (the status
+    argparse gives a bad flag): ``raise input_error("ovgjax train: ...")``."""
+    import sys
+
+    print(message, file=sys.stderr)
+    return SystemExit(2)

@@ -7,7 +7,16 @@ import dataclasses
 import time
 from pathlib import Path
 
-from ovgjax.cli.checks import RENDERER_HELP, positive_float, positive_int, renderer, unit_interval
+from ovgjax.cli.checks import (
+    RENDERER_HELP,
+    fail_unwritable,
+    input_error,
+    positive_float,
+    positive_int,
+    renderer,
+    seed_int,
+    unit_interval,
+)
 from ovgjax.config import DECIDE_SHARE, PAPER_DATASET
 from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, label_stats, parse_mix, step_budget
 from ovgjax.dataset.snapshots import concat, nbytes
@@ -86,7 +95,7 @@ def generate_ovgs(argv: list[str]) -> dict:
         help="decision slots of the exploring policies as a share of the batch (as in ovgjax eval; 0: every "
         "environment every step)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the rollouts and the policy assignment")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the rollouts and the policy assignment")
     args = parser.parse_args(argv)
     try:
         mix = parse_mix(args.policy)
@@ -108,6 +117,7 @@ def generate_ovgs(argv: list[str]) -> dict:
         value_fn = ovgnet_values(params, model_cfg, goal_tables(table))
     preset = PRESETS[args.preset]
     out = Path(args.out or f"results/ovgs/{preset.name}")
+    fail_unwritable(parser, "--out", out)
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     t0 = time.perf_counter()
     splits = {}
@@ -162,7 +172,7 @@ def generate_ovgs(argv: list[str]) -> dict:
                 try:
                     check_append(out / split, store_config(split))
                 except ValueError as err:
-                    raise SystemExit(f"ovgjax generate ovgs: {err}") from err
+                    raise input_error(f"ovgjax generate ovgs: {err}") from err
     report = {
         "preset": preset.name,
         "small_cameras": args.small_cameras,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.cli.checks import RENDERER_HELP, count, positive_int, renderer, unit_interval
+from ovgjax.cli.checks import RENDERER_HELP, count, fail_unwritable, positive_int, renderer, seed_int, unit_interval
 from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
 from ovgjax.eval.agents import AGENTS, NO_MODEL, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
@@ -47,6 +47,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="evaluate the episodes of FILE (ovgjax generate episodes, or Habitat's ObjectNav v1 layout "
         "with scene_id .../house_NNNNNNN; .json or .json.gz) instead of the preset's --split",
+    )
+    parser.add_argument(
+        "--trust-file",
+        action="store_true",
+        help="with --episodes: take the file's distances, goals and view points as they are (default: each is "
+        "checked against the regenerated house and a disagreement refused); the report says so",
     )
     parser.add_argument("--agents", default="ovgnav,random", help=f"comma-separated, of {', '.join(AGENTS)}")
     parser.add_argument(
@@ -129,7 +135,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")
     parser.add_argument(
-        "--seed", type=int, default=0, help="random seed of the rollouts (noise, detector, random subgoals)"
+        "--seed", type=seed_int, default=0, help="random seed of the rollouts (noise, detector, random subgoals)"
     )
     return parser
 
@@ -147,6 +153,8 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
     what is wrong."""
     args = parser.parse_args(argv)
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    if not agents and not args.variant:
+        parser.error(f"--agents {args.agents!r} names no agent; choose from {', '.join(AGENTS)}")
     bad = [a for a in agents if a not in AGENTS]
     if bad:
         parser.error(f"unknown agent(s) {bad}; choose from {', '.join(AGENTS)}")
@@ -156,8 +164,16 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
         parser.error(str(err))
     agents += list(variants)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
-    if any(s not in ("clean", "noisy") for s in settings):
+    if not settings or any(s not in ("clean", "noisy") for s in settings):
         parser.error(f"--settings takes clean and/or noisy, got {args.settings!r}")
+    if args.record_agents is not None:
+        named = [a.strip() for a in args.record_agents.split(",") if a.strip()]
+        stray = [a for a in named if a not in agents]
+        if not named or stray:
+            parser.error(
+                f"--record-agents {args.record_agents!r}: record only agents of --agents ({', '.join(agents)})"
+            )
+    fail_unwritable(parser, "--out", args.out or f"results/eval/{args.preset}")
     models = {
         "ovgnav": args.model,
         "commonsense-only": args.model_commonsense_only,
@@ -205,7 +221,7 @@ def _episodes(parser: argparse.ArgumentParser, args):
         try:
             episodes, house_config, doc = load_episodes(args.episodes, preset.house)
             houses = prepare_houses([e.house_seed for e in episodes], house_config)
-            check_in_houses(episodes, houses, args.episodes)
+            check_in_houses(episodes, houses, args.episodes, trust_file=args.trust_file)
         except ValueError as err:
             parser.error(str(err))
         max_steps = args.max_steps or int(doc.get("max_steps", preset.max_steps))
@@ -240,18 +256,29 @@ def evaluate_command(argv: list[str]) -> dict:
     summaries, timings = {}, {}
     shape = field_shape(episodes, houses)
     n = len(episodes)
+    # Every program's agents by the name they report under: one not yet run is incomplete too.
+    expected = [a if len(settings) == 1 else f"{a} ({st})" for st in settings for g in agent_groups(agents) for a in g]
 
     def write_report(final: bool = True) -> dict:
         # Written after every batch, so a run cut short keeps what it measured.
         pairs = paired_comparisons(summaries)  # once for the report and the JSON (bootstraps are not free)
         report = markdown_report(summaries, tuple(settings), pairs)
-        so_far = {k: v["overall"]["episodes"] for k, v in summaries.items() if v["overall"]["episodes"] < n}
+        so_far = {
+            k: summaries[k]["overall"]["episodes"] if k in summaries else 0
+            for k in expected
+            if k not in summaries or summaries[k]["overall"]["episodes"] < n
+        }
         header = (
             f"{args.episodes or f'{args.preset} {args.split}'}: {len(episodes)} episodes, max {max_steps} steps, "
             f"{cfg.camera.width}x{cfg.camera.height} camera, success at {args.success}, {args.detector} detector "
             f"({_detector_text(args.detector_spec)}); "
             "SR/SPL in %, ± the 95% confidence half-width\n\n"
         )
+        if args.episodes and args.trust_file:
+            header += (
+                "The episode file's distances, goals and view points were taken as they are (--trust-file), "
+                "not checked against the regenerated houses: SPL divides by the file's distances.\n\n"
+            )
         if so_far:
             done = "; ".join(f"{k}: the first {v} of {n} episodes" for k, v in so_far.items())
             header += (

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax import geometry
-from ovgjax.cli.checks import positive_int
+from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.files import write_image
 from ovgjax.viz.ovg import COLOURS_BGR, build_along_oracle, draw_ovg, node_roles
@@ -22,12 +22,13 @@ def view_ovg(argv: list[str]) -> Path:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="An OVG grown along an oracle path, drawn over the house map.",
     )
-    parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
+    parser.add_argument("--seed", type=seed_int, default=1_000_000, help="house seed")
     parser.add_argument("--steps", type=positive_int, default=60, help="oracle steps to grow the OVG along")
     parser.add_argument("--max-rooms", type=positive_int, default=5, help="rooms of the generated house at most")
     parser.add_argument("--out", default="results/view", help="output folder")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out)
     prep, ep, ovg, start, traj, values = build_along_oracle(args.seed, args.steps, args.max_rooms)
     img = draw_ovg(prep, ovg, start, traj, values)
     out = Path(args.out)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ovgjax.benchmark import markdown_table
-from ovgjax.cli.checks import positive_int
+from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.files import write_image, write_json
 from ovgjax.progress import Progress
@@ -29,6 +29,7 @@ def generate_episodes(argv: list[str]) -> dict:
     args = parser.parse_args(argv)
     preset = PRESETS[args.preset]
     out = Path(args.out or f"results/episodes/{preset.name}")
+    fail_unwritable(parser, "--out", out)
     report = {"preset": preset.name, "splits": {}}
     for split in ("train", "val"):
         bar = Progress(
@@ -84,12 +85,13 @@ def view_house(argv: list[str]) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Top-down PNG and rerun recording of one house.",
     )
-    parser.add_argument("--seed", type=int, required=True, help="house seed")
+    parser.add_argument("--seed", type=seed_int, required=True, help="house seed")
     parser.add_argument("--out", default="results/view", help="output folder")
     parser.add_argument("--min-rooms", type=positive_int, default=HouseConfig.min_rooms, help="rooms at least")
     parser.add_argument("--max-rooms", type=positive_int, default=HouseConfig.max_rooms, help="rooms at most")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out)
     if args.seed < 0:
         parser.error(f"--seed must be non-negative, got {args.seed}")
     from ovgjax.viz.topdown import draw_house

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.cli.checks import nonneg_float, positive_int
+from ovgjax.cli.checks import fail_unwritable, input_error, nonneg_float, positive_int, seed_int
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.files import write_image
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
@@ -25,18 +25,19 @@ def view_episode(argv: list[str]) -> Path:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Image strip of an agent following the oracle field.",
     )
-    parser.add_argument("--seed", type=int, default=1_000_000, help="house seed")
+    parser.add_argument("--seed", type=seed_int, default=1_000_000, help="house seed")
     parser.add_argument("--steps", type=positive_int, default=6, help="oracle steps shown")
     parser.add_argument("--noise", type=nonneg_float, default=0.0, help="actuation and depth noise multiplier")
     parser.add_argument("--max-rooms", type=positive_int, default=5, help="rooms of the generated house at most")
     parser.add_argument("--out", default="results/view", help="output folder")
     args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out)
     house_cfg = HouseConfig(max_rooms=args.max_rooms)
     prep = prepare_house(args.seed, house_cfg)
     preset = Preset("view", 0, 0, 0, 0, house=house_cfg)
     episodes = sample_episodes(prep, 1, preset, np.random.default_rng(args.seed), "view-")
     if not episodes:
-        raise SystemExit(f"house {args.seed} has no valid episode")
+        raise input_error(f"ovgjax view episode: house {args.seed} has no valid episode; try another --seed")
     ep = episodes[0]
     cfg = SimConfig()
     t = prep.grids.transform

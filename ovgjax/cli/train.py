@@ -9,8 +9,23 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ovgjax.cli.checks import at_least, count, fraction, listed, nonneg_float, positive_float, positive_int
+from ovgjax.cli.checks import (
+    at_least,
+    count,
+    fail_unwritable,
+    fits_int32,
+    fits_memory,
+    fraction,
+    input_error,
+    listed,
+    nonneg_float,
+    positive_float,
+    positive_int,
+    seed_int,
+    seed_list,
+)
 from ovgjax.config import LOSS, OVGNET, TRAINING
 from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import load_store
@@ -30,7 +45,7 @@ def _load_data(data: Path, prog: str):
         train_store, manifest = load_store(data / "train")
         val_store, val_manifest = load_store(data / "val")
     except ValueError as err:
-        raise SystemExit(f"{prog}: {err}") from err
+        raise input_error(f"{prog}: {err}") from err
     table = text_table()
     if manifest["config"].get("text_table_dim") != table.dim:
         raise SystemExit(
@@ -153,12 +168,16 @@ def train(argv: list[str]) -> dict:
         default=None,
         help="with --dev-houses: stop after this many chunks without a better one",
     )
-    parser.add_argument("--devices", default="1", help="'all' for data parallelism over local devices")
     parser.add_argument(
-        "--seed", type=int, default=0, help="initialisation and batch-order seed (one run; see --seeds)"
+        "--devices", default="1", choices=("1", "all"), help="one device, or all local devices (data parallelism)"
     )
     parser.add_argument(
-        "--fresh", action="store_true", help="delete the run folder's checkpoint and logs and start over"
+        "--seed", type=seed_int, default=0, help="initialisation and batch-order seed (one run; see --seeds)"
+    )
+    parser.add_argument(
+        "--fresh",
+        action="store_true",
+        help="delete the run folder's checkpoint, logs and published model and start over",
     )
     parser.add_argument(
         "--seeds",
@@ -170,10 +189,10 @@ def train(argv: list[str]) -> dict:
     seeds = None
     if args.seeds is not None:
         try:
-            seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
-        except ValueError:
-            parser.error(f"--seeds takes comma-separated integers, got {args.seeds!r}")
-        if not seeds or len(set(seeds)) != len(seeds):
+            seeds = seed_list(args.seeds)
+        except argparse.ArgumentTypeError as err:
+            parser.error(f"--seeds {err}")
+        if len(set(seeds)) != len(seeds):
             parser.error(f"--seeds needs distinct integers, got {args.seeds!r}")
         if args.devices == "all":
             parser.error("--seeds and --devices all together are not supported")
@@ -185,6 +204,9 @@ def train(argv: list[str]) -> dict:
         args.residual, args.norm, args.head_depth, args.head_width = True, "layer", 3, 512
         args.out_depth, args.dropout, args.edge_weight, args.stop_neighbour = 4, 0.5, "sigmoid_plus_i", True
     data = Path(args.data)
+    variant = _variant_name(args)
+    out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
+    fail_unwritable(parser, "--out", out)
     train_store, val_store, table, data_digest = _load_data(data, "ovgjax train")
     select_store = None
     if args.dev_houses:
@@ -196,6 +218,11 @@ def train(argv: list[str]) -> dict:
             parser.error(f"--dev-houses {args.dev_houses}: {data / 'train'}: {err}")
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
+        fits_int32(parser, steps_of_the_epochs=args.steps)
+    n, p = train_store.pos.shape[1], train_store.feat_idx.shape[2]
+    # A step's batch: the gathered features, the edges and one activation per layer, in float32.
+    per_graph = n * (p * table.dim + 2 * n + args.layers * args.width) * 4
+    fits_memory(parser, f"--batch {args.batch}", args.batch * per_graph * (len(seeds) if seeds else 1))
     model = model_config(
         train_store,
         table,
@@ -230,8 +257,10 @@ def train(argv: list[str]) -> dict:
         jnp.float32(args.rank_weight),
     )
     mesh = data_mesh() if args.devices == "all" and len(jax.local_devices()) > 1 else None
-    variant = _variant_name(args)
-    out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
+    if args.fresh:  # an earlier run's published model must not outlive its checkpoint and look current
+        for folder in [out, *out.glob("seed-*")]:
+            for name in ("model.json", "params.npz", "summary.json"):
+                (folder / name).unlink(missing_ok=True)
     try:
         state, summary = fit(
             cfg,
@@ -249,7 +278,7 @@ def train(argv: list[str]) -> dict:
             patience=args.early_stop,
         )
     except ValueError as err:
-        raise SystemExit(f"ovgjax train: {err}") from err
+        raise input_error(f"ovgjax train: {err}") from err
     if summary["stopped"] == "already finished":
         print(f"{out}: this run finished at step {summary['step']}; nothing changed (--fresh trains it again)")
         return summary
@@ -347,6 +376,8 @@ def sweep(argv: list[str]) -> dict:
     from ovgjax.train.trainer import init_state, make_train_chunk
 
     data = Path(args.data)
+    out = Path(args.out or f"results/sweep/{data.name}")
+    fail_unwritable(parser, "--out", out)
     train_store, val_store, table, _ = _load_data(data, "ovgjax sweep")
     goals = goal_tables(table)
     cfg = TrainConfig(model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
@@ -363,33 +394,49 @@ def sweep(argv: list[str]) -> dict:
     run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.chunk), in_axes=(0, 0, None)))
     train_dev, val_dev = to_device(train_store), to_device(val_store)
     bar = Progress(args.steps // args.chunk, f"sweep of {len(grid)}")
+    bad_steps = np.zeros(len(grid), np.int64)  # steps a member could not take (non-finite loss or update)
     for k in range(args.steps // args.chunk):
         states, m = run(states, hypers, train_dev)
-        bar.update(k + 1, f"mean loss {float(jnp.mean(m.loss)):.4f}")
+        bad_steps += np.asarray(~m.finite).sum(1)
+        bar.update(k + 1, f"mean loss {float(jnp.nanmean(m.loss)):.4f}")
     bar.close()
     rows = []
     constant = mean_value(train_dev, goals)
-    for i, (lr, beta, seed) in enumerate(grid):
+    for i, (lr, beta, seed_i) in enumerate(grid):
         params = jax.tree_util.tree_map(lambda x, i=i: x[i], states.params)
         # Validation with the paper's loss weights, so configurations compare.
         val = evaluate(params, cfg, val_dev, goals, Hyper.default(), constant=constant)
-        rows.append({"lr": lr, "beta": beta, "seed": seed, **val})
-    best = max(rows, key=lambda r: r["nrs"])
+        row = {"lr": lr, "beta": beta, "seed": seed_i, **val, "diverged": False}
+        if bad_steps[i] or not np.isfinite(val["loss"]):
+            row["diverged"] = True
+            row["reason"] = (
+                f"{int(bad_steps[i])} of {args.steps} steps were not finite"
+                if bad_steps[i]
+                else "the validation loss is not finite"
+            )
+        rows.append(row)
+    ranked = [r for r in rows if not r["diverged"]]
+    best = max(ranked, key=lambda r: r["nrs"]) if ranked else None
     from ovgjax.benchmark import markdown_table
 
+    cell = lambda r, k: "diverged" if r["diverged"] else r[k]
     print(
         markdown_table(
             ["lr", "beta", "seed", "val loss", "NRS", "ESA", "MDT m"],
-            [[r["lr"], r["beta"], r["seed"], r["loss"], r["nrs"], r["esa"], r["mdt_m"]] for r in rows],
+            [[r["lr"], r["beta"], r["seed"], *(cell(r, k) for k in ("loss", "nrs", "esa", "mdt_m"))] for r in rows],
         )
     )
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"configs": rows, "best": best, "steps": args.steps}
+    write_json(out / "sweep.json", doc)
+    if best is None:
+        print(f"ovgjax sweep: every configuration diverged; nothing ranked. {_NAN_HINT}", file=sys.stderr)
+        raise SystemExit(1)
+    dropped = len(rows) - len(ranked)
     print(
         f"best by validation NRS: lr {best['lr']}, beta {best['beta']}, seed {best['seed']} "
         f"(NRS {best['nrs']:.3f}, val loss {best['loss']:.4f}); on the same snapshots a constant prediction's "
         f"loss is {best['const_loss']:.4f} and a random choice's NRS {best['random_nrs']:.3f}"
+        + (f"; {dropped} diverged configuration{'s' if dropped > 1 else ''} left out" if dropped else "")
     )
-    out = Path(args.out or f"results/sweep/{data.name}")
-    out.mkdir(parents=True, exist_ok=True)
-    doc = {"configs": rows, "best": best, "steps": args.steps}
-    write_json(out / "sweep.json", doc)
     return doc

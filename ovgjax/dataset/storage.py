@@ -129,9 +129,23 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
             "the future; version 2 stores hold the earlier pixel-area features and no houses); re-collect it "
             "with `ovgjax generate ovgs`"
         )
-    for key in ("shards", "config"):
+    for key, kind, what in (("shards", list, "a list"), ("config", dict, "an object")):
         if key not in manifest:
             raise ValueError(f"{path}: the manifest has no {key!r} entry; re-collect the store")
+        if not isinstance(manifest[key], kind):
+            raise ValueError(f"{path}: the manifest's {key!r} must be {what}; re-collect the store")
+    for i, entry in enumerate(manifest["shards"]):
+        if not isinstance(entry, dict):
+            raise ValueError(f"{path}: shard entry {i} is not an object; re-collect the store")
+        kinds = {"file": str, "sha256": str, "trajectories": int, "snapshots": int}
+        wrong = [k for k, t in kinds.items() if k in entry and not isinstance(entry[k], t)]
+        if wrong:
+            raise ValueError(
+                f"{path}: shard entry {i} has {', '.join(f'{k}={entry[k]!r}' for k in wrong)} (file and sha256 "
+                "are text, the counts integers); re-collect the store"
+            )
+        if "file" in entry and (Path(entry["file"]).name != entry["file"] or not entry["file"]):
+            raise ValueError(f"{path}: shard entry {i} names {entry['file']!r}, not a file of the store's folder")
     return manifest
 
 

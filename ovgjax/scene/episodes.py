@@ -22,6 +22,7 @@ import json
 import math
 import re
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -98,6 +99,9 @@ class Episode:
       start_xy: (x, y) metres; start_heading_rad: radians CCW from +x.
       goal_category: goal category id; geodesic_distance_m: start to success
         region.
+      goals: what an episode file said of its goals, for checking against the
+        regenerated house: (object id or None, (x, y) position, view point
+        (x, y) positions) each; empty for episodes ovgjax sampled itself.
     """
 
     episode_id: str
@@ -106,6 +110,7 @@ class Episode:
     start_heading_rad: float
     goal_category: int
     geodesic_distance_m: float
+    goals: tuple = ()
 
 
 @dataclass
@@ -336,19 +341,24 @@ def _episode(row: dict[str, Any], goals_by_category: dict[str, Any]) -> Episode:
             f"no goals: neither the episode's goals nor goals_by_category[{goals_key(str(row['scene_id']), cat)!r}] "
             "is a non-empty list of the category's objects"
         )
+    said = []
     for k, goal in enumerate(goals):
         if not isinstance(goal, dict) or goal.get("object_category", cat) != cat:
             raise ValueError(f"goal {k} is not an object of category {cat!r}: {goal!r}"[:200])
-        _finite(goal.get("position"), 3, f"goal {k} position")
+        gx, _, gz = _finite(goal.get("position"), 3, f"goal {k} position")
         views = goal.get("view_points") or []
         if not isinstance(views, list):
             raise ValueError(f"goal {k} view_points must be a list, got {views!r}"[:200])
+        points = []
         for j, view in enumerate(views):
             state = view.get("agent_state") if isinstance(view, dict) else None
             if not isinstance(state, dict):
                 raise ValueError(f"goal {k} view point {j} has no agent_state: {view!r}"[:200])
-            _finite(state.get("position"), 3, f"goal {k} view point {j} position")
-    return Episode(str(row["episode_id"]), seed, (x, y), h, GOAL_CATEGORIES.index(cat), float(distance))
+            vx, _, vz = _finite(state.get("position"), 3, f"goal {k} view point {j} position")
+            points.append((vx, -vz))
+        object_id = goal.get("object_id")
+        said.append((None if object_id is None else str(object_id), (gx, -gz), tuple(points)))
+    return Episode(str(row["episode_id"]), seed, (x, y), h, GOAL_CATEGORIES.index(cat), float(distance), tuple(said))
 
 
 def load_episodes(
@@ -375,8 +385,8 @@ def load_episodes(
     try:
         raw = path.read_bytes()
         doc = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
-    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: cannot read the episode set ({err})") from err
+    except (OSError, EOFError, zlib.error, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot read the episode set ({type(err).__name__}: {err})") from err
     if not isinstance(doc, dict) or not isinstance(doc.get("episodes"), list):
         raise ValueError(f"{path}: not an ObjectNav episode set (no 'episodes' list)")
     if doc.get("format", "ovgjax-objectnav") != "ovgjax-objectnav":
@@ -413,11 +423,26 @@ def load_episodes(
     return out, cfg, doc
 
 
-def check_in_houses(episodes: list[Episode], houses: dict[int, PreparedHouse], path: str | Path) -> None:
-    """Every episode starts on a navigable cell of its house, whose goal category the house holds.
+# How far a file's goal may lie from the instance the house has (m): its
+# footprint's centre, which ovgjax writes, rounded; a foreign file's centre
+# of the object's mesh.
+GOAL_POSITION_TOLERANCE_M = 0.5
+
+
+def check_in_houses(
+    episodes: list[Episode], houses: dict[int, PreparedHouse], path: str | Path, trust_file: bool = False
+) -> None:
+    """Every episode starts on a navigable cell of its house, whose goal
+    category the house holds; unless ``trust_file``, also what the file says
+    beyond that agrees with the regenerated house: the start-to-goal
+    geodesic distance within a cell of the house's field, each goal an
+    instance of the category (by object id where given, else by position,
+    within ``GOAL_POSITION_TOLERANCE_M``), each view point in that
+    instance's success region (within a cell).
 
     Raises:
-      ValueError: naming ``path`` (the episodes' file), the episode and the problem.
+      ValueError: naming ``path`` (the episodes' file), the episode and the
+        problem, with ``--trust-file`` as the way to keep the file's values.
     """
     for e in episodes:
         prep = houses[e.house_seed]
@@ -432,6 +457,56 @@ def check_in_houses(episodes: list[Episode], houses: dict[int, PreparedHouse], p
             raise ValueError(f"{where}: start {e.start_xy} is not a navigable cell (inside a wall or object)")
         if e.goal_category not in set(int(k) for k in prep.fields.categories):
             raise ValueError(f"{where}: the house holds no {GOAL_CATEGORIES[e.goal_category]!r}")
+        if not trust_file:
+            _check_said(e, prep, where)
+
+
+def _check_said(e: Episode, prep: PreparedHouse, where: str) -> None:
+    """The file's distance, goals and view points of ``e`` against its house (:func:`check_in_houses`)."""
+    t = prep.grids.transform
+    hint = "(pass --trust-file to evaluate with the file's values as they are)"
+    r, c = t.world_to_cell(np.array(e.start_xy))
+    true = float(prep.fields.field(e.goal_category)[r, c])
+    if not abs(true - e.geodesic_distance_m) <= t.cell_size_m + 1e-3:
+        raise ValueError(
+            f"{where}: the file's geodesic_distance {e.geodesic_distance_m:g} m differs from the house's "
+            f"{true:.3f} m by more than a cell ({t.cell_size_m} m) {hint}"
+        )
+    regions = [g for g in prep.fields.instances if g.category == e.goal_category]
+    for k, (object_id, xy, views) in enumerate(e.goals):
+        centres = [np.mean([b.centre[:2] for b in g.boxes], axis=0) for g in regions]
+        if object_id is not None and object_id.lstrip("-").isdigit():
+            match = [i for i, g in enumerate(regions) if g.instance_id == int(object_id)]
+            if not match:
+                raise ValueError(
+                    f"{where}: goal {k} names object {object_id}, which is no "
+                    f"{GOAL_CATEGORIES[e.goal_category]} of the house {hint}"
+                )
+        else:
+            match = list(range(len(regions)))
+        near = [i for i in match if np.linalg.norm(centres[i] - np.asarray(xy)) <= GOAL_POSITION_TOLERANCE_M]
+        if not near:
+            raise ValueError(
+                f"{where}: goal {k} at {tuple(round(v, 2) for v in xy)} is farther than "
+                f"{GOAL_POSITION_TOLERANCE_M} m from every {GOAL_CATEGORIES[e.goal_category]} of the house "
+                f"{'it names ' if object_id is not None else ''}{hint}"
+            )
+        region = np.zeros(prep.grids.navigable.shape, bool)
+        for i in near:
+            region |= regions[i].mask(region.shape)
+        grown = region.copy()  # within a cell of the region
+        grown[1:] |= region[:-1]
+        grown[:-1] |= region[1:]
+        grown[:, 1:] |= region[:, :-1]
+        grown[:, :-1] |= region[:, 1:]
+        for j, v in enumerate(views):
+            vr, vc = t.world_to_cell(np.asarray(v))
+            inside = 0 <= vr < region.shape[0] and 0 <= vc < region.shape[1] and grown[vr, vc]
+            if not inside:
+                raise ValueError(
+                    f"{where}: goal {k} view point {j} at {tuple(round(q, 2) for q in v)} is not in the "
+                    f"object's success region (where it is seen from within 1 m) {hint}"
+                )
 
 
 def prepare_houses(seeds, config: HouseConfig) -> dict[int, PreparedHouse]:

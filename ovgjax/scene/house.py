@@ -75,6 +75,26 @@ class HouseConfig:
     max_per_class: int = 6
     place_tries: int = 12
 
+    def __post_init__(self):
+        bad = []
+        if not 1 <= self.min_rooms <= self.max_rooms:
+            bad.append(f"rooms {self.min_rooms}..{self.max_rooms} (need 1 <= min_rooms <= max_rooms)")
+        if not 0 < self.min_side_m <= self.max_side_m:
+            bad.append(f"sides {self.min_side_m}..{self.max_side_m} m")
+        if not 0 < self.room_area_m2[0] <= self.room_area_m2[1]:
+            bad.append(f"room_area_m2 {self.room_area_m2}")
+        if not 0 < self.door_width_m[0] <= self.door_width_m[1]:
+            bad.append(f"door_width_m {self.door_width_m}")
+        positive = ("min_room_m", "min_shared_m", "wall_thickness_m", "wall_height_m", "max_per_class", "place_tries")
+        bad += [f"{k} {getattr(self, k)} (must be > 0)" for k in positive if not getattr(self, k) > 0]
+        bad += [
+            f"{k} {getattr(self, k)} (must lie in [0, 1])"
+            for k in ("extra_door_prob", "atypical_share")
+            if not 0 <= getattr(self, k) <= 1
+        ]
+        if bad:
+            raise ValueError(f"house settings out of range: {'; '.join(bad)}")
+
 
 @dataclass
 class Room:

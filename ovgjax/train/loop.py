@@ -109,7 +109,19 @@ def _trim_log(path: Path, step: int) -> dict | None:
     the last row kept."""
     if not path.is_file():
         return None
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    rows = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as err:
+            raise ValueError(
+                f"{path}:{n}: not a JSON line ({err}); the log is damaged: pass --fresh to start the run over"
+            ) from None
+        if not isinstance(row, dict) or not isinstance(row.get("step", 0), int):
+            raise ValueError(f"{path}:{n}: not a metrics row (an object with an integer step); pass --fresh")
+        rows.append(row)
     kept = [r for r in rows if r.get("step", 0) <= step]
     if len(kept) != len(rows):
         write_atomic(path, "".join(json.dumps(r) + "\n" for r in kept))
@@ -339,9 +351,12 @@ def fit(
         kept = rows if select_store is None else [b[2] if b else r for b, r in zip(best, rows)]
         extra = lambda i: {} if select_store is None or not best[i] else {"best_step": best[i][1]}
         if not many:
-            doc = {"stopped": stopped, "step": step_of(state), **(kept[0] or {}), **extra(0)}
+            doc = {**(kept[0] or {}), "stopped": stopped, "step": step_of(state), **extra(0)}
         else:
-            runs = [{"seed": s, **(r or {}), **extra(i)} for i, (s, r) in enumerate(zip(seeds, kept))]
+            runs = [
+                {**(r or {}), "seed": s, "step": step_of(state), **extra(i)}
+                for i, (s, r) in enumerate(zip(seeds, kept))
+            ]
             doc = {"stopped": stopped, "step": step_of(state), "runs": runs}
         if select_store is not None:
             doc["best_params"] = best_params if best_params is not None else state.params
@@ -366,27 +381,38 @@ def fit(
                 which = "" if not many else f" (seed {', '.join(str(s) for s, ok in zip(seeds, finite) if not ok)})"
                 summary = summarise_run(f"non-finite loss in the chunk ending at step {step_of(new)}{which}")
                 break
-            state = new
-            improved = np.zeros(len(seeds), bool)
-            for i, log in enumerate(logs):
+            new_rows, improved = [], np.zeros(len(seeds), bool)
+            for i in range(len(seeds)):
                 pick = (lambda x, i=i: x[i]) if many else (lambda x: x)
                 mi = jax.tree_util.tree_map(pick, m)
                 row = {
-                    "step": step_of(state),
+                    "step": step_of(new),
                     "loss": float(np.mean(mi.loss)),
                     "l2": float(np.mean(mi.l2)),
                     "adj": float(np.mean(mi.adj)),
                     "rank": float(np.mean(mi.rank)),
                     "graphs_per_s": len(seeds) * chunk_steps * cfg.batch_size / dt,
                 }
-                params = jax.tree_util.tree_map(pick, state.params)
+                params = jax.tree_util.tree_map(pick, new.params)
                 if val_store is not None:
                     row["val"] = evaluate(params, cfg, val_store, goals, hyper, constant=constant)
                 if select_store is not None:
                     row["select"] = evaluate(params, cfg, select_store, goals, hyper, constant=constant)
-                    score = row["select"]["nrs"]
-                    if best[i] is None or score > best[i][0]:
-                        best[i], improved[i] = (score, row["step"], row), True
+                new_rows.append(row)
+            # A model whose predictions on held-out houses are not finite is no good one either.
+            sick = [
+                not all(np.isfinite(r.get(part, {}).get("loss", 0.0)) for part in ("val", "select")) for r in new_rows
+            ]
+            if any(sick):
+                which = "" if not many else f" (seed {', '.join(str(s) for s, bad in zip(seeds, sick) if bad)})"
+                summary = summarise_run(
+                    f"non-finite validation loss after the chunk ending at step {step_of(new)}{which}"
+                )
+                break
+            state = new
+            for i, (log, row) in enumerate(zip(logs, new_rows)):
+                if select_store is not None and (best[i] is None or row["select"]["nrs"] > best[i][0]):
+                    best[i], improved[i] = (row["select"]["nrs"], row["step"], row), True
                 log.write(json.dumps(row) + "\n")
                 log.flush()
                 rows[i] = row
@@ -395,10 +421,7 @@ def fit(
                 _write_best(best_file, best_params, best)
             if (k + 1) % checkpoint_every == 0 or k + 1 == last:
                 save_checkpoint(ckpt, state, run)
-            stale = (
-                [b is not None and step_of(state) - b[1] >= patience * chunk_steps for b in best] if patience else []
-            )
-            if stale and all(stale) and k + 1 < n_chunks:
+            if stale() and k + 1 < n_chunks:
                 summary = summarise_run(f"early stop: {patience} chunks without a better selection NRS")
                 if bar:
                     bar.update(k + 1, "early stop")
