@@ -269,3 +269,15 @@ def test_paper_shaped_tables_put_the_papers_numbers_and_the_gain_over_random_bes
     two = paper_tables({"ovgnav": {**ovgnav, "online": online}, "random": rand})
     assert "| φ + ψ (the method) | 9 | 0.610 | 0.550 | 1.25 | 0.500 / 2.00 | 0.580 (nearest) | 0.912 | 0.695 |" in two
     assert paper_tables({"frontier": rand}) == "" and markdown_report({"ovgnav": ovgnav}).startswith("Table I")
+
+
+def test_an_interrupted_evaluation_marks_every_program_it_did_not_finish():
+    """Random finished, the frontier explorer's program cut short after 3 of 8
+    episodes, the noisy setting's programs never started: each of those is
+    listed with the episodes it has, the finished one is not."""
+    from ovgjax.cli.eval import incomplete
+
+    expected = ["random (clean)", "frontier (clean)", "random (noisy)", "frontier (noisy)"]
+    summaries = {"random (clean)": {"overall": {"episodes": 8}}, "frontier (clean)": {"overall": {"episodes": 3}}}
+    assert incomplete(expected, summaries, 8) == {"frontier (clean)": 3, "random (noisy)": 0, "frontier (noisy)": 0}
+    assert incomplete(expected[:1], summaries, 8) == {}

@@ -140,6 +140,13 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def incomplete(expected: list[str], summaries: dict, n: int) -> dict[str, int]:
+    """{agent: episodes done} of every expected agent that has not finished
+    all ``n`` episodes, those whose program has not started among them (0)."""
+    done = {k: v["overall"]["episodes"] for k, v in summaries.items()}
+    return {k: done.get(k, 0) for k in expected if done.get(k, 0) < n}
+
+
 def _detector_text(d) -> str:
     return (
         f"range {d.max_range_m:g} m, {d.confirmations} detection{'s' if d.confirmations > 1 else ''} of a place, "
@@ -263,11 +270,7 @@ def evaluate_command(argv: list[str]) -> dict:
         # Written after every batch, so a run cut short keeps what it measured.
         pairs = paired_comparisons(summaries)  # once for the report and the JSON (bootstraps are not free)
         report = markdown_report(summaries, tuple(settings), pairs)
-        so_far = {
-            k: summaries[k]["overall"]["episodes"] if k in summaries else 0
-            for k in expected
-            if k not in summaries or summaries[k]["overall"]["episodes"] < n
-        }
+        so_far = incomplete(expected, summaries, n)
         header = (
             f"{args.episodes or f'{args.preset} {args.split}'}: {len(episodes)} episodes, max {max_steps} steps, "
             f"{cfg.camera.width}x{cfg.camera.height} camera, success at {args.success}, {args.detector} detector "

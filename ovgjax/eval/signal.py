@@ -79,8 +79,11 @@ class ProbeSpec:
 
 
 def view_headings() -> np.ndarray:
-    """float32[12] heading of panorama view k relative to the agent's: k * 30 deg."""
-    return np.asarray(panorama_headings(jnp.float32(0.0)), np.float32)
+    """float32[12] heading of panorama view k relative to the agent's: k * 30 deg
+    (the float32 values ``panorama_headings`` gives, computed on the host so
+    that traced code may call it)."""
+    with jax.ensure_compile_time_eval():
+        return np.asarray(panorama_headings(jnp.float32(0.0)), np.float32)
 
 
 def sample_pairs(prep: PreparedHouse, n: int, rng: np.random.Generator, spec: ProbeSpec = ProbeSpec()) -> np.ndarray:
