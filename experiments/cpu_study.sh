@@ -14,10 +14,10 @@
 #             the scene encoder beside the earlier area-mean one
 #   train     OVGNet (LAYERS [3] x WIDTH [128]) trained on DIR/ovgs in these
 #             forms, each into DIR/train/NAME: paper (flattened placeholders,
-#             x / y, the L2 + adjacency loss, the last of STEPS [3000] steps),
+#             x / y, the L2 + adjacency loss, the last of STEPS [1500] steps of BATCH [32]),
 #             transfer (the shared slot encoder, both kinds of position, the
 #             ranking term, the model of the chunk that ranks DEV [8] held-out
-#             training houses best, early stopping after PATIENCE [5] chunks),
+#             training houses best, early stopping after PATIENCE [4] chunks),
 #             and transfer's ablations without psi (visual-only), without phi
 #             (commonsense-only) and without either (geometry-only)
 #   model     ovgjax bench signal with the transfer model's cue
@@ -31,10 +31,10 @@ shift
 stages=${*:-generate prior signal train model table}
 mkdir -p "$dir/train"
 ovgjax() { python3 -m ovgjax.cli "$@"; }
-net=(--layers "${LAYERS:-3}" --width "${WIDTH:-128}" --head-width 64 --out-hidden 128 --batch "${BATCH:-64}"
-  --steps "${STEPS:-3000}" --chunk "${CHUNK:-150}" --lr "${LR:-3e-4}" --weight-decay "${WD:-1e-3}")
+net=(--layers "${LAYERS:-3}" --width "${WIDTH:-128}" --head-width 64 --out-hidden 128 --batch "${BATCH:-32}"
+  --steps "${STEPS:-1500}" --chunk "${CHUNK:-150}" --lr "${LR:-3e-4}" --weight-decay "${WD:-1e-3}")
 transfer=(--slot-width 64 --positions both --rank-weight "${RANK:-1}" --dropout 0.2 --dev-houses "${DEV:-8}"
-  --early-stop "${PATIENCE:-5}")
+  --early-stop "${PATIENCE:-4}")
 
 train_one() {  # name, flags...
   local name=$1

@@ -24,12 +24,14 @@
 # GEN_EPISODES [all] at most this many episodes per split (GEN_VAL_EPISODES
 # [GEN_EPISODES] for the validation split), GEN_S [none]
 # seconds of collection, GEN_BATCH [512] episodes per rollout, GEN_STEPS
-# [500] the exploring policies' step budget, DAGGER_EPISODES [512], EPOCHS
-# [6] passes over the training snapshots, SEEDS [0 1 2], EVAL_EPISODES [440]
+# [500] the exploring policies' step budget, DAGGER_EPISODES [512], TRAIN_RECIPE
+# [the transfer options below; "--epochs 6" for the paper's form] with STEPS
+# [1500] at most, CHUNK [50] steps a chunk, DEV_HOUSES [6] training houses held
+# out for the model's selection, PATIENCE [4] chunks, SEEDS [0 1 2], EVAL_EPISODES [440]
 # validation episodes (spread over the houses), EVAL_BATCH [1100]
 # environments per evaluation rollout, EVAL_NAME [the setting] the report's
 # folder DIR/eval-NAME, EVAL_AGENTS
-# [ovgnav,random,oracle,commonsense-only,visual-only,frontier], MAX_STEPS
+# [ovgnav,random,committed-random,farthest,oracle,commonsense-only,visual-only,frontier], MAX_STEPS
 # [500]; PRESET [mp3d-like], and GEN_FLAGS, TRAIN_FLAGS, EVAL_FLAGS [none]
 # extra flags of each command (a CPU dry run: PRESET=tiny with small sizes).
 # Logs and reports stay under DIR; `ovgjax` is `python3 -m ovgjax.cli`.
@@ -41,12 +43,17 @@ seeds=${SEEDS:-0 1 2}
 preset=${PRESET:-mp3d-like}
 mkdir -p "$dir"
 ovgjax() { python3 -m ovgjax.cli "$@"; }
+# The training options that transfer (docs/results.md, the CPU study): a shared slot encoder, both
+# kinds of position, the ranking term, and the model of the chunk that ranks held-out training
+# houses best, with early stopping. TRAIN_RECIPE="--epochs 6" trains the paper's form instead.
+TRANSFER="--steps ${STEPS:-1500} --lr 3e-4 --weight-decay 1e-3 --slot-width 64 --positions both --rank-weight 1
+  --dropout 0.2 --dev-houses ${DEV_HOUSES:-6} --early-stop ${PATIENCE:-4}"
 
 train_one() {  # runs-folder, name, extra flags: one model per seed, all seeds in one vmapped program
   local runs=$1 name=$2
   shift 2
-  ovgjax train --data "$dir/ovgs" --out "$runs/$name" --epochs "${EPOCHS:-6}" --chunk "${CHUNK:-150}" --batch 512 \
-    --seeds "${seeds// /,}" ${TRAIN_FLAGS:-} "$@" > "$runs/$name.log" 2>&1
+  ovgjax train --data "$dir/ovgs" --out "$runs/$name" --chunk "${CHUNK:-50}" --batch 512 \
+    --seeds "${seeds// /,}" ${TRAIN_RECIPE-$TRANSFER} ${TRAIN_FLAGS:-} "$@" > "$runs/$name.log" 2>&1
   echo "train $name (seeds $seeds) rc $?:"
   grep -E '^(finished|paused|non-finite)|^  (oracle|random|ovgnav) snapshots' "$runs/$name.log"
 }
@@ -66,7 +73,8 @@ evaluate() {  # setting, report name
   runs=$(runs_folder)
   # The reference code's OVGNet, where trained, runs as one more OVG-Nav agent on the same episodes.
   [[ -d $runs/reference-ovgnet && ${EVAL_AGENTS:-ovgnav} == *ovgnav* ]] && variant=(--variant "reference=$runs/reference-ovgnet")
-  ovgjax eval --preset "$preset" ${EVAL_FLAGS:-} --agents "${EVAL_AGENTS:-ovgnav,random,oracle,commonsense-only,visual-only,frontier}" \
+  ovgjax eval --preset "$preset" ${EVAL_FLAGS:-} \
+    --agents "${EVAL_AGENTS:-ovgnav,random,committed-random,farthest,oracle,commonsense-only,visual-only,frontier}" \
     --model "$runs/ovgnet" --model-commonsense-only "$runs/commonsense-only" --model-visual-only "$runs/visual-only" \
     "${variant[@]}" --settings "$1" --max-episodes "${EVAL_EPISODES:-440}" --batch "${EVAL_BATCH:-1100}" \
     --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$2" > "$dir/eval-$2.log" 2>&1

@@ -184,3 +184,22 @@ def tiny_house_poses(houses: int, per_house: int, max_boxes: int = 96) -> tuple[
             scenes.append(scene)
             poses.append((*grids.transform.cell_to_world(cells[c]), rng.uniform(-np.pi, np.pi)))
     return scenes, poses
+
+
+def walled_room(x0: float, y0: float, x1: float, y1: float, wall_material: int, floor_material: int, first_id: int = 1):
+    """The boxes of an empty rectangular room [x0, x1] x [y0, y1] (m): four
+    walls 0.1 m thick just outside it, 2.5 m high, and its floor; instance
+    ids ``first_id`` on (walls first), room 0. Constructed houses for tests."""
+    from ovgjax.scene.house import Box
+    from ovgjax.scene.vocab import vocab
+
+    v = vocab()
+    hz, cx, cy, hx, hy = 1.25, (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 2, (y1 - y0) / 2
+    walls = [((x0 - 0.05, cy), (0.05, hy)), ((x1 + 0.05, cy), (0.05, hy)), ((cx, y0 - 0.05), (hx, 0.05))]
+    walls.append(((cx, y1 + 0.05), (hx, 0.05)))
+    boxes = [
+        Box((x, y, hz), (a, b, hz), 0.0, v.wall_id, wall_material, first_id + i, 0)
+        for i, ((x, y), (a, b)) in enumerate(walls)
+    ]
+    boxes.append(Box((cx, cy, -0.025), (hx, hy, 0.025), 0.0, v.floor_id, floor_material, first_id + 4, 0))
+    return boxes

@@ -182,17 +182,11 @@ def _room_with(*objects):
     """A 4 m x 2 m room (walls 2.5 m high) holding ``objects``: Box tuples
     (centre, half, class name, instance id)."""
     from ovgjax.scene.house import Box, House, Room
+    from ovgjax.testing import walled_room
 
     v = vocab()
     m = v.material_id("cream paint")
-    hz = 1.25
-    boxes = [
-        Box((-0.05, 1.0, hz), (0.05, 1.0, hz), 0.0, v.wall_id, m, 1, 0),
-        Box((4.05, 1.0, hz), (0.05, 1.0, hz), 0.0, v.wall_id, m, 2, 0),
-        Box((2.0, -0.05, hz), (2.0, 0.05, hz), 0.0, v.wall_id, m, 3, 0),
-        Box((2.0, 2.05, hz), (2.0, 0.05, hz), 0.0, v.wall_id, m, 4, 0),
-        Box((2.0, 1.0, -0.025), (2.0, 1.0, 0.025), 0.0, v.floor_id, m, 5, 0),
-    ]
+    boxes = walled_room(0.0, 0.0, 4.0, 2.0, m, m)
     for centre, half, name, inst in objects:
         cls = v.class_id(name)
         boxes.append(Box(centre, half, 0.0, cls, m, inst, 0))

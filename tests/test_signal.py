@@ -12,6 +12,7 @@ from ovgjax.scene import ROOM_TYPES, geodesic_fields, rasterise
 from ovgjax.scene.episodes import PreparedHouse
 from ovgjax.scene.house import Box, House, Room, room_shares
 from ovgjax.scene.vocab import vocab
+from ovgjax.testing import walled_room
 
 V = vocab()
 TOILET = GOAL_CATEGORIES.index("toilet")
@@ -21,16 +22,8 @@ def _corridor():
     """A 10 m x 2 m bathroom with a toilet at its +x end: from its middle,
     the directions along +x lead to the goal, those along -x away from it,
     and the walls 1 m to the sides leave the sideways directions under 1 m free."""
-    m = V.material_id("white wall tiles")
-    hz = 1.25
-    boxes = [
-        Box((-0.05, 1.0, hz), (0.05, 1.0, hz), 0.0, V.wall_id, m, 1, 0),
-        Box((10.05, 1.0, hz), (0.05, 1.0, hz), 0.0, V.wall_id, m, 2, 0),
-        Box((5.0, -0.05, hz), (5.0, 0.05, hz), 0.0, V.wall_id, m, 3, 0),
-        Box((5.0, 2.05, hz), (5.0, 0.05, hz), 0.0, V.wall_id, m, 4, 0),
-        Box((5.0, 1.0, -0.025), (5.0, 1.0, 0.025), 0.0, V.floor_id, V.material_id("marble"), 5, 0),
-        Box((9.6, 1.0, 0.4), (0.3, 0.25, 0.4), 0.0, TOILET, V.material_id("white porcelain"), 6, 0),
-    ]
+    boxes = walled_room(0.0, 0.0, 10.0, 2.0, V.material_id("white wall tiles"), V.material_id("marble"))
+    boxes.append(Box((9.6, 1.0, 0.4), (0.3, 0.25, 0.4), 0.0, TOILET, V.material_id("white porcelain"), 6, 0))
     house = House(0, (10.0, 2.0), [Room("bathroom", (0.0, 0.0, 10.0, 2.0), "marble", "white wall tiles")], [], boxes)
     grids = rasterise(house)
     return PreparedHouse(house, grids, geodesic_fields(house, grids))

@@ -122,6 +122,7 @@ def _demo(argv: list[str]) -> None:
             "3e-4",
             "--beta",
             "10",
+            "--fresh",  # the demo's run, each time anew (a folder from an earlier version would be refused)
         ]
     )
     print("== OVG-Nav and the random-subgoal baseline on the unseen validation houses", flush=True)
