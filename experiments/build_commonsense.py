@@ -106,7 +106,9 @@ def raw_lines(extract: dict) -> dict[str, list[str]]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--extract", required=True, help="JSON extract of AtLocation rows")
-    parser.add_argument("--out", default="data/commonsense.json", help="where to write the table")
+    parser.add_argument(
+        "--out", required=True, help="where to write the table (data/commonsense.json to rebuild the shipped one)"
+    )
     args = parser.parse_args(argv)
     extract = json.loads(Path(args.extract).read_text())
     heads = {h: cat for cat, hs in SURFACE_FORMS.items() for h in hs}

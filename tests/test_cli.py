@@ -195,12 +195,16 @@ def bad_files(tmp_path_factory):
     spoiled("view.json", lambda d: first_goals(d)[0]["view_points"][0]["agent_state"].update(position=[-50, 0, 50]))
     spoiled("rooms.json", lambda d: d["house_config"].update(max_rooms=-4))
     (root / "damaged.json.gz").write_bytes(gzip.compress(b'{"episodes": []}' * 40)[:30] + b"\x00" * 20)
-    store = root / "store"
-    for split in ("train", "val"):
-        (store / split).mkdir(parents=True)
-        (store / split / "manifest.json").write_text(
-            json.dumps({"format": "ovgjax-ovg-store", "version": 3, "shards": {"file": None}, "config": {}})
-        )
+    for name, shards, config in (
+        ("store", {"file": None}, {}),  # shards not a list
+        ("store-config", [], ["not", "an", "object"]),
+        ("store-file", [{"file": None, "sha256": "0", "trajectories": 1, "snapshots": 1}], {}),
+    ):
+        for split in ("train", "val"):
+            (root / name / split).mkdir(parents=True)
+            (root / name / split / "manifest.json").write_text(
+                json.dumps({"format": "ovgjax-ovg-store", "version": 3, "shards": shards, "config": config})
+            )
     model = root / "model"
     cfg = OVGNetConfig(visual_dim=24, psi_dim=12, mu_dim=7, num_layers=1, width=4, head_width=4, out_hidden=4)
     save_model(model, init(__import__("jax").random.key(0), cfg), cfg)
@@ -235,6 +239,8 @@ BAD_FILES = [
     (["eval", "--agents", "random", "--episodes", "{root}/damaged.json.gz"], "cannot read the episode set"),
     (["eval", "--agents", "ovgnav", "--model", "{root}/model"], "num_layers must be int, got '1'"),
     (["train", "--data", "{root}/store", "--out", "{root}/run"], "the manifest's 'shards' must be a list"),
+    (["train", "--data", "{root}/store-config", "--out", "{root}/run"], "the manifest's 'config' must be an object"),
+    (["train", "--data", "{root}/store-file", "--out", "{root}/run"], "shard entry 0 has file=None"),
     (["bench", "sim", "--scenes", "{root}/foreign.npz"], "not ovgjax scene arrays"),
     (["bench", "sim", "--scenes", "{root}/empty.npz"], "holds no house"),
     (

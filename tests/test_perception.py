@@ -261,10 +261,11 @@ def test_node_features_shape_and_padding():
     ovg, _ = add_node(init(spec), jnp.array([1.0, 0.0]), 0.5, jnp.int32(1))
     theta = np.asarray(node_features(ovg, GOALS, jnp.int32(3)))
     d = TABLE.dim
-    assert theta.shape == (6, 12 * d + 12 + 3 + d)
+    assert theta.shape == (6, 12 * d + 12 + 5 + d)
     assert np.all(theta[2:] == 0) and np.any(theta[:2] != 0)
     np.testing.assert_allclose(theta[1, 12 * d + 12 : 12 * d + 14], [1.0, 0.0])  # position
     assert theta[0, 12 * d + 14] == 1.0 and theta[1, 12 * d + 14] == 0.0  # visited flag
+    np.testing.assert_allclose(theta[1, 12 * d + 15 : 12 * d + 17], [1.0, 1.0])  # from the start, from node 0
     np.testing.assert_allclose(theta[1, -d:], TABLE["cabinet"], atol=1e-6)
 
 

@@ -368,6 +368,16 @@ def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir
     code, _, err = _main(["train", "--data", data_dir, "--out", bad, "--steps", 2, *SMALL, "--lr", "1e39"], capsys)
     assert code == 1 and "non-finite" in err and "Lower the learning rate" in err
     assert not (bad / "params.npz").exists() and not (bad / "summary.json").exists()
+    # Far too large a step: whatever the loss does, the model kept has finite losses on the unseen houses.
+    huge = tmp_path / "huge"
+    code, _, err = _main(["train", "--data", data_dir, "--out", huge, "--steps", 3, *SMALL, "--lr", "1e30"], capsys)
+    if (huge / "summary.json").exists():
+        kept = json.loads((huge / "summary.json").read_text())
+        assert kept["val"]["loss"] is not None and np.isfinite(kept["val"]["loss"]), kept["val"]
+    assert code == 0 or "non-finite" in err
+    # More steps than int32 holds, from epochs: refused before anything compiles.
+    code, _, err = _main(["train", "--data", data_dir, "--out", tmp_path / "e", "--epochs", "1e9", *SMALL], capsys)
+    assert code == 2 and "more than int32 holds" in err
     # A log line that is not a metrics row is named, with the remedy, before anything compiles.
     import shutil
 
@@ -377,6 +387,10 @@ def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir
         f.write("[1, 2]\n")
     code, _, err = _main(["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL], capsys)
     assert code == 2 and f"{damaged / 'metrics.jsonl'}:3: not a metrics row" in err and "--fresh" in err
+    log = (damaged / "metrics.jsonl").read_text().splitlines()
+    (damaged / "metrics.jsonl").write_text("\n".join(log[:2]) + "\n" + log[1][: len(log[1]) // 2])  # cut mid-row
+    code, _, err = _main(["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL], capsys)
+    assert code == 2 and f"{damaged / 'metrics.jsonl'}:3: not a JSON line" in err and "--fresh" in err
     # --fresh, then a run that fails: no earlier model is left looking current.
     code, _, err = _main(
         ["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL, "--lr", "1e39", "--fresh"], capsys
@@ -414,6 +428,17 @@ def _shard_without_pos(folder):
     _edit_manifest(lambda d: d["shards"][0].update(sha256=hashlib.sha256(shard.read_bytes()).hexdigest()))(folder)
 
 
+def _shard_with_nan_labels(folder):
+    import hashlib
+
+    shard = folder / "train" / "shard-00000.npz"
+    with np.load(shard) as data:
+        kept = {k: data[k] for k in data.files}
+    kept["values"] = np.where(np.arange(kept["values"].size).reshape(kept["values"].shape) == 0, np.nan, kept["values"])
+    np.savez_compressed(shard, **kept)
+    _edit_manifest(lambda d: d["shards"][0].update(sha256=hashlib.sha256(shard.read_bytes()).hexdigest()))(folder)
+
+
 # (what is damaged, the damage, what the message must say): every one ends before anything compiles.
 DAMAGED_DATA = [
     ("shard truncated", lambda f: _truncate(f / "train" / "shard-00000.npz"), "shard-00000.npz: checksum mismatch"),
@@ -422,6 +447,7 @@ DAMAGED_DATA = [
     ("counts", _edit_manifest(lambda d: d.update(snapshots=d["snapshots"] + 1)), "the manifest counts"),
     ("shard field", _shard_without_pos, "shard-00000.npz: the shard lacks pos"),
     ("no table dim", _edit_manifest(lambda d: d["config"].pop("text_table_dim")), "None-d text embeddings"),
+    ("NaN labels", lambda f: _shard_with_nan_labels(f), "values hold NaN or infinite numbers"),
 ]
 
 

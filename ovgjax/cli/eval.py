@@ -9,7 +9,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.cli.checks import RENDERER_HELP, count, fail_unwritable, positive_int, renderer, seed_int, unit_interval
+from ovgjax.cli.checks import (
+    RENDERER_HELP,
+    count,
+    fail_unwritable,
+    fits_memory,
+    positive_int,
+    renderer,
+    seed_int,
+    unit_interval,
+)
 from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
 from ovgjax.eval.agents import AGENTS, NO_MODEL, agent_groups, make_agents, model_folders, parse_variants, per_agent
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
@@ -255,6 +264,8 @@ def evaluate_command(argv: list[str]) -> dict:
     args, agents, settings, models = _checked_args(parser, argv)
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
     preset, episodes, houses, max_steps = _episodes(parser, args)
+    # The rollout keeps a few numbers per step and environment (actions, poses, decisions): about 64 bytes.
+    fits_memory(parser, f"--max-steps {max_steps} at --batch {args.batch}", max_steps * args.batch * 64.0)
     cfg = fit_boxes(sim_config(args.small_cameras, args.renderer), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)

@@ -15,6 +15,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ovgjax.dataset.snapshots import TrajectoryStore, concat, naive_snapshot_bytes, nbytes
 from ovgjax.files import read_npz, write_json, write_npz
 
@@ -118,7 +120,7 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
     try:
         manifest = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: cannot read the store's manifest ({err})") from err
+        raise ValueError(f"{path}: cannot read the store's manifest ({err}); re-collect the store") from err
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise ValueError(f"{path}: not an ovgjax OVG store (format={got!r})")
@@ -174,6 +176,12 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
         if absent:
             raise ValueError(f"{shard}: the shard lacks {', '.join(absent)}; re-collect the store")
         part = TrajectoryStore(**{f: data[f] for f in TrajectoryStore._fields})
+        bad = [f for f in ("values", "pos", "edges", "table") if not np.isfinite(getattr(part, f)).all()]
+        if bad:
+            raise ValueError(
+                f"{shard}: {', '.join(bad)} hold NaN or infinite numbers (the store was damaged or written by a "
+                "faulty collection); re-collect the store"
+            )
         if (part.pos.shape[0], part.snapshots.shape[0]) != (entry["trajectories"], entry["snapshots"]):
             raise ValueError(
                 f"{shard}: holds {part.pos.shape[0]} trajectories / {part.snapshots.shape[0]} "

@@ -52,7 +52,7 @@ def _config(doc, path: Path, remedy: str) -> OVGNetConfig:
     try:
         cfg = OVGNetConfig(**doc)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{path}: not a usable OVGNet configuration ({err}); {remedy}") from err
+        raise ValueError(f"{path}: not an OVGNet configuration ({err}); {remedy}") from err
     feat = cfg.visual_dim // cfg.placeholders
     if cfg.mu_dim != MU_GEOMETRY + feat:
         raise ValueError(

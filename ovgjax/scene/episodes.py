@@ -110,7 +110,7 @@ class Episode:
     start_heading_rad: float
     goal_category: int
     geodesic_distance_m: float
-    goals: tuple = ()
+    goals: tuple = field(default=(), compare=False)  # what a file claimed, not part of the episode's identity
 
 
 @dataclass
