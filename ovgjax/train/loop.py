@@ -24,6 +24,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 import jax
@@ -41,7 +42,6 @@ from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, los
 
 CHECKPOINT = "checkpoint.npz"
 BEST = "best.npz"
-_rule_metrics = jax.jit(rule_metrics, static_argnums=2)
 
 
 def save_checkpoint(path: str | Path, state: TrainState, run: dict | None = None) -> Path:
@@ -128,6 +128,20 @@ def _trim_log(path: Path, step: int) -> dict | None:
     return kept[-1] if kept else None
 
 
+def _padded(idx: np.ndarray, size: int) -> jax.Array:
+    """int32[size]: ``idx`` padded with its last entry, so that every batch
+    of a pass has one shape and the pass compiles once."""
+    return jnp.asarray(np.concatenate([idx, np.full(size - len(idx), idx[-1])]), jnp.int32)
+
+
+@partial(jax.jit, static_argnums=2)
+def _value_sums(store: TrajectoryStore, goals: GoalTables, keep_unlabelled: bool, idx: jax.Array) -> jax.Array:
+    """float32[B, 2]: each snapshot's sum of fitted values and their count."""
+    snap = snapshot_batch(store, idx, goals)
+    mask = fitted(snap, keep_unlabelled)
+    return jnp.stack([jnp.where(mask, snap.labels, 0).sum(-1), mask.sum(-1)], -1)
+
+
 def mean_value(
     store: TrajectoryStore, goals: GoalTables, max_snapshots: int = 4096, keep_unlabelled: bool = False
 ) -> float:
@@ -135,14 +149,41 @@ def mean_value(
     an evenly spaced subset of at most ``max_snapshots``): the prediction of
     a constant model fitted to them."""
     n = store.snapshots.shape[0]
-    idx = jnp.asarray(np.unique(np.linspace(0, n - 1, min(n, max_snapshots)).astype(np.int64)))
-    total = count = 0.0
-    for s in range(0, idx.shape[0], 256):
-        snap = snapshot_batch(store, idx[s : s + 256], goals)
-        mask = fitted(snap, keep_unlabelled)
-        total += float(jnp.where(mask, snap.labels, 0).sum())
-        count += float(mask.sum())
-    return total / max(count, 1.0)
+    idx = np.unique(np.linspace(0, n - 1, min(n, max_snapshots)).astype(np.int64))
+    size = min(256, len(idx))
+    total = np.zeros(2)
+    for s in range(0, len(idx), size):
+        part = idx[s : s + size]
+        total += np.asarray(_value_sums(store, goals, keep_unlabelled, _padded(part, size)), np.float64)[
+            : len(part)
+        ].sum(0)
+    return total[0] / max(total[1], 1.0)
+
+
+@partial(jax.jit, static_argnums=1)
+def _evaluate_batch(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, idx: jax.Array, key):
+    """Everything :func:`evaluate` reads from the snapshots ``idx``, per
+    snapshot: the loss's seven sums float32[B, 7], OVGNet's metrics, a
+    random pick's expected NRS, each rule's metrics and the source."""
+    v_hat, snap = predict(params, cfg, store, goals, idx)
+    b, v, mask = snap.graphs, snap.labels, loss_mask(cfg, snap)
+    real = (b.edges > 0) & mask[..., :, None] & mask[..., None, :]
+    dv = v[..., :, None] - v[..., None, :]
+    dh = v_hat[..., :, None] - v_hat[..., None, :]
+    sums = jnp.stack(
+        [
+            jnp.where(mask, (v_hat - v) ** 2, 0).sum(-1),
+            mask.sum(-1),
+            jnp.where(mask, v, 0).sum(-1),
+            jnp.where(mask, v**2, 0).sum(-1),
+            jnp.where(real, (dv - dh) ** 2, 0).sum((-2, -1)),
+            real.sum((-2, -1)),
+            jnp.where(real, dv**2, 0).sum((-2, -1)),
+        ],
+        -1,
+    )
+    rules = rule_metrics(snap, key, cfg.keep_unlabelled)
+    return sums, ovgnet_metrics(v_hat, v, b, mask), random_nrs(b, v, mask), rules, snap.source
 
 
 def evaluate(
@@ -165,35 +206,21 @@ def evaluate(
     a constant c scores alpha * mean (c - v)^2 plus beta * the mean squared
     value difference across edges."""
     n = store.snapshots.shape[0]
+    size = min(batch, n)
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
     rand, rules, sources = [], {r: [] for r in RULES}, []
-    for s in range(0, n, batch):
-        idx = jnp.arange(s, min(s + batch, n))
-        v_hat, snap = predict(params, cfg, store, goals, idx)
-        b, v, mask = snap.graphs, snap.labels, loss_mask(cfg, snap)
-        real = (b.edges > 0) & mask[..., :, None] & mask[..., None, :]
-        dv = v[..., :, None] - v[..., None, :]
-        dh = v_hat[..., :, None] - v_hat[..., None, :]
-        sums += np.asarray(
-            jnp.stack(
-                [
-                    jnp.where(mask, (v_hat - v) ** 2, 0).sum(),
-                    mask.sum(),
-                    jnp.where(mask, v, 0).sum(),
-                    jnp.where(mask, v**2, 0).sum(),
-                    jnp.where(real, (dv - dh) ** 2, 0).sum(),
-                    real.sum(),
-                    jnp.where(real, dv**2, 0).sum(),
-                ]
-            ),
-            np.float64,
-        )  # one transfer a batch
-        parts.append(ovgnet_metrics(v_hat, v, b, mask))
-        rand.append(np.asarray(random_nrs(b, v, mask)))
-        sources.append(np.asarray(snap.source))
-        for name, m in _rule_metrics(snap, jax.random.key(s), cfg.keep_unlabelled).items():
+    for s in range(0, n, size):
+        k = min(size, n - s)
+        out = _evaluate_batch(params, cfg, store, goals, _padded(np.arange(s, s + k), size), jax.random.key(s))
+        real = jax.device_get(jax.tree_util.tree_map(lambda x: x[:k], out))  # one transfer a batch
+        batch_sums, metrics, batch_rand, batch_rules, source = real
+        sums += np.asarray(batch_sums, np.float64).sum(0)
+        parts.append(metrics)
+        rand.append(np.asarray(batch_rand))
+        sources.append(np.asarray(source))
+        for name, m in batch_rules.items():
             rules[name].append(m)
-    cat = lambda ms: jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *ms)
+    cat = lambda ms: jax.tree_util.tree_map(lambda *x: np.concatenate(x), *ms)
     merged = cat(parts)
     out = summarise(merged)
     out["rules"] = {name: summarise(cat(ms)) for name, ms in rules.items()}

@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ovgjax.dataset.snapshots import Snapshots, candidates, fitted
 from ovgjax.model.ovgnet import GraphBatch
@@ -63,15 +64,16 @@ def summarise(m: OVGNetMetrics) -> dict[str, float]:
     """Means over the snapshots that have candidates; ESA pooled over pairs.
     In the reference code's definitions: ``esa_ref`` the mean of each
     snapshot's own ESA over the snapshots with an edge, ``mdt_ref_m`` over
-    all scored nodes."""
+    all scored nodes. Computed on the host (numpy)."""
+    m = OVGNetMetrics(*(np.asarray(x) for x in m))
     has = m.has_candidate
-    k = jnp.maximum(has.sum(), 1)
+    k = np.maximum(has.sum(), 1)
     edged = (m.edge_pairs > 0) & has
     return {
         "nrs": float((m.nrs * has).sum() / k),
         "mdt_m": float((m.mdt_m * has).sum() / k),
-        "esa": float(m.esa_correct.sum() / jnp.maximum(m.esa_pairs.sum(), 1)),
-        "esa_ref": float((m.esa_ref * edged).sum() / jnp.maximum(edged.sum(), 1)),
+        "esa": float(m.esa_correct.sum() / np.maximum(m.esa_pairs.sum(), 1)),
+        "esa_ref": float((m.esa_ref * edged).sum() / np.maximum(edged.sum(), 1)),
         "mdt_ref_m": float((m.mdt_ref_m * has).sum() / k),
         "snapshots": int(has.sum()),
     }
