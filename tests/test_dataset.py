@@ -65,11 +65,14 @@ def _live_run(policy_name: str, max_steps: int, n: int):
     return episodes, store, counts, live
 
 
-@pytest.fixture(scope="module", params=["oracle", "random"])
-def live_run(request):
+@pytest.fixture(scope="module")
+def live_run():
     # The exploring agent (random subgoals) revisits and looks around, which
-    # rewrites placeholders: the case the history log exists for.
-    return request.param, *_live_run(request.param, 48 if request.param == "oracle" else 60, 3)
+    # rewrites placeholders: the case the history log exists for, beside the
+    # growth that every policy's graphs share. (The oracle's graphs, which
+    # never rewrite, are collected through the command below and checked
+    # snapshot by snapshot against their store's own times in test_train.)
+    return "random", *_live_run("random", 60, 3)
 
 
 def test_every_snapshot_equals_the_live_ovg_at_its_step(live_run):
@@ -94,9 +97,8 @@ def test_every_snapshot_equals_the_live_ovg_at_its_step(live_run):
         # A placeholder that shows another value now than at the end of the trajectory.
         final = np.asarray(store.table)[np.maximum(store.feat_idx[tr], 0)]
         rewritten += int(np.any(np.asarray(ovg.observed) & np.any(np.asarray(ovg.feat) != final, -1)))
-    if name == "random":
-        assert int(np.asarray(store.hist_idx >= 0).sum()) > 0, "the exploring agent rewrote no placeholder"
-        assert rewritten > 0
+    assert int(np.asarray(store.hist_idx >= 0).sum()) > 0, "the exploring agent rewrote no placeholder"
+    assert rewritten > 0
 
 
 def test_no_candidate_of_a_snapshot_is_without_a_view(live_run):

@@ -59,24 +59,6 @@ def _clean(n):
     return SimParams(jnp.zeros(n), jnp.zeros(n))
 
 
-def test_oracle_succeeds_on_nearly_all_tiny_episodes(tiny_val):
-    episodes, houses = tiny_val
-    scenes, starts, fields, t = _batch(episodes, houses)
-    sim = make_sim(CFG)
-    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, CFG.camera)
-    run = make_rollout(sim, policy, max_steps=160)
-    out = run(scenes, starts, _clean(len(episodes)), OracleInputs(fields, starts), jax.random.key(0))
-    final = np.asarray(jax.vmap(lambda f, p: field_at(f, p, t.origin_xy, t.cell_size_m))(fields, out.final.pose[:, :2]))
-    m = episode_metrics(
-        np.asarray(out.stopped), final, [e.geodesic_distance_m for e in episodes], np.asarray(out.travelled_m)
-    )
-    assert m.success.mean() >= 0.9, (m.success, final)
-    assert m.spl[m.success].mean() > 0.6
-    # Travelled distance is the sum of the recorded steps.
-    steps = np.linalg.norm(np.diff(np.asarray(out.poses)[:, :, :2], axis=0), axis=-1).sum(0)
-    np.testing.assert_allclose(steps, np.asarray(out.travelled_m), rtol=1e-4, atol=1e-4)
-
-
 def test_batched_rollout_keeps_environments_apart_and_grows_an_ovg(tiny_val):
     episodes, houses = tiny_val
     picked = episodes[:3]

@@ -129,6 +129,8 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
 
         def final(shift=0.0):
             state = jax.vmap(s.reset)(scenes, jnp.asarray(starts) + jnp.array([shift, 0.0, 0.0]), params)
+            # Placed as the step's own outputs are, so that the first step is not a second compile.
+            state = jax.device_put(state, jax.devices()[0])
             touched = 0
             for a in actions:
                 state, _ = step(state, jnp.asarray(a, jnp.int32), keys)
@@ -215,22 +217,33 @@ def test_culled_ray_casting_equals_every_box_on_tiny_houses():
     assert back[3].any() and not back[16].all()  # both paths ran
 
 
-def test_batched_equals_single(sim):
+N_BATCH = 48  # one batch size for every batched test here: one compile of each batched function
+
+
+@pytest.fixture(scope="module")
+def batched(sim):
+    s = sim[0]
+    return jax.jit(jax.vmap(s.reset)), jax.jit(jax.vmap(s.step)), jax.jit(jax.vmap(s.observe))
+
+
+def test_batched_equals_single(sim, batched):
     s, reset, step, observe = sim
+    b_reset, b_step, b_observe = batched
     extra = [
         [((1.0, 1.0, 0.4), (0.3, 0.2, 0.4), 0.3, V.class_id("table"), WALL_MAT, 9)],
         [((-1.0, 0.5, 0.4), (0.5, 0.2, 0.4), 1.0, V.class_id("sofa"), WALL_MAT, 9)],
         [],
     ]
     arrays = [_room(e) for e in extra]
-    scenes = load_scenes(arrays, CFG)
-    poses = jnp.array([[0.0, 0.0, 0.7], [0.5, 0.0, 2.0], [2.5, 2.5, 0.8]])
-    params = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 3), SimParams.noisy(1.0))
-    acts = jnp.array([1, 1, 2], jnp.int32)
-    keys = jax.random.split(jax.random.key(3), 3)
-    st = jax.jit(jax.vmap(s.reset))(scenes, poses, params)
-    st, _ = jax.jit(jax.vmap(s.step))(st, acts, keys)
-    ob = jax.jit(jax.vmap(s.observe))(st, keys)
+    tile = np.arange(N_BATCH) % 3
+    scenes = load_scenes([arrays[i] for i in tile], CFG)
+    poses = jnp.array([[0.0, 0.0, 0.7], [0.5, 0.0, 2.0], [2.5, 2.5, 0.8]])[tile]
+    params = jax.tree_util.tree_map(lambda x: jnp.stack([x] * N_BATCH), SimParams.noisy(1.0))
+    acts = jnp.array([1, 1, 2], jnp.int32)[tile]
+    keys = jax.random.split(jax.random.key(3), N_BATCH)
+    st = b_reset(scenes, poses, params)
+    st, _ = b_step(st, acts, keys)
+    ob = b_observe(st, keys)
     for i in range(3):
         one = reset(load_scene(arrays[i], CFG), poses[i], SimParams.noisy(1.0))
         one, _ = step(one, acts[i], keys[i])
@@ -284,14 +297,14 @@ def test_actuation_noise_statistics():
     assert np.all(trans == 0) and np.all(rot == 0)
 
 
-def test_noisy_forward_through_physics_matches_the_model(sim):
-    s, reset, step, _ = sim
-    n = 48
+def test_noisy_forward_through_physics_matches_the_model(batched):
+    b_reset, b_step, _ = batched
+    n = N_BATCH
     scenes = load_scenes([_room()] * n, CFG)
     params = SimParams(jnp.ones(n), jnp.zeros(n))
-    st = jax.jit(jax.vmap(s.reset))(scenes, jnp.zeros((n, 3)), params)
+    st = b_reset(scenes, jnp.zeros((n, 3)), params)
     keys = jax.random.split(jax.random.key(7), n)
-    st, _ = jax.jit(jax.vmap(s.step))(st, jnp.full(n, ACTIONS.move_forward, jnp.int32), keys)
+    st, _ = b_step(st, jnp.full(n, ACTIONS.move_forward, jnp.int32), keys)
     m, v = _truncnorm_moments(ACTUATION_NOISE.forward.trans_mean_m[0], ACTUATION_NOISE.forward.trans_var_m2[0])
     fwd = np.asarray(st.pose[:, 0])
     assert abs(fwd.mean() - (0.25 + m)) < 4 * math.sqrt(v / n)
