@@ -18,13 +18,13 @@ def test_the_readme_example_runs_and_reports_the_metrics():
     scope: dict = {}
     with contextlib.redirect_stdout(out):
         exec(compile(blocks[0], "README.md", "exec"), scope)
-    m, out = scope["m"], scope["out"]
+    m, rollout = scope["m"], scope["out"]
     assert m.success.shape == (4,) and m.spl.shape == (4,)
     # The oracle follows the geodesic field: it reaches the goal in these small houses, on short paths.
     assert float(m.success.mean()) >= 0.75 and float(m.spl.min()) >= 0.0
     success = np.asarray(m.success)
     assert float(np.asarray(m.spl)[success].mean()) > 0.6
     # Travelled distance is the sum of the recorded steps.
-    steps = np.linalg.norm(np.diff(np.asarray(out.poses)[:, :, :2], axis=0), axis=-1).sum(0)
-    np.testing.assert_allclose(steps, np.asarray(out.travelled_m), rtol=1e-4, atol=1e-4)
+    steps = np.linalg.norm(np.diff(np.asarray(rollout.poses)[:, :, :2], axis=0), axis=-1).sum(0)
+    np.testing.assert_allclose(steps, np.asarray(rollout.travelled_m), rtol=1e-4, atol=1e-4)
     assert re.fullmatch(r"SR \d\.\d\d, SPL \d\.\d\d\n", out.getvalue())
