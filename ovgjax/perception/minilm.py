@@ -128,16 +128,19 @@ def forward(w: dict, cfg: dict, ids: jax.Array, mask: jax.Array) -> jax.Array:
 def embed(phrases: list[str], batch: int = 64, path: Path | None = None) -> np.ndarray:
     """float32[len(phrases), 384] sentence embeddings of ``phrases``."""
     w, cfg, tok = load(path)
-    fwd = jax.jit(lambda ids, mask: forward(w, cfg, ids, mask))
+    # The weights are an argument, not constants of the program: it compiles in a
+    # fraction of the time and once for every call with the same shapes.
+    fwd = jax.jit(lambda w, ids, mask: forward(w, cfg, ids, mask))
     out = []
     for s in range(0, len(phrases), batch):
         enc = tok.encode_batch(phrases[s : s + batch])
         t = max(len(e.ids) for e in enc)
-        t = 1 << (t - 1).bit_length()  # pad lengths to powers of two: few compiles
-        ids = np.zeros((len(enc), t), np.int32)
-        mask = np.zeros((len(enc), t), bool)
+        t = 1 << (t - 1).bit_length()  # pad lengths and rows to powers of two: few compiles
+        rows = 1 << (len(enc) - 1).bit_length()
+        ids = np.zeros((rows, t), np.int32)
+        mask = np.zeros((rows, t), bool)
         for i, e in enumerate(enc):
             ids[i, : len(e.ids)] = e.ids
             mask[i, : len(e.ids)] = np.asarray(e.attention_mask, bool)
-        out.append(np.asarray(fwd(jnp.asarray(ids), jnp.asarray(mask))))
+        out.append(np.asarray(fwd(w, jnp.asarray(ids), jnp.asarray(mask)))[: len(enc)])
     return np.concatenate(out).astype(np.float32)
