@@ -6,7 +6,14 @@ import io
 import re
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+
+from ovgjax.eval import episode_metrics, field_at
+from ovgjax.nav import OracleInputs
+from ovgjax.rollout import batch_inputs
+from ovgjax.sim import SimParams
 
 
 def test_the_readme_example_runs_and_reports_the_metrics():
@@ -18,13 +25,29 @@ def test_the_readme_example_runs_and_reports_the_metrics():
     scope: dict = {}
     with contextlib.redirect_stdout(out):
         exec(compile(blocks[0], "README.md", "exec"), scope)
-    m, rollout = scope["m"], scope["out"]
+    m = scope["m"]
     assert m.success.shape == (4,) and m.spl.shape == (4,)
-    # The oracle follows the geodesic field: it reaches the goal in these small houses, on short paths.
     assert float(m.success.mean()) >= 0.75 and float(m.spl.min()) >= 0.0
-    success = np.asarray(m.success)
-    assert float(np.asarray(m.spl)[success].mean()) > 0.6
-    # Travelled distance is the sum of the recorded steps.
-    steps = np.linalg.norm(np.diff(np.asarray(rollout.poses)[:, :, :2], axis=0), axis=-1).sum(0)
-    np.testing.assert_allclose(steps, np.asarray(rollout.travelled_m), rtol=1e-4, atol=1e-4)
+    # The example's compiled rollout on every validation episode, four at a time (the
+    # fields padded to the example's shape, so nothing compiles again): the oracle
+    # follows the geodesic field to nearly every goal, on short paths.
+    episodes, houses, cfg, run = (scope[k] for k in ("episodes", "houses", "cfg", "run"))
+    shape = scope["fields"].shape[1:]
+    success, spl = [], []
+    for s in range(0, len(episodes), 4):
+        part = episodes[s : s + 4]
+        scenes, starts, fields, t = batch_inputs(part, houses, cfg, shape)
+        out4 = run(
+            scenes, starts, SimParams(jnp.zeros(4), jnp.zeros(4)), OracleInputs(fields, starts), jax.random.key(0)
+        )
+        final = jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m))(fields, out4.final.pose[:, :2])
+        got = episode_metrics(out4.stopped, final, jnp.array([e.geodesic_distance_m for e in part]), out4.travelled_m)
+        success.append(np.asarray(got.success))
+        spl.append(np.asarray(got.spl))
+        # Travelled distance is the sum of the recorded steps.
+        steps = np.linalg.norm(np.diff(np.asarray(out4.poses)[:, :, :2], axis=0), axis=-1).sum(0)
+        np.testing.assert_allclose(steps, np.asarray(out4.travelled_m), rtol=1e-4, atol=1e-4)
+    success, spl = np.concatenate(success), np.concatenate(spl)
+    assert success.mean() >= 0.9, success
+    assert spl[success].mean() > 0.6
     assert re.fullmatch(r"SR \d\.\d\d, SPL \d\.\d\d\n", out.getvalue())

@@ -227,7 +227,7 @@ def batched(sim):
 
 
 def test_batched_equals_single(sim, batched):
-    s, reset, step, observe = sim
+    _, reset, step, observe = sim
     b_reset, b_step, b_observe = batched
     extra = [
         [((1.0, 1.0, 0.4), (0.3, 0.2, 0.4), 0.3, V.class_id("table"), WALL_MAT, 9)],

@@ -150,7 +150,7 @@ def mean_value(
     a constant model fitted to them."""
     n = store.snapshots.shape[0]
     idx = np.unique(np.linspace(0, n - 1, min(n, max_snapshots)).astype(np.int64))
-    size = min(256, len(idx))
+    size = max(1, min(256, len(idx)))
     total = np.zeros(2)
     for s in range(0, len(idx), size):
         part = idx[s : s + size]
@@ -206,14 +206,14 @@ def evaluate(
     a constant c scores alpha * mean (c - v)^2 plus beta * the mean squared
     value difference across edges."""
     n = store.snapshots.shape[0]
-    size = min(batch, n)
+    size = max(1, min(batch, n))
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
     rand, rules, sources = [], {r: [] for r in RULES}, []
     for s in range(0, n, size):
         k = min(size, n - s)
         out = _evaluate_batch(params, cfg, store, goals, _padded(np.arange(s, s + k), size), jax.random.key(s))
-        real = jax.device_get(jax.tree_util.tree_map(lambda x: x[:k], out))  # one transfer a batch
-        batch_sums, metrics, batch_rand, batch_rules, source = real
+        got = jax.device_get(jax.tree_util.tree_map(lambda x: x[:k], out))  # one transfer a batch
+        batch_sums, metrics, batch_rand, batch_rules, source = got
         sums += np.asarray(batch_sums, np.float64).sum(0)
         parts.append(metrics)
         rand.append(np.asarray(batch_rand))
