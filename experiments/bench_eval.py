@@ -56,7 +56,7 @@ from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe  # noqa: E402
 from ovgjax.perception.features import MU_GEOMETRY, goal_tables, make_encoder  # noqa: E402
 from ovgjax.perception.text import text_table  # noqa: E402
 from ovgjax.rollout import make_rollout  # noqa: E402
-from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
+from ovgjax.sim import SimParams, load_scene, make_sim, sim_config  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -98,6 +98,11 @@ def main(argv: list[str] | None = None) -> dict:
         help="run the loop noisy with this pose estimator (none: clean, true poses) and time it as a stage",
     )
     parser.add_argument(
+        "--small-cameras",
+        action="store_true",
+        help="the CPU studies' cameras (64x48 front, 16x24 panorama views; ovgjax eval --small-cameras)",
+    )
+    parser.add_argument(
         "--renderers",
         type=renderer_list,
         default=["jax"],
@@ -106,7 +111,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
     gpu = jax.default_backend() == "gpu"
-    cfg = SimConfig()
+    cfg = sim_config(args.small_cameras)
     scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
     batches = args.batches or ([256, 1024, 4096] if gpu else [1, 64])
     steps = args.steps or (16 if gpu else 4)

@@ -193,28 +193,40 @@ def test_panorama_view_k_looks_at_heading_30k(sim, offset_deg):
 
 def test_culled_ray_casting_equals_every_box_on_tiny_houses():
     """Each column's candidate boxes give the brute-force image bit for bit:
-    depth, class, instance, material and RGB, on real houses; with too few
-    candidates the views fall back to the brute-force kernel and still agree."""
-    from ovgjax.sim.render import View, _rotation_z, camera_rays, cast_view, render_view
+    depth, class, instance, material and RGB, on real houses; with few
+    candidates a round (k at a time, nearest first) serves the pixels not yet
+    certified, and with too few for any round the pixels left over fall back
+    to the brute-force kernel: the hits agree every way."""
+    from ovgjax.sim.render import View, _rotation_z, camera_rays, cast_rays, cast_view, render_view
     from ovgjax.testing import tiny_house_poses
 
     cam = CameraSpec(width=48, height=36)
     scenes, poses = tiny_house_poses(3, 6)
     scene = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
     poses = jnp.asarray(poses, jnp.float32)
-    views = {k: jax.jit(jax.vmap(lambda sc, p, k=k: render_view(sc, p, cam, 32, k)))(scene, poses) for k in (0, 16, 3)}
-    for k in (16, 3):
+    views = {k: jax.jit(jax.vmap(lambda sc, p, k=k: render_view(sc, p, cam, 32, k)))(scene, poses) for k in (0, 16, 2)}
+    for k in (16, 2):
         for name in View._fields:
             got, want = np.asarray(getattr(views[k], name)), np.asarray(getattr(views[0], name))
             np.testing.assert_array_equal(got, want, name)
     dirs_cam, _ = camera_rays(cam)
 
-    def fell_back(sc, p, k):
+    def hits(sc, p, k, rounds):
         dirs = (jnp.asarray(dirs_cam) @ _rotation_z(p[2]).T).reshape(cam.height, cam.width, 3)
-        return cast_view(sc, jnp.array([p[0], p[1], cam.mount_height_m]), dirs, k)[2]
+        origin = jnp.array([p[0], p[1], cam.mount_height_m])
+        return cast_view(sc, origin, dirs, k, rounds=rounds), cast_rays(sc, origin, dirs.reshape(-1, 3))
 
-    back = {k: np.asarray(jax.jit(jax.vmap(lambda sc, p, k=k: fell_back(sc, p, k)))(scene, poses)) for k in (16, 3)}
-    assert back[3].any() and not back[16].all()  # both paths ran
+    for k, rounds in ((16, 4), (2, 4), (1, 1)):
+        (t, box, back), (t_ref, box_ref) = jax.jit(jax.vmap(lambda sc, p: hits(sc, p, k, rounds)))(scene, poses)
+        np.testing.assert_array_equal(np.asarray(t), np.asarray(t_ref))
+        np.testing.assert_array_equal(np.asarray(box), np.asarray(box_ref))
+        back = np.asarray(back)
+        if (k, rounds) == (1, 1):
+            assert back.all()  # every view had pixels for the fallback
+        elif k == 2:
+            assert not back.all()  # the rounds served some views whole
+        else:
+            assert not back.any()
 
 
 N_BATCH = 48  # one batch size for every batched test here: one compile of each batched function

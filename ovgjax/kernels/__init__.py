@@ -2,7 +2,8 @@
 
 - :func:`fmm_distance`: geodesic distance on an occupancy grid (first-order
   Eikonal, the solution of first-order fast marching).
-- :func:`fmm_action`: the next discrete action from a distance field.
+- :func:`fmm_action`: the next discrete action from a distance field;
+  :func:`action_cells`: the cells it reads (an FMM ``watch``).
 - :func:`dijkstra`, :func:`shortest_path`, :func:`first_hop`: shortest paths
   on a padded dense graph.
 """
@@ -14,10 +15,11 @@ from ovgjax.kernels.fmm import (
     godunov_update,
     hop_budget,
 )
-from ovgjax.kernels.planner import PlannerStep, fmm_action, wrap_angle
+from ovgjax.kernels.planner import PlannerStep, action_cells, fmm_action, wrap_angle
 
 __all__ = [
     "PlannerStep",
+    "action_cells",
     "dijkstra",
     "first_hop",
     "fmm_action",

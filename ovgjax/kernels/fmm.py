@@ -79,12 +79,20 @@ def godunov_update(u: jax.Array, cell_size: jax.Array) -> jax.Array:
     return jnp.where(use_2d, two_d, lo + cell_size)
 
 
+# A cell whose value is this many cells below the smallest value an
+# iteration changed is final (``fmm_distance``'s ``watch``): the exact
+# argument allows 0, the margin covers float rounding of the update, which
+# can undercut it by an ulp or two an iteration.
+_FINAL_MARGIN_CELLS = 0.05
+
+
 @functools.partial(jax.jit, static_argnames=("num_iters",))
 def fmm_distance(
     free: jax.Array,
     sources: jax.Array,
     cell_size: float | jax.Array,
     num_iters: int,
+    watch: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """Geodesic distance from ``sources`` through ``free`` cells.
 
@@ -96,12 +104,25 @@ def fmm_distance(
       num_iters: static Jacobi iteration budget, rounded up to a multiple of
         8 (an upper bound: the loop ends early at the fixed point); see the
         module docstring for how to choose it.
+      watch: optional bool[H, W], the cells whose distances the caller reads.
+        The loop may then stop as soon as every watched cell holds its
+        final value (below), before the rest of the grid has converged.
 
     Returns:
       dist: float32[H, W] geodesic distance in metres; +inf at blocked cells
-        and at free cells the sources cannot reach.
+        and at free cells the sources cannot reach. With ``watch``, exact at
+        the watched cells (and every cell with a smaller value); elsewhere
+        it may still be an upper bound.
       converged: bool[], True when an iteration within the budget changed no
-        cell, i.e. ``dist`` is the exact discrete (first-order FMM) solution.
+        cell, i.e. ``dist`` is the exact discrete (first-order FMM) solution
+        (with ``watch``: when the watched cells are final).
+
+    When the values below a level are final: the upwind update of a cell
+    reads only neighbours smaller than its result (the 2-D branch returns at
+    least the larger of the two, the 1-D one the smaller plus a cell), so a
+    value an iteration produces is never below the smallest value the
+    iteration before changed. Values at or below that level can then no
+    longer change: they are final.
 
     Vmap over a leading batch axis of ``free``/``sources`` (and ``cell_size``)
     to solve a batch of grids in one program.
@@ -122,20 +143,25 @@ def fmm_distance(
     num_blocks = -(-num_iters // block)
 
     def cond(carry):
-        i, _, changed = carry
-        return (i < num_blocks) & changed
+        i, _, going = carry
+        return (i < num_blocks) & going
 
     def body(carry):
         i, u, _ = carry
         u = jax.lax.fori_loop(0, block - 1, lambda _, v: relax(v), u)
         new = relax(u)
-        return i + 1, new, jnp.any(new != u)
+        changed = new != u
+        if watch is None:
+            return i + 1, new, jnp.any(changed)
+        level = jnp.min(jnp.where(changed, new, _INF)) - _FINAL_MARGIN_CELLS * h
+        final = ~(watch & free) | (new <= level)
+        return i + 1, new, jnp.any(changed) & ~jnp.all(final)
 
     # The loop stops at the first block whose last iteration changes nothing
     # (under vmap: once every member has; finished members stay at their
     # fixed point), so a generous budget costs nothing past convergence.
-    _, dist, changed = jax.lax.while_loop(cond, body, (jnp.int32(0), init, jnp.array(True)))
-    return dist, ~changed
+    _, dist, going = jax.lax.while_loop(cond, body, (jnp.int32(0), init, jnp.array(True)))
+    return dist, ~going
 
 
 def hop_budget(free: np.ndarray) -> int:

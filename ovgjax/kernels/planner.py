@@ -52,6 +52,22 @@ def wrap_angle(angle_rad: jax.Array) -> jax.Array:
     return (angle_rad + jnp.pi) % (2.0 * jnp.pi) - jnp.pi
 
 
+def _reach_cells(cell_size: float, step_m: float) -> int:
+    """Radius in cells of the disc the action rule looks at."""
+    return max(1, int(math.floor(step_m / cell_size + 1e-6)))
+
+
+def action_cells(shape: tuple[int, int], agent_cell: jax.Array, cell_size: float, step_m: float = ACTIONS.forward_m):
+    """bool[H, W]: the cells :func:`fmm_action` reads for an agent at
+    ``agent_cell`` int32[2] (clipped into the grid as it clips it): the
+    ``fmm_distance`` ``watch`` of a planner that needs nothing else."""
+    r = _reach_cells(cell_size, step_m)
+    cell = jnp.clip(jnp.asarray(agent_cell, jnp.int32), 0, jnp.array([shape[0] - 1, shape[1] - 1]))
+    rows = jnp.arange(shape[0])[:, None] - cell[0]
+    cols = jnp.arange(shape[1])[None, :] - cell[1]
+    return (rows**2 + cols**2) <= r * r
+
+
 @functools.partial(jax.jit, static_argnames=("cell_size", "step_m", "tolerance_rad"))
 def fmm_action(
     dist: jax.Array,
@@ -78,7 +94,7 @@ def fmm_action(
     """
     dist = jnp.asarray(dist, jnp.float32)
     h, w = dist.shape
-    r = max(1, int(math.floor(step_m / cell_size + 1e-6)))
+    r = _reach_cells(cell_size, step_m)
     offs = jnp.arange(-r, r + 1)
     d_row, d_col = jnp.meshgrid(offs, offs, indexing="ij")
     in_disc = (d_row**2 + d_col**2) <= r * r

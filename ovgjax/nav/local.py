@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from ovgjax.config import ACTIONS, AGENT
 from ovgjax.geometry import rotate
-from ovgjax.kernels import fmm_action, fmm_distance
+from ovgjax.kernels import action_cells, fmm_action, fmm_distance
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, inflate
 
 
@@ -89,8 +89,10 @@ def plan_to(
     near_agent = jnp.linalg.norm(xy - pose[:2], axis=-1) <= 1.5 * cs
     passable = ~blocked | near_agent
     src = passable & goal_cells
-    dist, _ = fmm_distance(passable, src, cs, fmm_iters)
     cell = jnp.floor(pose[:2][::-1] / cs + 0.5).astype(jnp.int32) + map_spec.centre
+    # The action reads the field only around the agent: FMM stops once those
+    # cells are final (the same field there, in a fraction of the sweeps).
+    dist, _ = fmm_distance(passable, src, cs, fmm_iters, watch=action_cells(passable.shape, cell, cs))
     step = fmm_action(dist, cell, pose[2], 0.0, cs)
     inside = jnp.all((cell >= 0) & (cell < map_spec.map_cells))
     here = dist[jnp.clip(cell[0], 0, map_spec.map_cells - 1), jnp.clip(cell[1], 0, map_spec.map_cells - 1)]

@@ -131,42 +131,49 @@ def init(spec: OVGSpec, start_xy: jax.Array | None = None) -> OVG:
     )
 
 
-def write_placeholders(ovg: OVG, upd: jax.Array, feat: jax.Array, t: jax.Array) -> OVG:
-    """Write ``feat`` float32[N, P, D] into the placeholders ``upd`` bool[N, P] at step t.
+def write_placeholders(ovg: OVG, node: jax.Array, upd: jax.Array, feat: jax.Array, t: jax.Array) -> OVG:
+    """Write ``feat`` float32[P, D] into node ``node``'s placeholders ``upd``
+    bool[P] at step t (nothing where ``node`` is not a node index).
 
     A write that leaves a value as it was changes nothing (not even its
     time). A value replaced that was written before step t goes to the
     history log when the OVG keeps one; a value written and replaced within
-    step t was never seen at a decision and is not kept.
+    step t was never seen at a decision and is not kept. Every write touches
+    one node, so only that node's row is read and written (a whole-graph
+    [N, P, D] select per write was most of an OVG update's time).
     """
-    same = ovg.observed & jnp.all(feat == ovg.feat, axis=-1)
+    n = ovg.observed.shape[0]
+    i = jnp.clip(node, 0, n - 1)
+    upd = upd & (node >= 0) & (node < n)
+    observed, old_feat, obs_time = ovg.observed[i], ovg.feat[i], ovg.obs_time[i]
+    same = observed & jnp.all(feat == old_feat, axis=-1)
     changed = upd & ~same
-    ovg = _keep_superseded(ovg, changed & ovg.observed & (ovg.obs_time < t), t)
+    ovg = _keep_superseded(ovg, i, changed & observed & (obs_time < t), t)
     return ovg._replace(
-        feat=jnp.where(changed[..., None], feat, ovg.feat),
-        observed=ovg.observed | upd,
-        obs_time=jnp.where(changed, t, ovg.obs_time),
+        feat=ovg.feat.at[i].set(jnp.where(changed[:, None], feat, old_feat)),
+        observed=ovg.observed.at[i].set(observed | upd),
+        obs_time=ovg.obs_time.at[i].set(jnp.where(changed, t, obs_time)),
     )
 
 
-def _keep_superseded(ovg: OVG, old: jax.Array, t: jax.Array) -> OVG:
-    """Append the placeholders ``old`` bool[N, P] (their current values) to the log."""
+def _keep_superseded(ovg: OVG, node: jax.Array, old: jax.Array, t: jax.Array) -> OVG:
+    """Append node ``node``'s placeholders ``old`` bool[P] (their current
+    values) to the log, in slot order."""
     cap = ovg.hist_slot.shape[0]
     if cap == 0:  # static: no log
         return ovg
-    n, p = old.shape
-    flat = old.reshape(-1)
-    pos = ovg.hist_count + jnp.cumsum(flat) - 1
-    dest = jnp.where(flat & (pos < cap), pos, cap)  # cap is out of range: dropped
+    p = old.shape[0]
+    pos = ovg.hist_count + jnp.cumsum(old) - 1
+    dest = jnp.where(old & (pos < cap), pos, cap)  # cap is out of range: dropped
     put = lambda buf, x: buf.at[dest].set(x, mode="drop")
-    pushed = flat.sum().astype(jnp.int32)
+    pushed = old.sum().astype(jnp.int32)
     kept = jnp.minimum(pushed, jnp.maximum(cap - ovg.hist_count, 0))
     lost = pushed - kept
     return ovg._replace(
-        hist_feat=put(ovg.hist_feat, ovg.feat.reshape(n * p, -1)),
-        hist_slot=put(ovg.hist_slot, jnp.arange(n * p, dtype=jnp.int32)),
-        hist_from=put(ovg.hist_from, ovg.obs_time.reshape(-1)),
-        hist_until=put(ovg.hist_until, jnp.full(n * p, t, jnp.int32)),
+        hist_feat=put(ovg.hist_feat, ovg.feat[node]),
+        hist_slot=put(ovg.hist_slot, node * p + jnp.arange(p, dtype=jnp.int32)),
+        hist_from=put(ovg.hist_from, ovg.obs_time[node]),
+        hist_until=put(ovg.hist_until, jnp.full(p, t, jnp.int32)),
         hist_count=ovg.hist_count + kept,
         hist_lost=ovg.hist_lost + lost,
         hist_lost_at=jnp.where((lost > 0) & (ovg.hist_lost_at < 0), t, ovg.hist_lost_at).astype(jnp.int32),
@@ -278,10 +285,7 @@ def observe_visited(ovg: OVG, node: jax.Array, view_feats: jax.Array, view_headi
     hit = jax.nn.one_hot(k, p, dtype=jnp.float32)  # [V, P]
     counts = hit.sum(0)
     pooled = (hit.T @ view_feats) / jnp.maximum(counts, 1.0)[:, None]  # views sharing a slot average
-    seen = counts > 0
-    row = jnp.arange(ovg.pos.shape[0]) == node
-    upd = row[:, None] & seen[None, :]
-    return write_placeholders(ovg, upd, jnp.broadcast_to(pooled[None], ovg.feat.shape), t)
+    return write_placeholders(ovg, node, counts > 0, pooled, t)
 
 
 def observe_candidates(
@@ -296,7 +300,6 @@ def observe_candidates(
     """
     here = ovg.pos[ovg.current]
     p = ovg.observed.shape[1]
-    n = ovg.pos.shape[0]
 
     # One loop body in the program (not K unrolled copies): the writes stay
     # in order, so a node listed twice gets its later view.
@@ -309,8 +312,8 @@ def observe_candidates(
         v = jnp.argmin(gap)
         slot = placeholder_index(view_headings[v], p)
         ok = (i >= 0) & (i != ovg.current) & ~ovg.visited[ii]
-        upd = ((jnp.arange(n) == ii)[:, None] & (jnp.arange(p) == slot)[None, :]) & ok
-        return write_placeholders(ovg, upd, jnp.broadcast_to(view_feats[v], ovg.feat.shape), t)
+        upd = (jnp.arange(p) == slot) & ok
+        return write_placeholders(ovg, ii, upd, jnp.broadcast_to(view_feats[v], (p, view_feats.shape[1])), t)
 
     ovg = jax.lax.fori_loop(0, nodes.shape[0], one, ovg)
     return ovg

@@ -25,7 +25,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.config import AGENT, CAMERA, PANORAMA
-from ovgjax.geometry import rotate
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.scene.vocab import vocab
 
@@ -72,7 +71,10 @@ class RenderScene(NamedTuple):
     """Device arrays of one house for rendering (see ``SceneArrays``).
 
     Attributes:
-      centre, half: float32[B, 3]; yaw: float32[B]; class_id, instance_id,
+      centre, half: float32[B, 3]; yaw: float32[B]; cos_yaw, sin_yaw:
+      float32[B] its cosine and sine, computed once per house (inside the
+      kernels XLA:CPU would call the scalar libm ``sincosf`` for every ray,
+      column or pixel that reads a box's rotation); class_id, instance_id,
       material_id, room_type: int32[B]; valid: bool[B]; rgb: float32[B, 3] material colour in
       [0, 1]; pattern: int32[B] texture pattern id; scale: float32[B] texture period (m).
     """
@@ -80,6 +82,8 @@ class RenderScene(NamedTuple):
     centre: jax.Array
     half: jax.Array
     yaw: jax.Array
+    cos_yaw: jax.Array
+    sin_yaw: jax.Array
     class_id: jax.Array
     instance_id: jax.Array
     material_id: jax.Array
@@ -95,10 +99,14 @@ def render_scene(scene: SceneArrays) -> RenderScene:
     v = vocab()
     mat = np.maximum(scene.material_id, 0)
     pattern_ids = np.array([_PATTERNS.index(p) for p in v.material_pattern], np.int32)
+    yaw = jnp.asarray(scene.yaw)
     return RenderScene(
         centre=jnp.asarray(scene.centre),
         half=jnp.asarray(scene.half),
-        yaw=jnp.asarray(scene.yaw),
+        yaw=yaw,
+        # XLA's own cos and sin, as the kernels computed them before they were hoisted here.
+        cos_yaw=jnp.cos(yaw),
+        sin_yaw=jnp.sin(yaw),
         class_id=jnp.asarray(scene.class_id),
         instance_id=jnp.asarray(scene.instance_id),
         material_id=jnp.asarray(scene.material_id),
@@ -153,22 +161,33 @@ def _away_from_zero(d):
 
 
 def _slab(o, d, centre, half, cos_yaw, sin_yaw):
-    """Entry/exit distances of rays in boxes (broadcasting), and entry axis."""
-    rel = o - centre
-    ox = cos_yaw * rel[..., 0] + sin_yaw * rel[..., 1]
-    oy = -sin_yaw * rel[..., 0] + cos_yaw * rel[..., 1]
-    dx = cos_yaw * d[..., 0] + sin_yaw * d[..., 1]
-    dy = -sin_yaw * d[..., 0] + cos_yaw * d[..., 1]
-    lo_o = jnp.stack([ox, oy, rel[..., 2]], -1)
-    lo_d = jnp.stack([dx, dy, jnp.broadcast_to(d[..., 2], dx.shape)], -1)
-    inv = 1.0 / _away_from_zero(lo_d)
-    t1 = (-half - lo_o) * inv
-    t2 = (half - lo_o) * inv
-    near = jnp.minimum(t1, t2)
-    far = jnp.maximum(t1, t2)
-    t_near = jnp.max(near, -1)
-    t_far = jnp.min(far, -1)
-    return t_near, t_far, jnp.argmax(near, -1), lo_d
+    """Entry/exit distances of rays in boxes (broadcasting over the leading
+    axes; ``o``, ``d``, ``centre``, ``half`` end in an axis of 3), the entry
+    axis (0, 1, 2: the box's local x, y or z slab) and the ray's local
+    direction along it.
+
+    Written one axis at a time: as [..., 3] stacks with reductions over the
+    last axis it ran several times slower on XLA:CPU; the arithmetic is the
+    same, so are the results, bit for bit.
+    """
+    rel = [o[..., i] - centre[..., i] for i in range(3)]
+    lo_o = (cos_yaw * rel[0] + sin_yaw * rel[1], -sin_yaw * rel[0] + cos_yaw * rel[1], rel[2])
+    lo_d = (cos_yaw * d[..., 0] + sin_yaw * d[..., 1], -sin_yaw * d[..., 0] + cos_yaw * d[..., 1], d[..., 2])
+    near, far = [], []
+    for i in range(3):
+        inv = 1.0 / _away_from_zero(lo_d[i])
+        t1 = (-half[..., i] - lo_o[i]) * inv
+        t2 = (half[..., i] - lo_o[i]) * inv
+        near.append(jnp.minimum(t1, t2))
+        far.append(jnp.maximum(t1, t2))
+    t_near = jnp.maximum(jnp.maximum(near[0], near[1]), near[2])
+    t_far = jnp.minimum(jnp.minimum(far[0], far[1]), far[2])
+    # The first axis of the largest entry, as argmax picks it.
+    first = (near[0] >= near[1]) & (near[0] >= near[2])
+    second = ~first & (near[1] >= near[2])
+    axis = jnp.where(first, 0, jnp.where(second, 1, 2))
+    d_axis = jnp.where(first, lo_d[0], jnp.where(second, lo_d[1], lo_d[2]))
+    return t_near, t_far, axis, d_axis
 
 
 def _box_chunks(scene: RenderScene, chunk: int):
@@ -176,8 +195,7 @@ def _box_chunks(scene: RenderScene, chunk: int):
     chunks: (centre, half, cos yaw, sin yaw, valid, index), each [n/chunk, chunk, ...]."""
     n = scene.centre.shape[0]
     pad = (-n) % chunk
-    cy, sy = jnp.cos(scene.yaw), jnp.sin(scene.yaw)
-    fields = [scene.centre, scene.half, cy, sy, scene.valid]
+    fields = [scene.centre, scene.half, scene.cos_yaw, scene.sin_yaw, scene.valid]
     if pad:
         fields = [jnp.concatenate([f, jnp.zeros((pad, *f.shape[1:]), f.dtype)]) for f in fields]
     ids = jnp.arange(n + pad, dtype=jnp.int32)
@@ -248,7 +266,16 @@ def column_candidates(scene: RenderScene, origin_xy: jax.Array, col_dirs: jax.Ar
       crossed, beyond float32[W] the horizontal entry distance of the nearest
       box left out, +inf when none is).
     """
-    cy, sy = jnp.cos(scene.yaw), jnp.sin(scene.yaw)
+    box, entry = _ranked_candidates(scene, origin_xy, col_dirs, k)
+    return box, jnp.isfinite(entry[:, :k]), entry[:, k]
+
+
+def _ranked_candidates(scene: RenderScene, origin_xy: jax.Array, col_dirs: jax.Array, n: int):
+    """(box int32[W, n], entry float32[W, n + 1]): the ``n`` boxes each
+    column's plane crosses first, by horizontal entry distance (footprints
+    widened by ``_COLUMN_MARGIN_M``), and the entry of each, then of the next
+    box left out; +inf where fewer boxes are crossed."""
+    cy, sy = scene.cos_yaw, scene.sin_yaw
     rel = origin_xy[None] - scene.centre[:, :2]
     ox = cy * rel[:, 0] + sy * rel[:, 1]
     oy = -sy * rel[:, 0] + cy * rel[:, 1]
@@ -257,79 +284,123 @@ def column_candidates(scene: RenderScene, origin_xy: jax.Array, col_dirs: jax.Ar
     h = scene.half[:, :2] + _COLUMN_MARGIN_M
 
     def slab(o, d, half):
+        # The near and the far face by the direction's sign, one division
+        # each: a division read twice (as min and max of the two faces) is
+        # not duplicated into both readers, and XLA:CPU then writes every
+        # [columns, boxes] intermediate to memory, 2-3x slower.
         safe = _away_from_zero(d)
-        t1, t2 = (-half - o) / safe, (half - o) / safe
-        return jnp.minimum(t1, t2), jnp.maximum(t1, t2)
+        face = jnp.where(safe > 0, half, -half)
+        return (-face - o) / safe, (face - o) / safe
 
     nx, fx = slab(ox[None], dx, h[None, :, 0])
     ny, fy = slab(oy[None], dy, h[None, :, 1])
-    s_in, s_out = jnp.maximum(nx, ny), jnp.minimum(fx, fy)
-    crossed = scene.valid[None] & (s_out >= s_in) & (s_out > 0)
-    entry = jnp.where(crossed, jnp.maximum(s_in, 0.0), jnp.inf)
-    k1 = min(k + 1, entry.shape[1])
-    neg, box = jax.lax.top_k(-entry, k1)
-    beyond = -neg[:, k] if k1 > k else jnp.full(entry.shape[0], jnp.inf)
-    return box[:, :k], jnp.isfinite(neg[:, :k]), beyond
+    s_in = jnp.maximum(jnp.maximum(nx, ny), 0.0)
+    s_out = jnp.minimum(fx, fy)
+    # Crossed ahead of the origin (leaving through the origin's own point
+    # counts too: a superset, which certification allows).
+    entry = jnp.where(scene.valid[None] & (s_out >= s_in), s_in, jnp.inf)
+    n1 = min(n + 1, entry.shape[1])
+    # The barrier keeps every use of the selection a slice from its start, so
+    # XLA:CPU runs it as its TopK routine; reading the (n+1)-th alone made it a
+    # full stable sort of every column's boxes, 10x slower.
+    neg, box = jax.lax.optimization_barrier(jax.lax.top_k(-entry, n1))
+    if n1 <= n:  # fewer boxes than ranks: pad (never crossed)
+        pad = n + 1 - n1
+        neg = jnp.concatenate([neg, jnp.full((neg.shape[0], pad), -jnp.inf)], 1)
+        box = jnp.concatenate([box, jnp.zeros((box.shape[0], pad), box.dtype)], 1)
+    return box[:, :n], -neg
+
+
+# Pixels of one view that the fallback casts against every box at a time.
+_FALLBACK_PIXELS = 64
 
 
 def cast_view(
-    scene: RenderScene, origin: jax.Array, dirs: jax.Array, k: int, chunk: int = 64
+    scene: RenderScene, origin: jax.Array, dirs: jax.Array, k: int, chunk: int = 64, rounds: int = 4
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Nearest box hit of each pixel of one pinhole view, testing only each
-    column's ``k`` candidate boxes (``column_candidates``); equal to
+    """Nearest box hit of each pixel of one pinhole view, testing only the
+    boxes each column's plane crosses first (``column_candidates``); equal to
     ``cast_rays``.
 
     A pixel's hit is certified when it lies nearer than the column's nearest
-    box left out. Where a view has a pixel that is not, the whole view falls
-    back to ``cast_rays`` (a loop that runs no iteration when every view of a
-    batch is certified), so the result is always the brute-force one.
+    box not yet tested. Each column's candidates are tested in rounds of
+    ``k``, nearest first, while some pixel of the view is not certified (at
+    most ``rounds``, so ``k * rounds`` boxes a column); a pixel still not
+    certified then (its column crosses more boxes before its hit) is cast
+    against every box, ``_FALLBACK_PIXELS`` at a time. Candidates are
+    tested one at a time over the whole view, so no [pixels, candidates]
+    array is formed, and of boxes at equal distance the lowest index wins,
+    so the result is the brute-force one bit for bit.
 
     Args:
       scene: one house; origin: float32[3]; dirs: float32[H, W, 3] world unit
         directions with a positive horizontal part; k: static candidates per
-        column; chunk: static boxes per step of the fallback.
+        column and round; chunk: static boxes per step of the fallback;
+        rounds: static most rounds of ``k`` candidates.
 
     Returns:
-      (t float32[H*W], box int32[H*W], fell_back bool[] the view needed the fallback).
+      (t float32[H*W], box int32[H*W], fell_back bool[] some pixel needed
+      the fallback).
     """
     hw = dirs.shape[0] * dirs.shape[1]
     horiz = jnp.linalg.norm(dirs[..., :2], axis=-1)
     col = dirs[0, :, :2] / horiz[0, :, None]
-    box, used, beyond = column_candidates(scene, origin[:2], col, k)
-    # Candidates in box order, so the first of equal distances is the lowest
-    # index, as the reference's scan keeps (unused slots sort last).
-    box = jnp.sort(jnp.where(used, box, jnp.iinfo(jnp.int32).max), axis=-1)
-    used = box < jnp.iinfo(jnp.int32).max
-    box = jnp.where(used, box, 0)
-    cy, sy = jnp.cos(scene.yaw[box]), jnp.sin(scene.yaw[box])
-    t_near, t_far, _, _ = _slab(
-        origin[None, None, None], dirs[:, :, None], scene.centre[box][None], scene.half[box][None], cy[None], sy[None]
-    )
-    t = _hit_distance(t_near, t_far, used[None])
-    t_min = jnp.min(t, axis=-1)
-    first = jnp.take_along_axis(jnp.broadcast_to(box[None], t.shape), jnp.argmin(t, axis=-1)[..., None], -1)[..., 0]
-    box_min = jnp.where(jnp.isfinite(t_min), first, -1)
-    certified = t_min * horiz <= beyond[None]
-    t_min, box_min, certified = t_min.reshape(hw), box_min.reshape(hw), certified.reshape(hw)
-    fell_back = ~jnp.all(certified)
-    flat = dirs.reshape(hw, 3)
-    chunks = _box_chunks(scene, chunk)
+    box, entry = _ranked_candidates(scene, origin[:2], col, k * rounds)
+    used = jnp.isfinite(entry[:, :-1])
+    centre, half = scene.centre[box], scene.half[box]
+    cy, sy = scene.cos_yaw[box], scene.sin_yaw[box]
+
+    def test(r, best):
+        """Fold the rank-``r`` candidate of every column into each pixel's nearest hit."""
+        best_t, best_i = best
+        b = box[:, r]
+        t_near, t_far, _, _ = _slab(
+            origin[None, None], dirs, centre[None, :, r], half[None, :, r], cy[None, :, r], sy[None, :, r]
+        )
+        t = _hit_distance(t_near, t_far, used[None, :, r])
+        better = (t < best_t) | ((t == best_t) & (b[None] < best_i))
+        return jnp.where(better, t, best_t), jnp.where(better, b[None], best_i)
 
     def more(c):
-        return fell_back & (c[0] < chunks[0].shape[0])
+        j, _, certified = c
+        return (j < rounds) & ~jnp.all(certified)
 
-    def step(c):
-        i, best = c
-        return i + 1, _nearest_in_chunk(origin, flat, best, tuple(x[i] for x in chunks))
+    def round_(c):
+        j, best, _ = c
+        best = jax.lax.fori_loop(j * k, (j + 1) * k, test, best)
+        nxt = jax.lax.dynamic_index_in_dim(entry, (j + 1) * k, axis=1, keepdims=False)
+        return j + 1, best, best[0] * horiz <= nxt[None]
 
-    _, (t_ref, box_ref) = jax.lax.while_loop(more, step, (jnp.int32(0), _no_hits(hw)))
-    return jnp.where(certified, t_min, t_ref), jnp.where(certified, box_min, box_ref), fell_back
+    shape = dirs.shape[:2]
+    start = (jnp.full(shape, jnp.inf, jnp.float32), jnp.full(shape, -1, jnp.int32))
+    _, (t, hit), certified = jax.lax.while_loop(more, round_, (jnp.int32(0), start, jnp.zeros(shape, bool)))
+    t, hit, need = t.reshape(hw), hit.reshape(hw), ~certified.reshape(hw)
+    fell_back = jnp.any(need)
+    flat = dirs.reshape(hw, 3)
+
+    def fallback(c):
+        t, hit, need = c
+        idx = jnp.nonzero(need, size=_FALLBACK_PIXELS, fill_value=hw)[0]
+        ft, fh = cast_rays(scene, origin, flat[jnp.minimum(idx, hw - 1)], chunk)
+        return t.at[idx].set(ft, mode="drop"), hit.at[idx].set(fh, mode="drop"), need.at[idx].set(False, mode="drop")
+
+    t, hit, _ = jax.lax.while_loop(lambda c: jnp.any(c[2]), fallback, (t, hit, need))
+    return t, hit, fell_back
 
 
 def _hash2(i, j):
-    """Deterministic pseudo-random value in [0, 1) per integer lattice point."""
-    h = jnp.sin(i * 12.9898 + j * 78.233) * 43758.5453
-    return h - jnp.floor(h)
+    """Deterministic pseudo-random value in [0, 1) per integer lattice point
+    (float32 arrays of whole numbers): an integer mix of the two, the same on
+    every backend and in every program. (The sine hash it replaces took the
+    sine of arguments up to ~1e5 rad, which XLA evaluates with libm in one
+    program and with its own vectorised approximation in another, so the
+    same pixel could get another colour.)"""
+    h = i.astype(jnp.int32).astype(jnp.uint32) * jnp.uint32(0x9E3779B1)
+    h = h ^ (j.astype(jnp.int32).astype(jnp.uint32) * jnp.uint32(0x85EBCA77))
+    h = (h ^ (h >> 15)) * jnp.uint32(0x2C1B3C6D)
+    h = (h ^ (h >> 12)) * jnp.uint32(0x297A2D39)
+    h = h ^ (h >> 15)
+    return (h >> 8).astype(jnp.float32) * jnp.float32(1.0 / (1 << 24))
 
 
 def _texture(pattern, u, v, scale):
@@ -357,11 +428,14 @@ _LIGHT = np.array([0.3, 0.5, 0.81], np.float32) / np.linalg.norm([0.3, 0.5, 0.81
 def shade(scene: RenderScene, origin, dirs, t, box) -> tuple[jax.Array, jax.Array]:
     """RGB (float32[R, 3] in [0, 1]) and world normals (float32[R, 3]) of hits."""
     b = jnp.maximum(box, 0)
-    c, s = jnp.cos(scene.yaw[b]), jnp.sin(scene.yaw[b])
-    _, _, axis, lo_d = _slab(origin[None], dirs, scene.centre[b], scene.half[b], c, s)
-    sign = -jnp.sign(jnp.take_along_axis(lo_d, axis[:, None], 1)[:, 0])
+    c, s = scene.cos_yaw[b], scene.sin_yaw[b]
+    _, _, axis, d_axis = _slab(origin[None], dirs, scene.centre[b], scene.half[b], c, s)
+    sign = -jnp.sign(d_axis)
     n_local = jax.nn.one_hot(axis, 3) * sign[:, None]
-    normal = jnp.concatenate([rotate(n_local[:, :2], scene.yaw[b]), n_local[:, 2:]], -1)
+    # ``rotate`` by the box's yaw, with its cosine and sine looked up.
+    nx = c * n_local[:, 0] - s * n_local[:, 1]
+    ny = s * n_local[:, 0] + c * n_local[:, 1]
+    normal = jnp.concatenate([jnp.stack([nx, ny], -1), n_local[:, 2:]], -1)
     t_safe = jnp.where(jnp.isfinite(t), t, 0.0)
     p = origin[None] + dirs * t_safe[:, None]
     vertical = jnp.abs(normal[:, 2]) > 0.5
@@ -472,9 +546,23 @@ def render_panorama(
 ) -> View:
     """The 12-view panorama from ``xy``: view k looks at ``offset + 30 deg * k``.
 
+    With ``candidates``, the 12 views are cast as one view of 12 x w columns
+    (each pinhole column has one horizontal direction, which is all
+    ``cast_view`` asks), so their candidate rounds and any fallback are
+    shared; the hits are the same as view by view.
+
     Returns:
       View with a leading view axis: rgb uint8[12, h, w, 3], depth, semantic,
       instance [12, h, w].
     """
-    poses = jnp.concatenate([jnp.broadcast_to(xy, (PANORAMA.num_views, 2)), panorama_headings(offset_rad)[:, None]], -1)
-    return jax.vmap(lambda p: render_view(scene, p, spec, chunk, candidates))(poses)
+    n, h, w = PANORAMA.num_views, spec.height, spec.width
+    poses = jnp.concatenate([jnp.broadcast_to(xy, (n, 2)), panorama_headings(offset_rad)[:, None]], -1)
+    origin, dirs = jax.vmap(lambda p: camera_frame(p, spec))(poses)  # [12, 3], [12, h*w, 3]
+    origin = origin[0]
+    if candidates:
+        wide = dirs.reshape(n, h, w, 3).transpose(1, 0, 2, 3).reshape(h, n * w, 3)
+        t, box, _ = cast_view(scene, origin, wide, candidates, chunk)
+        t, box = (x.reshape(h, n, w).transpose(1, 0, 2).reshape(n, h * w) for x in (t, box))
+    else:
+        t, box = jax.vmap(lambda d: cast_rays(scene, origin, d, chunk))(dirs)
+    return jax.vmap(lambda d, t, b: view_from_hits(scene, origin, d, t, b, spec))(dirs, t, box)
