@@ -51,6 +51,7 @@ from ovgjax.sim import (
     cast_view,
     load_scene,
     make_sim,
+    sim_config,
 )
 
 # FP32 (non-tensor) peak of the cards this project is measured on, FLOP/s.
@@ -297,6 +298,11 @@ def main(argv: list[str] | None = None) -> dict:
         default="off",
         help="also time the sensor workloads with MJX-Warp's ray caster (SimConfig.renderer='warp'; the warp extra)",
     )
+    parser.add_argument(
+        "--small-cameras",
+        action="store_true",
+        help="the CPU studies' cameras (64x48 front, 16x24 panorama views; ovgjax eval --small-cameras)",
+    )
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
     if args.warp == "on":
@@ -305,7 +311,7 @@ def main(argv: list[str] | None = None) -> dict:
         if not available():
             parser.exit(2, f"ovgjax bench sim: --warp on: {MISSING}\n")
     gpu = jax.default_backend() == "gpu"
-    cfg = SimConfig()
+    cfg = sim_config(args.small_cameras)
     if args.save_scenes:
         save_scenes(args.save_scenes, generate_scenes(args.houses, cfg))
         print(f"wrote {args.save_scenes}")

@@ -23,6 +23,7 @@ COMMANDS = [
     (["bench", "kernels"], "--"),
     (["bench", "sim"], "--batches"),
     (["bench", "eval"], "--batches"),
+    (["bench", "loop"], "--against"),
     (["bench", "train"], "--batches"),
     (["bench", "odometry"], "--driver"),
     (["bench", "warp"], "--batches"),
@@ -120,6 +121,9 @@ BAD_NUMBERS = [
     (["eval", "--renderer", "optix"], "--renderer: must be one of jax, warp, got 'optix'"),
     (["generate", "ovgs", "--renderer", "optix"], "--renderer: must be one of jax, warp, got 'optix'"),
     (["bench", "eval", "--renderers", "jax,optix"], "--renderers: must be one of jax, warp, got 'optix'"),
+    (["bench", "loop", "--against", "no-such-revision"], "--against 'no-such-revision': not a commit of"),
+    (["bench", "loop", "--preset", "mp3d"], "--preset 'mp3d': not one of"),
+    (["bench", "loop", "--decide-share", "0"], "--decide-share: must be in (0, 1], got 0"),
 ]
 
 

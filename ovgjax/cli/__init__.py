@@ -2,6 +2,7 @@
 
 ovgjax bench kernels [...]           FMM and Dijkstra throughput against references
 ovgjax bench sim [...]               simulator env-steps/s, memory, ray-box rate
+ovgjax bench loop [--against REV]    the OVG-Nav loop on real episodes beside another commit's, results compared
 ovgjax bench odometry [...]          visual odometry's frame pairs/s, drift and fallbacks
 ovgjax bench warp [...]              the front camera through MJX-Warp against the JAX kernel (warp extra)
 ovgjax generate episodes --preset P  houses and ObjectNav episodes of a preset
@@ -29,6 +30,7 @@ _BENCHES = {
     "kernels": "bench_kernels.py",
     "sim": "bench_sim.py",
     "eval": "bench_eval.py",
+    "loop": "bench_loop.py",
     "train": "bench_train.py",
     "odometry": "bench_odometry.py",
     "warp": "bench_warp.py",

@@ -18,8 +18,9 @@ from ovgjax.sim.render import CameraSpec, panorama_headings
 
 
 def select(flag: jax.Array, new, old):
-    """``new`` where the scalar ``flag`` holds, else ``old`` (any pytree)."""
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), new, old)
+    """``new`` where the scalar ``flag`` holds, else ``old`` (any pytree); a
+    leaf that is the same array in both is passed on as it is."""
+    return jax.tree_util.tree_map(lambda a, b: a if a is b else jnp.where(flag, a, b), new, old)
 
 
 def arrive(

@@ -315,10 +315,10 @@ def make_ovgnav_policy(
         # After a full turn, decide() has already aimed at another visited node;
         # with none to go back to, the agent is boxed in.
         boxed_in = exhausted & ~look & ~any_back
+        # The grown OVG where due, the current one elsewhere (``keep``, ``act``).
         s = select(
             due,
             s._replace(
-                ovg=ovg,
                 values=values,
                 target=target,
                 subgoal=hop,
@@ -333,7 +333,7 @@ def make_ovgnav_policy(
                 changes=s.changes + changed.astype(jnp.int32),
             ),
             s,
-        )
+        )._replace(ovg=ovg)
         s = s._replace(spins=jnp.where(look, spins + 1, jnp.where(due & any_cand, 0, spins)))
         return s, look, boxed_in
 
@@ -421,9 +421,17 @@ def make_ovgnav_policy(
         s = goal_detection(s, obs, xy, heading, due.due, d.pano, k_front)
         return local_step(s, obs, xy, heading, look, boxed_in)
 
+    def keep(s: NavState) -> Decision:
+        """The decision of a step without one: the OVG as it is, zeros elsewhere
+        (``finish`` takes the decision's OVG as the state's, due or not)."""
+        i0, no = jnp.int32(0), jnp.bool_(False)
+        none = Detection(no, jnp.zeros(2, jnp.float32), i0, no)
+        return Decision(s.ovg, jnp.zeros_like(s.values), i0, i0, no, no, jnp.zeros_like(s.online), none)
+
     def act(s: NavState, obs, key: jax.Array) -> tuple[NavState, jax.Array]:
         """One step, in the four stages above."""
         s, due = prepare(s, obs)
-        return finish(s, obs, key, due, decide_step(s, obs, key))
+        d = decide_step(s, obs, key)
+        return finish(s, obs, key, due, d._replace(ovg=select(due.due, d.ovg, s.ovg)))
 
-    return Policy(init, act, prepare, decide_step, finish)
+    return Policy(init, act, prepare, decide_step, finish, keep)

@@ -31,6 +31,15 @@ class Policy(NamedTuple):
     ``obs.panorama``; ``finish(pstate, obs, key, info, decision) -> (pstate,
     action)``, which reads ``decision`` only where ``info.due``. ``act`` must
     equal ``finish`` after ``decide`` after ``prepare`` with the same key.
+
+    ``keep(pstate) -> decision`` (optional, with the three) is the decision of
+    an environment that has none this step; the rollout writes the computed
+    decisions into it, row by row, in place of zeros. A decision leaf that
+    ``keep`` takes from ``pstate`` (OVG-Nav's graph, the largest array of its
+    state) may go into ``finish``'s state as it is, whether or not a decision
+    was due: where none was computed it is ``pstate``'s own, so the rollout
+    neither zero-fills nor selects it and the graph is only ever written in
+    the rows that decided.
     """
 
     init: Callable[[Any, Any], Any]
@@ -38,6 +47,7 @@ class Policy(NamedTuple):
     prepare: Callable[[Any, Any], tuple[Any, Any]] | None = None
     decide: Callable[[Any, Any, Any], Any] | None = None
     finish: Callable[[Any, Any, Any, Any, Any], tuple[Any, Any]] | None = None
+    keep: Callable[[Any], Any] | None = None
 
 
 class PoseEstimator(NamedTuple):

@@ -70,10 +70,16 @@ class RolloutOutput(NamedTuple):
     odometry: Any = None
 
 
-def _select(flag, new, old):
-    return jax.tree_util.tree_map(
-        lambda a, b: jnp.where(flag.reshape(flag.shape + (1,) * (a.ndim - flag.ndim)), a, b), new, old
-    )
+def _select(flag, a, b, passed=frozenset()):
+    """``a`` where ``flag`` (per environment), else ``b``; leaves of ``b`` whose
+    id is in ``passed`` are taken whole (they equal ``a``'s where flagged)."""
+
+    def pick(x, y):
+        if id(y) in passed:
+            return y
+        return jnp.where(flag.reshape(flag.shape + (1,) * (x.ndim - flag.ndim)), x, y)
+
+    return jax.tree_util.tree_map(pick, a, b)
 
 
 def decide_slots(batch: int, share: float) -> int:
@@ -110,7 +116,10 @@ def make_rollout(
         raise ValueError(f"decide_share must be in (0, 1], got {decide_share}")
 
     def act_gated(state, pstate, obs, done, k_pano, k_act):
-        """(pstate, action, waiting) with the decision on the due environments only."""
+        """(pstate, action, waiting, passed) with the decision on the due
+        environments only; ``passed``: ids of the state's leaves that came
+        whole from ``policy.keep`` (``Policy``), equal to ``pstate``'s where
+        nothing was decided."""
         b = done.shape[0]
         slots = decide_slots(b, decide_share)
         pre, info = jax.vmap(policy.prepare)(pstate, obs)
@@ -121,11 +130,18 @@ def make_rollout(
         pano = sim.observe_panorama_batch(_gather(state, take), k_pano[take])
         sub_obs = Observation(_gather(obs.front, take), pano, obs.pose[take])
         sub = jax.vmap(policy.decide)(_gather(pre, take), sub_obs, k_act[take])
-        decision = jax.tree_util.tree_map(
-            lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype).at[idx].set(v, mode="drop"), sub
-        )
+        passed = frozenset()
+        if policy.keep is None:
+            base = jax.tree_util.tree_map(lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype), sub)
+        else:
+            base = jax.vmap(policy.keep)(pstate)
+        decision = jax.tree_util.tree_map(lambda full, v: full.at[idx].set(v, mode="drop"), base, sub)
+        if policy.keep is not None:
+            own = {id(x) for x in jax.tree_util.tree_leaves(pstate)}
+            leaves = zip(jax.tree_util.tree_leaves(base), jax.tree_util.tree_leaves(decision))
+            passed = frozenset(id(d) for k, d in leaves if id(k) in own)
         new_p, action = jax.vmap(policy.finish)(pre, obs, k_act, info, decision)
-        return new_p, action, due & ~served
+        return new_p, action, due & ~served, passed
 
     @jax.jit
     def run(scenes, starts, params, policy_inputs, key) -> RolloutOutput:
@@ -160,10 +176,10 @@ def make_rollout(
                 obs = obs._replace(pose=est)
             if gated:
                 obs_now = obs
-                new_p, action, waiting = act_gated(state, pstate, obs, done, k_pano, k_act)
+                new_p, action, waiting, passed = act_gated(state, pstate, obs, done, k_pano, k_act)
             else:
                 new_p, action = jax.vmap(policy.act)(pstate, obs, k_act)
-                obs_now, waiting = obs, jnp.zeros(b, bool)
+                obs_now, waiting, passed = obs, jnp.zeros(b, bool), frozenset()
             frozen = done | waiting
             if pose_estimator is not None:
                 estate = _select(frozen, estate, new_e)
@@ -171,7 +187,7 @@ def make_rollout(
             new_state, _ = jax.vmap(sim.step)(state, action, k_step)
             stopping = ~frozen & (action == ACTIONS.stop)
             state = _select(frozen | stopping, state, new_state)
-            pstate = _select(frozen, pstate, new_p)
+            pstate = _select(frozen, pstate, new_p, passed)
             stop_step = jnp.where(stopping, t, stop_step)
             last = jnp.where(waiting, last, action)
             waits = waits + waiting.astype(jnp.int32)

@@ -1,0 +1,292 @@
+"""``ovgjax bench loop``: the OVG-Nav loop on real episodes, against another commit's loop.
+
+The loop as the CPU studies run it: a split's first ``--batch`` episodes
+(one per house in turn), the clean gated rollout of ``ovgjax eval``
+(OVG-Nav with a ``--layers`` x ``--width`` OVGNet of random weights,
+decision slots for ``--decide-share`` of the batch, online scores against
+the oracle's field), small cameras unless ``--full-cameras``. Each commit's
+loop runs in a process of its own without the persistent compilation cache:
+this tree's, and with ``--against REV`` the one of commit REV from a
+temporary git worktree, on the same pickled episodes. Each reports trace and
+lowering, XLA compile and first-run seconds, the median of ``--repeats``
+timed runs (env-steps/s steady, and with compiling: the first call
+included), the program's temporary memory and the process's peak resident
+memory, and saves every episode's result (poses, actions, stops, waits,
+decisions, values, online scores, OVG node counts): the table says whether
+the two commits' results are equal bit for bit.
+
+    ovgjax bench loop [--against 51b4825] [--batch 64] [--steps 48] [--preset mp3d-like --split val]
+
+The worker (``--worker``) imports only what the project has had since
+51b4825, so that commit can be the reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pickle
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+_RESULTS = ("poses", "actions", "stopped", "stop_step", "travelled", "waits", "decisions", "online", "count", "values")
+
+
+def _worker(spec: dict) -> dict:
+    """One commit's loop (runs with that commit's ovgjax on the path)."""
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ovgjax.model import ovgnet
+    from ovgjax.model.ovgnet import OVGNetConfig
+    from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
+    from ovgjax.nav.values import ovgnet_values
+    from ovgjax.ovg.graph import OVGSpec
+    from ovgjax.perception.features import MU_GEOMETRY, goal_tables, make_encoder
+    from ovgjax.perception.text import text_table
+    from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
+    from ovgjax.sim import SimParams, make_sim, sim_config
+
+    with open(spec["episodes"], "rb") as f:
+        eps, houses = pickle.load(f)
+    b, steps = len(eps), spec["steps"]
+    cfg = fit_boxes(sim_config(spec["small_cameras"]), eps, houses)
+    scenes, starts, fields, t = batch_inputs(eps, houses, cfg)
+    table = text_table()
+    ovg_spec = OVGSpec(max_nodes=spec["max_nodes"], feat_dim=table.dim, panorama_candidates=True)
+    model = OVGNetConfig(
+        visual_dim=ovg_spec.num_placeholders * table.dim,
+        psi_dim=ovg_spec.num_placeholders,
+        mu_dim=MU_GEOMETRY + table.dim,
+        num_layers=spec["layers"],
+        width=spec["width"],
+    )
+    params = ovgnet.init(jax.random.key(0), model)
+    values = ovgnet_values(params, model, goal_tables(table))
+    policy = make_ovgnav_policy(
+        cfg.camera,
+        make_encoder(table),
+        values,
+        ovg_spec,
+        pano_camera=cfg.panorama_view,
+        label_grid=(t.origin_xy, t.cell_size_m),
+    )
+    inputs = NavInputs(jnp.array([e.goal_category for e in eps], jnp.int32), starts, fields)
+    clean = SimParams(jnp.zeros(b), jnp.zeros(b))
+    run = make_rollout(make_sim(cfg), policy, steps, decide_share=spec["decide_share"])
+    args = (scenes, starts, clean, inputs, jax.random.key(0))
+    t0 = time.perf_counter()
+    lowered = run.lower(*args)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    res = jax.block_until_ready(compiled(*args))
+    t3 = time.perf_counter()
+    runs = []
+    for _ in range(spec["repeats"]):
+        s = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        runs.append(time.perf_counter() - s)
+    steady = float(np.median(runs))
+    waits = int(np.asarray(res.waits).sum())
+    env_steps = b * steps - waits
+    mem = compiled.memory_analysis()
+    ps = res.policy_state
+    arrays = {
+        "poses": res.poses,
+        "actions": res.actions,
+        "stopped": res.stopped,
+        "stop_step": res.stop_step,
+        "travelled": res.travelled_m,
+        "waits": res.waits,
+        "decisions": ps.decisions,
+        "online": ps.online,
+        "count": ps.ovg.count,
+        "values": ps.values,
+    }
+    np.savez(spec["results"], **{k: np.asarray(v) for k, v in arrays.items()})
+    return {
+        "trace_lower_s": t1 - t0,
+        "compile_s": t2 - t1,
+        "first_run_s": t3 - t2,
+        "runs_s": runs,
+        "steady_s": steady,
+        "ms_per_step": 1e3 * steady / steps,
+        "env_steps": env_steps,
+        "env_steps_per_s": env_steps / steady,
+        "with_compile_env_steps_per_s": env_steps / (t3 - t0),
+        "temp_mib": mem.temp_size_in_bytes / 2**20 if mem else None,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "boxes": cfg.max_boxes,
+    }
+
+
+def _run_commit(label: str, tree: Path, spec: dict, folder: Path) -> dict:
+    out = folder / f"{label}.json"
+    spec = {**spec, "results": str(folder / f"{label}.npz")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
+    print(f"{label}: compiling and running the loop ({tree})", file=sys.stderr, flush=True)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec), "--out", str(out)]
+    proc = subprocess.run(cmd, env=env, cwd=tree)
+    if proc.returncode != 0:
+        raise SystemExit(f"ovgjax bench loop: the loop of {label} failed (exit {proc.returncode})")
+    return json.loads(out.read_text())
+
+
+def _equal(a: Path, b: Path) -> list[str]:
+    """Names of the results that differ between two saved runs."""
+    import numpy as np
+
+    x, y = np.load(a), np.load(b)
+    return [k for k in _RESULTS if not np.array_equal(x[k], y[k], equal_nan=True)]
+
+
+def _revision(rev: str) -> str:
+    proc = subprocess.run(
+        ["git", "rev-parse", "--verify", f"{rev}^{{commit}}"], cwd=ROOT, capture_output=True, text=True
+    )
+    return proc.stdout.strip() if proc.returncode == 0 else ""
+
+
+def main(argv: list[str] | None = None) -> dict:
+    from ovgjax.cli.checks import fail_unwritable, positive_int, unit_interval
+
+    parser = argparse.ArgumentParser(
+        prog="ovgjax bench loop",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description=__doc__.split("\n")[0],
+    )
+    parser.add_argument("--out", default="results/bench/loop.json", help="JSON file to write")
+    parser.add_argument("--against", default=None, help="git revision whose loop runs beside this tree's")
+    parser.add_argument("--preset", default="mp3d-like", help="house preset of the episodes")
+    parser.add_argument("--split", default="val", help="split whose first episodes run")
+    parser.add_argument("--batch", type=positive_int, default=64, help="environments (episodes) in the batch")
+    parser.add_argument("--steps", type=positive_int, default=48, help="rollout steps")
+    parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs (the median is reported)")
+    parser.add_argument("--layers", type=positive_int, default=3, help="OVGNet GCN layers")
+    parser.add_argument("--width", type=positive_int, default=128, help="OVGNet GCN width")
+    parser.add_argument("--max-nodes", type=positive_int, default=128, help="OVG padding size (nodes)")
+    parser.add_argument(
+        "--decide-share", type=unit_interval, default=0.25, help="decision slots as a share of the batch"
+    )
+    parser.add_argument("--full-cameras", action="store_true", help="the full cameras instead of the CPU studies'")
+    args = parser.parse_args(argv)
+    if not 0.0 < args.decide_share <= 1.0:
+        parser.error(f"--decide-share: must be in (0, 1], got {args.decide_share:g}")
+    fail_unwritable(parser, "--out", args.out, folder=False)
+    from ovgjax.scene import PRESETS
+
+    if args.preset not in PRESETS:
+        parser.error(f"--preset {args.preset!r}: not one of {', '.join(sorted(PRESETS))}")
+    against = None
+    if args.against is not None:
+        against = _revision(args.against)
+        if not against:
+            parser.error(f"--against {args.against!r}: not a commit of {ROOT}")
+    from ovgjax.benchmark import machine_info, markdown_table, write_json
+    from ovgjax.scene import generate_split
+
+    episodes, houses, _ = generate_split(PRESETS[args.preset], args.split)
+    by_house: dict[int, list] = {}
+    for e in episodes:
+        by_house.setdefault(e.house_seed, []).append(e)
+    seeds = sorted(by_house)
+    order = [e for k in range(max(map(len, by_house.values()))) for s in seeds for e in by_house[s][k : k + 1]]
+    if len(order) < args.batch:
+        parser.error(f"--batch {args.batch}: the {args.preset} {args.split} split has {len(order)} episodes")
+    eps = order[: args.batch]
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True)
+    this = (head.stdout.strip() or "this tree") + ("+changes" if dirty.stdout.strip() else "")
+    spec = {
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "layers": args.layers,
+        "width": args.width,
+        "max_nodes": args.max_nodes,
+        "decide_share": args.decide_share,
+        "small_cameras": not args.full_cameras,
+    }
+    rows = {}
+    with tempfile.TemporaryDirectory(prefix="ovgjax-bench-loop-") as tmp:
+        folder = Path(tmp)
+        spec["episodes"] = str(folder / "episodes.pkl")
+        with open(spec["episodes"], "wb") as f:
+            pickle.dump((eps, {s: houses[s] for s in {e.house_seed for e in eps}}), f)
+        rows[this] = _run_commit("this", ROOT, spec, folder)
+        equal = None
+        if against is not None:
+            tree = folder / "against"
+            subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), against], cwd=ROOT, check=True)
+            try:
+                rows[against[:7]] = _run_commit("against", tree, spec, folder)
+            finally:
+                subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
+            differ = _equal(folder / "this.npz", folder / "against.npz")
+            equal = not differ
+    table = []
+    ref = rows[against[:7]] if against else None
+    for label, r in rows.items():
+        table.append(
+            [
+                label,
+                f"{r['trace_lower_s']:.1f}",
+                f"{r['compile_s']:.1f}",
+                f"{r['ms_per_step']:.0f}",
+                f"{r['env_steps_per_s']:.1f}",
+                f"{r['with_compile_env_steps_per_s']:.1f}",
+                f"{r['temp_mib']:.0f}" if r["temp_mib"] is not None else "-",
+                f"{r['peak_rss_mib']:.0f}",
+                f"{r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}x" if ref else "-",
+            ]
+        )
+    header = [
+        "commit",
+        "trace+lower s",
+        "compile s",
+        "ms per batched step",
+        "env-steps/s",
+        "with compiling",
+        "program temp MiB",
+        "peak RSS MiB",
+        "speed-up",
+    ]
+    text = markdown_table(header, table)
+    cams = "full" if args.full_cameras else "small"
+    print(
+        f"\n{args.preset} {args.split}, batch {args.batch}, {args.steps} steps, OVGNet {args.layers}x{args.width}, "
+        f"decision slots {args.decide_share:g}, {cams} cameras"
+    )
+    print(text)
+    if against is not None:
+        print("results equal bit for bit" if equal else f"results DIFFER in: {', '.join(differ)}")
+    doc = {
+        "benchmark": "loop",
+        "machine": machine_info(),
+        "config": {k: v for k, v in spec.items() if k != "episodes"} | {"preset": args.preset, "split": args.split},
+        "batch": args.batch,
+        "results": rows,
+        "against": against,
+        "equal": equal,
+        "differ": None if against is None else differ,
+        "table": text,
+    }
+    write_json(args.out, doc)
+    print(f"wrote {args.out}")
+    return doc
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] == ["--worker"]:  # bench_loop.py --worker SPEC --out FILE (one commit's loop)
+        Path(sys.argv[4]).write_text(json.dumps(_worker(json.loads(sys.argv[2]))))
+    else:
+        main()
