@@ -11,9 +11,11 @@ temporary git worktree, on the same pickled episodes. Each reports trace and
 lowering, XLA compile and first-run seconds, the median of ``--repeats``
 timed runs (env-steps/s steady, and with compiling: the first call
 included), the program's temporary memory and the process's peak resident
-memory, and saves every episode's result (poses, actions, stops, waits,
-decisions, values, online scores, OVG node counts): the table says whether
-the two commits' results are equal bit for bit.
+memory, then the physics step alone and with the front camera from the
+rollout's final states (ms and temporary memory). Each saves every
+episode's result (poses, actions, stops, waits, decisions, values, online
+scores, OVG node counts): the table says whether the two commits' results
+are equal bit for bit.
 
     ovgjax bench loop [--against 51b4825] [--batch 64] [--steps 48] [--preset mp3d-like --split val]
 
@@ -99,6 +101,7 @@ def _worker(spec: dict) -> dict:
     waits = int(np.asarray(res.waits).sum())
     env_steps = b * steps - waits
     mem = compiled.memory_analysis()
+    sensors = _step_front(jax, jnp, np, make_sim(cfg), res.final, b)
     ps = res.policy_state
     arrays = {
         "poses": res.poses,
@@ -126,7 +129,35 @@ def _worker(spec: dict) -> dict:
         "temp_mib": mem.temp_size_in_bytes / 2**20 if mem else None,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "boxes": cfg.max_boxes,
+        "sensors": sensors,
     }
+
+
+def _step_front(jax, jnp, np, sim, state, b: int) -> dict:
+    """The physics step alone and with the front camera, from the rollout's
+    final states: median ms of 5 calls and the program's temporary memory."""
+    keys = jax.random.split(jax.random.key(1), b)
+    acts = jnp.ones(b, jnp.int32)
+
+    def step(s, a, k):
+        return jax.vmap(sim.step)(s, a, k)[0]
+
+    def step_front(s, a, k):
+        s = step(s, a, k)
+        return s, sim.observe_front_batch(s, k)
+
+    out = {}
+    for name, f in (("step", step), ("step+front", step_front)):
+        c = jax.jit(f).lower(state, acts, keys).compile()
+        mem = c.memory_analysis()
+        jax.block_until_ready(c(state, acts, keys))
+        runs = []
+        for _ in range(5):
+            s = time.perf_counter()
+            jax.block_until_ready(c(state, acts, keys))
+            runs.append(time.perf_counter() - s)
+        out[name] = {"ms": 1e3 * float(np.median(runs)), "temp_mib": mem.temp_size_in_bytes / 2**20 if mem else None}
+    return out
 
 
 def _run_commit(label: str, tree: Path, spec: dict, folder: Path) -> dict:
@@ -261,12 +292,29 @@ def main(argv: list[str] | None = None) -> dict:
         "speed-up",
     ]
     text = markdown_table(header, table)
+    sensor_rows = []
+    for label, r in rows.items():
+        s = r["sensors"]
+        per_env = s["step+front"]["temp_mib"] * 1024 / args.batch if s["step+front"]["temp_mib"] is not None else None
+        sensor_rows.append(
+            [
+                label,
+                f"{s['step']['ms']:.0f}",
+                f"{s['step+front']['ms']:.0f}",
+                f"{s['step+front']['temp_mib']:.1f}" if per_env is not None else "-",
+                f"{per_env:.0f}" if per_env is not None else "-",
+            ]
+        )
+    sensor_header = ["commit", "step ms", "step+front ms", "step+front temp MiB", "KiB an environment"]
+    sensor_text = markdown_table(sensor_header, sensor_rows)
     cams = "full" if args.full_cameras else "small"
     print(
         f"\n{args.preset} {args.split}, batch {args.batch}, {args.steps} steps, OVGNet {args.layers}x{args.width}, "
         f"decision slots {args.decide_share:g}, {cams} cameras"
     )
     print(text)
+    print("\nthe physics step and the front camera alone, from the rollouts' final states:")
+    print(sensor_text)
     if against is not None:
         print("results equal bit for bit" if equal else f"results DIFFER in: {', '.join(differ)}")
     doc = {
@@ -279,6 +327,7 @@ def main(argv: list[str] | None = None) -> dict:
         "equal": equal,
         "differ": None if against is None else differ,
         "table": text,
+        "sensor_table": sensor_text,
     }
     write_json(args.out, doc)
     print(f"wrote {args.out}")
