@@ -130,16 +130,13 @@ def make_rollout(
         pano = sim.observe_panorama_batch(_gather(state, take), k_pano[take])
         sub_obs = Observation(_gather(obs.front, take), pano, obs.pose[take])
         sub = jax.vmap(policy.decide)(_gather(pre, take), sub_obs, k_act[take])
-        passed = frozenset()
         if policy.keep is None:
-            base = jax.tree_util.tree_map(lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype), sub)
+            base, own = jax.tree_util.tree_map(lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype), sub), set()
         else:
-            base = jax.vmap(policy.keep)(pstate)
+            base, own = jax.vmap(policy.keep)(pstate), {id(x) for x in jax.tree_util.tree_leaves(pstate)}
         decision = jax.tree_util.tree_map(lambda full, v: full.at[idx].set(v, mode="drop"), base, sub)
-        if policy.keep is not None:
-            own = {id(x) for x in jax.tree_util.tree_leaves(pstate)}
-            leaves = zip(jax.tree_util.tree_leaves(base), jax.tree_util.tree_leaves(decision))
-            passed = frozenset(id(d) for k, d in leaves if id(k) in own)
+        leaves = zip(jax.tree_util.tree_leaves(base), jax.tree_util.tree_leaves(decision))
+        passed = frozenset(id(d) for k, d in leaves if id(k) in own)
         new_p, action = jax.vmap(policy.finish)(pre, obs, k_act, info, decision)
         return new_p, action, due & ~served, passed
 
