@@ -20,7 +20,18 @@ from ovgjax.cli.checks import (
     unit_interval,
 )
 from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
-from ovgjax.eval.agents import AGENTS, NO_MODEL, agent_groups, make_agents, model_folders, parse_variants, per_agent
+from ovgjax.eval.agents import (
+    AGENTS,
+    NO_MODEL,
+    ROOM_AGENTS,
+    RoomKnowledge,
+    agent_groups,
+    make_agents,
+    model_folders,
+    parse_variants,
+    per_agent,
+    training_prior,
+)
 from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.files import write_atomic, write_json
 from ovgjax.model.io import load_model
@@ -236,6 +247,7 @@ def _episodes(parser: argparse.ArgumentParser, args):
     else:
         try:
             episodes, house_config, doc = load_episodes(args.episodes, preset.house)
+            preset = dataclasses.replace(preset, house=house_config)  # the prior oracle's training houses too
             houses = prepare_houses([e.house_seed for e in episodes], house_config)
             check_in_houses(episodes, houses, args.episodes, trust_file=args.trust_file)
         except ValueError as err:
@@ -274,6 +286,8 @@ def evaluate_command(argv: list[str]) -> dict:
     summaries, timings = {}, {}
     shape = field_shape(episodes, houses)
     n = len(episodes)
+    # The room-level bounds know each house's rooms and the training houses' prior, never the field.
+    rooms = RoomKnowledge(houses, training_prior(preset)) if set(agents) & set(ROOM_AGENTS) else None
     # Every program's agents by the name they report under: one not yet run is incomplete too.
     expected = [a if len(settings) == 1 else f"{a} ({st})" for st in settings for g in agent_groups(agents) for a in g]
 
@@ -342,13 +356,26 @@ def evaluate_command(argv: list[str]) -> dict:
                     write_report(final=False)
 
             res, timing = _run_program(
-                group, names, setting, episodes, houses, cfg, table, spec, models, max_steps, args, shape, each_batch
+                group,
+                names,
+                setting,
+                episodes,
+                houses,
+                cfg,
+                table,
+                spec,
+                models,
+                max_steps,
+                args,
+                shape,
+                each_batch,
+                rooms,
             )
             keep_agents(res, names, group, n)
             for agent, name in zip(group, names):
                 timings[name] = timing
                 if args.record and agent != "frontier" and agent in recorded:
-                    one = make_agents([agent], cfg, table, spec, models, args.detector_spec)
+                    one = make_agents([agent], cfg, table, spec, models, args.detector_spec, rooms)
                     written = record(
                         episodes[: args.record],
                         houses,
@@ -367,7 +394,9 @@ def evaluate_command(argv: list[str]) -> dict:
     return write_report()
 
 
-def _run_program(group, names, setting, episodes, houses, cfg, table, spec, models, max_steps, args, shape, each_batch):
+def _run_program(
+    group, names, setting, episodes, houses, cfg, table, spec, models, max_steps, args, shape, each_batch, rooms=None
+):
     """One compiled program: every agent of ``group`` on every episode in one
     setting (the noisy one with visual odometry), episode by episode;
     ``each_batch`` sees the results so far. Returns (results, timing)."""
@@ -375,7 +404,7 @@ def _run_program(group, names, setting, episodes, houses, cfg, table, spec, mode
     estimator, vo_stats = None, None
     if setting == "noisy":
         estimator, vo_stats = make_odometry(args.odometry, cfg.camera)
-    make_policy, make_inputs = make_agents(group, cfg, table, spec, models, args.detector_spec)
+    make_policy, make_inputs = make_agents(group, cfg, table, spec, models, args.detector_spec, rooms)
     jobs = [e for e in episodes for _ in group]
     bar = Progress(len(jobs), ", ".join(names))
     t0 = time.perf_counter()

@@ -28,12 +28,16 @@ AGENTS = (
     "committed-random",
     *RULE_AGENTS,
     "oracle",
+    "room-oracle",
+    "prior-oracle",
     "commonsense-only",
     "visual-only",
     "frontier",
 )
 # The agents that need no trained model.
-NO_MODEL = ("random", "committed-random", *RULE_AGENTS, "oracle", "frontier")
+NO_MODEL = ("random", "committed-random", *RULE_AGENTS, "oracle", "room-oracle", "prior-oracle", "frontier")
+# The room-level bounds: they read each house's rooms and the training houses' prior (RoomKnowledge).
+ROOM_AGENTS = ("room-oracle", "prior-oracle")
 
 
 def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
@@ -81,7 +85,14 @@ def parse_variants(specs: list[str], taken: list[str]) -> dict[str, str]:
 def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> list:
     """One value function per model of ``agent`` (one for random and oracle)."""
     from ovgjax.model.io import load_model
-    from ovgjax.nav.values import committed_random_values, oracle_values, ovgnet_values, random_values, rule_values
+    from ovgjax.nav.values import (
+        committed_random_values,
+        oracle_values,
+        ovgnet_values,
+        random_values,
+        room_bound_values,
+        rule_values,
+    )
 
     if agent == "random":
         return [random_values()]
@@ -91,6 +102,8 @@ def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> l
         return [rule_values(RULE_AGENTS[agent])]
     if agent == "oracle":
         return [oracle_values(transform.origin_xy, transform.cell_size_m)]
+    if agent in ROOM_AGENTS:
+        return [room_bound_values(agent)]
     fns = []
     for folder in model_folders(models, agent):
         if folder is None:
@@ -106,16 +119,69 @@ def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> l
 class AgentInputs(NamedTuple):
     """NavInputs plus member int32[], the value function of the episode's
     agent and model in its group (one compiled program runs several value
-    functions side by side)."""
+    functions side by side), and rooms (``ovgjax.nav.values.RoomInputs``,
+    only in a group with a room-level bound; else None)."""
 
     goal: jax.Array
     start: jax.Array
     field: jax.Array
     member: jax.Array
+    rooms: object = None
+
+
+class RoomKnowledge(NamedTuple):
+    """What the room-level bounds may know: houses {seed: PreparedHouse} (each
+    episode's rooms and which hold its goal) and prior float[G, T], the
+    training houses' share of each goal category's instances in each room
+    type (``ovgjax.scene.house.room_shares``)."""
+
+    houses: dict
+    prior: np.ndarray
+
+
+def room_inputs(episodes, knowledge: RoomKnowledge, slots: int):
+    """``RoomInputs`` of a batch of episodes, each house's rooms padded to ``slots``."""
+    from ovgjax.nav.values import RoomInputs
+    from ovgjax.scene.vocab import ROOM_TYPES
+
+    b = len(episodes)
+    rect = np.zeros((b, slots, 4), np.float32)
+    valid = np.zeros((b, slots), bool)
+    holds = np.zeros((b, slots), np.float32)
+    share = np.zeros((b, slots), np.float32)
+    for i, e in enumerate(episodes):
+        prep = knowledge.houses[e.house_seed]
+        rooms = prep.house.rooms
+        if len(rooms) > slots:
+            raise ValueError(f"house {e.house_seed} has {len(rooms)} rooms, more than the {slots} room slots")
+        for r, room in enumerate(rooms):
+            rect[i, r] = room.rect
+            valid[i, r] = True
+            if room.room_type in ROOM_TYPES:
+                share[i, r] = knowledge.prior[e.goal_category, ROOM_TYPES.index(room.room_type)]
+        for region in prep.fields.instances:
+            if region.category == e.goal_category and len(region.cells) and 0 <= region.boxes[0].room < len(rooms):
+                holds[i, region.boxes[0].room] = 1.0
+    return RoomInputs(*(jnp.asarray(a) for a in (rect, valid, holds, share)))
+
+
+def training_prior(preset) -> np.ndarray:
+    """float[G, T]: the share of each goal category's instances in each room
+    type over ``preset``'s training houses (what the prior oracle may know)."""
+    from ovgjax.scene.episodes import house_seeds
+    from ovgjax.scene.house import generate_house, room_shares
+
+    return room_shares([generate_house(s, preset.house) for s in house_seeds(preset, "train")])
 
 
 def make_agents(
-    group: list[str], cfg, table, spec: OVGSpec, models: dict[str, str | None], detector: DetectorSpec = DetectorSpec()
+    group: list[str],
+    cfg,
+    table,
+    spec: OVGSpec,
+    models: dict[str, str | None],
+    detector: DetectorSpec = DetectorSpec(),
+    rooms: RoomKnowledge | None = None,
 ):
     """``(make_policy(transform), make_inputs(episodes, starts, fields, rows))``
     of a group of agents run as one program over jobs laid out episode by
@@ -124,20 +190,30 @@ def make_agents(
     seeds) runs episode e with model ``e % k``. The OVG agents differ only in
     their value function, so each environment computes every member's values
     and takes its own (OVGNet is ~3% of a GPU step); the frontier explorer is
-    a different policy and runs alone. Every agent uses ``detector``."""
+    a different policy and runs alone. Every agent uses ``detector``; the
+    room-level bounds need ``rooms`` (ValueError without it)."""
     from ovgjax.nav.ovgnav import make_ovgnav_policy
 
     encoder = make_encoder(table)
     goals = goal_tables(table)
     counts = np.array([len(model_folders(models, a)) for a in group])
     offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    bounds = [a for a in group if a in ROOM_AGENTS]
+    if bounds and rooms is None:
+        raise ValueError(f"agents {bounds} need the houses' rooms and the training prior (rooms=RoomKnowledge)")
+    # One slot count for every batch (one compile): the most rooms of any house, rounded up to 8.
+    slots = -(-max((len(p.house.rooms) for p in rooms.houses.values()), default=1) // 8) * 8 if bounds else 0
 
     def inputs(episodes, starts, fields, rows):
         rows = np.asarray(rows)
         agent, episode = rows % len(group), rows // len(group)
         member = offsets[agent] + episode % counts[agent]
         return AgentInputs(
-            jnp.array([e.goal_category for e in episodes], jnp.int32), starts, fields, jnp.asarray(member, jnp.int32)
+            jnp.array([e.goal_category for e in episodes], jnp.int32),
+            starts,
+            fields,
+            jnp.asarray(member, jnp.int32),
+            room_inputs(episodes, rooms, slots) if bounds else None,
         )
 
     if "frontier" in group:

@@ -11,15 +11,24 @@ isolate what learned values add: each feature-free rule of
 nearest, least observed), and *committed* random values, drawn once per
 node and kept for the episode, so the agent commits to a target as a
 learned model does instead of changing it at every decision.
+
+The semantic bounds read what the house knows at room level and never the
+geodesic field: the *room oracle* values a candidate 1 where its room holds
+the goal (ties broken by the prior), the *prior oracle* values it by the
+training houses' share of the goal's instances in its room's type. Both
+commit: ties within a room are broken by a per-node draw kept for the
+episode, as the committed random agent's.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from ovgjax.geometry import start_frame_to_world
 from ovgjax.model import ovgnet
 from ovgjax.model.ovgnet import GraphBatch, OVGNetConfig
 from ovgjax.ovg.graph import OVG
@@ -91,5 +100,59 @@ def committed_random_values() -> ValueFn:
             episode = jax.random.fold_in(episode, b)
         n = ovg.valid.shape[0]
         return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(episode, i)))(jnp.arange(n))
+
+    return values
+
+
+class RoomInputs(NamedTuple):
+    """What a room-level bound knows of one episode's house (padded to R rooms).
+
+    Attributes:
+      rect: float32[R, 4] each room's (x0, y0, x1, y1), world metres.
+      valid: bool[R] False for padding.
+      holds: float32[R] 1 where the room holds an instance of the goal that
+        has a success region, else 0.
+      share: float32[R] the training houses' share of the goal's instances in
+        the room's type (``ovgjax.scene.house.room_shares``).
+    """
+
+    rect: jax.Array
+    valid: jax.Array
+    holds: jax.Array
+    share: jax.Array
+
+
+# Room bound kinds (agent name -> value read from RoomInputs).
+ROOM_BOUNDS = ("room-oracle", "prior-oracle")
+# The committed tie-break's scale: below any difference of shares that matters.
+_TIE_SCALE = 1e-4
+
+
+def node_rooms(pos_world: jax.Array, rooms: RoomInputs) -> jax.Array:
+    """int32[N]: the room of each point (float32[N, 2], world): the room whose
+    rectangle holds it, else the nearest (a point in a wall or a doorway)."""
+    x, y = pos_world[:, 0:1], pos_world[:, 1:2]
+    r = rooms.rect
+    dx = jnp.maximum(jnp.maximum(r[None, :, 0] - x, 0.0), x - r[None, :, 2])
+    dy = jnp.maximum(jnp.maximum(r[None, :, 1] - y, 0.0), y - r[None, :, 3])
+    d = jnp.where(rooms.valid[None, :], dx * dx + dy * dy, jnp.inf)
+    return jnp.argmin(d, axis=1).astype(jnp.int32)
+
+
+def room_bound_values(kind: str) -> ValueFn:
+    """A room-level bound as a value function (``inputs.rooms``: RoomInputs):
+    ``room-oracle`` values a node holds + share / 2 of its room (1 or more
+    where the room holds the goal), ``prior-oracle`` the share alone; both add
+    the committed random draw at a scale of 1e-4 to break ties for the whole
+    episode."""
+    if kind not in ROOM_BOUNDS:
+        raise ValueError(f"unknown room bound {kind!r}; choose from {', '.join(ROOM_BOUNDS)}")
+    tie = committed_random_values()
+
+    def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
+        rooms = inputs.rooms
+        room = node_rooms(start_frame_to_world(ovg.pos, inputs.start), rooms)
+        base = rooms.share[room] if kind == "prior-oracle" else rooms.holds[room] + 0.5 * rooms.share[room]
+        return base + _TIE_SCALE * tie(ovg, inputs, key)
 
     return values

@@ -34,7 +34,7 @@ from ovgjax.files import write_atomic
 from ovgjax.scene.arrays import HouseGrids, rasterise
 from ovgjax.scene.geodesic import GeodesicFields, InstanceRegion, geodesic_fields
 from ovgjax.scene.house import House, HouseConfig, generate_house
-from ovgjax.scene.raster import components
+from ovgjax.scene.raster import components, distance_to_mask_m
 
 VAL_SEED_OFFSET = 1_000_000  # validation houses use seeds from here on
 FORMAT_VERSION = 2  # 2: Habitat's ObjectNav v1 layout (goals_by_category, view points, ovgjax fields in info)
@@ -48,7 +48,11 @@ class Preset:
       name: preset name; train_houses, val_houses: number of houses per split;
       train_episodes, val_episodes: episodes per house; house: generator
       settings; min_geodesic_m, max_geodesic_m: bounds of the start-to-goal
-      geodesic distance; max_steps: episode step limit.
+      geodesic distance; max_steps: episode step limit; geodesic_ratio:
+      Habitat's filter of near-straight episodes (0: off): an episode whose
+      geodesic to Euclidean distance ratio r (to the nearest cell of the
+      goal's success region) is below it is kept with probability
+      20 (r - 0.98)^2 (habitat-lab's PointNav generator, threshold 1.1).
     """
 
     name: str
@@ -60,6 +64,7 @@ class Preset:
     min_geodesic_m: float = 1.0
     max_geodesic_m: float = 30.0
     max_steps: int = EPISODE.max_steps
+    geodesic_ratio: float = 0.0
 
 
 PRESETS: dict[str, Preset] = {
@@ -144,6 +149,7 @@ def sample_episodes(
     if cells.size == 0 or fields.categories.size == 0:
         return out
     tries = 0
+    euclid: dict[int, np.ndarray] = {}  # category slot -> metres to its success region, straight
     while len(out) < n and tries < 50 * n:
         tries += 1
         r, c = cells[int(rng.integers(len(cells)))]
@@ -151,6 +157,12 @@ def sample_episodes(
         d = float(fields.dist[k, r, c])
         if not (preset.min_geodesic_m <= d <= preset.max_geodesic_m):
             continue
+        if preset.geodesic_ratio > 0:
+            if k not in euclid:
+                euclid[k] = distance_to_mask_m(fields.success[k], prep.grids.transform.cell_size_m)
+            ratio = d / max(float(euclid[k][r, c]), 1e-6)
+            if ratio < preset.geodesic_ratio and rng.random() > 20.0 * (ratio - 0.98) ** 2:
+                continue
         x, y = prep.grids.transform.cell_to_world(np.array([r, c]))
         out.append(
             Episode(
@@ -183,7 +195,6 @@ def _habitat_xyz(x: float, y: float, z: float = 0.0) -> list[float]:
 
 def _view_points(prep: PreparedHouse, region: InstanceRegion) -> list[dict[str, Any]]:
     """The ObjectViewLocation rows of one instance: agent states facing the object."""
-    from ovgjax.scene.raster import distance_to_mask_m
 
     cells = region.mask(prep.grids.navigable.shape)
     rows, cols = np.indices(cells.shape)

@@ -55,6 +55,11 @@ class HouseConfig:
       ceiling_material: material of every ceiling.
       atypical_share: chance that an object instance goes to a room whose type
         does not favour it.
+      goal_room_share: a goal category's instances stay in at most this share
+        of the house's rooms (at least one room), the rooms kept drawn
+        uniformly among those holding it, so the room types keep their
+        shares; 1 keeps them all. It keeps goals as rare in large houses as
+        in MP3D's, where instances do not grow with the rooms.
       max_per_class: cap of one class's instances in one room.
       place_tries: random positions tried per object before it is dropped.
     """
@@ -72,6 +77,7 @@ class HouseConfig:
     wall_height_m: float = 2.5
     ceiling_material: str = "white paint"
     atypical_share: float = 0.15
+    goal_room_share: float = 1.0
     max_per_class: int = 6
     place_tries: int = 12
 
@@ -92,6 +98,8 @@ class HouseConfig:
             for k in ("extra_door_prob", "atypical_share")
             if not 0 <= getattr(self, k) <= 1
         ]
+        if not 0 < self.goal_room_share <= 1:
+            bad.append(f"goal_room_share {self.goal_room_share} (must lie in (0, 1])")
         if bad:
             raise ValueError(f"house settings out of range: {'; '.join(bad)}")
 
@@ -404,7 +412,19 @@ def _sample_counts(rng, house: House, cfg: HouseConfig, priors: dict) -> list[tu
                     if others:
                         target, atypical = int(rng.choice(others)), True
                 out.append((name, target, atypical))
-    return out
+    return _cap_goal_rooms(rng, out, len(house.rooms), cfg.goal_room_share)
+
+
+def _cap_goal_rooms(rng, todo: list[tuple[str, int, bool]], n_rooms: int, share: float) -> list[tuple[str, int, bool]]:
+    """``todo`` with each goal category kept in at most ``max(1, round(share *
+    n_rooms))`` of its rooms, drawn uniformly (no draw where none is over)."""
+    cap = max(1, int(round(share * n_rooms)))
+    keep: dict[str, set[int]] = {}
+    for name in GOAL_CATEGORIES:
+        rooms = sorted({r for n, r, _ in todo if n == name})
+        if len(rooms) > cap:
+            keep[name] = {int(r) for r in rng.choice(rooms, cap, replace=False)}
+    return [t for t in todo if t[0] not in keep or t[1] in keep[t[0]]]
 
 
 _ORDER = {"wall": 0, "free": 1, "on_top": 2, "wall_mounted": 3}
