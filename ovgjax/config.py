@@ -334,6 +334,7 @@ class PaperResults:
     ovgnav_clean: tuple[float, float, float] = (0.358, 0.123, 5.69)
     ovgnav_noisy: tuple[float, float, float] = (0.278, 0.081, 6.40)
     ablation_random: tuple[float, float] = (0.197, 0.053)
+    ablation_random_dts_m: float = 6.54
     ablation_commonsense_only: tuple[float, float] = (0.259, 0.074)
     ablation_visual_only: tuple[float, float] = (0.345, 0.116)
     ablation_both: tuple[float, float] = (0.358, 0.123)

@@ -36,6 +36,7 @@ _BENCHES = {
     "warp": "bench_warp.py",
     "signal": "bench_signal.py",
     "prior": "bench_prior.py",
+    "world": "bench_world.py",
 }
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {

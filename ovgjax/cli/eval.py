@@ -167,6 +167,23 @@ def incomplete(expected: list[str], summaries: dict, n: int) -> dict[str, int]:
     return {k: done.get(k, 0) for k in expected if done.get(k, 0) < n}
 
 
+def sr_by_distance_png(path: Path, summaries: dict, title: str) -> Path:
+    """A PNG of each agent's SR by start-to-goal distance bin, with its 95% half-width."""
+    from ovgjax.viz.charts import grouped_bars
+
+    bins = [label for _, _, label in EPISODE.distance_bins]
+    names = list(summaries)
+    sr = np.full((len(names), len(bins)), np.nan)
+    ci = np.full_like(sr, np.nan)
+    for i, name in enumerate(names):
+        for j, b in enumerate(bins):
+            cell = summaries[name].get("per_distance", {}).get(b)
+            if cell and cell["episodes"]:
+                sr[i, j], ci[i, j] = 100 * cell["sr"][0], 100 * cell["sr"][1]
+    labels = [f"{b} ({summaries[names[0]].get('per_distance', {}).get(b, {}).get('episodes', 0)})" for b in bins]
+    return grouped_bars(path, title, labels, names, sr, ci)
+
+
 def _detector_text(d) -> str:
     return (
         f"range {d.max_range_m:g} m, {d.confirmations} detection{'s' if d.confirmations > 1 else ''} of a place, "
@@ -237,12 +254,15 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
     return args, agents, settings, models
 
 
-def _episodes(parser: argparse.ArgumentParser, args):
-    """(preset, episodes, prepared houses, max steps) of the preset's split or
-    of ``--episodes FILE``, checked against their houses."""
+def _episodes(parser: argparse.ArgumentParser, args, generated=None):
+    """(preset, episodes, prepared houses, max steps) of the preset's split
+    (``generated``: its episodes and houses, already made) or of
+    ``--episodes FILE``, checked against their houses."""
     preset = PRESETS[args.preset]
     max_steps = args.max_steps or preset.max_steps
-    if args.episodes is None:
+    if args.episodes is None and generated is not None:
+        episodes, houses = generated
+    elif args.episodes is None:
         episodes, houses, _ = generate_split(preset, args.split)
     else:
         try:
@@ -267,15 +287,17 @@ def _episodes(parser: argparse.ArgumentParser, args):
     return preset, episodes, houses, max_steps
 
 
-def evaluate_command(argv: list[str]) -> dict:
+def evaluate_command(argv: list[str], generated=None) -> dict:
     """``ovgjax eval``: check the flags and models, pick the episodes, run each
-    setting's agent programs, and write the report after every batch."""
+    setting's agent programs, and write the report after every batch.
+    ``generated``: (episodes, houses) of the preset's split when the caller
+    has made them already (``ovgjax bench world``)."""
     from ovgjax.sim.env import sim_config
 
     parser = _parser()
     args, agents, settings, models = _checked_args(parser, argv)
     recorded = agents if args.record_agents is None else [a.strip() for a in args.record_agents.split(",")]
-    preset, episodes, houses, max_steps = _episodes(parser, args)
+    preset, episodes, houses, max_steps = _episodes(parser, args, generated)
     # The rollout keeps a few numbers per step and environment (actions, poses, decisions): about 64 bytes.
     fits_memory(parser, f"--max-steps {max_steps} at --batch {args.batch}", max_steps * args.batch * 64.0)
     cfg = fit_boxes(sim_config(args.small_cameras, args.renderer), episodes, houses)
@@ -315,6 +337,8 @@ def evaluate_command(argv: list[str]) -> dict:
         if final:
             print(header + report)
         write_atomic(out / "report.md", header + report + "\n")
+        if summaries:
+            sr_by_distance_png(out / "sr_by_distance.png", summaries, f"{args.episodes or args.preset}: SR by distance")
         doc = {
             "preset": args.preset,
             "split": args.split,

@@ -165,13 +165,21 @@ def room_inputs(episodes, knowledge: RoomKnowledge, slots: int):
     return RoomInputs(*(jnp.asarray(a) for a in (rect, valid, holds, share)))
 
 
-def training_prior(preset) -> np.ndarray:
+def training_prior(preset, workers: int = 1) -> np.ndarray:
     """float[G, T]: the share of each goal category's instances in each room
-    type over ``preset``'s training houses (what the prior oracle may know)."""
-    from ovgjax.scene.episodes import house_seeds
-    from ovgjax.scene.house import generate_house, room_shares
+    type over ``preset``'s training houses (what the prior oracle may know),
+    the houses generated in ``workers`` processes; kept for the process, so
+    a command that asks twice generates them once."""
+    from ovgjax.scene.episodes import generate_houses, house_seeds
+    from ovgjax.scene.house import room_shares
 
-    return room_shares([generate_house(s, preset.house) for s in house_seeds(preset, "train")])
+    key = (preset.house, tuple(house_seeds(preset, "train")))
+    if key not in _PRIORS:
+        _PRIORS[key] = room_shares(generate_houses(list(key[1]), preset.house, workers))
+    return _PRIORS[key].copy()
+
+
+_PRIORS: dict = {}
 
 
 def make_agents(

@@ -77,8 +77,22 @@ PRESETS: dict[str, Preset] = {
         house=HouseConfig(min_rooms=3, max_rooms=5, max_side_m=10.0),
     ),
     # MP3D's ObjectNav split: 56 training and 11 validation houses; 200 validation episodes a
-    # house give 2,200, the size of MP3D's validation set (2,195).
-    "mp3d-like": Preset("mp3d-like", train_houses=56, val_houses=11, train_episodes=200, val_episodes=200),
+    # house give 2,200, the size of MP3D's validation set (2,195). Calibrated to MP3D's structure
+    # (docs/design.md, "The mp3d-like world"): 16-26 rooms a house (MP3D: 2,056 rooms in 90
+    # buildings, 22.8 each), a goal category in at most 12% of them (its instances do not grow
+    # with the rooms), and Habitat's filter of near-straight episodes.
+    "mp3d-like": Preset(
+        "mp3d-like",
+        train_houses=56,
+        val_houses=11,
+        train_episodes=200,
+        val_episodes=200,
+        house=HouseConfig(min_rooms=16, max_rooms=26, room_area_m2=(12.0, 20.0), max_side_m=32.0, goal_room_share=0.12),
+        geodesic_ratio=1.1,
+    ),
+    # The mp3d-like houses before the calibration (3-12 rooms, every goal instance kept): the
+    # world of the results in docs/results.md dated before it.
+    "mp3d-like-v1": Preset("mp3d-like-v1", train_houses=56, val_houses=11, train_episodes=200, val_episodes=200),
 }
 
 
@@ -526,36 +540,32 @@ def prepare_houses(seeds, config: HouseConfig) -> dict[int, PreparedHouse]:
 
 
 def generate_split(
-    preset: Preset, split: str, progress=None
+    preset: Preset, split: str, progress=None, workers: int = 1
 ) -> tuple[list[Episode], dict[int, PreparedHouse], dict[str, float]]:
     """All houses and episodes of one split of ``preset``.
 
     Args:
       progress: optional callable(done, total, message) for progress display.
+      workers: processes that generate houses and solve their fields side by
+        side (1: in this process); the result is the same for any number.
 
     Returns:
-      (episodes, prepared houses by seed, timing stats).
+      (episodes, prepared houses by seed, timing stats; with several workers
+      the generate and field seconds are summed over them).
     """
     seeds = house_seeds(preset, split)
     n_ep = preset.train_episodes if split == "train" else preset.val_episodes
     houses: dict[int, PreparedHouse] = {}
     episodes: list[Episode] = []
     t_house = t_field = 0.0
-    for i, seed in enumerate(seeds):
-        t0 = time.perf_counter()
-        house = generate_house(seed, preset.house)
-        grids = rasterise(house)
-        t1 = time.perf_counter()
-        fields = geodesic_fields(house, grids)
-        t2 = time.perf_counter()
-        t_house += t1 - t0
-        t_field += t2 - t1
-        prep = PreparedHouse(house, grids, fields)
+    for i, (seed, prep, dt_house, dt_field) in enumerate(_prepared(seeds, preset.house, workers)):
+        t_house += dt_house
+        t_field += dt_field
         houses[seed] = prep
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0xE915]))
         episodes += sample_episodes(prep, n_ep, preset, rng, f"{split}-{seed}-")
         if progress:
-            progress(i + 1, len(seeds), f"house {seed}: {len(house.rooms)} rooms, {len(house.boxes)} boxes")
+            progress(i + 1, len(seeds), f"house {seed}: {len(prep.house.rooms)} rooms, {len(prep.house.boxes)} boxes")
     stats = {
         "houses": len(seeds),
         "generate_s": t_house,
@@ -564,6 +574,39 @@ def generate_split(
         "houses_per_s_with_fields": len(seeds) / max(t_house + t_field, 1e-9),
     }
     return episodes, houses, stats
+
+
+def _timed_prepare(seed: int, config: HouseConfig) -> tuple[int, PreparedHouse, float, float]:
+    t0 = time.perf_counter()
+    house = generate_house(seed, config)
+    grids = rasterise(house)
+    t1 = time.perf_counter()
+    fields = geodesic_fields(house, grids)
+    return seed, PreparedHouse(house, grids, fields), t1 - t0, time.perf_counter() - t1
+
+
+def generate_houses(seeds: list[int], config: HouseConfig, workers: int = 1) -> list[House]:
+    """:func:`generate_house` of each seed, in order, in ``workers`` processes."""
+    if workers <= 1 or len(seeds) <= 1:
+        return [generate_house(s, config) for s in seeds]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(generate_house, seeds, [config] * len(seeds)))
+
+
+def _prepared(seeds: list[int], config: HouseConfig, workers: int):
+    """(seed, prepared house, generate s, fields s) of each seed, in seed order."""
+    if workers <= 1 or len(seeds) <= 1:
+        yield from (_timed_prepare(s, config) for s in seeds)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn, not fork: the parent may hold JAX's threads.
+    with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield from pool.map(_timed_prepare, seeds, [config] * len(seeds))
 
 
 def under_success_rule(
