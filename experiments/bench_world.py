@@ -24,13 +24,15 @@ Three parts, on the preset's validation split:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.cli.checks import count, fail_unwritable, positive_int
+from ovgjax.cli.checks import count, fail_unwritable, positive_int, seed_int
 from ovgjax.config import PAPER_RESULTS
 from ovgjax.eval.agents import AGENTS, training_prior
+from ovgjax.perception.features import DETECTORS
 from ovgjax.scene import PRESETS
 from ovgjax.scene.episodes import generate_split, interleave
 from ovgjax.scene.stats import rooms_saved, world_stats
@@ -166,6 +168,28 @@ def online_rows(doc: dict) -> tuple[list[list], list[list], dict]:
     return rows, goals, got, bins
 
 
+def varied(preset, house: list[str], geodesic_ratio: float | None):
+    """``preset`` with ``KEY=VALUE`` house settings and a ratio filter replaced;
+    ValueError naming a bad one."""
+    fields = {f.name: f for f in dataclasses.fields(preset.house)}
+    changes = {}
+    for spec in house:
+        key, sep, value = spec.partition("=")
+        if not sep or key not in fields:
+            raise ValueError(f"--house {spec!r}: take KEY=VALUE with KEY of {', '.join(fields)}")
+        old = getattr(preset.house, key)
+        try:
+            changes[key] = tuple(float(v) for v in value.split(",")) if isinstance(old, tuple) else type(old)(value)
+        except ValueError:
+            kind = {int: "an integer", float: "a number"}.get(type(old), "a list of numbers")
+            raise ValueError(f"--house {spec!r}: {value!r} is not {kind}") from None
+    house = dataclasses.replace(preset.house, **changes)  # HouseConfig checks the ranges
+    ratio = preset.geodesic_ratio if geodesic_ratio is None else geodesic_ratio
+    if changes or ratio != preset.geodesic_ratio:
+        return dataclasses.replace(preset, name=f"{preset.name} (varied)", house=house, geodesic_ratio=ratio)
+    return preset
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(
         prog="ovgjax bench world",
@@ -178,10 +202,18 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
     parser.add_argument("--batch", type=positive_int, default=64, help="environments per rollout")
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
-    parser.add_argument("--detector", default="realistic", help="ovgjax eval --detector")
+    parser.add_argument("--detector", default="realistic", choices=sorted(DETECTORS), help="ovgjax eval --detector")
     parser.add_argument("--detector-fp", type=float, default=None, help="ovgjax eval --detector-fp")
+    parser.add_argument(
+        "--house",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="vary the preset's house settings (HouseConfig), e.g. min_rooms=10 (repeatable)",
+    )
+    parser.add_argument("--geodesic-ratio", type=float, default=None, help="vary the preset's ratio filter")
     parser.add_argument("--workers", type=positive_int, default=1, help="processes generating the houses")
-    parser.add_argument("--seed", type=int, default=0, help="the rollouts' seed")
+    parser.add_argument("--seed", type=seed_int, default=0, help="the rollouts' seed")
     parser.add_argument("--out", default="results/bench/world", help="folder of world.json and eval/")
     args = parser.parse_args(argv)
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
@@ -190,7 +222,10 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error(f"--agents {args.agents!r}: choose from {', '.join(AGENTS)}")
     fail_unwritable(parser, "--out", Path(args.out))
     out = Path(args.out)
-    preset = PRESETS[args.preset]
+    try:
+        preset = varied(PRESETS[args.preset], args.house, args.geodesic_ratio)
+    except ValueError as err:
+        parser.error(str(err))
     t0 = time.perf_counter()
     print(f"generating {preset.val_houses} validation houses of {preset.name} ...", flush=True)
     episodes, houses, gen = generate_split(preset, "val", workers=args.workers)
@@ -214,14 +249,14 @@ def main(argv: list[str] | None = None) -> dict:
     if args.episodes:
         from ovgjax.cli.eval import evaluate_command
 
-        argv_eval = ["--preset", preset.name, "--agents", ",".join(agents), "--max-episodes", str(args.episodes),
+        argv_eval = ["--preset", args.preset, "--agents", ",".join(agents), "--max-episodes", str(args.episodes),
                      "--batch", str(args.batch), "--detector", args.detector, "--seed", str(args.seed),
                      "--out", str(out / "eval")]  # fmt: skip
         argv_eval += ["--small-cameras"] if args.small_cameras else []
         argv_eval += ["--max-steps", str(args.max_steps)] if args.max_steps else []
         argv_eval += ["--detector-fp", str(args.detector_fp)] if args.detector_fp is not None else []
         t1 = time.perf_counter()
-        ev = evaluate_command(argv_eval, generated=(interleave(episodes), houses))
+        ev = evaluate_command(argv_eval, generated=(interleave(episodes), houses, preset))
         rows, goals, got, bins = online_rows(ev)
         print(
             f"\nOnline bounds, {args.episodes} episodes, {ev['max_steps']} steps ({time.perf_counter() - t1:.0f} s):\n"

@@ -29,6 +29,7 @@ COMMANDS = [
     (["bench", "warp"], "--batches"),
     (["bench", "signal"], "--encoders"),
     (["bench", "prior"], "--thin"),
+    (["bench", "world"], "--house"),
 ]
 
 
@@ -124,6 +125,10 @@ BAD_NUMBERS = [
     (["bench", "loop", "--against", "no-such-revision"], "--against 'no-such-revision': not a commit of"),
     (["bench", "loop", "--preset", "mp3d"], "--preset 'mp3d': not one of"),
     (["bench", "loop", "--decide-share", "0"], "--decide-share: must be in (0, 1], got 0"),
+    (["bench", "world", "--agents", "random,telepathy"], "--agents 'random,telepathy': choose from"),
+    (["bench", "world", "--house", "rooms=3"], "--house 'rooms=3': take KEY=VALUE with KEY of"),
+    (["bench", "world", "--house", "min_rooms=x"], "--house 'min_rooms=x': 'x' is not an integer"),
+    (["bench", "world", "--house", "goal_room_share=2"], "goal_room_share 2.0 (must lie in (0, 1])"),
 ]
 
 

@@ -256,12 +256,12 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
 
 def _episodes(parser: argparse.ArgumentParser, args, generated=None):
     """(preset, episodes, prepared houses, max steps) of the preset's split
-    (``generated``: its episodes and houses, already made) or of
+    (``generated``: its episodes, houses and preset, already made) or of
     ``--episodes FILE``, checked against their houses."""
-    preset = PRESETS[args.preset]
+    preset = PRESETS[args.preset] if generated is None else generated[2]
     max_steps = args.max_steps or preset.max_steps
     if args.episodes is None and generated is not None:
-        episodes, houses = generated
+        episodes, houses, _ = generated
     elif args.episodes is None:
         episodes, houses, _ = generate_split(preset, args.split)
     else:
@@ -290,8 +290,8 @@ def _episodes(parser: argparse.ArgumentParser, args, generated=None):
 def evaluate_command(argv: list[str], generated=None) -> dict:
     """``ovgjax eval``: check the flags and models, pick the episodes, run each
     setting's agent programs, and write the report after every batch.
-    ``generated``: (episodes, houses) of the preset's split when the caller
-    has made them already (``ovgjax bench world``)."""
+    ``generated``: (episodes, houses, preset) of a split the caller has made
+    already (``ovgjax bench world``, whose preset may vary a named one)."""
     from ovgjax.sim.env import sim_config
 
     parser = _parser()

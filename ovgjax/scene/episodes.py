@@ -16,10 +16,12 @@ theta - pi/2 about +y), ``object_category``, ``info.geodesic_distance``,
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gzip
 import json
 import math
+import os
 import re
 import time
 import zlib
@@ -589,10 +591,7 @@ def generate_houses(seeds: list[int], config: HouseConfig, workers: int = 1) -> 
     """:func:`generate_house` of each seed, in order, in ``workers`` processes."""
     if workers <= 1 or len(seeds) <= 1:
         return [generate_house(s, config) for s in seeds]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=multiprocessing.get_context("spawn")) as pool:
+    with _host_pool(min(workers, len(seeds))) as pool:
         return list(pool.map(generate_house, seeds, [config] * len(seeds)))
 
 
@@ -601,12 +600,28 @@ def _prepared(seeds: list[int], config: HouseConfig, workers: int):
     if workers <= 1 or len(seeds) <= 1:
         yield from (_timed_prepare(s, config) for s in seeds)
         return
+    with _host_pool(min(workers, len(seeds))) as pool:
+        yield from pool.map(_timed_prepare, seeds, [config] * len(seeds))
+
+
+@contextlib.contextmanager
+def _host_pool(workers: int):
+    """Worker processes for host work: spawned, not forked (the parent may hold
+    JAX's threads), and on the CPU backend, so that they do not each claim an
+    accelerator's memory (their fields are small FMM solves)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    # spawn, not fork: the parent may hold JAX's threads.
-    with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=multiprocessing.get_context("spawn")) as pool:
-        yield from pool.map(_timed_prepare, seeds, [config] * len(seeds))
+    before = os.environ.get("JAX_PLATFORMS")
+    os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the processes the pool spawns
+    try:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            yield pool
+    finally:
+        if before is None:
+            os.environ.pop("JAX_PLATFORMS", None)
+        else:
+            os.environ["JAX_PLATFORMS"] = before
 
 
 def under_success_rule(
