@@ -38,9 +38,11 @@ from ovgjax.scene.episodes import generate_split, interleave
 from ovgjax.scene.stats import rooms_saved, world_stats
 
 BOUND_AGENTS = "random,committed-random,prior-oracle,room-oracle,oracle,frontier"
-# MP3D's figures (the Matterport3D paper: 2,056 rooms in 90 buildings) and the paper's row of
-# random node selection (Table III), beside the calibration's targets (the houses issue).
+# MP3D's figures (the Matterport3D paper: 2,056 rooms in 90 buildings, over their floors; an
+# episode keeps to one), HM3DSem's (2,421 labelled regions in 181 scenes, its v0.2 statistics),
+# the paper's row of random node selection (Table III) and the calibration's targets.
 MP3D_ROOMS = 22.8
+HM3D_REGIONS = 13.4
 TARGETS = {
     "goal_room_share": 0.15,
     "goal_in_start_room": 0.10,
@@ -57,7 +59,7 @@ def structure_rows(stats: dict, saved: dict) -> list[list]:
     bins = ", ".join(f"{k} {100 * v:.0f}%" for k, v in stats["distance_bins"].items())
     return [
         ["rooms a house", f"{stats['rooms_mean']:.1f} ({stats['rooms_min']}-{stats['rooms_max']})",
-         f"MP3D {MP3D_ROOMS} a building", ""],
+         f"MP3D {MP3D_ROOMS} a building, HM3DSem {HM3D_REGIONS} a scene", ""],
         ["room area m²", f"{stats['room_area_m2']:.0f}", "", ""],
         ["navigable area m²", f"{stats['navigable_m2']:.0f}", "", ""],
         ["rooms holding the goal", f"{stats['goal_rooms']:.2f}", "", ""],

@@ -281,3 +281,26 @@ def test_an_interrupted_evaluation_marks_every_program_it_did_not_finish():
     summaries = {"random (clean)": {"overall": {"episodes": 8}}, "frontier (clean)": {"overall": {"episodes": 3}}}
     assert incomplete(expected, summaries, 8) == {"frontier (clean)": 3, "random (noisy)": 0, "frontier (noisy)": 0}
     assert incomplete(expected[:1], summaries, 8) == {}
+
+
+def test_table_three_lists_the_bounds_with_their_share_of_the_oracles_headroom():
+    """Random subgoals succeed on 1 of 4 episodes, the room oracle on 2, the
+    geodesic oracle on all 4: the room oracle's +25 SR points are a third of
+    the oracle's +75; the bounds have no paper numbers."""
+    from ovgjax.eval.evaluate import paper_tables
+
+    res = {
+        "final_dist_m": np.zeros(4),
+        "shortest_m": np.full(4, 2.0),
+        "travelled_m": np.full(4, 2.0),
+        "goal": np.array([0, 0, 1, 2]),
+    }
+    runs = {
+        "random": [True, False, False, False],
+        "room-oracle": [True, True, False, False],
+        "oracle": [True, True, True, True],
+    }
+    text = paper_tables({a: summarise({**res, "called_stop": np.array(s)}) for a, s in runs.items()})
+    assert "| room oracle (bound) | 4 | 50.0 ± 56.6 | 50.0 ± 56.6 | - | - | 25.0 ±" in text
+    assert "| 33% | - |" in text and "| 100% | - |" in text
+    assert text.index("random subgoal") < text.index("room oracle (bound)") < text.index("geodesic oracle (bound)")

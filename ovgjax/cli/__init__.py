@@ -70,9 +70,9 @@ def _demo(argv: list[str]) -> None:
     """The main job on the embedded defaults: the tiny episode set and a house
     map, OVGs collected by the shortest-path oracle and by an agent exploring
     with random subgoals (half the episodes each), a brief OVGNet training run,
-    and OVG-Nav against the random-subgoal baseline on unseen validation
-    houses (table, JSON, an episode picture and a rerun recording), all
-    under ``--out``."""
+    and OVG-Nav against the random-subgoal baseline and the room-level bounds
+    on unseen validation houses (table, JSON, SR by distance, an episode
+    picture and a rerun recording), all under ``--out``."""
     parser = argparse.ArgumentParser(
         prog="ovgjax demo",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -134,12 +134,12 @@ def _demo(argv: list[str]) -> None:
             "--preset",
             "tiny",
             "--agents",
-            "ovgnav,random",
+            "ovgnav,random,room-oracle,prior-oracle",
             "--model",
             str(out / "train" / "tiny"),
             "--small-cameras",
             "--batch",
-            "16",
+            "32",
             "--max-nodes",
             "64",
             "--max-steps",

@@ -383,6 +383,12 @@ PAPER_ROWS = {  # Table III's rows: (agent, the paper's name, its (SR, SPL))
     "visual-only": ("visual only", PAPER_RESULTS.ablation_visual_only),
     "ovgnav": ("OVG-Nav (both)", PAPER_RESULTS.ablation_both),
 }
+# The bounds beside Table III (the paper has none): what room-level semantics and geodesic values reach.
+BOUND_ROWS = {
+    "prior-oracle": "prior oracle (bound)",
+    "room-oracle": "room oracle (bound)",
+    "oracle": "geodesic oracle (bound)",
+}
 
 
 def _key(summaries: dict, agent: str, setting: str, settings: tuple[str, ...]) -> str | None:
@@ -504,28 +510,38 @@ def paper_tables(
     # Table III: the ablation, clean.
     rows = []
     psr0, pspl0 = PAPER_RESULTS.ablation_random
-    for agent, (label, (psr, pspl)) in PAPER_ROWS.items():
+    k_oracle = _key(summaries, "oracle", "clean", settings)
+    headroom = None if k_oracle is None else paired["clean"].get(k_oracle) if "clean" in paired else None
+    rows_of = [(a, label, paper) for a, (label, paper) in PAPER_ROWS.items()]
+    for agent, label, paper in rows_of + [(a, label, None) for a, label in BOUND_ROWS.items()]:
         k = _key(summaries, agent, "clean", settings)
         if k is None:
             continue
         o, gain = summaries[k]["overall"], paired["clean"].get(k) if "clean" in paired else None
+        share = "-"
+        if gain is not None and headroom is not None and headroom["sr"][0] > 0:
+            share = f"{gain['sr'][0] / headroom['sr'][0]:.0%}"
         rows.append(
             [
                 label,
                 o["episodes"],
                 _cell(o["sr"], 100),
                 _cell(o["spl"], 100),
-                f"{100 * psr:.1f}",
-                f"{100 * pspl:.1f}",
+                "-" if paper is None else f"{100 * paper[0]:.1f}",
+                "-" if paper is None else f"{100 * paper[1]:.1f}",
                 "-" if gain is None else _cell(gain["sr"], 100),
                 "-" if gain is None else _cell(gain["spl"], 100),
-                "-" if agent == "random" else f"{_points(psr - psr0)} / {_points(pspl - pspl0)}",
+                share,
+                "-"
+                if agent == "random" or paper is None
+                else f"{_points(paper[0] - psr0)} / {_points(paper[1] - pspl0)}",
             ]
         )
     if len(rows) > 1:  # random subgoals alone compare with nothing
         text.append(
             "Table III (ablation, clean). SR / SPL in %; gains over random subgoals on the same episodes "
-            "(paired), the paper's beside:\n\n"
+            "(paired), the paper's beside; the bounds below it, and each row's SR gain as a share of the "
+            "geodesic oracle's (its headroom over random):\n\n"
             + markdown_table(
                 [
                     "value function",
@@ -536,6 +552,7 @@ def paper_tables(
                     "paper SPL",
                     "SR gain",
                     "SPL gain",
+                    "of the headroom",
                     "paper",
                 ],
                 rows,

@@ -405,13 +405,16 @@ class DetectorSpec:
 # nothing else: the upper bound. "realistic" (the default of ``ovgjax eval``)
 # has the reference code's range (5 m) and consistency rule (3 detections of
 # one place within 1 m) and per-frame errors: a visible goal missed in one
-# frame of 5 and another object reported in one frame of 50 that lacks the
+# frame of 5 and another object reported in one frame of 200 that lacks the
 # goal. The rates are this project's choice, not a measurement of RedNet
-# (whose per-frame rates on these houses no one has measured); set them with
-# ``--detector-miss`` / ``--detector-fp``.
+# (no per-frame rate of it was found published); the false-positive rate is
+# set so that false-detection stops are at most a quarter of random
+# subgoals' failures on the calibrated mp3d-like world (1 in 50 made them
+# 65% there; docs/design.md). Set others with ``--detector-miss`` /
+# ``--detector-fp``.
 DETECTORS = {
     "perfect": DetectorSpec(),
-    "realistic": DetectorSpec(max_range_m=5.0, miss_rate=0.2, false_positive_rate=0.02, confirmations=3),
+    "realistic": DetectorSpec(max_range_m=5.0, miss_rate=0.2, false_positive_rate=0.005, confirmations=3),
 }
 
 # Places remembered by the consistency rule (the weakest is replaced).
