@@ -80,9 +80,9 @@ PRESETS: dict[str, Preset] = {
     ),
     # MP3D's ObjectNav split: 56 training and 11 validation houses; 200 validation episodes a
     # house give 2,200, the size of MP3D's validation set (2,195). Calibrated to MP3D's structure
-    # (docs/design.md, "The mp3d-like world"): one floor of 10-16 rooms (MP3D: 22.8 rooms a
+    # (docs/design.md, "The mp3d-like world"): one floor of 8-14 rooms (MP3D: 22.8 rooms a
     # building over its floors; HM3DSem: 13.4 labelled regions a scene), a goal category in at
-    # most a fifth of them (its instances do not grow with the rooms; 15% on average, HM3DSem's
+    # most a quarter of them (its instances do not grow with the rooms; 17% on average, HM3DSem's
     # mean share of regions holding a goal category is 18%), and Habitat's ratio filter.
     "mp3d-like": Preset(
         "mp3d-like",
