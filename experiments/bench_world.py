@@ -33,6 +33,7 @@ from ovgjax.cli.checks import count, fail_unwritable, positive_int, seed_int
 from ovgjax.config import PAPER_RESULTS
 from ovgjax.eval.agents import AGENTS, training_prior
 from ovgjax.perception.features import DETECTORS
+from ovgjax.progress import Progress
 from ovgjax.scene import PRESETS
 from ovgjax.scene.episodes import generate_split, interleave
 from ovgjax.scene.stats import rooms_saved, world_stats
@@ -85,7 +86,7 @@ def _met(ok: bool) -> str:
 
 
 def online_rows(doc: dict) -> tuple[list[list], list[list], dict]:
-    """(agent rows, goal rows, the goals' figures) from ``ovgjax eval``'s JSON."""
+    """(agent rows, goal rows, the goals' figures, the distance bins) from ``ovgjax eval``'s JSON."""
     summaries, paired = doc["summaries"], doc["paired"].get("random", {})
     rows, bins = [], None
     for name, s in summaries.items():
@@ -229,8 +230,9 @@ def main(argv: list[str] | None = None) -> dict:
     except ValueError as err:
         parser.error(str(err))
     t0 = time.perf_counter()
-    print(f"generating {preset.val_houses} validation houses of {preset.name} ...", flush=True)
-    episodes, houses, gen = generate_split(preset, "val", workers=args.workers)
+    bar = Progress(preset.val_houses, f"{preset.name} validation houses", waiting="generating")
+    episodes, houses, gen = generate_split(preset, "val", lambda d, t, m: bar.update(d), workers=args.workers)
+    bar.close()
     print(f"  {len(episodes)} episodes in {time.perf_counter() - t0:.0f} s; the prior of {preset.train_houses} "
           "training houses ...", flush=True)  # fmt: skip
     prior = training_prior(preset, args.workers)
@@ -248,6 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
         "generate": gen,
         "machine": machine_info(),
     }
+    write_json(out / "world.json", doc)  # the structure is kept if the online part is cut short
     if args.episodes:
         from ovgjax.cli.eval import evaluate_command
 
