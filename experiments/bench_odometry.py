@@ -88,7 +88,7 @@ def episode_pairs(actions: np.ndarray) -> int:
 
 def _front(rgb, depth) -> Observation:
     """An Observation holding only front frames (what the estimators read)."""
-    view = View(None if rgb is None else jnp.asarray(rgb), jnp.asarray(depth), None, None, None)
+    view = View(None if rgb is None else jnp.asarray(rgb), jnp.asarray(depth), None, None, None, None)
     return Observation(view, None, None)
 
 

@@ -505,3 +505,18 @@ def test_rule_and_committed_random_values():
     assert np.array_equal(a, b) and not np.allclose(a, other) and len(set(a.tolist())) == len(a)
     r1, r2 = (np.asarray(random_values()(ovg, inputs, jax.random.key(k))) for k in (1, 2))
     assert not np.allclose(r1, r2)
+
+
+def test_the_odometry_benchmark_builds_its_front_only_observations():
+    """``ovgjax bench odometry`` hands the estimators front frames alone (the
+    issue of faults: it failed on every run, a View missing its room ids)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_odometry.py"
+    spec = importlib.util.spec_from_file_location("bench_odometry", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    obs = module._frame({"rgb": np.zeros((2, 3, 4, 5, 3), np.uint8), "depth": np.ones((2, 3, 4, 5), np.float32)}, 1)
+    assert obs.front.depth.shape == (2, 4, 5) and obs.front.rgb.dtype == jnp.uint8
+    assert obs.front.semantic is None and obs.front.room is None and obs.panorama is None
