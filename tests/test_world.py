@@ -117,6 +117,13 @@ def test_goal_room_cap_keeps_each_goal_in_few_rooms_and_draws_nothing_when_none_
 
 def test_the_calibrated_preset_has_mp3d_sized_houses_with_rare_goals():
     cfg = PRESETS["mp3d-like"].house
+    # The calibrated world that docs/design.md ("The mp3d-like world") measured and names.
+    assert (cfg.min_rooms, cfg.max_rooms, cfg.goal_room_share, PRESETS["mp3d-like"].geodesic_ratio) == (
+        8,
+        14,
+        0.25,
+        1.1,
+    )
     for seed in (0, 1):
         house = generate_house(seed, cfg)
         n = len(house.rooms)

@@ -90,7 +90,7 @@ PRESETS: dict[str, Preset] = {
         val_houses=11,
         train_episodes=200,
         val_episodes=200,
-        house=HouseConfig(min_rooms=16, max_rooms=26, room_area_m2=(12.0, 20.0), max_side_m=32.0, goal_room_share=0.12),
+        house=HouseConfig(min_rooms=8, max_rooms=14, room_area_m2=(12.0, 20.0), max_side_m=32.0, goal_room_share=0.25),
         geodesic_ratio=1.1,
     ),
     # The mp3d-like houses before the calibration (3-12 rooms, every goal instance kept): the
