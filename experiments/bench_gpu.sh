@@ -13,7 +13,8 @@
 # default list: world (ovgjax bench world, the mp3d-like preset's structure
 # and its six bound agents on 200 validation episodes, small cameras, into
 # DIR/world/; WORLD_FLAGS are added to its flags, e.g. "--preset tiny
-# --episodes 4 --max-steps 30" for a dry run). Each writes DIR/NAME.json and DIR/NAME.log and prints its
+# --episodes 4 --max-steps 30" for a dry run; its limit is WORLD_S, default
+# 420 s: 181 s on an H200 for 200 episodes of the 21-room world). Each writes DIR/NAME.json and DIR/NAME.log and prints its
 # table; a step that overruns
 # its seconds (STEP_S, default 270) is stopped and the next one runs, keeping
 # what the stopped one wrote. `ovgjax` is `python3 -m ovgjax.cli`.
@@ -39,7 +40,7 @@ for step in $steps; do
     odometry) bench odometry odometry --rate-batch 4096 --episodes 16 --steps 120 ;;
     sim) bench sim sim --batches 256,1024,4096 --steps 8 --repeats 3 --budget-s 10 --reference-solver none ;;
     world)
-      timeout "${STEP_S:-270}" python3 -m ovgjax.cli bench world --small-cameras --batch 500 --workers 14 \
+      timeout "${WORLD_S:-420}" python3 -m ovgjax.cli bench world --small-cameras --batch 500 --workers 14 \
         ${WORLD_FLAGS:-} --out "$dir/world" > "$dir/world.log" 2>&1
       echo "world rc $?"
       tail -24 "$dir/world.log" ;;
