@@ -14,10 +14,10 @@
 # and its six bound agents on 200 validation episodes, small cameras, into
 # DIR/world/; WORLD_FLAGS are added to its flags, e.g. "--preset tiny
 # --episodes 4 --max-steps 30" for a dry run; its limit is WORLD_S, default
-# 420 s: 181 s on an H200 for 200 episodes of the 21-room world). Each writes DIR/NAME.json and DIR/NAME.log and prints its
-# table; a step that overruns
-# its seconds (STEP_S, default 270) is stopped and the next one runs, keeping
-# what the stopped one wrote. `ovgjax` is `python3 -m ovgjax.cli`.
+# 420 s: 181 s on an H200 for 200 episodes of the 21-room world). Each
+# writes DIR/NAME.json and DIR/NAME.log and prints its table; a step that
+# overruns its seconds (STEP_S, default 270) is stopped and the next one
+# runs, keeping what the stopped one wrote. `ovgjax` is `python3 -m ovgjax.cli`.
 set -uo pipefail
 dir=${1:?usage: bench_gpu.sh DIR [STEP...]}
 shift
