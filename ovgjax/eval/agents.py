@@ -142,6 +142,7 @@ class RoomKnowledge(NamedTuple):
 def room_inputs(episodes, knowledge: RoomKnowledge, slots: int):
     """``RoomInputs`` of a batch of episodes, each house's rooms padded to ``slots``."""
     from ovgjax.nav.values import RoomInputs
+    from ovgjax.scene.stats import goal_rooms
     from ovgjax.scene.vocab import ROOM_TYPES
 
     b = len(episodes)
@@ -159,9 +160,9 @@ def room_inputs(episodes, knowledge: RoomKnowledge, slots: int):
             valid[i, r] = True
             if room.room_type in ROOM_TYPES:
                 share[i, r] = knowledge.prior[e.goal_category, ROOM_TYPES.index(room.room_type)]
-        for region in prep.fields.instances:
-            if region.category == e.goal_category and len(region.cells) and 0 <= region.boxes[0].room < len(rooms):
-                holds[i, region.boxes[0].room] = 1.0
+        for r in goal_rooms(prep, e.goal_category)[0]:
+            if 0 <= r < len(rooms):
+                holds[i, r] = 1.0
     return RoomInputs(*(jnp.asarray(a) for a in (rect, valid, holds, share)))
 
 

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ovgjax.geometry import start_frame_to_world
+from ovgjax.geometry import nearest_rect, start_frame_to_world
 from ovgjax.model import ovgnet
 from ovgjax.model.ovgnet import GraphBatch, OVGNetConfig
 from ovgjax.ovg.graph import OVG
@@ -131,12 +131,7 @@ _TIE_SCALE = 1e-4
 def node_rooms(pos_world: jax.Array, rooms: RoomInputs) -> jax.Array:
     """int32[N]: the room of each point (float32[N, 2], world): the room whose
     rectangle holds it, else the nearest (a point in a wall or a doorway)."""
-    x, y = pos_world[:, 0:1], pos_world[:, 1:2]
-    r = rooms.rect
-    dx = jnp.maximum(jnp.maximum(r[None, :, 0] - x, 0.0), x - r[None, :, 2])
-    dy = jnp.maximum(jnp.maximum(r[None, :, 1] - y, 0.0), y - r[None, :, 3])
-    d = jnp.where(rooms.valid[None, :], dx * dx + dy * dy, jnp.inf)
-    return jnp.argmin(d, axis=1).astype(jnp.int32)
+    return nearest_rect(pos_world, rooms.rect, rooms.valid).astype(jnp.int32)
 
 
 def room_bound_values(kind: str) -> ValueFn:

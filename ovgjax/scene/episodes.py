@@ -212,7 +212,6 @@ def _habitat_xyz(x: float, y: float, z: float = 0.0) -> list[float]:
 
 def _view_points(prep: PreparedHouse, region: InstanceRegion) -> list[dict[str, Any]]:
     """The ObjectViewLocation rows of one instance: agent states facing the object."""
-
     cells = region.mask(prep.grids.navigable.shape)
     rows, cols = np.indices(cells.shape)
     chosen = cells & (rows % VIEW_POINT_STRIDE == 0) & (cols % VIEW_POINT_STRIDE == 0)
@@ -590,19 +589,22 @@ def _timed_prepare(seed: int, config: HouseConfig) -> tuple[int, PreparedHouse, 
 
 def generate_houses(seeds: list[int], config: HouseConfig, workers: int = 1) -> list[House]:
     """:func:`generate_house` of each seed, in order, in ``workers`` processes."""
-    if workers <= 1 or len(seeds) <= 1:
-        return [generate_house(s, config) for s in seeds]
-    with _host_pool(min(workers, len(seeds))) as pool:
-        return list(pool.map(generate_house, seeds, [config] * len(seeds)))
+    return list(_each_house(generate_house, seeds, config, workers))
 
 
 def _prepared(seeds: list[int], config: HouseConfig, workers: int):
     """(seed, prepared house, generate s, fields s) of each seed, in seed order."""
+    return _each_house(_timed_prepare, seeds, config, workers)
+
+
+def _each_house(fn, seeds: list[int], config: HouseConfig, workers: int):
+    """``fn(seed, config)`` of each seed, in seed order: in this process, or in
+    a pool of ``workers`` (:func:`_host_pool`)."""
     if workers <= 1 or len(seeds) <= 1:
-        yield from (_timed_prepare(s, config) for s in seeds)
+        yield from (fn(s, config) for s in seeds)
         return
     with _host_pool(min(workers, len(seeds))) as pool:
-        yield from pool.map(_timed_prepare, seeds, [config] * len(seeds))
+        yield from pool.map(fn, seeds, [config] * len(seeds))
 
 
 @contextlib.contextmanager

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ovgjax.config import EPISODE, GRID
+from ovgjax.geometry import nearest_rect
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.scene.vocab import ROOM_TYPES
 
@@ -21,11 +22,7 @@ from ovgjax.scene.vocab import ROOM_TYPES
 def room_of(house, xy) -> int:
     """Index of the room holding the world point ``xy`` (the nearest room
     where it lies in a wall or a doorway)."""
-    rects = np.array([r.rect for r in house.rooms], float)
-    x, y = float(xy[0]), float(xy[1])
-    dx = np.maximum(np.maximum(rects[:, 0] - x, 0), x - rects[:, 2])
-    dy = np.maximum(np.maximum(rects[:, 1] - y, 0), y - rects[:, 3])
-    return int(np.argmin(dx * dx + dy * dy))
+    return int(nearest_rect(np.array([xy], float), np.array([r.rect for r in house.rooms], float), xp=np)[0])
 
 
 def goal_rooms(prep: PreparedHouse, category: int) -> tuple[set[int], int]:
