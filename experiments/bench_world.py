@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.cli.checks import count, fail_unwritable, positive_int, seed_int
+from ovgjax.cli.checks import count, fail_unwritable, nonneg_float, positive_int, seed_int, unit_interval
 from ovgjax.config import PAPER_RESULTS
 from ovgjax.eval.agents import AGENTS, training_prior
 from ovgjax.perception.features import DETECTORS
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--batch", type=positive_int, default=64, help="environments per rollout")
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
     parser.add_argument("--detector", default="realistic", choices=sorted(DETECTORS), help="ovgjax eval --detector")
-    parser.add_argument("--detector-fp", type=float, default=None, help="ovgjax eval --detector-fp")
+    parser.add_argument("--detector-fp", type=unit_interval, default=None, help="ovgjax eval --detector-fp")
     parser.add_argument(
         "--house",
         action="append",
@@ -214,7 +214,9 @@ def main(argv: list[str] | None = None) -> dict:
         metavar="KEY=VALUE",
         help="vary the preset's house settings (HouseConfig), e.g. min_rooms=10 (repeatable)",
     )
-    parser.add_argument("--geodesic-ratio", type=float, default=None, help="vary the preset's ratio filter")
+    parser.add_argument(
+        "--geodesic-ratio", type=nonneg_float, default=None, help="vary the preset's ratio filter (0: off)"
+    )
     parser.add_argument("--workers", type=positive_int, default=1, help="processes generating the houses")
     parser.add_argument("--seed", type=seed_int, default=0, help="the rollouts' seed")
     parser.add_argument("--out", default="results/bench/world", help="folder of world.json and eval/")

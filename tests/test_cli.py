@@ -129,6 +129,8 @@ BAD_NUMBERS = [
     (["bench", "world", "--house", "rooms=3"], "--house 'rooms=3': take KEY=VALUE with KEY of"),
     (["bench", "world", "--house", "min_rooms=x"], "--house 'min_rooms=x': 'x' is not an integer"),
     (["bench", "world", "--house", "goal_room_share=2"], "goal_room_share 2.0 (must lie in (0, 1])"),
+    (["bench", "world", "--detector-fp", "1.5"], "--detector-fp: must be a number in [0, 1], got 1.5"),
+    (["bench", "world", "--geodesic-ratio", "nan"], "--geodesic-ratio: must be a finite number >= 0, got 'nan'"),
 ]
 
 
