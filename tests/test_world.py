@@ -198,3 +198,17 @@ def test_grouped_bars_write_a_png(tmp_path):
     assert img is not None and img.shape[0] == 360 and (img < 250).any()
     with pytest.raises(ValueError, match="do not match"):
         grouped_bars(tmp_path / "b.png", "t", ["x"], ["a", "b"], np.zeros((2, 2)))
+
+
+def test_bench_world_writes_the_structure_of_the_smallest_world(tmp_path, capsys):
+    """``ovgjax bench world --episodes 0`` on the tiny preset: the structure
+    table and world.json, host only (the online part is eval's, tested there)."""
+    import json
+
+    from ovgjax.cli import main
+
+    main(["bench", "world", "--preset", "tiny", "--episodes", "0", "--out", str(tmp_path / "w")])
+    doc = json.loads((tmp_path / "w" / "world.json").read_text())
+    assert doc["preset"] == "tiny" and "online" not in doc
+    assert doc["structure"]["houses"] == 2 and doc["offline"]["rooms_saved"] >= 0
+    assert "rooms saved by the prior's order" in capsys.readouterr().out
