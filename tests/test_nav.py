@@ -15,7 +15,7 @@ from ovgjax.model.ovgnet import OVGNetConfig, init
 from ovgjax.nav.frontier import frontiers
 from ovgjax.nav.local import NavSpec, plan_step
 from ovgjax.nav.odometry import make_visual_odometry
-from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
+from ovgjax.nav.ovgnav import NavInputs, give_up_hop, make_ovgnav_policy
 from ovgjax.nav.values import oracle_values, random_values
 from ovgjax.ovg import OVGSpec
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
@@ -65,6 +65,16 @@ def test_local_planner_reaches_a_node_1m_away_around_an_obstacle():
     gap = np.hypot(np.maximum(np.abs(pts[:, 0] - 0.5) - 0.05, 0), np.maximum(np.abs(pts[:, 1]) - 0.4, 0))
     assert gap.min() >= 0.18 - spec.map.cell_size_m, (gap.min(), pts)
     assert np.abs(pts[:, 1]).max() > 0.4
+
+
+def test_a_failed_hop_gives_up_its_subgoal_and_its_target():
+    """A committed agent routes to the same target again after a failed hop;
+    with only the subgoal blocked it would retry the same hop forever."""
+    blocked = jnp.zeros(6, bool).at[5].set(True)
+    out = give_up_hop(blocked, jnp.int32(1), jnp.int32(3), jnp.bool_(True))
+    np.testing.assert_array_equal(np.asarray(out), [False, True, False, True, False, True])
+    kept = give_up_hop(blocked, jnp.int32(1), jnp.int32(3), jnp.bool_(False))
+    np.testing.assert_array_equal(np.asarray(kept), np.asarray(blocked))
 
 
 def test_planner_reports_an_unreachable_target():

@@ -14,7 +14,7 @@ branch is computed and selected, so the whole loop stays one program.
 * **Local**: a navigation map anchored where the hop began, built from
   scratch for each hop by fusing front depth every step; FMM to the
   subgoal; after ``hop_max_steps`` (or ``stuck_max_steps`` without a path)
-  the hop is given up and the subgoal marked unreachable.
+  the hop is given up and its subgoal and target are marked unreachable.
 * **Last mile**: when the detector sees the goal, the goal point (median
   mask depth) becomes the target on a fresh map; ``stop`` within
   ``goal_reach_m`` of it. A last mile that finds no path is abandoned (the
@@ -54,6 +54,17 @@ from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 
 SUPPRESS_STEPS = 30  # steps a failed last mile's detections are ignored
+
+
+def give_up_hop(blocked: jax.Array, subgoal: jax.Array, target: jax.Array, failed: jax.Array) -> jax.Array:
+    """bool[N] nodes given up on, after a hop that ``failed``: its subgoal and
+    the target it led to. Blocking the subgoal alone is not enough: the next
+    decision's Dijkstra may route to the same target through the same node
+    (a visited node stays routable), and an agent whose values do not change
+    between decisions (a learned model, the bounds) would then try the same
+    failing hop until the episode ends."""
+    ids = jnp.arange(blocked.shape[0])
+    return blocked | (failed & ((ids == subgoal) | (ids == target)))
 
 
 class NavInputs(NamedTuple):
@@ -300,7 +311,7 @@ def make_ovgnav_policy(
         give_up = ~reached & ((s.hop_steps >= nav.hop_max_steps) | (s.stuck >= nav.stuck_max_steps))
         due = (s.t == 0) | s.redecide | (~s.last_mile & (reached | give_up))
         failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile
-        return s._replace(blocked=s.blocked | (failed & (jnp.arange(n) == s.subgoal))), due, reached
+        return s._replace(blocked=give_up_hop(s.blocked, s.subgoal, s.target, failed)), due, reached
 
     def global_step(s: NavState, xy, due, reached, d: Decision):
         """Stage 2, the global decision where one is due: (s with the grown
