@@ -14,3 +14,14 @@ interfaces), ``ovg`` (the graph), ``perception`` (features and values),
 """
 
 __version__ = "0.1.0"
+
+import jax as _jax
+
+# Random bits from threefry's older, non-partitionable form: XLA:CPU compiles
+# the partitionable form's draws under nested vmaps (the panorama's per-view
+# depth noise) about ten times slower, 15 s against 1.5 s for one program
+# (docs/benchmarks.md, "Compiling"). The draws are as random either way; they
+# differ bit for bit, a sharded program gathers the key where it draws, and
+# the keys of ``split(key, n)`` depend on n (the rollout folds step numbers
+# into its key instead, so a rollout's first steps do not depend on its length).
+_jax.config.update("jax_threefry_partitionable", False)

@@ -27,11 +27,13 @@ a host-side estimator costs one callback per step, not one per environment.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ovgjax.config import ACTIONS
 from ovgjax.rollout.base import Policy, PoseEstimator
@@ -98,6 +100,7 @@ def make_rollout(
     pose_estimator: PoseEstimator | None = None,
     trace=None,
     decide_share: float | None = None,
+    stepwise: bool | None = None,
 ):
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
 
@@ -107,109 +110,296 @@ def make_rollout(
     of the batch, in (0, 1] (module doc; None, or a policy that does not
     split its step: ungated).
 
+    ``stepwise``: run the steps from the host, one call of each stage's
+    program a step (``_Stages``), instead of one program holding a
+    ``lax.scan``; the results are the same. The simulator's programs (its
+    step, the cameras) then depend only on the simulator and the batch, so
+    rollouts of different policies share them, compiled once (and kept by
+    the persistent compilation cache); a rollout whose environments have
+    all stopped, with neither a trace nor a pose estimator, ends early.
+    Default (None): stepwise on the CPU, where a rollout program spends most
+    of its compile in the simulator's part and a step is long beside the
+    calls; one program elsewhere.
+
     Args (of ``run``, each with a leading batch axis B):
       scenes: EnvScene; starts: float32[B, 3]; params: SimParams;
       policy_inputs: the policy's per-episode inputs; key: one PRNG key.
     """
-    gated = decide_share is not None and policy.decide is not None
     if decide_share is not None and not 0.0 < decide_share <= 1.0:
         raise ValueError(f"decide_share must be in (0, 1], got {decide_share}")
+    stages = _Stages(sim, policy, max_steps, pose_estimator, trace, decide_share)
+    if stepwise is None:
+        stepwise = jax.default_backend() == "cpu"
+    return stages.stepwise if stepwise else stages.fused
 
-    def act_gated(state, pstate, obs, done, k_pano, k_act):
-        """(pstate, action, waiting, passed) with the decision on the due
-        environments only; ``passed``: ids of the state's leaves that came
-        whole from ``policy.keep`` (``Policy``), equal to ``pstate``'s where
-        nothing was decided."""
+
+class _SimSide(NamedTuple):
+    """The loop's simulator side between steps (leading axis B but ``t``)."""
+
+    state: SimState
+    done: jax.Array  # bool[B] stopped
+    stop_step: jax.Array  # int32[B] the step of the stop (max_steps if none)
+    t: jax.Array  # int32[] the loop's step
+
+
+class _AgentSide(NamedTuple):
+    """The loop's agent side between steps (leading axis B)."""
+
+    pstate: Any
+    estate: Any  # the pose estimator's state (None without one)
+    last: jax.Array  # int32[B] the action taken last (the estimator's input)
+    waits: jax.Array  # int32[B] steps spent waiting for a decision slot
+
+
+class _StepKeys(NamedTuple):
+    """One step's PRNG keys, per environment (leading axis B)."""
+
+    pano: jax.Array
+    act: jax.Array
+    step: jax.Array
+
+
+# -- the simulator's stages: they read the simulator and the batch alone -------
+
+
+def _sim_start(sim: Sim, gated: bool, max_steps: int, scenes, starts, params, key):
+    """(_SimSide at the start, k_init, the step keys: [T] keys, or gated
+    [T, 3, B] tables drawn by each environment's own step)."""
+    b = starts.shape[0]
+    k_init, k_loop = jax.random.split(key)
+    state = jax.vmap(sim.reset)(scenes, starts, params)
+    # Step t's key is folded from t, so a rollout's first steps draw the same
+    # whatever its length (a split's keys depend on their count).
+    step_keys = jax.vmap(functools.partial(jax.random.fold_in, k_loop))(jnp.arange(max_steps))
+    if gated:
+        # Each environment draws by its own step (loop step less its waits),
+        # so waiting delays its episode without changing its draws.
+        step_keys = jax.vmap(lambda k: jnp.stack([jax.random.split(x, b) for x in jax.random.split(k, 3)]))(step_keys)
+    s = _SimSide(state, jnp.zeros(b, bool), jnp.full(b, max_steps, jnp.int32), jnp.int32(0))
+    return s, k_init, step_keys
+
+
+def _observe(sim: Sim, gated: bool, s: _SimSide, waits, step_keys):
+    """Stage 1: (Observation, the step's keys); gated, the front view alone."""
+    b = s.done.shape[0]
+    if gated:
+        k_obs, k_act, k_step = jnp.moveaxis(step_keys[s.t - waits, :, jnp.arange(b)], 1, 0)
+        k_front, k_pano = jax.vmap(observe_keys)(k_obs)
+        obs = Observation(sim.observe_front_batch(s.state, k_front), None, s.state.pose)
+    else:
+        k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(step_keys[s.t], 3))
+        obs, k_pano = sim.observe_batch(s.state, k_obs), k_obs
+    return obs, _StepKeys(k_pano, k_act, k_step)
+
+
+def _panorama(sim: Sim, state: SimState, k_pano, take):
+    """Stage 2b, gated: the panoramas of the served environments (rows ``take``)."""
+    return sim.observe_panorama_batch(_gather(state, take), k_pano[take])
+
+
+def _advance(sim: Sim, s: _SimSide, action, waiting, k_step):
+    """Stage 3: the simulator's step; an environment that stops now or has
+    stopped, or waits, keeps its state. (_SimSide one step on, the pose)."""
+    frozen = s.done | waiting
+    new_state, _ = jax.vmap(sim.step)(s.state, action, k_step)
+    stopping = ~frozen & (action == ACTIONS.stop)
+    state = _select(frozen | stopping, s.state, new_state)
+    s = _SimSide(state, s.done | stopping, jnp.where(stopping, s.t, s.stop_step), s.t + 1)
+    return s, state.pose
+
+
+_SIM_PROGRAMS: dict = {}
+
+
+def _sim_programs(sim: Sim, gated: bool, max_steps: int) -> dict:
+    """The simulator's jitted stages, one set per (simulator configuration,
+    gating, steps), so that rollouts of different policies, or made anew,
+    trace and compile them once."""
+    key = (sim.config, gated, max_steps)
+    if key not in _SIM_PROGRAMS:
+        _SIM_PROGRAMS[key] = {
+            "start": jax.jit(functools.partial(_sim_start, sim, gated, max_steps)),
+            "observe": jax.jit(functools.partial(_observe, sim, gated)),
+            "observe_all": jax.jit(sim.observe_batch),
+            "panorama": jax.jit(functools.partial(_panorama, sim)),
+            "advance": jax.jit(functools.partial(_advance, sim)),
+        }
+    return _SIM_PROGRAMS[key]
+
+
+class _Stages:
+    """The rollout's step as stages, run as one ``lax.scan`` program
+    (``fused``) or one program a stage from the host (``stepwise``):
+
+    1. ``_observe`` (simulator): the step's keys and the front view (with the
+       panorama where ungated);
+    2. the policy (with the estimator): ``policy_step`` estimates the pose and
+       acts; gated, ``policy_prepare`` picks the environments served a
+       decision, the simulator renders their panoramas (``_panorama``) and
+       ``policy_finish`` decides for them and acts for all;
+    3. ``_advance`` (simulator): the simulator's step and the stops.
+    """
+
+    def __init__(self, sim, policy, max_steps, pose_estimator, trace, decide_share):
+        self.sim, self.policy, self.max_steps = sim, policy, max_steps
+        self.estimator, self.trace = pose_estimator, trace
+        self.gated = decide_share is not None and policy.decide is not None
+        self.share = decide_share
+        self.fused = jax.jit(self._fused)
+        self._programs = None  # the stepwise programs, made on first use
+
+    def _stepwise_programs(self) -> dict:
+        """The jitted stages: the simulator's (``_sim_programs``) and the policy's own."""
+        if self._programs is None:
+            own = ("policy_start", "policy_step", "policy_prepare", "policy_finish", "estimate_end")
+            self._programs = {
+                **_sim_programs(self.sim, self.gated, self.max_steps),
+                **{name: jax.jit(getattr(self, name)) for name in own},
+            }
+        return self._programs
+
+    # -- the policy's stages ----------------------------------------------------
+
+    def policy_start(self, starts, policy_inputs, k_init, obs0) -> _AgentSide:
+        b = starts.shape[0]
+        pstate = jax.vmap(self.policy.init)(policy_inputs, jax.random.split(k_init, b))
+        estate = None if self.estimator is None else self.estimator.init(starts.astype(jnp.float32), obs0)
+        zeros = jnp.zeros(b, jnp.int32)
+        return _AgentSide(pstate, estate, zeros, zeros)
+
+    def _estimate(self, a: _AgentSide, obs):
+        if self.estimator is None:
+            return None, obs
+        new_e, est = self.estimator.update(a.estate, obs, a.last)
+        return new_e, obs._replace(pose=est)
+
+    def policy_step(self, a: _AgentSide, done, obs, keys: _StepKeys):
+        """Stage 2, ungated: the estimate, then ``act`` for every environment."""
+        new_e, obs = self._estimate(a, obs)
+        new_p, action = jax.vmap(self.policy.act)(a.pstate, obs, keys.act)
+        return self._finish(a, done, obs, new_e, new_p, action, jnp.zeros_like(done), frozenset())
+
+    def policy_prepare(self, a: _AgentSide, done, obs):
+        """Stage 2a, gated: (the estimator's new state, obs with the estimate,
+        prepare's state and info, waiting, the slots' row ids ``idx`` (B where
+        empty) and ``take`` (clipped to a row))."""
         b = done.shape[0]
-        slots = decide_slots(b, decide_share)
-        pre, info = jax.vmap(policy.prepare)(pstate, obs)
+        new_e, obs = self._estimate(a, obs)
+        slots = decide_slots(b, self.share)
+        pre, info = jax.vmap(self.policy.prepare)(a.pstate, obs)
         due = info.due & ~done
         served = due & (jnp.cumsum(due) <= slots)
         idx = jnp.nonzero(served, size=slots, fill_value=b)[0]
         take = jnp.minimum(idx, b - 1)  # empty slots compute a copy of the last row, never used
-        pano = sim.observe_panorama_batch(_gather(state, take), k_pano[take])
+        return (new_e, obs, pre, info, due & ~served, idx), take
+
+    def policy_finish(self, a: _AgentSide, done, prepared, take, pano, keys: _StepKeys):
+        """Stage 2c, gated: the decision of the served environments, then the
+        action of every one."""
+        new_e, obs, pre, info, waiting, idx = prepared
+        b = done.shape[0]
         sub_obs = Observation(_gather(obs.front, take), pano, obs.pose[take])
-        sub = jax.vmap(policy.decide)(_gather(pre, take), sub_obs, k_act[take])
-        if policy.keep is None:
+        sub = jax.vmap(self.policy.decide)(_gather(pre, take), sub_obs, keys.act[take])
+        if self.policy.keep is None:
             base, own = jax.tree_util.tree_map(lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype), sub), set()
         else:
-            base, own = jax.vmap(policy.keep)(pstate), {id(x) for x in jax.tree_util.tree_leaves(pstate)}
+            base, own = jax.vmap(self.policy.keep)(a.pstate), {id(x) for x in jax.tree_util.tree_leaves(a.pstate)}
         decision = jax.tree_util.tree_map(lambda full, v: full.at[idx].set(v, mode="drop"), base, sub)
         leaves = zip(jax.tree_util.tree_leaves(base), jax.tree_util.tree_leaves(decision))
+        # Leaves that came whole from ``keep`` equal pstate's where nothing was
+        # decided (``Policy``): they are not selected again.
         passed = frozenset(id(d) for k, d in leaves if id(k) in own)
-        new_p, action = jax.vmap(policy.finish)(pre, obs, k_act, info, decision)
-        return new_p, action, due & ~served, passed
+        new_p, action = jax.vmap(self.policy.finish)(pre, obs, keys.act, info, decision)
+        return self._finish(a, done, obs, new_e, new_p, action, waiting, passed)
 
-    @jax.jit
-    def run(scenes, starts, params, policy_inputs, key) -> RolloutOutput:
-        b = starts.shape[0]
-        k_init, k_loop = jax.random.split(key)
-        state = jax.vmap(sim.reset)(scenes, starts, params)
-        pstate = jax.vmap(policy.init)(policy_inputs, jax.random.split(k_init, b))
-        done = jnp.zeros(b, bool)
-        estate = None
-        if pose_estimator is not None:
-            obs0 = sim.observe_batch(state, jax.random.split(k_init, b))
-            estate = pose_estimator.init(starts.astype(jnp.float32), obs0)
+    def _finish(self, a: _AgentSide, done, obs, new_e, new_p, action, waiting, passed):
+        """(the agent side one step on, the action, waiting, what the step
+        shows: the action, the pose the agent was given, the trace). Stopped
+        and waiting environments keep their states."""
+        frozen = done | waiting
+        estate = a.estate if self.estimator is None else _select(frozen, a.estate, new_e)
+        action = jnp.where(done, ACTIONS.stop, action)
+        pstate = _select(frozen, a.pstate, new_p, passed)
+        a = _AgentSide(pstate, estate, jnp.where(waiting, a.last, action), a.waits + waiting.astype(jnp.int32))
+        shown = jnp.where(waiting, ACTIONS.stop, action)
+        traced = None if self.trace is None else self.trace(obs, pstate)
+        return a, action, waiting, (shown, obs.pose, traced)
 
-        step_keys = jax.random.split(k_loop, max_steps)
-        if gated:
-            # Each environment draws by its own step (loop step less its waits),
-            # so waiting delays its episode without changing its draws.
-            table = jax.vmap(lambda k: jnp.stack([jax.random.split(x, b) for x in jax.random.split(k, 3)]))(step_keys)
+    def estimate_end(self, a: _AgentSide, done, state: SimState, obs):
+        """The estimate after the last action, and the estimator's counts."""
+        if self.estimator is None:
+            return state.pose, None
+        # A stopped environment's estimate was frozen where it stopped; stop moves nothing.
+        estate, final_est = self.estimator.update(a.estate, obs, jnp.where(done, ACTIONS.stop, a.last))
+        return final_est, None if self.estimator.counts is None else self.estimator.counts(estate)
 
-        def body(carry, key):
-            state, pstate, estate, last, done, stop_step, waits, t = carry
+    # -- the two ways of running them -------------------------------------------
+
+    def _fused(self, scenes, starts, params, policy_inputs, key) -> RolloutOutput:
+        sim, gated = self.sim, self.gated
+        s, k_init, step_keys = _sim_start(sim, gated, self.max_steps, scenes, starts, params, key)
+        end_keys = jax.random.split(k_init, starts.shape[0])
+        obs0 = None if self.estimator is None else sim.observe_batch(s.state, end_keys)
+        a = self.policy_start(starts, policy_inputs, k_init, obs0)
+
+        def body(sides, _):
+            s, a = sides
+            obs, keys = _observe(sim, gated, s, a.waits, step_keys)
             if gated:
-                k_obs, k_act, k_step = jnp.moveaxis(table[t - waits, :, jnp.arange(b)], 1, 0)
-                k_front, k_pano = jax.vmap(observe_keys)(k_obs)
-                obs = Observation(sim.observe_front_batch(state, k_front), None, state.pose)
+                prepared, take = self.policy_prepare(a, s.done, obs)
+                pano = _panorama(sim, s.state, keys.pano, take)
+                a, action, waiting, shown = self.policy_finish(a, s.done, prepared, take, pano, keys)
             else:
-                k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(key, 3))
-                obs = sim.observe_batch(state, k_obs)
-            new_e = estate
-            if pose_estimator is not None:
-                new_e, est = pose_estimator.update(estate, obs, last)
-                obs = obs._replace(pose=est)
-            if gated:
-                obs_now = obs
-                new_p, action, waiting, passed = act_gated(state, pstate, obs, done, k_pano, k_act)
+                a, action, waiting, shown = self.policy_step(a, s.done, obs, keys)
+            s, pose = _advance(sim, s, action, waiting, keys.step)
+            return (s, a), (pose, *shown)
+
+        (s, a), (poses, actions, seen, traced) = jax.lax.scan(body, (s, a), None, length=self.max_steps)
+        obs = None if self.estimator is None else sim.observe_batch(s.state, end_keys)
+        final_est, odometry = self.estimate_end(a, s.done, s.state, obs)
+        return _output(starts, s, a, poses, actions, seen, final_est, traced, odometry)
+
+    def stepwise(self, scenes, starts, params, policy_inputs, key) -> RolloutOutput:
+        """The rollout stepped from the host (``make_rollout``'s ``stepwise``)."""
+        j = self._stepwise_programs()
+        s, k_init, step_keys = j["start"](scenes, starts, params, key)
+        end_keys = jax.random.split(k_init, starts.shape[0])
+        obs0 = None if self.estimator is None else j["observe_all"](s.state, end_keys)
+        a = j["policy_start"](starts, policy_inputs, k_init, obs0)
+        rows = []  # per step: (pose, shown action, given pose, trace)
+        may_end = self.trace is None and self.estimator is None
+        for t in range(self.max_steps):
+            obs, keys = j["observe"](s, a.waits, step_keys)
+            if self.gated:
+                prepared, take = j["policy_prepare"](a, s.done, obs)
+                pano = j["panorama"](s.state, keys.pano, take)
+                a, action, waiting, shown = j["policy_finish"](a, s.done, prepared, take, pano, keys)
             else:
-                new_p, action = jax.vmap(policy.act)(pstate, obs, k_act)
-                obs_now, waiting, passed = obs, jnp.zeros(b, bool), frozenset()
-            frozen = done | waiting
-            if pose_estimator is not None:
-                estate = _select(frozen, estate, new_e)
-            action = jnp.where(done, ACTIONS.stop, action)
-            new_state, _ = jax.vmap(sim.step)(state, action, k_step)
-            stopping = ~frozen & (action == ACTIONS.stop)
-            state = _select(frozen | stopping, state, new_state)
-            pstate = _select(frozen, pstate, new_p, passed)
-            stop_step = jnp.where(stopping, t, stop_step)
-            last = jnp.where(waiting, last, action)
-            waits = waits + waiting.astype(jnp.int32)
-            carry = (state, pstate, estate, last, done | stopping, stop_step, waits, t + 1)
-            shown = jnp.where(waiting, ACTIONS.stop, action)
-            return carry, (state.pose, shown, obs_now.pose, None if trace is None else trace(obs_now, pstate))
+                a, action, waiting, shown = j["policy_step"](a, s.done, obs, keys)
+            s, pose = j["advance"](s, action, waiting, keys.step)
+            rows.append((pose, *shown))
+            if may_end and t % 8 == 7 and t + 1 < self.max_steps and bool(jnp.all(s.done)):
+                # All have stopped: each step left would repeat this one's rows.
+                rows += [rows[-1]] * (self.max_steps - t - 1)
+                break
+        poses, actions, seen, traced = jax.tree_util.tree_map(lambda *x: jnp.asarray(np.stack(x)), *rows)
+        obs = None if self.estimator is None else j["observe_all"](s.state, end_keys)
+        final_est, odometry = j["estimate_end"](a, s.done, s.state, obs)
+        return _output(starts, s, a, poses, actions, seen, final_est, traced, odometry)
 
-        zeros = jnp.zeros(b, jnp.int32)
-        init = (state, pstate, estate, zeros, done, jnp.full(b, max_steps, jnp.int32), zeros, jnp.int32(0))
-        (state, pstate, estate, last, done, stop_step, waits, _), (poses, actions, seen, traced) = jax.lax.scan(
-            body, init, step_keys
-        )
-        start = starts[None].astype(jnp.float32)
-        poses = jnp.concatenate([start, poses])
-        # The pose the agent acted on at each step, and the estimate after its last action.
-        final_est, odometry = state.pose, None
-        if pose_estimator is not None:
-            obs = sim.observe_batch(state, jax.random.split(k_init, b))
-            # A stopped environment's estimate was frozen where it stopped; stop moves nothing.
-            estate, final_est = pose_estimator.update(estate, obs, jnp.where(done, ACTIONS.stop, last))
-            if pose_estimator.counts is not None:
-                odometry = pose_estimator.counts(estate)
-        est = jnp.concatenate([seen, final_est[None]])
-        return RolloutOutput(
-            poses, actions, done, stop_step, state.travelled_m, state, pstate, est, traced, waits, odometry
-        )
 
-    return run
+def _output(starts, s: _SimSide, a: _AgentSide, poses, actions, seen, final_est, traced, odometry) -> RolloutOutput:
+    start = starts[None].astype(jnp.float32)
+    return RolloutOutput(
+        jnp.concatenate([start, poses]),
+        actions,
+        s.done,
+        s.stop_step,
+        s.state.travelled_m,
+        s.state,
+        a.pstate,
+        jnp.concatenate([seen, final_est[None]]),
+        traced,
+        a.waits,
+        odometry,
+    )
