@@ -94,6 +94,12 @@ BAD_NUMBERS = [
     (["view", "episode", "--steps", "0"], "--steps: must be a positive integer, got 0"),
     (["view", "episode", "--noise", "-1"], "--noise: must be a finite number >= 0, got -1.0"),
     (["view", "house", "--seed", "1", "--max-rooms", "0"], "--max-rooms: must be a positive integer, got 0"),
+    (
+        ["view", "house", "--seed", "1", "--min-rooms", "9", "--max-rooms", "3"],
+        "--min-rooms 9 is more than --max-rooms 3",
+    ),
+    (["view", "episode", "--max-rooms", "1"], "--max-rooms: must be an integer >= 3, got 1"),
+    (["view", "ovg", "--max-rooms", "2"], "--max-rooms: must be an integer >= 3, got 2"),
     (["view", "ovg", "--steps", "-1"], "--steps: must be a positive integer, got -1"),
     (["build", "commonsense", "x.tsv"], "the following arguments are required: --out"),
     (["build", "commonsense", "nowhere.tsv", "--out", "x.json"], "no such file: nowhere.tsv"),

@@ -94,6 +94,8 @@ def view_house(argv: list[str]) -> None:
     fail_unwritable(parser, "--out", args.out)
     if args.seed < 0:
         parser.error(f"--seed must be non-negative, got {args.seed}")
+    if args.min_rooms > args.max_rooms:
+        parser.error(f"--min-rooms {args.min_rooms} is more than --max-rooms {args.max_rooms}")
     from ovgjax.viz.topdown import draw_house
 
     house = generate_house(args.seed, HouseConfig(min_rooms=args.min_rooms, max_rooms=args.max_rooms))
