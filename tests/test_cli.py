@@ -301,3 +301,22 @@ def test_ctrl_c_ends_with_one_line_and_status_130(monkeypatch, capsys):
     err = capsys.readouterr().err
     assert done.value.code == 130 and "interrupted" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("platform", ["nosuch", "cuda"])
+def test_a_backend_that_does_not_start_is_one_line_and_exit_2(platform, tmp_path):
+    """JAX raises a RuntimeError for an unknown platform and a bare
+    AssertionError for cuda without its plugin; either is one line."""
+    import importlib.util
+    import os
+    import subprocess
+    import sys
+
+    if platform == "cuda" and any(importlib.util.find_spec(m) for m in ("jax_cuda12_plugin", "jax_cuda13_plugin")):
+        pytest.skip("this machine has JAX's CUDA plugin")
+    env = dict(os.environ, JAX_PLATFORMS=platform)
+    argv = [sys.executable, "-m", "ovgjax.cli", "view", "house", "--seed", "1", "--out", str(tmp_path / "v")]
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert f"JAX_PLATFORMS={platform!r}: no such backend runs on this machine" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "v").exists()

@@ -254,8 +254,32 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(130) from None
 
 
+def _backend_or_exit() -> None:
+    """With ``JAX_PLATFORMS`` set, one line and exit status 2 where none of
+    its platforms starts here (JAX raises a RuntimeError for an unknown or
+    absent one, and a bare AssertionError for ``cuda`` without a GPU)."""
+    import os
+
+    platforms = os.environ.get("JAX_PLATFORMS", "")
+    if not platforms:
+        return
+    import jax
+
+    try:
+        jax.devices()
+    except (RuntimeError, AssertionError) as err:
+        why = str(err).splitlines()[0] if str(err) else "none of its platforms started"
+        print(
+            f"ovgjax: JAX_PLATFORMS={platforms!r}: no such backend runs on this machine ({why}); "
+            "unset it to let JAX choose, or set it to cpu",
+            file=sys.stderr,
+        )
+        raise SystemExit(2) from None
+
+
 def _main(argv: list[str]) -> None:
     argv = _joined_negatives(argv)
+    _backend_or_exit()
     _compilation_cache()
     parser = argparse.ArgumentParser(
         prog="ovgjax",
