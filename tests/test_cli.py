@@ -320,3 +320,31 @@ def test_a_backend_that_does_not_start_is_one_line_and_exit_2(platform, tmp_path
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert f"JAX_PLATFORMS={platform!r}: no such backend runs on this machine" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "v").exists()
+
+
+def test_ovgjax_data_reads_its_own_tables_and_the_shipped_ones_for_the_rest(tmp_path, monkeypatch, capsys):
+    """A folder holding only a rebuilt commonsense.json (the README's use):
+    that table from there, house_priors.json from the shipped folder. A
+    folder that does not exist is one line and exit 2."""
+    import json
+
+    from ovgjax.data import SHIPPED, load_table
+
+    mine = json.loads((SHIPPED / "commonsense.json").read_text())
+    mine["source"] = "a table of my own"
+    (tmp_path / "commonsense.json").write_text(json.dumps(mine))
+    load_table.cache_clear()
+    try:
+        monkeypatch.setenv("OVGJAX_DATA", str(tmp_path))
+        assert load_table("commonsense.json")["source"] == "a table of my own"
+        assert load_table("house_priors.json") == json.loads((SHIPPED / "house_priors.json").read_text())
+        load_table.cache_clear()
+        monkeypatch.setenv("OVGJAX_DATA", str(tmp_path / "nope"))
+        with pytest.raises(SystemExit) as exc:
+            main(["view", "ovg", "--out", str(tmp_path / "v")])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert err == f"ovgjax: OVGJAX_DATA={tmp_path / 'nope'}: no such folder (point it at a folder of data tables)"
+    finally:
+        monkeypatch.delenv("OVGJAX_DATA")
+        load_table.cache_clear()

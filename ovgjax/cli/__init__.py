@@ -247,8 +247,13 @@ def _joined_negatives(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> None:
     """The ``ovgjax`` command; Ctrl-C ends it with one line and exit status 130."""
+    from ovgjax.data import DataTableError
+
     try:
         _main(list(sys.argv[1:] if argv is None else argv))
+    except DataTableError as err:
+        print(f"ovgjax: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
     except KeyboardInterrupt:
         print("\novgjax: interrupted (Ctrl-C); every file it wrote is whole", file=sys.stderr)
         raise SystemExit(130) from None

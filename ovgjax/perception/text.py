@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.data import data_dir
+from ovgjax.data import data_dir, data_path
 from ovgjax.files import write_npz
 from ovgjax.perception.commonsense import commonsense_table
 from ovgjax.scene.vocab import ROOM_TYPES, vocab
@@ -69,7 +69,7 @@ class TextTable:
 @lru_cache(maxsize=None)
 def text_table(path: str | None = None) -> TextTable:
     """The shipped table (or the one at ``path``)."""
-    p = Path(path) if path else data_dir() / TABLE_FILE
+    p = Path(path) if path else data_path(TABLE_FILE)
     if not p.is_file():
         raise FileNotFoundError(f"text table {p} is missing; build it with `ovgjax build text-table`")
     data = np.load(p)
