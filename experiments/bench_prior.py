@@ -74,20 +74,13 @@ def main(argv: list[str] | None = None) -> dict:
                 "-" if not np.isfinite(r["spearman"]) else f"{r['spearman']:+.2f}",
             ]
         )
-    print(
-        markdown_table(
-            ["goal", "assertions in a room", "prior (top 3)", "houses (top 3)", "first in houses' top 2", "Spearman"],
-            table_rows,
-        )
+    table = markdown_table(
+        ["goal", "assertions in a room", "prior (top 3)", "houses (top 3)", "first in houses' top 2", "Spearman"],
+        table_rows,
     )
     agree = sum(r["agrees"] for r in rows)
     rho = np.array([r["spearman"] for r in rows], np.float64)
     thin = [r["goal"] for r in rows if r["thin"]]
-    print(
-        f"the prior's first room type is among the houses' two most frequent for {agree} of {len(rows)} goals; "
-        f"median Spearman {np.nanmedian(rho):+.2f} over {np.isfinite(rho).sum()} goals; thin: {', '.join(thin)}; "
-        f"{len(houses)} houses"
-    )
     doc = {
         "benchmark": "prior",
         "preset": args.preset,
@@ -98,7 +91,13 @@ def main(argv: list[str] | None = None) -> dict:
         "thin": thin,
         "machine": machine_info(),
     }
-    write_json(args.out, doc)
+    write_json(args.out, doc)  # before printing: a closed pipe must not stop it
+    print(table)
+    print(
+        f"the prior's first room type is among the houses' two most frequent for {agree} of {len(rows)} goals; "
+        f"median Spearman {np.nanmedian(rho):+.2f} over {np.isfinite(rho).sum()} goals; thin: {', '.join(thin)}; "
+        f"{len(houses)} houses"
+    )
     return doc
 
 

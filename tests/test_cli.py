@@ -348,3 +348,23 @@ def test_ovgjax_data_reads_its_own_tables_and_the_shipped_ones_for_the_rest(tmp_
     finally:
         monkeypatch.delenv("OVGJAX_DATA")
         load_table.cache_clear()
+
+
+def test_a_closed_pipe_is_one_line_after_the_json_is_written(tmp_path):
+    """`ovgjax bench prior ... | head -1`: the JSON is written before the table
+    is printed, and the closed pipe ends the command in one line."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "prior.json"
+    argv = [sys.executable, "-m", "ovgjax.cli", "bench", "prior", "--preset", "tiny", "--out", str(out)]
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before the first line (`head` after its lines)
+    proc = subprocess.run(argv, stdout=write, stderr=subprocess.PIPE, text=True, timeout=300)
+    os.close(write)
+    err = proc.stderr
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == "ovgjax: the output pipe was closed; every file written is whole"
+    assert json.loads(out.read_text())["benchmark"] == "prior"

@@ -251,9 +251,17 @@ def main(argv: list[str] | None = None) -> None:
 
     try:
         _main(list(sys.argv[1:] if argv is None else argv))
+        sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
     except DataTableError as err:
         print(f"ovgjax: {err}", file=sys.stderr)
         raise SystemExit(2) from None
+    except BrokenPipeError:
+        # The reader went away (``| head``): what was written is whole; say so once, where it can be read.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        print("ovgjax: the output pipe was closed; every file written is whole", file=sys.stderr)
+        raise SystemExit(1) from None
     except KeyboardInterrupt:
         print("\novgjax: interrupted (Ctrl-C); every file it wrote is whole", file=sys.stderr)
         raise SystemExit(130) from None
