@@ -83,7 +83,7 @@ def _worker(spec: dict) -> dict:
     )
     inputs = NavInputs(jnp.array([e.goal_category for e in eps], jnp.int32), starts, fields)
     clean = SimParams(jnp.zeros(b), jnp.zeros(b))
-    run = make_rollout(make_sim(cfg), policy, steps, decide_share=spec["decide_share"], stepwise=False)  # one program
+    run = make_rollout(make_sim(cfg), policy, steps, decide_share=spec["decide_share"])
     args = (scenes, starts, clean, inputs, jax.random.key(0))
     t0 = time.perf_counter()
     lowered = run.lower(*args)

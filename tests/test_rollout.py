@@ -87,45 +87,6 @@ def test_batched_rollout_keeps_environments_apart_and_grows_an_ovg(tiny_val):
     np.testing.assert_array_equal(np.asarray(again.policy_state.ovg.count)[np.argsort(order)], np.asarray(ovg.count))
 
 
-def _assert_same(a, b):
-    """Equal discrete leaves, float leaves to float32's last digits."""
-    leaves_a, tree_a = jax.tree_util.tree_flatten(a)
-    leaves_b, tree_b = jax.tree_util.tree_flatten(b)
-    assert tree_a == tree_b
-    for x, y in zip(leaves_a, leaves_b):
-        x, y = np.asarray(x), np.asarray(y)
-        if np.issubdtype(x.dtype, np.floating):  # one program may fuse a sum differently: the last bits
-            np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
-        else:
-            np.testing.assert_array_equal(x, y)
-
-
-def test_stepped_and_one_program_rollouts_agree_also_after_every_environment_stops(tiny_val):
-    """Ungated, with a policy that stops environment i after 2 + i turns: the
-    host-stepped loop ends early once all have stopped (step 8 of 16) and
-    fills the remaining steps as the scan program computes them. (Four
-    environments, as in the gated test below: the simulator's step program is
-    shared.)"""
-    from ovgjax.rollout import Policy
-
-    episodes, houses = tiny_val
-    scenes, starts, _, _ = _batch(episodes[:4], houses)
-
-    def act(ps, obs, key):
-        done = ps["t"] >= ps["stop_at"]
-        action = jnp.where(
-            done, ACTIONS.stop, jnp.where(jax.random.bernoulli(key), ACTIONS.turn_left, ACTIONS.turn_right)
-        )
-        return {**ps, "t": ps["t"] + 1, "depth": ps["depth"] + jnp.mean(obs.panorama.depth)}, action.astype(jnp.int32)
-
-    policy = Policy(lambda stop_at, key: {"t": jnp.int32(0), "stop_at": stop_at, "depth": jnp.float32(0.0)}, act)
-    args = (scenes, starts, _clean(4), jnp.array([2, 3, 4, 5], jnp.int32), jax.random.key(3))
-    stepped = make_rollout(make_sim(CFG), policy, max_steps=16, stepwise=True)(*args)
-    np.testing.assert_array_equal(np.asarray(stepped.stop_step), [2, 3, 4, 5])
-    assert np.all(np.asarray(stepped.actions)[6:] == ACTIONS.stop)
-    _assert_same(make_rollout(make_sim(CFG), policy, max_steps=16, stepwise=False)(*args), stepped)
-
-
 def test_gated_rollout_serves_deciders_in_batch_order_and_the_rest_wait(tiny_val):
     """Four environments that decide every third step of their own, with two
     decision slots: at step 0 all four are due, the first two are served and
@@ -160,9 +121,6 @@ def test_gated_rollout_serves_deciders_in_batch_order_and_the_rest_wait(tiny_val
     policy = Policy(init, act, prepare, decide, finish)
     run = make_rollout(make_sim(CFG), policy, max_steps=7, decide_share=0.5)
     out = run(scenes, starts, _clean(4), jnp.zeros(4), jax.random.key(0))
-    # The host-stepped loop (the CPU's default) and the one scan program agree.
-    fused = make_rollout(make_sim(CFG), policy, max_steps=7, decide_share=0.5, stepwise=False)
-    _assert_same(fused(scenes, starts, _clean(4), jnp.zeros(4), jax.random.key(0)), out)
     np.testing.assert_array_equal(np.asarray(out.waits), [0, 0, 1, 1])
     ps = out.policy_state
     np.testing.assert_array_equal(np.asarray(ps["t"]), [7, 7, 6, 6])

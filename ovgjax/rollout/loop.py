@@ -33,7 +33,6 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ovgjax.config import ACTIONS
 from ovgjax.rollout.base import Policy, PoseEstimator
@@ -100,7 +99,6 @@ def make_rollout(
     pose_estimator: PoseEstimator | None = None,
     trace=None,
     decide_share: float | None = None,
-    stepwise: bool | None = None,
 ):
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
 
@@ -110,27 +108,13 @@ def make_rollout(
     of the batch, in (0, 1] (module doc; None, or a policy that does not
     split its step: ungated).
 
-    ``stepwise``: run the steps from the host, one call of each stage's
-    program a step (``_Stages``), instead of one program holding a
-    ``lax.scan``; the results are the same. The simulator's programs (its
-    step, the cameras) then depend only on the simulator and the batch, so
-    rollouts of different policies share them, compiled once (and kept by
-    the persistent compilation cache); a rollout whose environments have
-    all stopped, with neither a trace nor a pose estimator, ends early.
-    Default (None): stepwise on the CPU, where a rollout program spends most
-    of its compile in the simulator's part and a step is long beside the
-    calls; one program elsewhere.
-
     Args (of ``run``, each with a leading batch axis B):
       scenes: EnvScene; starts: float32[B, 3]; params: SimParams;
       policy_inputs: the policy's per-episode inputs; key: one PRNG key.
     """
     if decide_share is not None and not 0.0 < decide_share <= 1.0:
         raise ValueError(f"decide_share must be in (0, 1], got {decide_share}")
-    stages = _Stages(sim, policy, max_steps, pose_estimator, trace, decide_share)
-    if stepwise is None:
-        stepwise = jax.default_backend() == "cpu"
-    return stages.stepwise if stepwise else stages.fused
+    return jax.jit(_Stages(sim, policy, max_steps, pose_estimator, trace, decide_share).run)
 
 
 class _SimSide(NamedTuple):
@@ -208,28 +192,8 @@ def _advance(sim: Sim, s: _SimSide, action, waiting, k_step):
     return s, state.pose
 
 
-_SIM_PROGRAMS: dict = {}
-
-
-def _sim_programs(sim: Sim, gated: bool, max_steps: int) -> dict:
-    """The simulator's jitted stages, one set per (simulator configuration,
-    gating, steps), so that rollouts of different policies, or made anew,
-    trace and compile them once."""
-    key = (sim.config, gated, max_steps)
-    if key not in _SIM_PROGRAMS:
-        _SIM_PROGRAMS[key] = {
-            "start": jax.jit(functools.partial(_sim_start, sim, gated, max_steps)),
-            "observe": jax.jit(functools.partial(_observe, sim, gated)),
-            "observe_all": jax.jit(sim.observe_batch),
-            "panorama": jax.jit(functools.partial(_panorama, sim)),
-            "advance": jax.jit(functools.partial(_advance, sim)),
-        }
-    return _SIM_PROGRAMS[key]
-
-
 class _Stages:
-    """The rollout's step as stages, run as one ``lax.scan`` program
-    (``fused``) or one program a stage from the host (``stepwise``):
+    """The rollout's step as named stages, run in one ``lax.scan`` (``run``):
 
     1. ``_observe`` (simulator): the step's keys and the front view (with the
        panorama where ungated);
@@ -245,18 +209,6 @@ class _Stages:
         self.estimator, self.trace = pose_estimator, trace
         self.gated = decide_share is not None and policy.decide is not None
         self.share = decide_share
-        self.fused = jax.jit(self._fused)
-        self._programs = None  # the stepwise programs, made on first use
-
-    def _stepwise_programs(self) -> dict:
-        """The jitted stages: the simulator's (``_sim_programs``) and the policy's own."""
-        if self._programs is None:
-            own = ("policy_start", "policy_step", "policy_prepare", "policy_finish", "estimate_end")
-            self._programs = {
-                **_sim_programs(self.sim, self.gated, self.max_steps),
-                **{name: jax.jit(getattr(self, name)) for name in own},
-            }
-        return self._programs
 
     # -- the policy's stages ----------------------------------------------------
 
@@ -333,9 +285,7 @@ class _Stages:
         estate, final_est = self.estimator.update(a.estate, obs, jnp.where(done, ACTIONS.stop, a.last))
         return final_est, None if self.estimator.counts is None else self.estimator.counts(estate)
 
-    # -- the two ways of running them -------------------------------------------
-
-    def _fused(self, scenes, starts, params, policy_inputs, key) -> RolloutOutput:
+    def run(self, scenes, starts, params, policy_inputs, key) -> RolloutOutput:
         sim, gated = self.sim, self.gated
         s, k_init, step_keys = _sim_start(sim, gated, self.max_steps, scenes, starts, params, key)
         end_keys = jax.random.split(k_init, starts.shape[0])
@@ -357,34 +307,6 @@ class _Stages:
         (s, a), (poses, actions, seen, traced) = jax.lax.scan(body, (s, a), None, length=self.max_steps)
         obs = None if self.estimator is None else sim.observe_batch(s.state, end_keys)
         final_est, odometry = self.estimate_end(a, s.done, s.state, obs)
-        return _output(starts, s, a, poses, actions, seen, final_est, traced, odometry)
-
-    def stepwise(self, scenes, starts, params, policy_inputs, key) -> RolloutOutput:
-        """The rollout stepped from the host (``make_rollout``'s ``stepwise``)."""
-        j = self._stepwise_programs()
-        s, k_init, step_keys = j["start"](scenes, starts, params, key)
-        end_keys = jax.random.split(k_init, starts.shape[0])
-        obs0 = None if self.estimator is None else j["observe_all"](s.state, end_keys)
-        a = j["policy_start"](starts, policy_inputs, k_init, obs0)
-        rows = []  # per step: (pose, shown action, given pose, trace)
-        may_end = self.trace is None and self.estimator is None
-        for t in range(self.max_steps):
-            obs, keys = j["observe"](s, a.waits, step_keys)
-            if self.gated:
-                prepared, take = j["policy_prepare"](a, s.done, obs)
-                pano = j["panorama"](s.state, keys.pano, take)
-                a, action, waiting, shown = j["policy_finish"](a, s.done, prepared, take, pano, keys)
-            else:
-                a, action, waiting, shown = j["policy_step"](a, s.done, obs, keys)
-            s, pose = j["advance"](s, action, waiting, keys.step)
-            rows.append((pose, *shown))
-            if may_end and t % 8 == 7 and t + 1 < self.max_steps and bool(jnp.all(s.done)):
-                # All have stopped: each step left would repeat this one's rows.
-                rows += [rows[-1]] * (self.max_steps - t - 1)
-                break
-        poses, actions, seen, traced = jax.tree_util.tree_map(lambda *x: jnp.asarray(np.stack(x)), *rows)
-        obs = None if self.estimator is None else j["observe_all"](s.state, end_keys)
-        final_est, odometry = j["estimate_end"](a, s.done, s.state, obs)
         return _output(starts, s, a, poses, actions, seen, final_est, traced, odometry)
 
 
