@@ -15,7 +15,8 @@ interfaces), ``ovg`` (the graph), ``perception`` (features and values),
 
 __version__ = "0.1.0"
 
-import jax as _jax
+import os as _os
+import sys as _sys
 
 # Random bits from threefry's older, non-partitionable form: XLA:CPU compiles
 # the partitionable form's draws under nested vmaps (the panorama's per-view
@@ -24,4 +25,9 @@ import jax as _jax
 # differ bit for bit, a sharded program gathers the key where it draws, and
 # the keys of ``split(key, n)`` depend on n (the rollout folds step numbers
 # into its key instead, so a rollout's first steps do not depend on its length).
-_jax.config.update("jax_threefry_partitionable", False)
+# Set through JAX's environment variable where JAX is not imported yet, so
+# that importing ovgjax (a command's start, ``--help``) does not import JAX.
+if "jax" in _sys.modules:
+    _sys.modules["jax"].config.update("jax_threefry_partitionable", False)
+else:
+    _os.environ["JAX_THREEFRY_PARTITIONABLE"] = "false"
