@@ -58,11 +58,12 @@ SUPPRESS_STEPS = 30  # steps a failed last mile's detections are ignored
 
 def give_up_hop(blocked: jax.Array, subgoal: jax.Array, target: jax.Array, failed: jax.Array) -> jax.Array:
     """bool[N] nodes given up on, after a hop that ``failed``: its subgoal and
-    the target it led to. Blocking the subgoal alone is not enough: the next
-    decision's Dijkstra may route to the same target through the same node
-    (a visited node stays routable), and an agent whose values do not change
-    between decisions (a learned model, the bounds) would then try the same
-    failing hop until the episode ends."""
+    the target it led to. With the subgoal alone, the next decision's
+    Dijkstra may route to the same target through the same node (a visited
+    node stays routable), and an agent whose values do not change between
+    decisions (a learned model, the bounds) could try the same failing hop
+    again. (In 60 calibrated-world episodes it changed no decision: the
+    committed agents' stalls are elsewhere; docs/design.md.)"""
     ids = jnp.arange(blocked.shape[0])
     return blocked | (failed & ((ids == subgoal) | (ids == target)))
 
