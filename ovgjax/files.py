@@ -3,7 +3,8 @@
 Every file ovgjax writes goes through :func:`write_atomic`: the bytes go to a
 temporary name beside the target, are flushed to disk, and the temporary is
 renamed over the target, so a kill leaves either the old file or the new
-one, never half of one. :func:`read_npz` opens an ``.npz`` written that way
+one, never half of one. :func:`claim_folder` keeps a second process out of
+a folder that one is writing. :func:`read_npz` opens an ``.npz`` written that way
 and turns a truncated or damaged file into a ``ValueError`` that names it and
 says what to do.
 """
@@ -31,6 +32,52 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
         os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
+
+
+LOCK_NAME = ".ovgjax.lock"
+_HELD: dict = {}  # folder -> its open lock file, of this process (a lock lasts while its file is open)
+
+
+class FolderBusyError(RuntimeError):
+    """Another process holds the folder (:func:`claim_folder`)."""
+
+
+def claim_folder(folder: str | Path, command: str) -> Path:
+    """Make ``folder`` this process's until it exits: one writer per folder.
+
+    The claim is an exclusive ``flock`` on ``folder/.ovgjax.lock``, which
+    also records who holds it; the system drops it when the process ends,
+    however it ends, so a killed run leaves no stale claim. A folder this
+    process holds already stays its own (one command after another in one
+    Python session, a resumed run).
+
+    Raises:
+      FolderBusyError: naming the folder and the process that holds it.
+    """
+    import fcntl
+    import time
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    key = folder.resolve()
+    if key in _HELD:
+        return folder
+    f = open(folder / LOCK_NAME, "a+")
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise FolderBusyError(
+            f"{folder} is being written by {holder}; wait for it to end or choose another --out"
+        ) from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"pid {os.getpid()} ({command}, since {time.strftime('%Y-%m-%d %H:%M:%S')})\n")
+    f.flush()
+    _HELD[key] = f
+    return folder
 
 
 def _plain(x):

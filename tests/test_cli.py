@@ -368,3 +368,40 @@ def test_a_closed_pipe_is_one_line_after_the_json_is_written(tmp_path):
     assert proc.returncode == 1 and "Traceback" not in err, err
     assert err.strip().splitlines()[-1] == "ovgjax: the output pipe was closed; every file written is whole"
     assert json.loads(out.read_text())["benchmark"] == "prior"
+
+
+def test_a_folder_that_another_run_writes_is_refused_in_one_line_until_that_run_ends(tmp_path, capsys):
+    """One writer per folder: a second ``generate ovgs`` or ``eval`` into the
+    folder that a running process holds exits 2 naming that process, before
+    it generates or compiles anything; once the holder is killed, the folder
+    is free again (the claim is the process's, so no stale lock is left)."""
+    import signal
+    import subprocess
+    import sys
+
+    from ovgjax.cli import main
+    from ovgjax.files import claim_folder
+
+    out = tmp_path / "run"
+    hold = f"from ovgjax.files import claim_folder; claim_folder({str(out)!r}, 'ovgjax train'); print('held', flush=True); input()"
+    holder = subprocess.Popen([sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        for argv, prog in (
+            (["generate", "ovgs", "--preset", "tiny", "--out", str(out)], "ovgjax generate ovgs"),
+            (["eval", "--preset", "tiny", "--agents", "random", "--out", str(out)], "ovgjax eval"),
+        ):
+            with pytest.raises(SystemExit) as exc:
+                main(argv)
+            assert exc.value.code == 2
+            err = capsys.readouterr().err.strip()
+            assert err.startswith(f"{prog}: --out {out} is being written by pid {holder.pid} (ovgjax train, since "), (
+                err
+            )
+            assert err.endswith("; wait for it to end or choose another --out"), err
+        assert sorted(p.name for p in out.iterdir()) == [".ovgjax.lock"]
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    assert claim_folder(out, "ovgjax eval") == out
+    assert claim_folder(out, "ovgjax eval") == out  # this process's already: a second command of the same session

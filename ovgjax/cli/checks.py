@@ -176,3 +176,14 @@ def input_error(message: str) -> SystemExit:
 
     print(message, file=sys.stderr)
     return SystemExit(2)
+
+
+def claim_out(parser: argparse.ArgumentParser, path: str | Path) -> Path:
+    """``path`` made this command's (``ovgjax.files.claim_folder``); exit 2
+    naming the process that is writing it already."""
+    from ovgjax.files import FolderBusyError, claim_folder
+
+    try:
+        return claim_folder(path, parser.prog)
+    except FolderBusyError as err:
+        parser.exit(2, f"{parser.prog}: --out {err}\n")

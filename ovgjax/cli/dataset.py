@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ovgjax.cli.checks import (
     RENDERER_HELP,
+    claim_out,
     fail_unwritable,
     input_error,
     positive_float,
@@ -118,6 +119,7 @@ def generate_ovgs(argv: list[str]) -> dict:
     preset = PRESETS[args.preset]
     out = Path(args.out or f"results/ovgs/{preset.name}")
     fail_unwritable(parser, "--out", out)
+    claim_out(parser, out)
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     t0 = time.perf_counter()
     splits = {}

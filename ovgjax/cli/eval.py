@@ -11,6 +11,7 @@ import numpy as np
 
 from ovgjax.cli.checks import (
     RENDERER_HELP,
+    claim_out,
     count,
     fail_unwritable,
     fits_memory,
@@ -303,8 +304,7 @@ def evaluate_command(argv: list[str], generated=None) -> dict:
     cfg = fit_boxes(sim_config(args.small_cameras, args.renderer), episodes, houses)
     table = text_table()
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
-    out = Path(args.out or f"results/eval/{preset.name}")
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_out(parser, args.out or f"results/eval/{preset.name}")
     summaries, timings = {}, {}
     shape = field_shape(episodes, houses)
     n = len(episodes)

@@ -13,6 +13,7 @@ import numpy as np
 
 from ovgjax.cli.checks import (
     at_least,
+    claim_out,
     count,
     fail_unwritable,
     fits_int32,
@@ -208,6 +209,7 @@ def train(argv: list[str]) -> dict:
     out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
     fail_unwritable(parser, "--out", out)
     train_store, val_store, table, data_digest = _load_data(data, "ovgjax train")
+    claim_out(parser, out)
     select_store = None
     if args.dev_houses:
         from ovgjax.dataset.snapshots import split_houses
@@ -379,6 +381,7 @@ def sweep(argv: list[str]) -> dict:
     out = Path(args.out or f"results/sweep/{data.name}")
     fail_unwritable(parser, "--out", out)
     train_store, val_store, table, _ = _load_data(data, "ovgjax sweep")
+    claim_out(parser, out)
     goals = goal_tables(table)
     cfg = TrainConfig(model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
     grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
