@@ -169,6 +169,32 @@ def test_oracle_value_agent_succeeds_on_nearly_all_and_random_scores_below(tiny_
     assert np.all(np.asarray(out.policy_state.decisions) >= 1)
 
 
+def test_a_reached_subgoal_is_visited(tiny_nav):
+    """Every subgoal that an agent came within ``reach_m`` of is a visited
+    node of its final OVG. (An arrival once merged into a nearer node within
+    the merge radius and left the reached candidate unvisited: an agent whose
+    values do not change between decisions chose it again, found itself
+    there, and decided again at every step, turning in place.)"""
+    from ovgjax.geometry import world_to_start_frame
+
+    _, _, _, _, out, (_, _, _, starts, _, _) = tiny_nav
+    ovg = out.policy_state.ovg
+    # trace[t] is the state after step t; step t + 1 checks it against poses[t + 1].
+    subgoal, last_mile = np.asarray(out.trace["subgoal"]), np.asarray(out.trace["last_mile"])  # [T, B]
+    frame = jax.vmap(jax.vmap(world_to_start_frame, (0, None)), (1, 0))
+    xy = np.asarray(frame(out.poses, starts)[0])  # [B, T + 1, 2]
+    steps = subgoal.shape[0]
+    checked = 0
+    for b in range(subgoal.shape[1]):
+        end = min(int(out.stop_step[b]) + 1, steps) if bool(out.stopped[b]) else steps
+        sub, pos, visited = subgoal[: end - 1, b], np.asarray(ovg.pos[b]), np.asarray(ovg.visited[b])
+        near = np.linalg.norm(xy[b, 1:end] - pos[sub], axis=-1) <= SMALL_NAV.reach_m * 0.9
+        reached = set(sub[near & ~last_mile[: end - 1, b]].tolist())
+        checked += len(reached)
+        assert all(visited[g] for g in reached), (b, sorted(g for g in reached if not visited[g]))
+    assert checked >= subgoal.shape[1]
+
+
 def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
     from ovgjax.eval.evaluate import online_summary
     from ovgjax.ovg.ranking import RULES

@@ -141,6 +141,22 @@ def test_merging_keeps_nodes_apart(seed):
     assert d.min() >= 0.5
 
 
+def test_an_arrival_prefers_the_reached_node_within_the_merge_radius():
+    """An agent that reaches its subgoal arrives at that node, even where
+    another node is nearer; beyond the merge radius, or with no valid node
+    preferred, the nearest node within it is reused as before."""
+    ovg = init(OVGSpec(max_nodes=8, feat_dim=4))
+    for xy in ([0.0, 0.0], [0.45, 0.0], [3.0, 0.0]):
+        ovg, _ = add_node(ovg, jnp.array(xy), 0.3, jnp.int32(1))
+    here = jnp.array([0.2, 0.0])  # 0.20 m from node 0, 0.25 m from node 1
+    assert int(add_node(ovg, here, 0.5, jnp.int32(2))[1]) == 0
+    assert int(add_node(ovg, here, 0.5, jnp.int32(2), prefer=jnp.int32(1))[1]) == 1
+    assert int(add_node(ovg, here, 0.5, jnp.int32(2), prefer=jnp.int32(2))[1]) == 0  # 2.8 m away
+    assert int(add_node(ovg, here, 0.5, jnp.int32(2), prefer=jnp.int32(5))[1]) == 0  # not a node
+    grown, i = add_node(ovg, jnp.array([1.5, 0.0]), 0.5, jnp.int32(2), prefer=jnp.int32(1))
+    assert int(i) == 3 and int(grown.count) == 4
+
+
 def test_overflow_is_counted():
     spec = OVGSpec(max_nodes=4, feat_dim=4)
     ovg = init(spec)

@@ -35,6 +35,7 @@ def arrive(
     key: jax.Array,
     t: jax.Array,
     new_node: jax.Array,
+    reached: jax.Array | int = -1,
 ) -> graph.OVG:
     """The OVG after arriving at ``xy`` (start frame) facing ``heading``.
 
@@ -42,9 +43,12 @@ def arrive(
       obs: the simulator's Observation (front depth and panorama are used);
       encoder: ``encode(view, key) -> float32[D]``; t: the step;
       new_node: bool[]; False updates the current node where it is (the
-        start, or a place already in the graph).
+        start, or a place already in the graph);
+      reached: int32[] the node the agent has just reached (-1: none): the
+        arrival is at that node, not at a nearer one within the merge radius,
+        so a reached candidate becomes visited.
     """
-    moved, node = graph.add_node(ovg, xy, spec.merge_radius_m, t)
+    moved, node = graph.add_node(ovg, xy, spec.merge_radius_m, t, reached)
     moved = graph.visit(graph.connect(moved, ovg.current, node, t), node, t)
     ovg = select(new_node, moved, ovg)
     headings = panorama_headings(heading)

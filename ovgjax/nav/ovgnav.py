@@ -284,11 +284,17 @@ def make_ovgnav_policy(
             detections=no_sightings(),
         )
 
+    def _reached(s: NavState, xy) -> jax.Array:
+        """Whether the agent stands at its subgoal (the local plan found it
+        there, or it is within ``reach_m``)."""
+        return (s.t > 0) & (s.arrived | (jnp.linalg.norm(xy - s.ovg.pos[s.subgoal]) <= nav.reach_m))
+
     def decide(s: NavState, obs, xy, heading, key):
         """The global step: (ovg, values, target, subgoal, any candidate, any
         visited node to go back to, the decision's online scores)."""
         k_enc, k_val = jax.random.split(key)
-        ovg = arrive(s.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, k_enc, s.t, s.t > 0)
+        at = jnp.where(_reached(s, xy), s.subgoal, -1)
+        ovg = arrive(s.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, k_enc, s.t, s.t > 0, at)
         values = value_fn(ovg, s.inputs, k_val)
         dist, pred = dijkstra(jnp.where(ovg.edges > 0, ovg.edges, jnp.inf), ovg.valid, ovg.current)
         cand = ovg.valid & ~ovg.visited & ~s.blocked & jnp.isfinite(dist)
@@ -308,7 +314,7 @@ def make_ovgnav_policy(
     def hop_status(s: NavState, xy):
         """Stage 1, where the hop stands: (s with a given-up subgoal blocked,
         whether a global decision is due, whether the subgoal was reached)."""
-        reached = s.arrived | (jnp.linalg.norm(xy - s.ovg.pos[s.subgoal]) <= nav.reach_m)
+        reached = _reached(s, xy)
         give_up = ~reached & ((s.hop_steps >= nav.hop_max_steps) | (s.stuck >= nav.stuck_max_steps))
         due = (s.t == 0) | s.redecide | (~s.last_mile & (reached | give_up))
         failed = due & give_up & (s.t > 0) & ~s.redecide & ~s.last_mile

@@ -193,13 +193,23 @@ def nearest_node(ovg: OVG, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
     return i, d[i]
 
 
-def add_node(ovg: OVG, xy: jax.Array, merge_radius_m: float, t: jax.Array) -> tuple[OVG, jax.Array]:
+def add_node(
+    ovg: OVG, xy: jax.Array, merge_radius_m: float, t: jax.Array, prefer: jax.Array | int = -1
+) -> tuple[OVG, jax.Array]:
     """Add a candidate at ``xy``, or reuse the node within ``merge_radius_m``.
+
+    Args:
+      prefer: int32[] a node to reuse, where it is valid and within
+        ``merge_radius_m``, even if another node is nearer (-1: the nearest);
+        an agent that has reached its subgoal arrives at that node.
 
     Returns:
       (ovg, index int32[]); index -1 when the graph was full (``overflow`` + 1).
     """
     near, dist = nearest_node(ovg, xy)
+    p = jnp.maximum(prefer, 0)
+    take = (prefer >= 0) & ovg.valid[p] & (jnp.linalg.norm(ovg.pos[p] - xy) < merge_radius_m)
+    near, dist = jnp.where(take, p, near).astype(jnp.int32), jnp.where(take, 0.0, dist)
     merge = dist < merge_radius_m
     n = ovg.pos.shape[0]
     room = ovg.count < n
