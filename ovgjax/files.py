@@ -22,15 +22,23 @@ import numpy as np
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> Path:
-    """Write ``data`` (text is UTF-8) to ``path`` by temporary file, fsync and rename."""
+    """Write ``data`` (text is UTF-8) to ``path`` by temporary file, fsync and
+    rename; on any failure the temporary is removed, and an OS error (a full
+    disk) names ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data.encode() if isinstance(data, str) else data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as err:  # a full disk, a kill's KeyboardInterrupt: no temporary is left behind
+        tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.filename in (None, str(tmp), tmp):
+            raise OSError(err.errno, err.strerror, str(path)) from err  # named by the file it was writing
+        raise
     return path
 
 

@@ -383,7 +383,10 @@ def test_a_folder_that_another_run_writes_is_refused_in_one_line_until_that_run_
     from ovgjax.files import claim_folder
 
     out = tmp_path / "run"
-    hold = f"from ovgjax.files import claim_folder; claim_folder({str(out)!r}, 'ovgjax train'); print('held', flush=True); input()"
+    hold = (
+        f"from ovgjax.files import claim_folder; claim_folder({str(out)!r}, 'ovgjax train'); "
+        "print('held', flush=True); input()"
+    )
     holder = subprocess.Popen([sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
@@ -405,3 +408,27 @@ def test_a_folder_that_another_run_writes_is_refused_in_one_line_until_that_run_
         holder.wait()
     assert claim_folder(out, "ovgjax eval") == out
     assert claim_folder(out, "ovgjax eval") == out  # this process's already: a second command of the same session
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_temporary(tmp_path, monkeypatch, capsys):
+    """ENOSPC while a file is written: exit 1 with one line that names the
+    file (not its temporary), and the temporary is removed."""
+    import errno
+
+    import ovgjax.files
+    from ovgjax.cli import main
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ovgjax.files.os, "fsync", full)
+    out = tmp_path / "view"
+    with pytest.raises(SystemExit) as exc:
+        main(["view", "house", "--seed", "1", "--max-rooms", "3", "--no-rrd", "--out", str(out)])
+    assert exc.value.code == 1
+    err = capsys.readouterr().err.strip()
+    assert re.fullmatch(
+        rf"ovgjax: {re.escape(str(out))}/[^ ]+\.png: No space left on device; every file written before it is whole",
+        err,
+    ), err
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]

@@ -246,7 +246,9 @@ def _joined_negatives(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """The ``ovgjax`` command; Ctrl-C ends it with one line and exit status 130."""
+    """The ``ovgjax`` command; Ctrl-C ends it with one line and exit status
+    130, a file's OS error (a full disk, a symlink loop) and running out of
+    memory with one line and exit status 1."""
     from ovgjax.data import DataTableError
 
     try:
@@ -265,6 +267,21 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("\novgjax: interrupted (Ctrl-C); every file it wrote is whole", file=sys.stderr)
         raise SystemExit(130) from None
+    except OSError as err:
+        if err.filename is None:  # not a file's error: the traceback says more
+            raise
+        where = f"{err.filename} -> {err.filename2}" if err.filename2 else err.filename
+        print(f"ovgjax: {where}: {err.strerror or err}; every file written before it is whole", file=sys.stderr)
+        raise SystemExit(1) from None
+    except MemoryError as err:  # numpy's array allocations on the host
+        print(f"ovgjax: out of host memory ({err}); ask for less (a smaller --batch)", file=sys.stderr)
+        raise SystemExit(1) from None
+    except RuntimeError as err:
+        if "RESOURCE_EXHAUSTED" not in str(err):
+            raise
+        line = next((ln for ln in str(err).splitlines() if "RESOURCE_EXHAUSTED" in ln), str(err))
+        print(f"ovgjax: out of device memory ({line.strip()[:300]}); ask for less (a smaller --batch)", file=sys.stderr)
+        raise SystemExit(1) from None
 
 
 def _backend_or_exit() -> None:

@@ -62,8 +62,8 @@ def give_up_hop(blocked: jax.Array, subgoal: jax.Array, target: jax.Array, faile
     Dijkstra may route to the same target through the same node (a visited
     node stays routable), and an agent whose values do not change between
     decisions (a learned model, the bounds) could try the same failing hop
-    again. (In 60 calibrated-world episodes it changed no decision: the
-    committed agents' stalls are elsewhere; docs/design.md.)"""
+    again. (The committed agents' stalls had another cause: an arrival
+    merged into a nearer node than the reached one; docs/design.md.)"""
     ids = jnp.arange(blocked.shape[0])
     return blocked | (failed & ((ids == subgoal) | (ids == target)))
 
