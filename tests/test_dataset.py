@@ -143,6 +143,27 @@ def test_appending_a_round_adds_shards_and_refuses_other_settings(live_run, tmp_
         save_store(tmp_path, [store], {"text_table_dim": 7}, append=True)
 
 
+def test_new_splits_replace_the_store_only_when_both_are_whole(tmp_path):
+    """``generate ovgs`` collects into ``.staging/`` and ``publish_splits``
+    moves the finished splits over the old store; until it runs (a
+    collection stopped in its validation split) the old store is untouched,
+    and after it no staging or replaced folder is left."""
+    from ovgjax.dataset.storage import publish_splits
+
+    out, staging = tmp_path / "ovgs", tmp_path / "ovgs" / ".staging"
+    for split in ("train", "val"):
+        (out / split).mkdir(parents=True)
+        (out / split / "manifest.json").write_text("old")
+    (staging / "train").mkdir(parents=True)
+    (staging / "train" / "manifest.json").write_text("new")  # stopped here, before val/
+    assert [(out / s / "manifest.json").read_text() for s in ("train", "val")] == ["old", "old"]
+    (staging / "val").mkdir()
+    (staging / "val" / "manifest.json").write_text("new")
+    publish_splits(staging, out, ["train", "val"])
+    assert [(out / s / "manifest.json").read_text() for s in ("train", "val")] == ["new", "new"]
+    assert sorted(p.name for p in out.iterdir()) == ["train", "val"]
+
+
 def test_policy_assignment_keeps_the_proportions():
     owner = assign_policies(10, {"oracle": 0.5, "random": 0.3, "ovgnav": 0.2}, seed=1)
     assert sorted(np.bincount(owner, minlength=3).tolist()) == [2, 3, 5]

@@ -439,6 +439,21 @@ def _shard_with_nan_labels(folder):
     _edit_manifest(lambda d: d["shards"][0].update(sha256=hashlib.sha256(shard.read_bytes()).hexdigest()))(folder)
 
 
+def _val_is_a_copy_of_train(folder):
+    import shutil
+
+    shutil.rmtree(folder / "val")
+    shutil.copytree(folder / "train", folder / "val")
+
+
+def _two_collections(folder):
+    for split, run in (("train", "0a0a0a0a0a0a"), ("val", "1b1b1b1b1b1b")):
+        path = folder / split / "manifest.json"
+        doc = json.loads(path.read_text())
+        doc["config"]["collection"] = run
+        path.write_text(json.dumps(doc))
+
+
 # (what is damaged, the damage, what the message must say): every one ends before anything compiles.
 DAMAGED_DATA = [
     ("shard truncated", lambda f: _truncate(f / "train" / "shard-00000.npz"), "shard-00000.npz: checksum mismatch"),
@@ -448,6 +463,8 @@ DAMAGED_DATA = [
     ("shard field", _shard_without_pos, "shard-00000.npz: the shard lacks pos"),
     ("no table dim", _edit_manifest(lambda d: d["config"].pop("text_table_dim")), "None-d text embeddings"),
     ("NaN labels", lambda f: _shard_with_nan_labels(f), "values hold NaN or infinite numbers"),
+    ("val is train", _val_is_a_copy_of_train, "val/manifest.json: holds the 'train' split, not 'val'"),
+    ("two collections", _two_collections, "train/ and val/ come from different collections (0a0a0a0a0a0a and"),
 ]
 
 

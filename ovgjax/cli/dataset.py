@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shutil
 import time
+import uuid
 from pathlib import Path
 
 from ovgjax.cli.checks import (
@@ -21,7 +23,7 @@ from ovgjax.cli.checks import (
 from ovgjax.config import DECIDE_SHARE, PAPER_DATASET
 from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, label_stats, parse_mix, step_budget
 from ovgjax.dataset.snapshots import concat, nbytes
-from ovgjax.dataset.storage import check_append, save_store
+from ovgjax.dataset.storage import check_append, publish_splits, save_store
 from ovgjax.files import write_json
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import SceneEncoderSpec
@@ -120,6 +122,10 @@ def generate_ovgs(argv: list[str]) -> dict:
     out = Path(args.out or f"results/ovgs/{preset.name}")
     fail_unwritable(parser, "--out", out)
     claim_out(parser, out)
+    # A new store is collected here and replaces out/train and out/val only when both are whole;
+    # one left by a run that was stopped is removed (this process holds the folder).
+    staging = out / ".staging"
+    shutil.rmtree(staging, ignore_errors=True)
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     t0 = time.perf_counter()
     splits = {}
@@ -157,10 +163,13 @@ def generate_ovgs(argv: list[str]) -> dict:
         for name in mix
     }
 
+    collection = uuid.uuid4().hex[:12]  # one id for both splits of this run (train checks it)
+
     def store_config(split: str) -> dict:
         return {
             "preset": preset.name,
             "split": split,
+            "collection": collection,
             "sim": repr(cfg),
             "ovg": dataclasses.asdict(spec),
             "text_table_dim": table.dim,
@@ -229,7 +238,7 @@ def generate_ovgs(argv: list[str]) -> dict:
             ],
         }
         try:
-            manifest = save_store(out / split, [store], config, append=args.append)
+            manifest = save_store((out if args.append else staging) / split, [store], config, append=args.append)
         except ValueError as err:
             raise SystemExit(f"ovgjax generate ovgs: {err}") from err
         n = int(store.snapshots.shape[0])
@@ -274,6 +283,9 @@ def generate_ovgs(argv: list[str]) -> dict:
             f"{stats['projected_seconds_for_paper_snapshots'] / 60:.1f} min",
             flush=True,
         )
-        out.mkdir(parents=True, exist_ok=True)
+        if args.append:
+            write_json(out / "report.json", report)
+    if not args.append:  # both splits are whole: now they replace the store that was there
+        publish_splits(staging, out, list(splits))
         write_json(out / "report.json", report)
     return report

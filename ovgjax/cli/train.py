@@ -29,7 +29,7 @@ from ovgjax.cli.checks import (
 )
 from ovgjax.config import LOSS, OVGNET, TRAINING
 from ovgjax.dataset.snapshots import to_device
-from ovgjax.dataset.storage import load_store
+from ovgjax.dataset.storage import check_splits, load_store
 from ovgjax.files import write_json
 from ovgjax.model.io import save_model
 from ovgjax.model.ovgnet import POSITIONS, OVGNetConfig
@@ -45,6 +45,7 @@ def _load_data(data: Path, prog: str):
     try:
         train_store, manifest = load_store(data / "train")
         val_store, val_manifest = load_store(data / "val")
+        check_splits(manifest, val_manifest, data)
     except ValueError as err:
         raise input_error(f"{prog}: {err}") from err
     table = text_table()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -89,17 +90,63 @@ def save_store(
     return json.loads((folder / "manifest.json").read_text())
 
 
+# The settings a round of collection changes: the rounds it adds, and the
+# collection's id (the splits of one ``generate ovgs`` share one, so ``train``
+# can tell a store whose splits come from different runs).
+APPENDED = ("rounds", "collection")
+
+
+def check_splits(train: dict[str, Any], val: dict[str, Any], folder: str | Path) -> None:
+    """Refuse a store whose ``train/`` and ``val/`` manifests are not the two
+    splits of one collection: each must name its own split, and both the same
+    collection id (stores from before the id carry none, and pass).
+
+    Raises:
+      ValueError: naming the folder and what does not match.
+    """
+    folder = Path(folder)
+    for name, manifest in (("train", train), ("val", val)):
+        got = manifest["config"].get("split")
+        if got is not None and got != name:
+            raise ValueError(
+                f"{folder / name / 'manifest.json'}: holds the {got!r} split, not {name!r}; "
+                "collect the store again (ovgjax generate ovgs)"
+            )
+    a, b = train["config"].get("collection"), val["config"].get("collection")
+    if (a or b) and a != b:
+        raise ValueError(
+            f"{folder}: train/ and val/ come from different collections ({a} and {b}: a run "
+            "replaced or appended to one split only); collect the store again (ovgjax generate ovgs)"
+        )
+
+
+def publish_splits(staging: Path, out: Path, splits) -> None:
+    """Move the finished stores ``staging/<split>`` to ``out/<split>``,
+    replacing what was there, only once every split is whole: a run stopped
+    while collecting leaves the earlier store as it was."""
+    import shutil
+
+    old = out / f".replaced-{os.getpid()}"
+    old.mkdir(parents=True, exist_ok=True)
+    for split in splits:
+        if (out / split).exists():
+            os.replace(out / split, old / split)
+        os.replace(staging / split, out / split)
+    shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
 def check_append(folder: str | Path, config: dict[str, Any]) -> dict[str, Any]:
     """The manifest of the store in ``folder`` that ``config`` may be appended
-    to: every setting but the rounds must match.
+    to: every setting but the rounds and the collection id must match.
 
     Raises:
       ValueError: naming the manifest and the settings that differ.
     """
     old = read_manifest(folder)
     # Through JSON, as the manifest holds it (tuples become lists).
-    mine = {k: v for k, v in json.loads(json.dumps(config)).items() if k != "rounds"}
-    theirs = {k: v for k, v in old["config"].items() if k != "rounds"}
+    mine = {k: v for k, v in json.loads(json.dumps(config)).items() if k not in APPENDED}
+    theirs = {k: v for k, v in old["config"].items() if k not in APPENDED}
     if mine != theirs:
         differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
         raise ValueError(
