@@ -262,7 +262,11 @@ BAD_FILES = [
     (["bench", "sim", "--scenes", "{root}/empty.npz"], "holds no house"),
     (
         ["build", "commonsense", "{root}/junk.tsv", "--out", "{root}/cs.json"],
-        "21 of the 21 goals get no place in a home",
+        "none of the 21 goals gets a place in a home",
+    ),
+    (
+        ["build", "commonsense", "{root}/junk.tsv", "--out", "{root}/cs.json", "--fallback-to-name"],
+        "none of the 21 goals gets a place in a home",
     ),
 ]
 

@@ -173,7 +173,7 @@ def _build_commonsense(argv: list[str]) -> None:
         "--fallback-to-name",
         action="store_true",
         help="a goal none of whose assertions names a place in a home keeps its own name as its place (as "
-        "the shipped table does); without it such an import is refused",
+        "the shipped table does); without it such an import is refused, and with it one that places no goal",
     )
     args = parser.parse_args(argv)
     missing = [f for f in args.files if not Path(f).is_file()]
@@ -191,6 +191,13 @@ def _build_commonsense(argv: list[str]) -> None:
     except ValueError as err:
         parser.exit(2, f"{parser.prog}: {err}\n")
     empty = [c for c in GOAL_CATEGORIES if not table[c]]
+    if len(empty) == len(GOAL_CATEGORIES):  # a prior that places nothing: no flag makes it one
+        parser.exit(
+            2,
+            f"{parser.prog}: none of the {len(GOAL_CATEGORIES)} goals gets a place in a home from "
+            f"{', '.join(args.files)}; nothing written (check the files' layout and heads: ConceptNet "
+            "or ATOMIC-2020 AtLocation rows)\n",
+        )
     if empty and not args.fallback_to_name:
         parser.exit(
             2,
