@@ -436,3 +436,24 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_temporary(tmp_pat
         err,
     ), err
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_sigterm_ends_with_one_line_and_status_143(tmp_path):
+    """``kill PID`` (or a scheduler's time limit) during an evaluation: one
+    line, exit status 143, and no temporary file left behind."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "eval"
+    argv = [sys.executable, "-m", "ovgjax.cli", "eval", "--preset", "tiny", "--agents", "random", "--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".ovgjax.lock").exists() and time.monotonic() < deadline:  # past the flags, into the work
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143 and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == "ovgjax: terminated (SIGTERM); every file it wrote is whole"
+    assert not [p for p in out.rglob("*.tmp")]

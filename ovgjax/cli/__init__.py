@@ -254,13 +254,25 @@ def _joined_negatives(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> None:
     """The ``ovgjax`` command; Ctrl-C ends it with one line and exit status
-    130, a file's OS error (a full disk, a symlink loop) and running out of
+    130 (SIGTERM: 143), a file's OS error (a full disk, a symlink loop) and running out of
     memory with one line and exit status 1."""
+    import signal
+    import threading
+
     from ovgjax.data import DataTableError
 
+    def terminated(signum, frame):
+        raise _Terminated
+
+    # SIGTERM (``kill``, a scheduler's time limit) ends the command as Ctrl-C does, in one line.
+    here = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGTERM, terminated) if here else None
     try:
         _main(list(sys.argv[1:] if argv is None else argv))
         sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
+    except _Terminated:
+        print("\novgjax: terminated (SIGTERM); every file it wrote is whole", file=sys.stderr)
+        raise SystemExit(143) from None
     except DataTableError as err:
         print(f"ovgjax: {err}", file=sys.stderr)
         raise SystemExit(2) from None
@@ -289,6 +301,14 @@ def main(argv: list[str] | None = None) -> None:
         line = next((ln for ln in str(err).splitlines() if "RESOURCE_EXHAUSTED" in ln), str(err))
         print(f"ovgjax: out of device memory ({line.strip()[:300]}); ask for less (a smaller --batch)", file=sys.stderr)
         raise SystemExit(1) from None
+    finally:
+        if here:
+            signal.signal(signal.SIGTERM, before)
+
+
+class _Terminated(BaseException):
+    """Raised by the SIGTERM handler of :func:`main` (a BaseException, as
+    KeyboardInterrupt is, so that no ``except Exception`` swallows it)."""
 
 
 def _backend_or_exit() -> None:
