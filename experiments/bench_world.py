@@ -38,7 +38,7 @@ from ovgjax.scene import PRESETS
 from ovgjax.scene.episodes import generate_split, interleave
 from ovgjax.scene.stats import rooms_saved, world_stats
 
-BOUND_AGENTS = "random,committed-random,prior-oracle,room-oracle,oracle,frontier"
+BOUND_AGENTS = "random,committed-random,prior-oracle,room-oracle,room-path-oracle,oracle,frontier"
 # MP3D's figures (the Matterport3D paper: 2,056 rooms in 90 buildings, over their floors; an
 # episode keeps to one), HM3DSem's (2,421 labelled regions in 181 scenes, its v0.2 statistics),
 # the paper's row of random node selection (Table III) and the calibration's targets.

@@ -74,7 +74,7 @@ evaluate() {  # setting, report name
   # The reference code's OVGNet, where trained, runs as one more OVG-Nav agent on the same episodes.
   [[ -d $runs/reference-ovgnet && ${EVAL_AGENTS:-ovgnav} == *ovgnav* ]] && variant=(--variant "reference=$runs/reference-ovgnet")
   ovgjax eval --preset "$preset" ${EVAL_FLAGS:-} \
-    --agents "${EVAL_AGENTS:-ovgnav,random,committed-random,farthest,nearest,oracle,room-oracle,prior-oracle,commonsense-only,visual-only,frontier}" \
+    --agents "${EVAL_AGENTS:-ovgnav,random,committed-random,farthest,nearest,oracle,room-oracle,prior-oracle,room-path-oracle,commonsense-only,visual-only,frontier}" \
     --model "$runs/ovgnet" --model-commonsense-only "$runs/commonsense-only" --model-visual-only "$runs/visual-only" \
     "${variant[@]}" --settings "$1" --max-episodes "${EVAL_EPISODES:-440}" --batch "${EVAL_BATCH:-1100}" \
     --max-steps "${MAX_STEPS:-500}" --out "$dir/eval-$2" > "$dir/eval-$2.log" 2>&1

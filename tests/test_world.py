@@ -68,6 +68,26 @@ def test_room_oracle_prefers_the_goal_room_and_prior_oracle_the_likely_type():
         room_bound_values("rooms")
 
 
+def test_room_path_oracle_values_candidates_by_the_doors_to_a_goal_room():
+    """Four rooms in a row, 0-1-2-3 through three doors, the goal in room 3:
+    the doors to a goal room count down along the row, and the room-path
+    oracle ranks a candidate by them, whatever the prior says; no door to a
+    goal room (room 4, cut off) ranks last."""
+    from ovgjax.eval.agents import AgentInputs, door_hops
+
+    hops = door_hops(5, [(0, 1), (2, 1), (2, 3)], np.array([False, False, False, True, False]))
+    np.testing.assert_array_equal(hops, [3, 2, 1, 0, 5])
+    rect = jnp.array([[4.0 * r, 0.0, 4.0 * r + 4.0, 3.0] for r in range(5)])
+    rooms = RoomInputs(
+        rect, jnp.ones(5, bool), jnp.array([0.0, 0.0, 0.0, 1.0, 0.0]), jnp.array([0.9, 0.5, 0.0, 0.1, 0.9]), hops
+    )
+    ovg, start = _ovg([[2.0 + 4.0 * r, 1.0] for r in range(5)], start=(2.0, 1.0, 0.4))
+    inputs = AgentInputs(jnp.int32(3), start, jnp.zeros((2, 2)), jnp.int32(0), rooms)
+    v = np.asarray(room_bound_values("room-path-oracle")(ovg, inputs, jax.random.key(0)))
+    assert list(np.argsort(-v)) == [3, 2, 1, 0, 4]
+    np.testing.assert_allclose(v[:4], [0.25 + 0.009, 1 / 3 + 0.005, 0.5, 1.001], atol=1e-3)
+
+
 @pytest.fixture(scope="module")
 def tiny_house():
     preset = PRESETS["tiny"]
@@ -84,6 +104,10 @@ def test_room_inputs_mark_the_rooms_that_hold_each_episodes_goal(tiny_house):
     for i, e in enumerate(episodes):
         holding, _ = goal_rooms(prep, e.goal_category)
         assert set(np.flatnonzero(np.asarray(rooms.holds[i]))) == holding
+        doors = np.asarray(rooms.doors[i])
+        assert set(np.flatnonzero(doors == 0)) == holding and (doors[len(prep.house.rooms) :] == 8).all()
+        for a, b in (d.rooms for d in prep.house.doors):  # one door apart: at most one more door to the goal
+            assert abs(doors[a] - doors[b]) <= 1
         from ovgjax.scene.vocab import ROOM_TYPES
 
         for r, room in enumerate(prep.house.rooms):

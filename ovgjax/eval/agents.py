@@ -30,14 +30,24 @@ AGENTS = (
     "oracle",
     "room-oracle",
     "prior-oracle",
+    "room-path-oracle",
     "commonsense-only",
     "visual-only",
     "frontier",
 )
 # The agents that need no trained model.
-NO_MODEL = ("random", "committed-random", *RULE_AGENTS, "oracle", "room-oracle", "prior-oracle", "frontier")
+NO_MODEL = (
+    "random",
+    "committed-random",
+    *RULE_AGENTS,
+    "oracle",
+    "room-oracle",
+    "prior-oracle",
+    "room-path-oracle",
+    "frontier",
+)
 # The room-level bounds: they read each house's rooms and the training houses' prior (RoomKnowledge).
-ROOM_AGENTS = ("room-oracle", "prior-oracle")
+ROOM_AGENTS = ("room-oracle", "prior-oracle", "room-path-oracle")
 
 
 def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
@@ -150,6 +160,7 @@ def room_inputs(episodes, knowledge: RoomKnowledge, slots: int):
     valid = np.zeros((b, slots), bool)
     holds = np.zeros((b, slots), np.float32)
     share = np.zeros((b, slots), np.float32)
+    doors = np.full((b, slots), slots, np.float32)
     for i, e in enumerate(episodes):
         prep = knowledge.houses[e.house_seed]
         rooms = prep.house.rooms
@@ -163,7 +174,26 @@ def room_inputs(episodes, knowledge: RoomKnowledge, slots: int):
         for r in goal_rooms(prep, e.goal_category)[0]:
             if 0 <= r < len(rooms):
                 holds[i, r] = 1.0
-    return RoomInputs(*(jnp.asarray(a) for a in (rect, valid, holds, share)))
+        doors[i, : len(rooms)] = door_hops(len(rooms), [d.rooms for d in prep.house.doors], holds[i, : len(rooms)] > 0)
+    return RoomInputs(*(jnp.asarray(a) for a in (rect, valid, holds, share, doors)))
+
+
+def door_hops(n_rooms: int, doors: list[tuple[int, int]], goal: np.ndarray) -> np.ndarray:
+    """float32[n_rooms]: doors from each room to the nearest room where
+    ``goal`` (bool[n_rooms]) holds, breadth first over the door graph
+    (``n_rooms`` where no such room is reached)."""
+    hops = np.where(goal, 0, n_rooms).astype(np.float32)
+    frontier = list(np.flatnonzero(goal))
+    while frontier:
+        nxt = []
+        for r in frontier:
+            for a, b in doors:
+                other = b if a == r else a if b == r else None
+                if other is not None and 0 <= other < n_rooms and hops[other] > hops[r] + 1:
+                    hops[other] = hops[r] + 1
+                    nxt.append(other)
+        frontier = nxt
+    return hops
 
 
 def training_prior(preset, workers: int = 1) -> np.ndarray:

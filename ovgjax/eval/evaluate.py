@@ -387,6 +387,7 @@ PAPER_ROWS = {  # Table III's rows: (agent, the paper's name, its (SR, SPL))
 BOUND_ROWS = {
     "prior-oracle": "prior oracle (bound)",
     "room-oracle": "room oracle (bound)",
+    "room-path-oracle": "room-path oracle (bound)",
     "oracle": "geodesic oracle (bound)",
 }
 

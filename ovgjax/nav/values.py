@@ -114,16 +114,20 @@ class RoomInputs(NamedTuple):
         has a success region, else 0.
       share: float32[R] the training houses' share of the goal's instances in
         the room's type (``ovgjax.scene.house.room_shares``).
+      doors: float32[R] doors to pass from the room to the nearest room that
+        holds the goal (0 there; R where none is reached, and for padding):
+        the floor plan's door graph, never a distance in metres.
     """
 
     rect: jax.Array
     valid: jax.Array
     holds: jax.Array
     share: jax.Array
+    doors: jax.Array | None = None
 
 
 # Room bound kinds (agent name -> value read from RoomInputs).
-ROOM_BOUNDS = ("room-oracle", "prior-oracle")
+ROOM_BOUNDS = ("room-oracle", "prior-oracle", "room-path-oracle")
 # The committed tie-break's scale: below any difference of shares that matters.
 _TIE_SCALE = 1e-4
 
@@ -137,9 +141,11 @@ def node_rooms(pos_world: jax.Array, rooms: RoomInputs) -> jax.Array:
 def room_bound_values(kind: str) -> ValueFn:
     """A room-level bound as a value function (``inputs.rooms``: RoomInputs):
     ``room-oracle`` values a node holds + share / 2 of its room (1 or more
-    where the room holds the goal), ``prior-oracle`` the share alone; both add
-    the committed random draw at a scale of 1e-4 to break ties for the whole
-    episode."""
+    where the room holds the goal), ``prior-oracle`` the share alone,
+    ``room-path-oracle`` 1 / (1 + doors) + share / 100 (it knows the floor
+    plan: a candidate one door from a goal room is worth more than one
+    three doors away); each adds the committed random draw at a scale of
+    1e-4 to break ties for the whole episode."""
     if kind not in ROOM_BOUNDS:
         raise ValueError(f"unknown room bound {kind!r}; choose from {', '.join(ROOM_BOUNDS)}")
     tie = committed_random_values()
@@ -147,7 +153,12 @@ def room_bound_values(kind: str) -> ValueFn:
     def values(ovg: OVG, inputs, key: jax.Array) -> jax.Array:
         rooms = inputs.rooms
         room = node_rooms(start_frame_to_world(ovg.pos, inputs.start), rooms)
-        base = rooms.share[room] if kind == "prior-oracle" else rooms.holds[room] + 0.5 * rooms.share[room]
+        if kind == "prior-oracle":
+            base = rooms.share[room]
+        elif kind == "room-oracle":
+            base = rooms.holds[room] + 0.5 * rooms.share[room]
+        else:
+            base = 1.0 / (1.0 + rooms.doors[room]) + 0.01 * rooms.share[room]
         return base + _TIE_SCALE * tie(ovg, inputs, key)
 
     return values
