@@ -457,3 +457,20 @@ def test_sigterm_ends_with_one_line_and_status_143(tmp_path):
     assert proc.returncode == 143 and "Traceback" not in err, err
     assert err.strip().splitlines()[-1] == "ovgjax: terminated (SIGTERM); every file it wrote is whole"
     assert not [p for p in out.rglob("*.tmp")]
+
+
+def test_a_compilation_cache_that_is_a_file_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    from ovgjax.cli import main
+
+    cache = tmp_path / "cache"
+    cache.write_text("not a folder")
+    monkeypatch.setenv("OVGJAX_JAX_CACHE", str(cache))
+    with pytest.raises(SystemExit) as exc:
+        main(["view", "house", "--seed", "1", "--out", str(tmp_path / "v")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert (
+        err
+        == f"ovgjax: OVGJAX_JAX_CACHE={cache}: it exists and is not a folder (point it at a folder, or set it to off)"
+    )
+    assert not (tmp_path / "v").exists()

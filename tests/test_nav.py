@@ -556,3 +556,26 @@ def test_the_odometry_benchmark_builds_its_front_only_observations():
     obs = module._frame({"rgb": np.zeros((2, 3, 4, 5, 3), np.uint8), "depth": np.ones((2, 3, 4, 5), np.float32)}, 1)
     assert obs.front.depth.shape == (2, 4, 5) and obs.front.rgb.dtype == jnp.uint8
     assert obs.front.semantic is None and obs.front.room is None and obs.panorama is None
+
+
+def test_an_ablation_agent_refuses_a_model_trained_with_the_features_it_leaves_out(tmp_path):
+    """``--model-commonsense-only`` with a model that reads visual features (or
+    ``--model-visual-only`` with one that reads the commonsense prior) is
+    refused, naming the folder and the flag the model should have been
+    trained with; the matching ablation is taken."""
+    import dataclasses
+
+    from ovgjax.eval.agents import _value_fns
+
+    cfg = OVGNetConfig(
+        visual_dim=24, psi_dim=12, mu_dim=7, num_layers=1, width=8, head_width=8, out_hidden=8, placeholders=12
+    )
+    save_model(tmp_path / "both", init(jax.random.key(0), cfg), cfg)
+    no_visual = dataclasses.replace(cfg, use_visual=False)
+    save_model(tmp_path / "cs", init(jax.random.key(0), no_visual), no_visual)
+    for agent, flag in (("commonsense-only", "--no-visual"), ("visual-only", "--no-commonsense")):
+        with pytest.raises(
+            SystemExit, match=re.escape(f"{tmp_path / 'both'}: the {agent} agent needs a model trained with {flag}")
+        ):
+            _value_fns(agent, {agent: str(tmp_path / "both")}, None, None)
+    assert len(_value_fns("commonsense-only", {"commonsense-only": str(tmp_path / "cs")}, None, None)) == 1

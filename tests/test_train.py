@@ -560,4 +560,6 @@ def test_a_diverged_sweep_member_is_never_ranked_and_the_json_stays_json(data_di
     doc = json.loads((out / "sweep.json").read_text(), parse_constant=no_nan)
     diverged = [r for r in doc["configs"] if r["diverged"]]
     assert [r["lr"] for r in diverged] == [1e39] and "not finite" in diverged[0]["reason"]
+    metrics = [k for k in doc["best"] if k not in ("lr", "beta", "seed", "diverged")]
+    assert {"loss", "nrs"} <= set(metrics) and all(diverged[0][k] is None for k in metrics), diverged[0]
     assert doc["best"]["lr"] == 3e-4 and "1 diverged configuration left out" in text

@@ -227,6 +227,12 @@ def _compilation_cache() -> None:
     folder = os.environ.get("OVGJAX_JAX_CACHE", ".jax_cache")
     if folder == "off":
         return
+    from ovgjax.cli.checks import unwritable
+
+    why = unwritable(folder)
+    if why:
+        print(f"ovgjax: OVGJAX_JAX_CACHE={folder}: {why} (point it at a folder, or set it to off)", file=sys.stderr)
+        raise SystemExit(2)
     import jax
 
     jax.config.update("jax_compilation_cache_dir", str(Path(folder).resolve()))

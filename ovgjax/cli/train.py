@@ -412,6 +412,7 @@ def sweep(argv: list[str]) -> dict:
         val = evaluate(params, cfg, val_dev, goals, Hyper.default(), constant=constant)
         row = {"lr": lr, "beta": beta, "seed": seed_i, **val, "diverged": False}
         if bad_steps[i] or not np.isfinite(val["loss"]):
+            row.update({k: None for k in val})  # a diverged model's metrics mean nothing: all null
             row["diverged"] = True
             row["reason"] = (
                 f"{int(bad_steps[i])} of {args.steps} steps were not finite"

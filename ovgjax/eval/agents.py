@@ -122,6 +122,13 @@ def _value_fns(agent: str, models: dict[str, str | None], goals, transform) -> l
             params, cfg = load_model(folder)
         except ValueError as err:
             raise SystemExit(f"ovgjax eval: {err}") from err
+        wrong = {"commonsense-only": cfg.use_visual, "visual-only": cfg.use_commonsense}.get(agent, False)
+        if wrong:
+            flag = "--no-visual" if agent == "commonsense-only" else "--no-commonsense"
+            raise SystemExit(
+                f"ovgjax eval: {folder}: the {agent} agent needs a model trained with {flag} "
+                f"(this one uses visual features: {cfg.use_visual}, commonsense: {cfg.use_commonsense})"
+            )
         fns.append(ovgnet_values(params, cfg, goals))
     return fns
 
