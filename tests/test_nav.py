@@ -579,3 +579,14 @@ def test_an_ablation_agent_refuses_a_model_trained_with_the_features_it_leaves_o
         ):
             _value_fns(agent, {agent: str(tmp_path / "both")}, None, None)
     assert len(_value_fns("commonsense-only", {"commonsense-only": str(tmp_path / "cs")}, None, None)) == 1
+
+
+def test_a_model_folder_with_commas_in_its_name_is_one_model(tmp_path):
+    from ovgjax.eval.agents import model_folders
+
+    cfg = OVGNetConfig(visual_dim=24, psi_dim=12, mu_dim=7, num_layers=1, width=8, head_width=8, out_hidden=8)
+    for name in ("run,a", "run", "a"):
+        save_model(tmp_path / name, init(jax.random.key(0), cfg), cfg)
+    assert model_folders({"ovgnav": str(tmp_path / "run,a")}, "ovgnav") == [str(tmp_path / "run,a")]
+    two = f"{tmp_path / 'run'},{tmp_path / 'a'}"
+    assert model_folders({"ovgnav": two}, "ovgnav") == [str(tmp_path / "run"), str(tmp_path / "a")]

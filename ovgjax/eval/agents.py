@@ -59,7 +59,8 @@ def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]
     if agent in NO_MODEL or folders is None:
         return [None]
     out = []
-    for f in (f.strip() for f in folders.split(",")):
+    # A folder whose own name holds commas is one folder, not several.
+    for f in [folders] if Path(folders).is_dir() else (f.strip() for f in folders.split(",")):
         if not f:
             continue
         seeds = sorted(Path(f).glob("seed-*/model.json"), key=lambda p: _seed_of(p.parent.name))
