@@ -142,6 +142,13 @@ def read_npz(path: str | Path, remedy: str) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise ValueError(f"{path}: missing; {remedy}")
     try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as err:
+        raise ValueError(f"{path}: cannot be read ({err.strerror}); {remedy}") from err
+    if head != b"PK\x03\x04":  # a text file, or another format: NumPy would speak of pickles
+        raise ValueError(f"{path}: not an .npz archive (NumPy's zip of arrays); {remedy}")
+    try:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as err:

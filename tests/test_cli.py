@@ -229,6 +229,7 @@ def bad_files(tmp_path_factory):
         (model / "model.json").read_text().replace('"num_layers": 1', '"num_layers": "1"')
     )
     np.savez(root / "foreign.npz", x=np.zeros(3))
+    (root / "scenes.tsv").write_text("house\tseed\n0\t1\n")
     np.savez(root / "empty.npz", **{f: np.zeros((0,)) for f in __import__("ovgjax").scene.SceneArrays._fields})
     (root / "junk.tsv").write_text("this\tis\tnot\tAtLocation\nnor\tthis\tone\n")
     (root / "a-file").write_text("not a folder\n")
@@ -260,6 +261,7 @@ BAD_FILES = [
     (["train", "--data", "{root}/store-file", "--out", "{root}/run"], "shard entry 0 has file=None"),
     (["bench", "sim", "--scenes", "{root}/foreign.npz"], "not ovgjax scene arrays"),
     (["bench", "sim", "--scenes", "{root}/empty.npz"], "holds no house"),
+    (["bench", "sim", "--scenes", "{root}/scenes.tsv"], "scenes.tsv: not an .npz archive (NumPy's zip of arrays)"),
     (
         ["build", "commonsense", "{root}/junk.tsv", "--out", "{root}/cs.json"],
         "none of the 21 goals gets a place in a home",
