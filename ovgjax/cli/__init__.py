@@ -229,12 +229,12 @@ def _compilation_cache() -> None:
         return
     from ovgjax.cli.checks import unwritable
 
-    why = unwritable(folder) if "OVGJAX_JAX_CACHE" in os.environ else None  # the default only where it can be
-    if why:
+    why = unwritable(folder)
+    if why and "OVGJAX_JAX_CACHE" in os.environ:
         print(f"ovgjax: OVGJAX_JAX_CACHE={folder}: {why} (point it at a folder, or set it to off)", file=sys.stderr)
         raise SystemExit(2)
-    if unwritable(folder):
-        return  # a working folder that cannot be written: no cache, as JAX would have it, without its warnings
+    if why:
+        return  # the default in a working folder that cannot be written: no cache, as JAX would have it
     import jax
 
     jax.config.update("jax_compilation_cache_dir", str(Path(folder).resolve()))

@@ -17,37 +17,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.nav.values import ROOM_BOUNDS
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.features import DetectorSpec, goal_tables, make_encoder
 
 # The feature-free rules as agents (agent name -> ``ovgjax.ovg.ranking`` rule).
 RULE_AGENTS = {"farthest": "farthest", "newest": "newest", "nearest": "nearest", "least-observed": "least_observed"}
-AGENTS = (
-    "ovgnav",
-    "random",
-    "committed-random",
-    *RULE_AGENTS,
-    "oracle",
-    "room-oracle",
-    "prior-oracle",
-    "room-path-oracle",
-    "commonsense-only",
-    "visual-only",
-    "frontier",
-)
-# The agents that need no trained model.
-NO_MODEL = (
-    "random",
-    "committed-random",
-    *RULE_AGENTS,
-    "oracle",
-    "room-oracle",
-    "prior-oracle",
-    "room-path-oracle",
-    "frontier",
-)
 # The room-level bounds: they read each house's rooms and the training houses' prior (RoomKnowledge).
-ROOM_AGENTS = ("room-oracle", "prior-oracle", "room-path-oracle")
+ROOM_AGENTS = ROOM_BOUNDS
+# The agents that need no trained model.
+NO_MODEL = ("random", "committed-random", *RULE_AGENTS, "oracle", *ROOM_AGENTS, "frontier")
+AGENTS = ("ovgnav", "random", "committed-random", *RULE_AGENTS, "oracle", *ROOM_AGENTS)
+AGENTS += ("commonsense-only", "visual-only", "frontier")
 
 
 def model_folders(models: dict[str, str | None], agent: str) -> list[str | None]:
