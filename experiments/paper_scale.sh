@@ -31,8 +31,9 @@
 # validation episodes (spread over the houses), EVAL_BATCH [1100]
 # environments per evaluation rollout, EVAL_NAME [the setting] the report's
 # folder DIR/eval-NAME, EVAL_AGENTS
-# [ovgnav,random,committed-random,farthest,nearest,oracle,commonsense-only,visual-only,frontier], MAX_STEPS
-# [500]; PRESET [mp3d-like], and GEN_FLAGS, TRAIN_FLAGS, EVAL_FLAGS [none]
+# [ovgnav,random,committed-random,farthest,nearest,oracle,room-oracle,prior-oracle,room-path-oracle,
+# commonsense-only,visual-only,frontier], MAX_STEPS [500], TRAIN_MEM_FRACTION [0.3] each concurrent
+# training's share of the card's memory; PRESET [mp3d-like], and GEN_FLAGS, TRAIN_FLAGS, EVAL_FLAGS [none]
 # extra flags of each command (a CPU dry run: PRESET=tiny with small sizes).
 # Logs and reports stay under DIR; `ovgjax` is `python3 -m ovgjax.cli`.
 set -uo pipefail
@@ -60,6 +61,8 @@ train_one() {  # runs-folder, name, extra flags: one model per seed, all seeds i
 
 train_all() {  # runs-folder: the method and both ablations as concurrent processes
   mkdir -p "$1"
+  # Three processes share one card: each takes at most this share of its memory (JAX's default is 0.75).
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=${TRAIN_MEM_FRACTION:-0.3}
   train_one "$1" ovgnet &
   train_one "$1" commonsense-only --no-visual &
   train_one "$1" visual-only --no-commonsense &
