@@ -26,7 +26,8 @@
 # seconds of collection, GEN_BATCH [512] episodes per rollout, GEN_STEPS
 # [500] the exploring policies' step budget, DAGGER_EPISODES [512], TRAIN_RECIPE
 # [the transfer options below; "--epochs 6" for the paper's form] with STEPS
-# [1500] at most, CHUNK [50] steps a chunk, DEV_HOUSES [6] training houses held
+# [1500] at most, TRAIN_BATCH [256] snapshots a step (at 512, each of train-all's three 3-seed trainings
+# needs one 21.7 GiB allocation, more than its share of an 80 GB card), CHUNK [50] steps a chunk, DEV_HOUSES [6] training houses held
 # out for the model's selection, PATIENCE [4] chunks, SEEDS [0 1 2], EVAL_EPISODES [440]
 # validation episodes (spread over the houses), EVAL_BATCH [1100]
 # environments per evaluation rollout, EVAL_NAME [the setting] the report's
@@ -53,7 +54,7 @@ TRANSFER="--steps ${STEPS:-1500} --lr 3e-4 --weight-decay 1e-3 --slot-width 64 -
 train_one() {  # runs-folder, name, extra flags: one model per seed, all seeds in one vmapped program
   local runs=$1 name=$2
   shift 2
-  ovgjax train --data "$dir/ovgs" --out "$runs/$name" --chunk "${CHUNK:-50}" --batch 512 \
+  ovgjax train --data "$dir/ovgs" --out "$runs/$name" --chunk "${CHUNK:-50}" --batch "${TRAIN_BATCH:-256}" \
     --seeds "${seeds// /,}" ${TRAIN_RECIPE-$TRANSFER} ${TRAIN_FLAGS:-} "$@" > "$runs/$name.log" 2>&1
   echo "train $name (seeds $seeds) rc $?:"
   grep -E '^(finished|paused|non-finite)|^  (oracle|random|ovgnav) snapshots' "$runs/$name.log"
