@@ -15,7 +15,16 @@ from ovgjax.perception import goal_tables, text_table
 from ovgjax.perception.features import MU_GEOMETRY
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig
-from ovgjax.train import Hyper, TrainConfig, init_state, make_train_chunk, ovgnet_metrics, random_nrs, summarise
+from ovgjax.train import (
+    Hyper,
+    TrainConfig,
+    init_state,
+    make_train_chunk,
+    ovgnet_metrics,
+    random_nrs,
+    summarise,
+    train_memory,
+)
 
 SIM = SimConfig(camera=CameraSpec(width=32, height=24), panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0))
 TABLE = text_table()
@@ -307,6 +316,32 @@ def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
         fit(cfg, hyper, train, GOALS, tmp_path / "bad", chunk_steps=10, seed=[1, 1], quiet=True)
 
 
+@pytest.mark.parametrize(
+    "model",
+    [dict(), dict(num_layers=6, width=256, head_width=32, out_hidden=32, slot_width=16)],
+    ids=["gather-bound", "gcn-bound"],
+)
+def test_the_memory_estimate_matches_the_compiled_program(stores, model):
+    """``train_memory`` from the shapes against XLA's own figure for the
+    compiled chunk (temporaries, arguments and outputs), in each of the two
+    regimes its peak can be in."""
+    import dataclasses
+
+    cfg = _cfg(2)
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, **model))
+    dev = to_device(stores["train"])
+    hyper = Hyper.default()
+    state = jax.eval_shape(lambda: init_state(jax.random.key(0), cfg, hyper))
+    m = jax.jit(make_train_chunk(cfg, GOALS, 2)).lower(state, hyper, dev).compile().memory_analysis()
+    measured = m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes
+    est = train_memory(cfg.model, cfg.batch_size, dev.pos.shape[1], 1, nbytes(stores["train"]))
+    assert 0.8 <= est.total / measured <= 1.25, (est, measured)
+    assert 0.75 <= est.step / m.temp_size_in_bytes <= 1.3
+    # Seeds side by side cost their count in step arrays and state, not in stores.
+    three = train_memory(cfg.model, cfg.batch_size, dev.pos.shape[1], 3, nbytes(stores["train"]))
+    assert (three.step, three.state, three.stores) == (3 * est.step, 3 * est.state, est.stores)
+
+
 @pytest.fixture(scope="module")
 def data_dir(stores, tmp_path_factory):
     """The fixture's stores on disk, as `ovgjax generate ovgs` writes them."""
@@ -335,6 +370,42 @@ def _main(argv, capsys):
     out, err = capsys.readouterr()
     assert "Traceback" not in err
     return code, out, err
+
+
+@pytest.mark.parametrize(
+    "argv,lower",
+    [
+        (["train", *SMALL, "--batch", 4096, "--seeds", "0,1"], "lower --batch (at most"),
+        (
+            ["sweep", "--layers", 1, "--width", 16, "--batch", 4096, "--steps", 1, "--chunk", 1],
+            "fewer configurations (8",
+        ),
+    ],
+    ids=["train", "sweep"],
+)
+def test_a_batch_that_cannot_fit_is_refused_before_compiling(data_dir, tmp_path, capsys, monkeypatch, argv, lower):
+    """With the device's free memory capped at 256 MiB, a batch whose
+    estimate exceeds it exits 2 in one line with the estimate and what to
+    lower; nothing is trained or written. The batch it names fits, one more
+    does not."""
+    import re
+
+    from ovgjax.cli import checks
+    from ovgjax.dataset.storage import load_store
+    from ovgjax.train import model_config
+
+    cap = 256 * 2**20
+    monkeypatch.setattr(checks, "device_memory_bytes", lambda: cap)
+    code, _, err = _main([*argv, "--data", data_dir, "--out", tmp_path / "run"], capsys)
+    assert code == 2 and "needs about" in err and lower in err, err
+    assert "GiB free" in err.strip().splitlines()[-1], err  # one line, below the usage
+    assert not list((tmp_path / "run").glob("*.npz")) and not (tmp_path / "run" / "metrics.jsonl").exists()
+    if argv[0] == "train":
+        fits = int(re.search(r"at most (\d+) fits", err).group(1))
+        train, val = load_store(data_dir / "train")[0], load_store(data_dir / "val")[0]
+        model = model_config(train, TABLE, 1, 16, head_width=16, out_hidden=16)
+        size = lambda b: train_memory(model, b, train.pos.shape[1], 2, nbytes(train) + nbytes(val)).total
+        assert size(fits) <= cap < size(fits + 1)
 
 
 def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir, tmp_path, capsys):

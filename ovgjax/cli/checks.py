@@ -148,25 +148,55 @@ def fail_unwritable(parser: argparse.ArgumentParser, flag: str, path: str | Path
 
 
 def device_memory_bytes() -> int:
-    """Memory of the default device: the accelerator's limit where JAX
-    reports one, else the host's physical memory."""
+    """Free memory of the default device: the accelerator's limit less what
+    is in use where JAX reports them, else the host's available memory."""
     import jax
 
     stats = getattr(jax.devices()[0], "memory_stats", lambda: None)()
     if stats and stats.get("bytes_limit"):
-        return int(stats["bytes_limit"])
-    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    try:
+        with open("/proc/meminfo") as f:
+            info = dict(line.split(":", 1) for line in f)
+        return int(info["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
 def fits_memory(parser: argparse.ArgumentParser, what: str, needed_bytes: float) -> None:
     """Exit 2 where an estimate of a program's arrays (``needed_bytes``, a
-    lower bound from the flags) exceeds the device's memory."""
+    lower bound from the flags) exceeds the device's free memory."""
     have = device_memory_bytes()
     if needed_bytes > have:
         parser.error(
             f"{what} needs at least {needed_bytes / 2**30:.1f} GiB of arrays, more than the device's "
-            f"{have / 2**30:.1f} GiB; ask for less"
+            f"{have / 2**30:.1f} GiB free; ask for less"
         )
+
+
+def fits_training(parser: argparse.ArgumentParser, model, batch: int, nodes: int, members: int, stores, lower: str):
+    """Exit 2, before anything compiles, where a training program of
+    ``members`` vmapped runs at ``batch`` snapshots of ``nodes`` nodes
+    (``ovgjax.train.train_memory``, the ``stores`` on the device beside it)
+    would not fit the device's free memory; the message gives the estimate,
+    the largest batch that fits and ``lower``, what else to ask for less of."""
+    from ovgjax.dataset.snapshots import nbytes
+    from ovgjax.train import train_memory
+
+    est = train_memory(model, batch, nodes, members, sum(nbytes(s) for s in stores))
+    have = device_memory_bytes()
+    if est.total <= have:
+        return est
+    room = have - est.state - est.stores
+    fits = int(room // (est.step / batch)) if room > 0 else 0
+    gib = lambda b: f"{b / 2**30:.1f} GiB"
+    parser.error(
+        f"--batch {batch}{f' for {members} runs at once' if members > 1 else ''} needs about {gib(est.total)} "
+        f"({gib(est.step)} for a step's arrays, {gib(est.state + est.stores)} for the parameters and stores), "
+        f"more than the device's {gib(have)} free; "
+        + (f"lower --batch (at most {fits} fits)" if fits else "no batch fits")
+        + (f" or {lower}" if lower else "")
+    )
 
 
 def input_error(message: str) -> SystemExit:

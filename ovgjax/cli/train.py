@@ -17,7 +17,7 @@ from ovgjax.cli.checks import (
     count,
     fail_unwritable,
     fits_int32,
-    fits_memory,
+    fits_training,
     fraction,
     input_error,
     listed,
@@ -222,10 +222,6 @@ def train(argv: list[str]) -> dict:
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
         fits_int32(parser, steps_of_the_epochs=args.steps)
-    n, p = train_store.pos.shape[1], train_store.feat_idx.shape[2]
-    # A step's batch: the gathered features, the edges and one activation per layer, in float32.
-    per_graph = n * (p * table.dim + 2 * n + args.layers * args.width) * 4
-    fits_memory(parser, f"--batch {args.batch}", args.batch * per_graph * (len(seeds) if seeds else 1))
     model = model_config(
         train_store,
         table,
@@ -245,6 +241,9 @@ def train(argv: list[str]) -> dict:
         slot_width=args.slot_width,
         positions=args.positions,
     )
+    members = len(seeds) if seeds else 1
+    stores = [s for s in (train_store, val_store, select_store) if s is not None]  # all on the device
+    fits_training(parser, model, args.batch, train_store.pos.shape[1], members, stores, "fewer --seeds" * (members > 1))
     cfg = TrainConfig(
         model=model,
         batch_size=args.batch,
@@ -386,6 +385,15 @@ def sweep(argv: list[str]) -> dict:
     goals = goal_tables(table)
     cfg = TrainConfig(model_config(train_store, table, args.layers, args.width), args.batch, args.steps)
     grid = [(lr, b, s) for lr in lrs for b in betas for s in range(args.seeds)]
+    fits_training(
+        parser,
+        cfg.model,
+        args.batch,
+        train_store.pos.shape[1],
+        len(grid),
+        [train_store, val_store],
+        f"fewer configurations ({len(grid)} of --lr x --beta x --seeds)",
+    )
     hypers = Hyper(
         jnp.array([g[0] for g in grid], jnp.float32),
         jnp.full(len(grid), TRAINING.weight_decay),

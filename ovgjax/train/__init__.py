@@ -4,6 +4,7 @@ from ovgjax.train.loop import evaluate, fit, load_checkpoint, mean_value, save_c
 from ovgjax.train.metrics import OVGNetMetrics, ovgnet_metrics, random_nrs, summarise
 from ovgjax.train.trainer import (
     Hyper,
+    MemoryEstimate,
     StepMetrics,
     TrainConfig,
     TrainState,
@@ -15,10 +16,12 @@ from ovgjax.train.trainer import (
     optimizer,
     predict,
     shard_batch,
+    train_memory,
 )
 
 __all__ = [
     "Hyper",
+    "MemoryEstimate",
     "OVGNetMetrics",
     "StepMetrics",
     "TrainConfig",
@@ -33,6 +36,7 @@ __all__ = [
     "mean_value",
     "model_config",
     "shard_batch",
+    "train_memory",
     "optimizer",
     "ovgnet_metrics",
     "predict",

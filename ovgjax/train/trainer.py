@@ -202,6 +202,43 @@ def model_config(store: TrajectoryStore, table, layers: int, width: int, **switc
     )
 
 
+class MemoryEstimate(NamedTuple):
+    """Bytes a training program holds at its peak (:func:`train_memory`)."""
+
+    step: int  # the step's own arrays: gathered features, activations, gradients
+    state: int  # parameters and Adam's two moments, read and written
+    stores: int  # the snapshot stores on the device
+
+    @property
+    def total(self) -> int:
+        return self.step + self.state + self.stores
+
+
+def train_memory(model: OVGNetConfig, batch: int, nodes: int, members: int = 1, store_bytes: int = 0) -> MemoryEstimate:
+    """The peak memory of a training chunk of ``members`` vmapped runs (seeds
+    or sweep configurations) at ``batch`` snapshots of ``nodes`` nodes a step,
+    from the shapes alone (nothing is compiled). ``store_bytes``: the stores
+    it trains and validates on.
+
+    A step's peak is whichever phase holds more per node (float32): building
+    the batch, about 3.3 copies of the gathered placeholders (P x D), or the
+    backward pass through the GCN, about 0.8 of those plus 3 x width and
+    2 x (side input + head width) per layer; the slot encoder adds 2 x P x
+    slot_width to both. The coefficients were fitted to XLA's
+    ``memory_analysis()`` of the compiled chunk (within 2% at 10 x 512, batch
+    16 to 64, with and without slots); ``tests/test_train.py`` holds the
+    estimate against the compiled program's figure."""
+    p, d = model.placeholders, model.visual_dim // model.placeholders
+    slots = 2 * p * model.slot_width
+    gather = 3.3 * p * d + slots
+    per_layer = 3 * model.width + 2 * (model.side_dim + model.head_width * model.head_depth)
+    backward = 0.8 * p * d + model.num_layers * per_layer + slots + 2 * model.out_hidden * (model.out_depth - 1)
+    step = members * int(4 * nodes * batch * max(gather, backward))
+    shapes = jax.eval_shape(lambda: init(jax.random.key(0), model))
+    params = sum(math.prod(x.shape) * 4 for x in jax.tree_util.tree_leaves(shapes))
+    return MemoryEstimate(step, 6 * params * members, int(store_bytes))  # state in and out: params, m, v
+
+
 def epoch_steps(epochs: float, snapshots: int, batch: int, chunk: int) -> int:
     """Steps of ``epochs`` passes over ``snapshots`` at ``batch`` a step,
     rounded up to whole chunks."""
