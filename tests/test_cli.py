@@ -89,6 +89,7 @@ BAD_NUMBERS = [
     (["eval", "--agents", "random", "--episodes", "nowhere.json"], "nowhere.json: cannot read the episode set"),
     (["generate", "ovgs", "--max-episodes", "0"], "--max-episodes: must be a positive integer, got 0"),
     (["generate", "ovgs", "--batch", "0"], "--batch: must be a positive integer, got 0"),
+    (["generate", "ovgs", "--batch", "100000000"], "--batch 100000000 at --max-nodes 128 needs at least"),
     (["generate", "ovgs", "--time-budget", "-1"], "--time-budget: must be a finite number > 0, got -1.0"),
     (["generate", "ovgs", "--policy", "oracle:x"], "oracle:x"),
     (["view", "episode", "--steps", "0"], "--steps: must be a positive integer, got 0"),

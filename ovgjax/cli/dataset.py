@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import shutil
 import time
 import uuid
 from pathlib import Path
 
+import jax
+
 from ovgjax.cli.checks import (
     RENDERER_HELP,
     claim_out,
+    device_memory_bytes,
     fail_unwritable,
+    fits_memory,
     input_error,
     positive_float,
     positive_int,
@@ -25,7 +30,7 @@ from ovgjax.dataset.collect import POLICIES, assign_policies, fitted_collector, 
 from ovgjax.dataset.snapshots import concat, nbytes
 from ovgjax.dataset.storage import check_append, publish_splits, save_store
 from ovgjax.files import write_json
-from ovgjax.ovg.graph import OVGSpec
+from ovgjax.ovg.graph import OVGSpec, init
 from ovgjax.perception.features import SceneEncoderSpec
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
@@ -118,6 +123,16 @@ def generate_ovgs(argv: list[str]) -> dict:
         except (ValueError, OSError) as err:
             parser.error(f"--model: {err}")
         value_fn = ovgnet_values(params, model_cfg, goal_tables(table))
+    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
+    # Each episode of a batch carries its OVG through the rollout: a lower bound, judged before anything is written.
+    shapes = jax.tree_util.tree_leaves(jax.eval_shape(lambda: init(spec)))
+    per_ovg = sum(math.prod(x.shape) * x.dtype.itemsize for x in shapes)
+    fits_memory(
+        parser,
+        f"--batch {args.batch} at --max-nodes {args.max_nodes}",
+        args.batch * per_ovg,
+        f"lower --batch (under {int(device_memory_bytes() // per_ovg)}) or --max-nodes",
+    )
     preset = PRESETS[args.preset]
     out = Path(args.out or f"results/ovgs/{preset.name}")
     fail_unwritable(parser, "--out", out)
@@ -126,7 +141,6 @@ def generate_ovgs(argv: list[str]) -> dict:
     # one left by a run that was stopped is removed (this process holds the folder).
     staging = out / ".staging"
     shutil.rmtree(staging, ignore_errors=True)
-    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     t0 = time.perf_counter()
     splits = {}
     for split in ("train", "val"):
