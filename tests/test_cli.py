@@ -1,5 +1,6 @@
 """The ``ovgjax`` command line: every subcommand's --help lists its flags."""
 
+import json
 import re
 
 import pytest
@@ -477,3 +478,49 @@ def test_a_compilation_cache_that_is_a_file_is_one_line_and_exit_2(tmp_path, mon
         == f"ovgjax: OVGJAX_JAX_CACHE={cache}: it exists and is not a folder (point it at a folder, or set it to off)"
     )
     assert not (tmp_path / "v").exists()
+
+
+# Each bench at its smallest size, run to its JSON: (argv, a check of what it measured). The loop benches
+# (eval, loop, world) compile a whole OVG-Nav rollout each; the suite runs those programs in test_rollout,
+# test_eval and test_world, and `bench world --episodes 0` in test_world.
+SMOKE_BENCHES = [
+    (["kernels", "--quick", "--repeats", "1", "--budget-s", "1"], lambda d: d["results"][0]["max_rel_err"] < 1e-3),
+    (
+        ["signal", "--preset", "tiny", "--pairs", "2", "--train-houses", "1", "--val-houses", "1"],
+        lambda d: d["results"]["val"]["pairs"] > 0,
+    ),
+    (
+        ["train", "--batches", "2", "--steps", "1", "--repeats", "1", "--no-torch", "--nodes", "16", "--layers", "1"]
+        + ["--width", "8"],
+        lambda d: d["results"][0]["graphs_per_s"] > 0,
+    ),
+    (
+        ["odometry", "--episodes", "1", "--steps", "4", "--small-cameras", "--rate-batch", "2", "--repeats", "1"],
+        lambda d: d["results"][0]["pairs_per_s_batched"] > 0,
+    ),
+    (
+        ["sim", "--batches", "2", "--steps", "2", "--repeats", "1", "--small-cameras", "--modes", "step", "--houses"]
+        + ["1", "--reference-solver", "none", "--reference-contacts", "off", "--reference-render", "off"],
+        lambda d: d["results"][0]["env_steps_per_s"] > 0,
+    ),
+]
+
+
+@pytest.mark.parametrize("argv,measured", SMOKE_BENCHES, ids=[a[0] for a, _ in SMOKE_BENCHES])
+def test_every_bench_runs_at_its_smallest_size(argv, measured, tmp_path, capsys):
+    main(["bench", *argv, "--out", str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    doc = json.loads((tmp_path / "b.json").read_text())
+    assert doc["benchmark"] and measured(doc), json.dumps(doc)[:800]
+    assert "|" in out  # its table
+
+
+def test_bench_warp_without_warp_says_what_to_install(tmp_path, capsys):
+    from ovgjax.sim.warp_render import available
+
+    if available():
+        pytest.skip("MJX's Warp implementation is installed: tests/test_warp.py runs it")
+    with pytest.raises(SystemExit) as done:
+        main(["bench", "warp", "--batches", "2", "--repeats", "1", "--out", str(tmp_path / "w.json")])
+    assert done.value.code == 2 and "pip install 'ovgjax[warp]'" in capsys.readouterr().err
+    assert not (tmp_path / "w.json").exists()
