@@ -524,3 +524,30 @@ def test_bench_warp_without_warp_says_what_to_install(tmp_path, capsys):
         main(["bench", "warp", "--batches", "2", "--repeats", "1", "--out", str(tmp_path / "w.json")])
     assert done.value.code == 2 and "pip install 'ovgjax[warp]'" in capsys.readouterr().err
     assert not (tmp_path / "w.json").exists()
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["train", "--out", "{root}/loop"], "{root}/loop is a loop of symbolic links"),
+        (["eval", "--agents", "random", "--out", "{root}/loop/sub"], "{root}/loop is a loop of symbolic links"),
+        (["generate", "ovgs", "--preset", "tiny", "--out", "{root}/loop"], "{root}/loop is a loop of symbolic links"),
+        (
+            ["generate", "episodes", "--preset", "tiny", "--out", "{root}/dangling"],
+            "{root}/dangling is a symbolic link to {root}/nowhere, which does not exist",
+        ),
+        (["view", "house", "--seed", "1", "--out", "{root}/dangling/v"], "{root}/dangling is a symbolic link"),
+    ],
+    ids=["train loop", "eval loop's subfolder", "generate ovgs loop", "generate episodes dangling", "view dangling"],
+)
+def test_an_out_through_a_broken_symbolic_link_exits_2_before_any_work(argv, message, tmp_path, capsys):
+    import os
+
+    os.symlink("loop", tmp_path / "loop")
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    with pytest.raises(SystemExit) as done:
+        main([a.format(root=tmp_path) for a in argv])
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and message.format(root=tmp_path) in err and "Traceback" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "loop"]
+    assert os.path.islink(tmp_path / "loop") and os.path.islink(tmp_path / "dangling")

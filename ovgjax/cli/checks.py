@@ -8,6 +8,7 @@ is built or compiled.
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 from pathlib import Path
@@ -123,13 +124,22 @@ RENDERER_HELP = (
 def unwritable(path: str | Path, folder: bool = True) -> str | None:
     """Why ``path`` cannot take a command's output (None: it can): a file where
     a folder goes (``folder``) or a folder where a file goes, a parent that is
-    a file, or a folder that cannot be written. Nothing is created."""
+    a file, a folder that cannot be written, or a symbolic link on the way that
+    points nowhere or to itself. Nothing is created."""
     path = Path(path)
+    target = path if folder else path.parent
+    for part in [*reversed(target.parents), target]:  # each folder that must be followed or made
+        if part.is_symlink() and not part.exists():
+            try:
+                os.stat(part)
+            except OSError as err:
+                if err.errno == errno.ELOOP:
+                    return f"{part} is a loop of symbolic links"
+            return f"{part} is a symbolic link to {os.readlink(part)}, which does not exist"
     if folder and path.exists() and not path.is_dir():
         return "it exists and is not a folder"
     if not folder and path.is_dir():
         return "it is a folder, not a file"
-    target = path if folder else path.parent
     existing = target
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
