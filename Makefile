@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test smoke bench clean
 
 # (Re)install when the venv is missing or pyproject.toml changed.
 $(STAMP): pyproject.toml Makefile
@@ -30,6 +30,9 @@ test: $(STAMP)
 	$(BIN)/ruff check ovgjax tests experiments
 	$(BIN)/ruff format --check ovgjax tests experiments
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
+
+smoke: $(STAMP)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) -m smoke tests/test_cli.py
 
 bench: $(STAMP)
 	$(BIN)/ovgjax bench kernels

@@ -480,33 +480,51 @@ def test_a_compilation_cache_that_is_a_file_is_one_line_and_exit_2(tmp_path, mon
     assert not (tmp_path / "v").exists()
 
 
-# Each bench at its smallest size, run to its JSON: (argv, a check of what it measured). The loop benches
-# (eval, loop, world) compile a whole OVG-Nav rollout each; the suite runs those programs in test_rollout,
-# test_eval and test_world, and `bench world --episodes 0` in test_world.
+# Each bench at its smallest size, run to its JSON: (argv, a check of what it measured). Those that compile
+# a whole rollout (sim, odometry, eval) are marked smoke: `make smoke` runs them, `make test` leaves them
+# out for the suite's time (about 60 s of compiling on two cores); `bench world --episodes 0` is in test_world.
+SMOKE = pytest.mark.smoke
 SMOKE_BENCHES = [
-    (["kernels", "--quick", "--repeats", "1", "--budget-s", "1"], lambda d: d["results"][0]["max_rel_err"] < 1e-3),
-    (
+    pytest.param(
+        ["kernels", "--quick", "--repeats", "1", "--budget-s", "1"],
+        lambda d: d["results"][0]["max_rel_err"] < 1e-3,
+        id="kernels",
+    ),
+    pytest.param(
         ["signal", "--preset", "tiny", "--pairs", "2", "--train-houses", "1", "--val-houses", "1"],
         lambda d: d["results"]["val"]["pairs"] > 0,
+        id="signal",
     ),
-    (
+    pytest.param(
         ["train", "--batches", "2", "--steps", "1", "--repeats", "1", "--no-torch", "--nodes", "16", "--layers", "1"]
         + ["--width", "8"],
         lambda d: d["results"][0]["graphs_per_s"] > 0,
+        id="train",
     ),
-    (
+    pytest.param(
         ["odometry", "--episodes", "1", "--steps", "4", "--small-cameras", "--rate-batch", "2", "--repeats", "1"],
         lambda d: d["results"][0]["pairs_per_s_batched"] > 0,
+        marks=SMOKE,
+        id="odometry",
     ),
-    (
+    pytest.param(
         ["sim", "--batches", "2", "--steps", "2", "--repeats", "1", "--small-cameras", "--modes", "step", "--houses"]
         + ["1", "--reference-solver", "none", "--reference-contacts", "off", "--reference-render", "off"],
         lambda d: d["results"][0]["env_steps_per_s"] > 0,
+        marks=SMOKE,
+        id="sim",
+    ),
+    pytest.param(
+        ["eval", "--batches", "2", "--steps", "2", "--repeats", "1", "--small-cameras", "--layers", "1", "--width"]
+        + ["16", "--reference", "off", "--houses", "1"],
+        lambda d: d["results"][0]["env_steps_per_s"] > 0,
+        marks=SMOKE,
+        id="eval",
     ),
 ]
 
 
-@pytest.mark.parametrize("argv,measured", SMOKE_BENCHES, ids=[a[0] for a, _ in SMOKE_BENCHES])
+@pytest.mark.parametrize("argv,measured", SMOKE_BENCHES)
 def test_every_bench_runs_at_its_smallest_size(argv, measured, tmp_path, capsys):
     main(["bench", *argv, "--out", str(tmp_path / "b.json")])
     out = capsys.readouterr().out
