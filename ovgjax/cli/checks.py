@@ -173,15 +173,19 @@ def device_memory_bytes() -> int:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
-def fits_memory(parser: argparse.ArgumentParser, what: str, needed_bytes: float, lower: str = "ask for less") -> None:
+def fits_memory(
+    parser: argparse.ArgumentParser, what: str, needed_bytes: float, lower: str = "ask for less", unit_bytes: float = 0
+) -> None:
     """Exit 2 where an estimate of a program's arrays (``needed_bytes``, a
     lower bound from the flags) exceeds the device's free memory; ``lower``
-    says what to ask for less of."""
+    says what to ask for less of, with ``{fits}`` replaced by how many units
+    of ``unit_bytes`` the free memory holds."""
     have = device_memory_bytes()
     if needed_bytes > have:
+        hint = lower.format(fits=int(have // unit_bytes)) if unit_bytes else lower
         parser.error(
             f"{what} needs at least {needed_bytes / 2**30:.1f} GiB of arrays, more than the device's "
-            f"{have / 2**30:.1f} GiB free; {lower}"
+            f"{have / 2**30:.1f} GiB free; {hint}"
         )
 
 

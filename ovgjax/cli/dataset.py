@@ -15,7 +15,6 @@ import jax
 from ovgjax.cli.checks import (
     RENDERER_HELP,
     claim_out,
-    device_memory_bytes,
     fail_unwritable,
     fits_memory,
     input_error,
@@ -131,7 +130,8 @@ def generate_ovgs(argv: list[str]) -> dict:
         parser,
         f"--batch {args.batch} at --max-nodes {args.max_nodes}",
         args.batch * per_ovg,
-        f"lower --batch (under {int(device_memory_bytes() // per_ovg)}) or --max-nodes",
+        "lower --batch (under {fits}) or --max-nodes",
+        unit_bytes=per_ovg,
     )
     preset = PRESETS[args.preset]
     out = Path(args.out or f"results/ovgs/{preset.name}")

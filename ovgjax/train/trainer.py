@@ -225,8 +225,9 @@ def train_memory(model: OVGNetConfig, batch: int, nodes: int, members: int = 1, 
     backward pass through the GCN, about 0.8 of those plus 3 x width and
     2 x (side input + head width) per layer; the slot encoder adds 2 x P x
     slot_width to both. The coefficients were fitted to XLA's
-    ``memory_analysis()`` of the compiled chunk (within 2% at 10 x 512, batch
-    16 to 64, with and without slots); ``tests/test_train.py`` holds the
+    ``memory_analysis()`` of the compiled chunk (1–3.5% above it at 128 nodes,
+    2 to 10 layers of width 64 to 512, with and without slots; 13% below it
+    at 32 nodes, 64-d text and 6 x 256); ``tests/test_train.py`` holds the
     estimate against the compiled program's figure."""
     p, d = model.placeholders, model.visual_dim // model.placeholders
     slots = 2 * p * model.slot_width
