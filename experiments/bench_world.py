@@ -32,7 +32,7 @@ from ovgjax.benchmark import machine_info, markdown_table, write_json
 from ovgjax.cli.checks import count, fail_unwritable, nonneg_float, positive_int, seed_int, unit_interval
 from ovgjax.config import PAPER_RESULTS
 from ovgjax.eval.agents import AGENTS, training_prior
-from ovgjax.perception.features import DETECTORS
+from ovgjax.perception.detector import DETECTORS
 from ovgjax.progress import Progress
 from ovgjax.scene import PRESETS
 from ovgjax.scene.episodes import generate_split, interleave

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ovgjax.config import ACTIONS
-from ovgjax.eval.evaluate import markdown_report, paired_differences, run_episodes, summarise
+from ovgjax.eval import markdown_report, paired_differences, run_episodes, summarise
 from ovgjax.eval.metrics import mcnemar_exact, mean_ci, paired_bootstrap
 from ovgjax.ovg import OVGSpec
 from ovgjax.rollout.base import Policy
@@ -186,7 +186,7 @@ def test_a_seeds_folder_stands_for_its_seeds_in_order(tmp_path):
 
 
 def test_every_failed_episode_gets_one_cause_from_the_agents_record():
-    from ovgjax.eval.evaluate import FAILURE_CAUSES, STUCK_STEPS, failure_causes
+    from ovgjax.eval.stats import FAILURE_CAUSES, STUCK_STEPS, failure_causes
 
     # Episode 0 succeeds; then one failure per cause, in FAILURE_CAUSES' order; the last two also
     # meet a later cause's condition (overflow beats stuck; stuck beats never seeing the goal).
@@ -238,7 +238,7 @@ def test_paper_shaped_tables_put_the_papers_numbers_and_the_gain_over_random_bes
     OVG-Nav on the same 4 episodes, clean and noisy (OVG-Nav succeeds on 3,
     random on 1): our SR and the paired gain, the paper's numbers and its gain
     (35.8 - 19.7 = +16.1 SR points, clean only); no table without its agents."""
-    from ovgjax.eval.evaluate import paper_tables
+    from ovgjax.eval import paper_tables
 
     res = {
         "final_dist_m": np.zeros(4),
@@ -287,7 +287,7 @@ def test_table_three_lists_the_bounds_with_their_share_of_the_oracles_headroom()
     """Random subgoals succeed on 1 of 4 episodes, the room oracle on 2, the
     geodesic oracle on all 4: the room oracle's +25 SR points are a third of
     the oracle's +75; the bounds have no paper numbers."""
-    from ovgjax.eval.evaluate import paper_tables
+    from ovgjax.eval import paper_tables
 
     res = {
         "final_dist_m": np.zeros(4),

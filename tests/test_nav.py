@@ -196,7 +196,7 @@ def test_a_reached_subgoal_is_visited(tiny_nav):
 
 
 def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
-    from ovgjax.eval.evaluate import online_summary
+    from ovgjax.eval import online_summary
     from ovgjax.ovg.ranking import RULES
 
     episodes, _, _, _, out, _ = tiny_nav

@@ -24,7 +24,8 @@ from ovgjax.scene import (
     success_regions,
     vocab,
 )
-from ovgjax.scene.episodes import goals_key, scene_id
+from ovgjax.scene.episodes import scene_id
+from ovgjax.scene.habitat import goals_key
 from ovgjax.scene.raster import components
 from ovgjax.testing import skfmm_distance
 
@@ -307,7 +308,7 @@ def test_episode_files_are_checked(tiny_split, tmp_path, key, value, message):
 
 
 def test_habitat_layout_gzip_and_starts_inside_their_houses(tiny_split, tmp_path):
-    from ovgjax.scene.episodes import check_in_houses
+    from ovgjax.scene.habitat import check_in_houses
 
     episodes, houses, _ = tiny_split
     doc = episodes_to_json(episodes, houses, TINY, "train")

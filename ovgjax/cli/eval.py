@@ -21,6 +21,7 @@ from ovgjax.cli.checks import (
     unit_interval,
 )
 from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
+from ovgjax.eval import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.eval.agents import (
     AGENTS,
     NO_MODEL,
@@ -33,25 +34,16 @@ from ovgjax.eval.agents import (
     per_agent,
     training_prior,
 )
-from ovgjax.eval.evaluate import keep_ovg_agent, markdown_report, paired_comparisons, run_episodes, summarise
 from ovgjax.files import write_atomic, write_json
 from ovgjax.model.io import load_model
 from ovgjax.nav.odometry import ODOMETRY_KINDS, make_odometry
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.features import DETECTORS
+from ovgjax.perception.detector import DETECTORS
 from ovgjax.perception.text import text_table
 from ovgjax.progress import Progress
 from ovgjax.rollout import agent_steps, field_shape, fit_boxes
-from ovgjax.scene.episodes import (
-    PRESETS,
-    check_in_houses,
-    generate_split,
-    interleave,
-    load_episodes,
-    prepare_houses,
-    stratify,
-    under_success_rule,
-)
+from ovgjax.scene.episodes import PRESETS, generate_split, interleave, prepare_houses, stratify, under_success_rule
+from ovgjax.scene.habitat import check_in_houses, load_episodes
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -14,7 +14,8 @@ from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.files import write_image, write_json
 from ovgjax.progress import Progress
 from ovgjax.scene.arrays import rasterise
-from ovgjax.scene.episodes import PRESETS, distance_bin, episodes_to_json, generate_split, save_episodes
+from ovgjax.scene.episodes import PRESETS, distance_bin, generate_split
+from ovgjax.scene.habitat import episodes_to_json, save_episodes
 from ovgjax.scene.house import HouseConfig, generate_house
 
 

@@ -1,15 +1,6 @@
-"""Evaluation: episode sets run through the rollout, scored with the ObjectNav metrics."""
+"""Evaluation: episode sets run through the rollout (``run``), scored with the
+ObjectNav metrics (``metrics``, ``stats``) and reported as the paper's tables (``report``)."""
 
-from ovgjax.eval.evaluate import (
-    episode_stats,
-    keep_ovg_agent,
-    markdown_report,
-    online_summary,
-    paired_comparisons,
-    paired_differences,
-    run_episodes,
-    summarise,
-)
 from ovgjax.eval.metrics import (
     EpisodeMetrics,
     episode_metrics,
@@ -18,11 +9,24 @@ from ovgjax.eval.metrics import (
     mean_ci,
     paired_bootstrap,
 )
+from ovgjax.eval.report import markdown_report, paper_tables
+from ovgjax.eval.run import keep_ovg_agent, run_episodes
+from ovgjax.eval.stats import (
+    FAILURE_CAUSES,
+    episode_stats,
+    failure_causes,
+    online_summary,
+    paired_comparisons,
+    paired_differences,
+    summarise,
+)
 
 __all__ = [
+    "FAILURE_CAUSES",
     "EpisodeMetrics",
     "episode_metrics",
     "episode_stats",
+    "failure_causes",
     "field_at",
     "keep_ovg_agent",
     "markdown_report",
@@ -32,6 +36,7 @@ __all__ = [
     "paired_bootstrap",
     "paired_comparisons",
     "paired_differences",
+    "paper_tables",
     "run_episodes",
     "summarise",
 ]

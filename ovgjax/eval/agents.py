@@ -19,7 +19,8 @@ import numpy as np
 
 from ovgjax.nav.values import ROOM_BOUNDS
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.features import DetectorSpec, goal_tables, make_encoder
+from ovgjax.perception.detector import DetectorSpec
+from ovgjax.perception.features import goal_tables, make_encoder
 
 # The feature-free rules as agents (agent name -> ``ovgjax.ovg.ranking`` rule).
 RULE_AGENTS = {"farthest": "farthest", "newest": "newest", "nearest": "nearest", "least-observed": "least_observed"}

@@ -21,7 +21,7 @@ from ovgjax import geometry
 from ovgjax.config import ACTIONS, AGENT
 from ovgjax.nav.local import plan_to, point_ahead
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy, empty, fuse, observe
-from ovgjax.perception.features import DetectorSpec, Sightings, confirm, detect_goal, no_sightings
+from ovgjax.perception.detector import DetectorSpec, Sightings, confirm, detect_goal, no_sightings
 from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec
 

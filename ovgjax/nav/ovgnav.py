@@ -40,16 +40,8 @@ from ovgjax.nav.local import NavSpec, plan_step, point_ahead
 from ovgjax.nav.values import ValueFn
 from ovgjax.ovg import graph, ranking
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, empty, fuse, observe
-from ovgjax.perception.features import (
-    Detection,
-    DetectorSpec,
-    Sightings,
-    confirm,
-    detect_goal,
-    forget,
-    no_sightings,
-    object_value_labels,
-)
+from ovgjax.perception.detector import Detection, DetectorSpec, Sightings, confirm, detect_goal, forget, no_sightings
+from ovgjax.perception.features import object_value_labels
 from ovgjax.rollout.base import Policy
 from ovgjax.sim.render import CameraSpec, panorama_view_spec
 

@@ -1,26 +1,29 @@
 """Perception: text embeddings, the commonsense prior, visual encoders, node
-features theta = (phi, psi, mu), oracle object values, the goal detector."""
+features theta = (phi, psi, mu), oracle object values (``features``), the goal
+detector (``detector``)."""
 
 from ovgjax.perception.commonsense import commonsense_table, fold_report, import_files, parse_line, room_distribution
-from ovgjax.perception.features import (
-    CLEAN_SCENE,
+from ovgjax.perception.detector import (
     DETECTORS,
-    ENCODERS,
     Detection,
     DetectorSpec,
-    GoalTables,
-    SceneEncoderSpec,
     Sightings,
-    commonsense_score,
     confirm,
     detect_goal,
     forget,
+    no_sightings,
+)
+from ovgjax.perception.features import (
+    CLEAN_SCENE,
+    ENCODERS,
+    GoalTables,
+    SceneEncoderSpec,
+    commonsense_score,
     goal_tables,
     info_feature,
     make_area_encoder,
     make_encoder,
     make_scene_encoder,
-    no_sightings,
     node_features,
     object_value_labels,
 )

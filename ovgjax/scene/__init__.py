@@ -16,21 +16,18 @@ from ovgjax.scene.episodes import (
     Episode,
     PreparedHouse,
     Preset,
-    check_in_houses,
     distance_bin,
-    episodes_to_json,
     generate_split,
     house_seeds,
     interleave,
-    load_episodes,
     prepare_house,
     prepare_houses,
     sample_episodes,
-    save_episodes,
     stratify,
     under_success_rule,
 )
 from ovgjax.scene.geodesic import GeodesicFields, geodesic_fields, success_regions
+from ovgjax.scene.habitat import check_in_houses, episodes_to_json, load_episodes, save_episodes
 from ovgjax.scene.house import Box, Door, House, HouseConfig, Room, generate_house
 from ovgjax.scene.raster import GridTransform
 from ovgjax.scene.vocab import ROOM_TYPES, vocab

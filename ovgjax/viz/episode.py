@@ -41,7 +41,7 @@ def nav_trace(obs, pstate) -> dict:
 
 
 def keep_recording(out) -> dict:
-    """``keep`` for :func:`ovgjax.eval.evaluate.run_episodes`: trajectories, the
+    """``keep`` for :func:`ovgjax.eval.run.run_episodes`: trajectories, the
     per-step trace and the final OVG, episode-major."""
     swap = lambda x: np.swapaxes(np.asarray(x), 0, 1)  # noqa: E731
     kept = {"poses": swap(out.poses), "est_poses": swap(out.est_poses), "actions": swap(out.actions)}
