@@ -70,8 +70,8 @@ def live_run():
     # The exploring agent (random subgoals) revisits and looks around, which
     # rewrites placeholders: the case the history log exists for, beside the
     # growth that every policy's graphs share. (The oracle's graphs, which
-    # never rewrite, are collected through the command below and checked
-    # snapshot by snapshot against their store's own times in test_train.)
+    # never rewrite, are collected through the command and checked snapshot
+    # by snapshot against their store's own times in test_train.)
     return "random", *_live_run("random", 60, 3)
 
 
@@ -181,101 +181,6 @@ def test_generate_ovgs_rejects_a_bad_mix_before_compiling(capsys):
         with pytest.raises(SystemExit) as err:
             generate_ovgs(["--policy", bad])
         assert err.value.code == 2 and said in capsys.readouterr().err
-
-
-def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(tmp_path):
-    """The commands a user runs, on the tiny preset with small cameras: the
-    oracle's graphs, a brief training, a second round collected by a mix of
-    the oracle and OVG-Nav with that model and appended (DAgger), and an
-    evaluation that reports the online ranking of the agents' own decisions.
-    (Exploration with random subgoals is collected above, by the library.)"""
-    from ovgjax.cli.dataset import generate_ovgs
-    from ovgjax.cli.eval import evaluate_command
-    from ovgjax.cli.train import train
-
-    data, model = tmp_path / "ovgs", tmp_path / "model"
-    small = [
-        "--preset",
-        "tiny",
-        "--small-cameras",
-        "--max-nodes",
-        "24",
-        "--max-steps",
-        "30",
-        "--batch",
-        "2",
-        "--max-episodes",
-        "2",
-        "--out",
-        str(data),
-    ]
-    first = generate_ovgs(["--policy", "oracle", *small])
-    assert first["splits"]["train"]["by_policy"]["oracle"]["episodes"] == 2
-    # Agent steps up to each stop, at most the rollout's length per episode.
-    steps = first["splits"]["train"]["env_steps"]
-    assert 0 < steps <= 2 * first["rollout_steps"]["oracle"] and first["splits"]["train"]["env_steps_per_s"] > 0
-    train(
-        [
-            "--data",
-            str(data),
-            "--out",
-            str(model),
-            "--steps",
-            "2",
-            "--chunk",
-            "2",
-            "--batch",
-            "4",
-            "--layers",
-            "1",
-            "--width",
-            "8",
-            "--head-width",
-            "8",
-            "--out-hidden",
-            "8",
-        ]
-    )
-    second = generate_ovgs(["--policy", "oracle:0.5,ovgnav:0.5", "--model", str(model), "--append", *small])
-    by_policy = second["splits"]["train"]["by_policy"]
-    assert set(by_policy) == {"oracle", "ovgnav"} and all(p["episodes"] == 1 for p in by_policy.values())
-    assert second["splits"]["train"]["dropped"] == 0
-    store, manifest = load_store(data / "train")
-    assert [r["policy"] for r in manifest["config"]["rounds"]] == [{"oracle": 1.0}, {"oracle": 0.5, "ovgnav": 0.5}]
-    assert store.pos.shape[0] == 4 and set(np.unique(store.source).tolist()) == {0, 2}
-    assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
-    out = tmp_path / "eval"
-    doc = evaluate_command(
-        [
-            "--preset",
-            "tiny",
-            "--agents",
-            "ovgnav,committed-random,farthest",
-            "--model",
-            str(model),
-            "--small-cameras",
-            "--max-nodes",
-            "24",
-            "--max-steps",
-            "30",
-            "--max-episodes",
-            "1",
-            "--batch",
-            "2",
-            "--out",
-            str(out),
-        ]
-    )
-    for agent in ("ovgnav", "committed-random", "farthest"):  # the rule agents run beside OVG-Nav
-        online = doc["summaries"][agent]["online"]
-        assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1
-        assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)
-        assert doc["summaries"][agent]["episode_stats"]["decisions_mean"] >= 1
-        # Every failed episode has one cause (30 steps: most time out).
-        s = doc["summaries"][agent]
-        assert sum(s["failures"]["overall"].values()) == s["success"].count(False)
-        assert [c is None for c in s["failure_cause"]] == s["success"]
-    assert "Online: ranking at the agent's own decisions" in (out / "report.md").read_text()
 
 
 def test_deduplicated_table_gives_back_every_row_exactly():

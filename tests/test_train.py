@@ -8,13 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.dataset import fitted_collector, naive_snapshot_bytes, nbytes, snapshot_batch, to_device
+from ovgjax.dataset import naive_snapshot_bytes, nbytes, snapshot_batch, to_device
+from ovgjax.dataset.storage import load_store
 from ovgjax.model import OVGNetConfig
-from ovgjax.ovg import OVGSpec
 from ovgjax.perception import goal_tables, text_table
 from ovgjax.perception.features import MU_GEOMETRY
-from ovgjax.scene import PRESETS, generate_split
-from ovgjax.sim import CameraSpec, SimConfig
 from ovgjax.train import (
     Hyper,
     TrainConfig,
@@ -26,21 +24,40 @@ from ovgjax.train import (
     train_memory,
 )
 
-SIM = SimConfig(camera=CameraSpec(width=32, height=24), panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0))
 TABLE = text_table()
 GOALS = goal_tables(TABLE)
-SPEC = OVGSpec(max_nodes=32, feat_dim=TABLE.dim)
+
+
+# How the store of these tests is collected: every episode of the tiny preset's 3 training and 2
+# validation houses (24 and 16), one batch a split (one compiled program for both), small cameras.
+COLLECT = [
+    "--preset",
+    "tiny",
+    "--small-cameras",
+    "--max-nodes",
+    "32",
+    "--max-steps",
+    "30",
+    "--batch",
+    "24",
+    "--front-candidates-only",
+]
 
 
 @pytest.fixture(scope="module")
-def stores():
-    """Snapshots of the tiny preset's 3 training and 2 validation houses, by one
-    compiled collection rollout."""
-    train, houses, _ = generate_split(PRESETS["tiny"], "train")
-    val, val_houses, _ = generate_split(PRESETS["tiny"], "val")
-    houses.update(val_houses)
-    run = fitted_collector(train + val, houses, TABLE, SIM, SPEC, max_steps=48, batch=24)
-    return {"train": run(train, houses)[0], "val": run(val, houses)[0]}
+def collected(tmp_path_factory):
+    """The oracle's OVGs collected by ``ovgjax generate ovgs`` (its report, and
+    the folder it wrote): the store the training tests read and the first
+    round of the DAgger test."""
+    from ovgjax.cli.dataset import generate_ovgs
+
+    root = tmp_path_factory.mktemp("collected") / "ovgs"
+    return generate_ovgs(["--policy", "oracle", *COLLECT, "--out", str(root)]), root
+
+
+@pytest.fixture(scope="module")
+def stores(collected):
+    return {split: load_store(collected[1] / split)[0] for split in ("train", "val")}
 
 
 def _cfg(steps, **model):
@@ -77,13 +94,13 @@ def test_store_derives_snapshots_and_is_compact(stores):
 
 def test_sweep_member_equals_the_configuration_alone(stores):
     train = to_device(stores["train"])
-    cfg = _cfg(40)
+    cfg = _cfg(20)
     hypers = Hyper(
         jnp.array([1e-3, 3e-3]), jnp.array([1e-4, 0.0]), jnp.array([1.0, 1.0]), jnp.array([100.0, 10.0]), jnp.zeros(2)
     )
     keys = jax.random.split(jax.random.key(5), 2)
     states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
-    chunk = make_train_chunk(cfg, GOALS, 20)
+    chunk = make_train_chunk(cfg, GOALS, 10)
     swept, _ = jax.jit(jax.vmap(chunk, in_axes=(0, 0, None)))(states, hypers, train)
     h1 = jax.tree_util.tree_map(lambda x: x[1], hypers)
     alone, _ = jax.jit(chunk)(init_state(keys[1], cfg, h1), h1, train)
@@ -132,10 +149,10 @@ def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(sto
 
 def test_non_finite_step_keeps_the_state(stores):
     train = to_device(stores["train"])
-    cfg = _cfg(10)
+    cfg = _cfg(20)  # the configuration and chunk of the tests below: one compiled program for all
     bad = Hyper.default()._replace(learning_rate=jnp.float32(jnp.nan))
     state = init_state(jax.random.key(1), cfg, Hyper.default())
-    new, m = jax.jit(make_train_chunk(cfg, GOALS, 3))(state, bad, train)
+    new, m = jax.jit(make_train_chunk(cfg, GOALS, 10))(state, bad, train)
     # NaN updates are rejected: parameters stay, the step says so.
     assert not np.any(np.asarray(m.finite))
     for a, b in zip(jax.tree_util.tree_leaves(new.params), jax.tree_util.tree_leaves(state.params)):
@@ -183,25 +200,25 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
     from ovgjax.train.loop import CHECKPOINT, fit, load_checkpoint
 
     train = to_device(stores["train"])
-    cfg = _cfg(30)
+    cfg = _cfg(20)
     hyper = Hyper.default()
     full, _ = fit(cfg, hyper, train, GOALS, tmp_path / "full", chunk_steps=10, quiet=True)
-    # The same run interrupted after two chunks, then started again on its folder.
-    _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True, max_chunks=2)
-    assert paused["stopped"] == "paused" and paused["step"] == 20
+    # The same run interrupted after one chunk, then started again on its folder.
+    _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True, max_chunks=1)
+    assert paused["stopped"] == "paused" and paused["step"] == 10
     # A row written before a kill and before its checkpoint: the resumed run neither repeats nor keeps it.
     log = tmp_path / "resumed" / "metrics.jsonl"
-    log.write_text(log.read_text() + json.dumps({"step": 30, "loss": -1.0}) + "\n")
+    log.write_text(log.read_text() + json.dumps({"step": 20, "loss": -1.0}) + "\n")
     resumed, summary = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
-    assert int(resumed.step) == 30 and summary["stopped"] == "finished"
+    assert int(resumed.step) == 20 and summary["stopped"] == "finished"
     for a, b in zip(jax.tree_util.tree_leaves(full.params), jax.tree_util.tree_leaves(resumed.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     rows = [json.loads(x) for x in log.read_text().splitlines()]
-    assert [r["step"] for r in rows] == [10, 20, 30] and rows[-1]["loss"] > 0
+    assert [r["step"] for r in rows] == [10, 20] and rows[-1]["loss"] > 0
     # Run again when finished: nothing is trained or written.
     before_log, before_ckpt = log.read_bytes(), (tmp_path / "resumed" / CHECKPOINT).read_bytes()
     _, again = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
-    assert again == {"stopped": "already finished", "step": 30}
+    assert again == {"stopped": "already finished", "step": 20}
     assert log.read_bytes() == before_log and (tmp_path / "resumed" / CHECKPOINT).read_bytes() == before_ckpt
     # A NaN learning rate on a resumed run (the configuration check set aside for this part): the run
     # stops with the last good metrics, and the checkpoint on disk is the last good one.
@@ -343,14 +360,9 @@ def test_the_memory_estimate_matches_the_compiled_program(stores, model):
 
 
 @pytest.fixture(scope="module")
-def data_dir(stores, tmp_path_factory):
-    """The fixture's stores on disk, as `ovgjax generate ovgs` writes them."""
-    from ovgjax.dataset.storage import save_store
-
-    root = tmp_path_factory.mktemp("ovgs")
-    for split in ("train", "val"):
-        save_store(root / split, [stores[split]], {"text_table_dim": TABLE.dim, "split": split})
-    return root
+def data_dir(collected):
+    """The store on disk, as `ovgjax generate ovgs` wrote it (not to be changed: copy it first)."""
+    return collected[1]
 
 
 SMALL = ["--layers", "1", "--width", "16", "--head-width", "16", "--out-hidden", "16", "--batch", "8", "--chunk", "1"]
@@ -634,3 +646,67 @@ def test_a_diverged_sweep_member_is_never_ranked_and_the_json_stays_json(data_di
     metrics = [k for k in doc["best"] if k not in ("lr", "beta", "seed", "diverged")]
     assert {"loss", "nrs"} <= set(metrics) and all(diverged[0][k] is None for k in metrics), diverged[0]
     assert doc["best"]["lr"] == 3e-4 and "1 diverged configuration left out" in text
+
+
+def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(collected, trained, tmp_path):
+    """The commands a user runs, on the tiny preset with small cameras: the
+    oracle's graphs (the fixture's collection), a brief training (``trained``),
+    a second round collected by a mix of the oracle and OVG-Nav with that
+    model and appended (DAgger), and an evaluation that reports the online
+    ranking of the agents' own decisions. The second round's oracle episodes
+    run the first round's program (same batch, budget and simulator), from
+    the compilation cache. (Exploration with random subgoals is collected by
+    the library in test_dataset.)"""
+    import shutil
+
+    from ovgjax.cli.dataset import generate_ovgs
+    from ovgjax.cli.eval import evaluate_command
+
+    first, root = collected
+    data = tmp_path / "ovgs"
+    shutil.copytree(root, data)
+    assert first["splits"]["train"]["by_policy"]["oracle"]["episodes"] == 24
+    # Agent steps up to each stop, at most the rollout's length per episode.
+    steps = first["splits"]["train"]["env_steps"]
+    assert 0 < steps <= 24 * first["rollout_steps"]["oracle"] and first["splits"]["train"]["env_steps_per_s"] > 0
+    mix = ["--policy", "oracle:0.5,ovgnav:0.5", "--model", str(trained), "--append"]
+    second = generate_ovgs([*mix, *COLLECT, "--out", str(data)])
+    by_policy = second["splits"]["train"]["by_policy"]
+    assert set(by_policy) == {"oracle", "ovgnav"} and all(p["episodes"] == 12 for p in by_policy.values())
+    assert second["splits"]["train"]["dropped"] == 0
+    store, manifest = load_store(data / "train")
+    assert [r["policy"] for r in manifest["config"]["rounds"]] == [{"oracle": 1.0}, {"oracle": 0.5, "ovgnav": 0.5}]
+    assert store.pos.shape[0] == 48 and set(np.unique(store.source).tolist()) == {0, 2}
+    assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
+    out = tmp_path / "eval"
+    doc = evaluate_command(
+        [
+            "--preset",
+            "tiny",
+            "--agents",
+            "ovgnav,committed-random,farthest",
+            "--model",
+            str(trained),
+            "--small-cameras",
+            "--max-nodes",
+            "24",
+            "--max-steps",
+            "30",
+            "--max-episodes",
+            "1",
+            "--batch",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
+    for agent in ("ovgnav", "committed-random", "farthest"):  # the rule agents run beside OVG-Nav
+        online = doc["summaries"][agent]["online"]
+        assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1
+        assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)
+        assert doc["summaries"][agent]["episode_stats"]["decisions_mean"] >= 1
+        # Every failed episode has one cause (30 steps: most time out).
+        s = doc["summaries"][agent]
+        assert sum(s["failures"]["overall"].values()) == s["success"].count(False)
+        assert [c is None for c in s["failure_cause"]] == s["success"]
+    assert "Online: ranking at the agent's own decisions" in (out / "report.md").read_text()
