@@ -28,8 +28,8 @@ TABLE = text_table()
 GOALS = goal_tables(TABLE)
 
 
-# How the store of these tests is collected: every episode of the tiny preset's 3 training and 2
-# validation houses (24 and 16), one batch a split (one compiled program for both), small cameras.
+# How the store of these tests is collected: 12 episodes of the tiny preset's 3 training houses and 8
+# of its 2 validation houses, one batch a split (one compiled program for both), small cameras.
 COLLECT = [
     "--preset",
     "tiny",
@@ -39,7 +39,11 @@ COLLECT = [
     "--max-steps",
     "30",
     "--batch",
-    "24",
+    "12",
+    "--max-episodes",
+    "12",
+    "--max-val-episodes",
+    "8",
     "--front-candidates-only",
 ]
 
@@ -124,6 +128,21 @@ def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(sto
     )
     val = summary["val"]
     assert val["snapshots"] > 20
+    # The run folder's learning curves: in the plot area of the loss panel and of the NRS panel, the
+    # run's own lines (the first series colour) and its grey baselines (legends lie below it).
+    import cv2
+
+    from ovgjax.viz.charts import _COLOURS, GREY
+
+    img = cv2.imread(str(tmp_path / "learning_curve.png"))
+    assert img is not None and img.shape[1] > 2 * 420
+    plot = img[56:337].astype(int)
+
+    def near(panel, colour):  # pixels within 30 of a colour in every channel (lines are anti-aliased)
+        return (np.abs(panel - np.array(colour)) <= 30).all(-1).sum()
+
+    for panel in (plot[:, : img.shape[1] // 2], plot[:, img.shape[1] // 2 :]):
+        assert near(panel, _COLOURS[0]) > 100 and near(panel, GREY) > 100
     # Baselines on the same validation snapshots: the constant fitted to the
     # training values, and a random pick among the candidates.
     assert val["loss"] < val["const_loss"], val
@@ -665,18 +684,18 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(col
     first, root = collected
     data = tmp_path / "ovgs"
     shutil.copytree(root, data)
-    assert first["splits"]["train"]["by_policy"]["oracle"]["episodes"] == 24
+    assert first["splits"]["train"]["by_policy"]["oracle"]["episodes"] == 12
     # Agent steps up to each stop, at most the rollout's length per episode.
     steps = first["splits"]["train"]["env_steps"]
-    assert 0 < steps <= 24 * first["rollout_steps"]["oracle"] and first["splits"]["train"]["env_steps_per_s"] > 0
+    assert 0 < steps <= 12 * first["rollout_steps"]["oracle"] and first["splits"]["train"]["env_steps_per_s"] > 0
     mix = ["--policy", "oracle:0.5,ovgnav:0.5", "--model", str(trained), "--append"]
     second = generate_ovgs([*mix, *COLLECT, "--out", str(data)])
     by_policy = second["splits"]["train"]["by_policy"]
-    assert set(by_policy) == {"oracle", "ovgnav"} and all(p["episodes"] == 12 for p in by_policy.values())
+    assert set(by_policy) == {"oracle", "ovgnav"} and all(p["episodes"] == 6 for p in by_policy.values())
     assert second["splits"]["train"]["dropped"] == 0
     store, manifest = load_store(data / "train")
     assert [r["policy"] for r in manifest["config"]["rounds"]] == [{"oracle": 1.0}, {"oracle": 0.5, "ovgnav": 0.5}]
-    assert store.pos.shape[0] == 48 and set(np.unique(store.source).tolist()) == {0, 2}
+    assert store.pos.shape[0] == 24 and set(np.unique(store.source).tolist()) == {0, 2}
     assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
     out = tmp_path / "eval"
     doc = evaluate_command(

@@ -39,6 +39,7 @@ from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
 from ovgjax.train.metrics import ovgnet_metrics, random_nrs, rule_metrics, summarise
 from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, loss_mask, make_train_chunk, predict
+from ovgjax.viz.charts import line_panels
 
 CHECKPOINT = "checkpoint.npz"
 BEST = "best.npz"
@@ -462,4 +463,43 @@ def fit(
             log.close()
         if bar:
             bar.close()
+    learning_curve_png(out / LEARNING_CURVE, folders, seeds if many else None)
     return state, summary
+
+
+LEARNING_CURVE = "learning_curve.png"
+
+
+def read_log(path: Path) -> list[dict]:
+    """The rows of a ``metrics.jsonl`` (none where it is missing)."""
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def learning_curve_png(path: Path, folders: list[Path], seeds: list[int] | None = None) -> Path | None:
+    """The learning curves of a run folder as a PNG: training and validation
+    loss against the validation loss of the constant fitted to the training
+    values, and validation NRS against the best feature-free rule's and a
+    random candidate's, one colour per seed (``seeds``: the seeds of
+    ``folders``, None for a single run). Written from the logs, so a resumed
+    run's PNG covers the whole run; None where no chunk has been logged."""
+    logs = [read_log(f / "metrics.jsonl") for f in folders]
+    if not any(logs):
+        return None
+    loss, nrs = [], []
+    for i, rows in enumerate(logs):
+        name = "" if seeds is None else f"seed {seeds[i]}: "
+        steps = [r["step"] for r in rows]
+        loss.append((f"{name}training loss", steps, [r["loss"] for r in rows], i, False))
+        val = [r.get("val") or {} for r in rows]
+        if any(val):
+            loss.append((f"{name}validation loss", steps, [v.get("loss", np.nan) for v in val], i, True))
+            nrs.append((f"{name}validation NRS", steps, [v.get("nrs", np.nan) for v in val], i, False))
+            if i == 0:  # the same validation snapshots for every seed
+                col = lambda key: [v.get(key, np.nan) for v in val]  # noqa: E731
+                loss.append(("constant's validation loss", steps, col("const_loss"), None, True))
+                nrs.append(("best feature-free rule", steps, col("best_rule_nrs"), None, True))
+                nrs.append(("random candidate", steps, col("random_nrs"), None, False))
+    panels = [("loss (the paper's L2 + adjacency)", loss)] + ([("validation NRS", nrs)] if nrs else [])
+    return line_panels(path, f"learning curves: {path.parent.name}", panels)
