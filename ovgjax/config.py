@@ -117,41 +117,12 @@ class Panorama:
 
 
 @dataclass(frozen=True)
-class OVGConfig:
-    """Object Value Graph construction.
-
-    Attributes:
-      edge_length_m: distance l of a new candidate from the current node.
-      candidate_headings_deg: candidate directions relative to the view.
-      merge_radius_m: nodes closer than this are merged.
-      num_placeholders: orientation placeholders per node (one per 30 deg).
-      max_nodes: static padding size of one OVG.
-    """
-
-    edge_length_m: float = 1.0
-    candidate_headings_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
-    merge_radius_m: float = 0.5
-    num_placeholders: int = 12
-    max_nodes: int = 128
-
-
-@dataclass(frozen=True)
 class ObjectValue:
     """v(n) = max(1 - d_geo(n, goal) / d_max_m, 0), d_geo read at the
     navigable cell nearest to n within snap_m."""
 
     d_max_m: float = 30.0
     snap_m: float = 0.5
-
-
-@dataclass(frozen=True)
-class OVGNetSize:
-    """The paper's OVGNet size: ``num_layers`` GCN layers of width ``width``
-    (the model's whole configuration is ``ovgjax.model.OVGNetConfig``, whose
-    defaults these are)."""
-
-    num_layers: int = 10
-    width: int = 512
 
 
 @dataclass(frozen=True)
@@ -346,9 +317,7 @@ ACTIONS = Actions()
 AGENT = Agent()
 CAMERA = Camera()
 PANORAMA = Panorama()
-OVG = OVGConfig()
 OBJECT_VALUE = ObjectValue()
-OVGNET = OVGNetSize()
 LOSS = LossWeights()
 TRAINING = Training()
 PAPER_DATASET = PaperDataset()

@@ -27,7 +27,7 @@ from ovgjax.cli.checks import (
     seed_int,
     seed_list,
 )
-from ovgjax.config import LOSS, OVGNET, TRAINING
+from ovgjax.config import LOSS, TRAINING
 from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import check_splits, load_store
 from ovgjax.files import write_json
@@ -107,8 +107,8 @@ def train(argv: list[str]) -> dict:
         help="weight of a listwise ranking term over each snapshot's candidates beside the L2 + adjacency loss "
         "(0: the paper's loss)",
     )
-    parser.add_argument("--layers", type=positive_int, default=OVGNET.num_layers, help="GCN layers")
-    parser.add_argument("--width", type=positive_int, default=OVGNET.width, help="GCN width")
+    parser.add_argument("--layers", type=positive_int, default=OVGNetConfig.num_layers, help="GCN layers")
+    parser.add_argument("--width", type=positive_int, default=OVGNetConfig.width, help="GCN width")
     parser.add_argument("--head-width", type=positive_int, default=OVGNetConfig.head_width, help="per-hop FCN width")
     parser.add_argument("--head-depth", type=positive_int, default=OVGNetConfig.head_depth, help="per-hop FCN layers")
     parser.add_argument("--out-hidden", type=positive_int, default=OVGNetConfig.out_hidden, help="output FCN width")

@@ -49,7 +49,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ovgjax.config import LOSS, OVGNET
+from ovgjax.config import LOSS
 
 # The geometry columns ahead of the goal embedding in mu (``ovgjax.perception.info_feature``:
 # x, y, visited, distance from the start, distance from the agent's node).
@@ -78,8 +78,8 @@ class OVGNetConfig:
     visual_dim: int
     psi_dim: int
     mu_dim: int
-    num_layers: int = OVGNET.num_layers
-    width: int = OVGNET.width
+    num_layers: int = 10  # the paper's OVGNet: 10 GCN layers of width 512
+    width: int = 512
     head_width: int = 128
     out_hidden: int = 256
     use_visual: bool = True

@@ -281,9 +281,10 @@ def make_ovgnav_policy(
         there, or it is within ``reach_m``)."""
         return (s.t > 0) & (s.arrived | (jnp.linalg.norm(xy - s.ovg.pos[s.subgoal]) <= nav.reach_m))
 
-    def decide(s: NavState, obs, xy, heading, key):
-        """The global step: (ovg, values, target, subgoal, any candidate, any
-        visited node to go back to, the decision's online scores)."""
+    def decide(s: NavState, obs, xy, heading, key) -> Decision:
+        """The global step: the grown OVG, its values, target and first hop,
+        any candidate / visited node to go back to, the online scores (the
+        panorama's detection is ``decide_step``'s)."""
         k_enc, k_val = jax.random.split(key)
         at = jnp.where(_reached(s, xy), s.subgoal, -1)
         ovg = arrive(s.ovg, ovg_spec, map_spec, camera, encoder, obs, xy, heading, k_enc, s.t, s.t > 0, at)
@@ -300,8 +301,8 @@ def make_ovgnav_policy(
         if label_grid is not None:  # static
             online = online_scores(ovg, values, cand, target, s.inputs, label_grid, jax.random.fold_in(k_val, 2))
         target = jnp.where(jnp.any(cand), target, revisit)
-        hop = first_hop(pred, target)
-        return ovg, values, target, jnp.maximum(hop, 0).astype(jnp.int32), jnp.any(cand), jnp.any(back), online
+        hop = jnp.maximum(first_hop(pred, target), 0).astype(jnp.int32)
+        return Decision(ovg, values, target, hop, jnp.any(cand), jnp.any(back), online, pano=None)
 
     def hop_status(s: NavState, xy):
         """Stage 1, where the hop stands: (s with a given-up subgoal blocked,
@@ -316,7 +317,8 @@ def make_ovgnav_policy(
         """Stage 2, the global decision where one is due: (s with the grown
         OVG, its values, target and first hop; look: turn to look around;
         boxed_in: no candidate and no visited node to go back to)."""
-        ovg, values, target, hop, any_cand, any_back, online = d[:7]
+        ovg, values, target, hop, online = d.ovg, d.values, d.target, d.hop, d.online
+        any_cand, any_back = d.any_cand, d.any_back
         changed = any_cand & (s.decisions > 0) & (target != s.target)
         exhausted = due & ~any_cand
         # A fresh arrival (not a turn of looking around) may look around again.
@@ -419,9 +421,8 @@ def make_ovgnav_policy(
         """The global decision at this step (its result is used only where due)."""
         k_dec, _, k_pano = step_keys(key)
         xy, heading = geometry.world_to_start_frame(obs.pose, s.inputs.start)
-        d = decide(s, obs, xy, heading, k_dec)
         pano = detect_panorama(obs.panorama, s.inputs.goal, pano_camera, k_pano, detector, camera.width * camera.height)
-        return Decision(*d, pano)
+        return decide(s, obs, xy, heading, k_dec)._replace(pano=pano)
 
     def finish(s: NavState, obs, key: jax.Array, due: Due, d: Decision) -> tuple[NavState, jax.Array]:
         """Stages 2-4 given the decision; reads only the front view and the pose."""

@@ -28,18 +28,21 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ovgjax.config import OVG as OVG_DEFAULTS
 from ovgjax.config import PANORAMA
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, segment_clear
 
 
 @dataclass(frozen=True)
 class OVGSpec:
-    """Static shape and geometry of an OVG (defaults: ``ovgjax.config.OVG``).
+    """Static shape and geometry of an OVG; the defaults are the paper's.
 
     Attributes:
-      max_nodes: N; feat_dim: D of a visual feature; num_placeholders: P;
-      edge_length_m, candidate_headings_deg, merge_radius_m: expansion.
+      max_nodes: N, the static padding size of one OVG; feat_dim: D of a
+        visual feature; num_placeholders: P, orientation placeholders per
+        node (one per 30 deg).
+      edge_length_m: distance l of a new candidate from the current node;
+        candidate_headings_deg: candidate directions relative to the view;
+        merge_radius_m: nodes closer than this are merged.
       link_tolerance_deg: angular window of the panoramic navigability check.
       panorama_candidates: also add candidates in every navigable panorama
         direction (:func:`expand_panorama`), not only ahead.
@@ -47,12 +50,12 @@ class OVGSpec:
         an agent needs; data collection keeps them, module doc).
     """
 
-    max_nodes: int = OVG_DEFAULTS.max_nodes
+    max_nodes: int = 128
     feat_dim: int = 384
-    num_placeholders: int = OVG_DEFAULTS.num_placeholders
-    edge_length_m: float = OVG_DEFAULTS.edge_length_m
-    candidate_headings_deg: tuple[float, ...] = OVG_DEFAULTS.candidate_headings_deg
-    merge_radius_m: float = OVG_DEFAULTS.merge_radius_m
+    num_placeholders: int = 12
+    edge_length_m: float = 1.0
+    candidate_headings_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    merge_radius_m: float = 0.5
     link_tolerance_deg: float = 0.5 * PANORAMA.view_deg
     panorama_candidates: bool = False
     history: int = 0
@@ -180,7 +183,7 @@ def _keep_superseded(ovg: OVG, node: jax.Array, old: jax.Array, t: jax.Array) ->
     )
 
 
-def placeholder_index(heading_rad: jax.Array, num_placeholders: int = OVG_DEFAULTS.num_placeholders) -> jax.Array:
+def placeholder_index(heading_rad: jax.Array, num_placeholders: int = OVGSpec.num_placeholders) -> jax.Array:
     """int32[...]: the placeholder of a global heading (nearest multiple of 360/P deg)."""
     step = 2.0 * math.pi / num_placeholders
     return (jnp.round(heading_rad / step).astype(jnp.int32)) % num_placeholders

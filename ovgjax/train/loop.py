@@ -26,6 +26,7 @@ import time
 from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -248,6 +249,15 @@ def evaluate(
     return out
 
 
+class BestChunk(NamedTuple):
+    """The best chunk of a seed on the selection houses so far: its selection
+    NRS, the step it ended at, and its log row."""
+
+    nrs: float
+    step: int
+    row: dict
+
+
 def _keep_best(best_params, params, improved: np.ndarray, many: bool):
     """The kept parameters with those of the ``improved`` seeds replaced by ``params``."""
     if best_params is None or not many:
@@ -263,7 +273,7 @@ def _keep_best(best_params, params, improved: np.ndarray, many: bool):
 def _write_best(path: Path, params, best: list) -> None:
     leaves = jax.tree_util.tree_leaves(params)
     arrays = {f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
-    arrays["best"] = np.asarray(json.dumps([None if b is None else [b[0], b[1], b[2]] for b in best]))
+    arrays["best"] = np.asarray(json.dumps([None if b is None else list(b) for b in best]))
     write_npz(path, arrays)
 
 
@@ -274,7 +284,7 @@ def _read_best(path: Path, like, seeds: int):
     stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
     if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)) or "best" not in data:
         raise ValueError(f"{path}: the kept best parameters do not match this run; pass --fresh")
-    best = [None if b is None else (b[0], b[1], b[2]) for b in json.loads(str(data["best"]))]
+    best = [None if b is None else BestChunk(*b) for b in json.loads(str(data["best"]))]
     if len(best) != seeds:
         raise ValueError(f"{path}: kept for {len(best)} seeds, this run has {seeds}; pass --fresh")
     return best, jax.tree_util.tree_unflatten(treedef, stored)
@@ -361,7 +371,7 @@ def fit(
         chunk = jax.jit(make_train_chunk(cfg, goals, chunk_steps, mesh))
     if saved is not None:
         state = _state_of(saved, state, ckpt)
-    # The best chunk on the selection houses so far, per seed: (score, step, log row), and its parameters.
+    # The best chunk on the selection houses so far, per seed (BestChunk), and its parameters.
     best, best_params = [None] * len(seeds), None
     if select_store is not None and best_file.is_file() and saved is not None:
         best, best_params = _read_best(best_file, state.params, len(seeds))
@@ -370,14 +380,14 @@ def fit(
     done = step_of(state) // chunk_steps
     rows = [_trim_log(f / "metrics.jsonl", step_of(state)) for f in folders]
     stale = lambda: (
-        bool(patience) and all(b is not None and step_of(state) - b[1] >= patience * chunk_steps for b in best)
+        bool(patience) and all(b is not None and step_of(state) - b.step >= patience * chunk_steps for b in best)
     )
     if done >= n_chunks or stale():
         return state, {"stopped": "already finished", "step": step_of(state)}
 
     def summarise_run(stopped):
-        kept = rows if select_store is None else [b[2] if b else r for b, r in zip(best, rows)]
-        extra = lambda i: {} if select_store is None or not best[i] else {"best_step": best[i][1]}
+        kept = rows if select_store is None else [b.row if b else r for b, r in zip(best, rows)]
+        extra = lambda i: {} if select_store is None or not best[i] else {"best_step": best[i].step}
         if not many:
             doc = {**(kept[0] or {}), "stopped": stopped, "step": step_of(state), **extra(0)}
         else:
@@ -439,8 +449,8 @@ def fit(
                 break
             state = new
             for i, (log, row) in enumerate(zip(logs, new_rows)):
-                if select_store is not None and (best[i] is None or row["select"]["nrs"] > best[i][0]):
-                    best[i], improved[i] = (row["select"]["nrs"], row["step"], row), True
+                if select_store is not None and (best[i] is None or row["select"]["nrs"] > best[i].nrs):
+                    best[i], improved[i] = BestChunk(row["select"]["nrs"], row["step"], row), True
                 log.write(json.dumps(row) + "\n")
                 log.flush()
                 rows[i] = row
