@@ -260,6 +260,24 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_the_best_chunk_survives_a_pause(stores, tmp_path):
+    """With selection houses, the best chunk's parameters and record (``best.npz``) are kept across
+    a pause: the resumed run ends with the best step and best parameters of an uninterrupted one."""
+    from ovgjax.train.loop import BEST, fit
+
+    train, select = to_device(stores["train"]), to_device(stores["val"])
+    cfg, hyper = _cfg(20), Hyper.default()
+    kw = dict(chunk_steps=10, quiet=True, select_store=select)
+    _, full = fit(cfg, hyper, train, GOALS, tmp_path / "full", **kw)
+    _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", max_chunks=1, **kw)
+    assert paused["stopped"] == "paused" and paused["best_step"] == 10 and (tmp_path / "resumed" / BEST).is_file()
+    _, resumed = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", **kw)
+    assert resumed["stopped"] == "finished" and resumed["best_step"] == full["best_step"]
+    assert resumed["select"] == full["select"]
+    for a, b in zip(jax.tree_util.tree_leaves(full["best_params"]), jax.tree_util.tree_leaves(resumed["best_params"])):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_a_run_resumes_only_itself(stores, tmp_path):
     from ovgjax.train.loop import fit
 

@@ -46,10 +46,25 @@ CHECKPOINT = "checkpoint.npz"
 BEST = "best.npz"
 
 
+def _leaf_arrays(tree) -> dict[str, np.ndarray]:
+    """A pytree's leaves as the arrays of an ``.npz`` (``leaf0000``, ...)."""
+    return {f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(jax.tree_util.tree_leaves(tree))}
+
+
+def _tree_of(data: dict[str, np.ndarray], like, mismatch: str):
+    """The pytree of ``like``'s structure held by the ``leaf*`` arrays of an
+    ``.npz`` (numpy leaves); ValueError(``mismatch``) where their number or
+    shapes differ from ``like``'s."""
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
+    if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)):
+        raise ValueError(mismatch)
+    return jax.tree_util.tree_unflatten(treedef, stored)
+
+
 def save_checkpoint(path: str | Path, state: TrainState, run: dict | None = None) -> Path:
     """Write ``state`` (and ``run``, the run's configuration, as JSON) atomically."""
-    leaves = jax.tree_util.tree_leaves(state._replace(key=jax.random.key_data(state.key)))
-    arrays = {f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    arrays = _leaf_arrays(state._replace(key=jax.random.key_data(state.key)))
     if run is not None:
         arrays["run"] = np.asarray(json.dumps(run, sort_keys=True))
     return write_npz(path, arrays)
@@ -71,11 +86,8 @@ def _read_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
 def _state_of(data: dict[str, np.ndarray], like: TrainState, path: str | Path) -> TrainState:
     """The state held by the arrays of a checkpoint read from ``path``, in the structure of ``like``."""
     template = like._replace(key=jax.random.key_data(like.key))
-    leaves, treedef = jax.tree_util.tree_flatten(template)
-    stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
-    if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)):
-        raise ValueError(f"{path}: checkpoint does not match this model/optimizer configuration; pass --fresh")
-    state = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(x) for x in stored])
+    mismatch = f"{path}: checkpoint does not match this model/optimizer configuration; pass --fresh"
+    state = jax.tree_util.tree_map(jnp.asarray, _tree_of(data, template, mismatch))
     return state._replace(key=jax.random.wrap_key_data(state.key))
 
 
@@ -271,8 +283,7 @@ def _keep_best(best_params, params, improved: np.ndarray, many: bool):
 
 
 def _write_best(path: Path, params, best: list) -> None:
-    leaves = jax.tree_util.tree_leaves(params)
-    arrays = {f"leaf{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    arrays = _leaf_arrays(params)
     arrays["best"] = np.asarray(json.dumps([None if b is None else list(b) for b in best]))
     write_npz(path, arrays)
 
@@ -280,14 +291,14 @@ def _write_best(path: Path, params, best: list) -> None:
 def _read_best(path: Path, like, seeds: int):
     """(best per seed, parameters) from ``best.npz`` in the structure of ``like``."""
     data = read_npz(path, "delete it or pass --fresh to start the run over")
-    leaves, treedef = jax.tree_util.tree_flatten(like)
-    stored = [data[f"leaf{i:04d}"] for i in range(sum(k.startswith("leaf") for k in data))]
-    if len(stored) != len(leaves) or any(a.shape != np.shape(b) for a, b in zip(stored, leaves)) or "best" not in data:
-        raise ValueError(f"{path}: the kept best parameters do not match this run; pass --fresh")
+    mismatch = f"{path}: the kept best parameters do not match this run; pass --fresh"
+    params = _tree_of(data, like, mismatch)
+    if "best" not in data:
+        raise ValueError(mismatch)
     best = [None if b is None else BestChunk(*b) for b in json.loads(str(data["best"]))]
     if len(best) != seeds:
         raise ValueError(f"{path}: kept for {len(best)} seeds, this run has {seeds}; pass --fresh")
-    return best, jax.tree_util.tree_unflatten(treedef, stored)
+    return best, params
 
 
 def fit(
