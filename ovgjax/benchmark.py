@@ -6,6 +6,7 @@ timed); every result records the machine it came from.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import statistics
@@ -43,6 +44,12 @@ def time_call(fn: Callable[[], Any], repeats: int = 5, budget_s: float = 20.0, w
         times.append(dt)
         spent += dt
     return {"median_s": statistics.median(times), "min_s": min(times), "runs": len(times)}
+
+
+def abstract_nbytes(fn: Callable[[], Any]) -> int:
+    """Bytes of the arrays ``fn()`` returns, from their shapes and dtypes alone
+    (``jax.eval_shape``: nothing is allocated or run)."""
+    return sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(jax.eval_shape(fn)))
 
 
 def machine_info() -> dict[str, Any]:

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import shutil
 import time
 import uuid
 from pathlib import Path
 
-import jax
-
+from ovgjax.benchmark import abstract_nbytes
 from ovgjax.cli.checks import (
     RENDERER_HELP,
     claim_out,
@@ -124,8 +122,7 @@ def generate_ovgs(argv: list[str]) -> dict:
         value_fn = ovgnet_values(params, model_cfg, goal_tables(table))
     spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=not args.front_candidates_only)
     # Each episode of a batch carries its OVG through the rollout: a lower bound, judged before anything is written.
-    shapes = jax.tree_util.tree_leaves(jax.eval_shape(lambda: init(spec)))
-    per_ovg = sum(math.prod(x.shape) * x.dtype.itemsize for x in shapes)
+    per_ovg = abstract_nbytes(lambda: init(spec))
     fits_memory(
         parser,
         f"--batch {args.batch} at --max-nodes {args.max_nodes}",

@@ -117,12 +117,11 @@ def _differences(old, new, prefix: str = "") -> list[str]:
     return [] if old == new else [f"{prefix.rstrip('.')}: {old!r} -> {new!r}"]
 
 
-def _trim_log(path: Path, step: int) -> dict | None:
-    """Drop the rows of ``path`` past ``step`` (written before a kill, before
-    their checkpoint) so a resumed run neither repeats nor loses one; returns
-    the last row kept."""
+def read_log(path: Path) -> list[dict]:
+    """The rows of a ``metrics.jsonl`` (none where it is missing); ValueError
+    naming the file and line where one is not a metrics row."""
     if not path.is_file():
-        return None
+        return []
     rows = []
     for n, line in enumerate(path.read_text().splitlines(), 1):
         if not line.strip():
@@ -136,6 +135,16 @@ def _trim_log(path: Path, step: int) -> dict | None:
         if not isinstance(row, dict) or not isinstance(row.get("step", 0), int):
             raise ValueError(f"{path}:{n}: not a metrics row (an object with an integer step); pass --fresh")
         rows.append(row)
+    return rows
+
+
+def _trim_log(path: Path, step: int) -> dict | None:
+    """Drop the rows of ``path`` past ``step`` (written before a kill, before
+    their checkpoint) so a resumed run neither repeats nor loses one; returns
+    the last row kept."""
+    if not path.is_file():
+        return None
+    rows = read_log(path)
     kept = [r for r in rows if r.get("step", 0) <= step]
     if len(kept) != len(rows):
         write_atomic(path, "".join(json.dumps(r) + "\n" for r in kept))
@@ -489,13 +498,6 @@ def fit(
 
 
 LEARNING_CURVE = "learning_curve.png"
-
-
-def read_log(path: Path) -> list[dict]:
-    """The rows of a ``metrics.jsonl`` (none where it is missing)."""
-    if not path.is_file():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def learning_curve_png(path: Path, folders: list[Path], seeds: list[int] | None = None) -> Path | None:

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from ovgjax.benchmark import abstract_nbytes
 from ovgjax.config import LOSS, TRAINING
 from ovgjax.dataset.snapshots import TrajectoryStore, candidates, fitted, snapshot_batch
 from ovgjax.model.ovgnet import OVGNetConfig, apply, init, loss, rank_loss
@@ -235,8 +236,7 @@ def train_memory(model: OVGNetConfig, batch: int, nodes: int, members: int = 1, 
     per_layer = 3 * model.width + 2 * (model.side_dim + model.head_width * model.head_depth)
     backward = 0.8 * p * d + model.num_layers * per_layer + slots + 2 * model.out_hidden * (model.out_depth - 1)
     step = members * int(4 * nodes * batch * max(gather, backward))
-    shapes = jax.eval_shape(lambda: init(jax.random.key(0), model))
-    params = sum(math.prod(x.shape) * 4 for x in jax.tree_util.tree_leaves(shapes))
+    params = abstract_nbytes(lambda: init(jax.random.key(0), model))  # float32
     return MemoryEstimate(step, 6 * params * members, int(store_bytes))  # state in and out: params, m, v
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.files import write_atomic
+from ovgjax.files import write_image
 
 # Distinct colours (BGR) for up to ten series, then they repeat.
 _COLOURS = [
@@ -83,10 +83,7 @@ def grouped_bars(
         x = width - right + 12
         cv2.rectangle(img, (x, y - 8), (x + 12, y + 2), _COLOURS[s % len(_COLOURS)], -1)
         cv2.putText(img, name[:22], (x + 18, y + 2), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    ok, png = cv2.imencode(".png", img)
-    if not ok:
-        raise OSError(f"could not encode {path}")
-    return write_atomic(path, png.tobytes())
+    return write_image(path, img)
 
 
 GREY = (150, 150, 150)
@@ -145,10 +142,7 @@ def line_panels(
             c = GREY if colour is None else _COLOURS[colour % len(_COLOURS)]
             _line(img, (x0, y - 4), (x0 + 22, y - 4), c, 2, dashed)
             cv2.putText(img, name[:60], (x0 + 28, y), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    ok, png = cv2.imencode(".png", img)
-    if not ok:
-        raise OSError(f"could not encode {path}")
-    return write_atomic(path, png.tobytes())
+    return write_image(path, img)
 
 
 def _line(img: np.ndarray, p: tuple[int, int], q: tuple[int, int], colour, width: int, dashed: bool) -> None:
