@@ -111,7 +111,7 @@ def _worker(spec: dict) -> dict:
         "travelled": res.travelled_m,
         "waits": res.waits,
         "decisions": ps.decisions,
-        "online": ps.online,
+        "online": ps.record.online,
         "count": ps.ovg.count,
         "values": ps.values,
     }

@@ -201,7 +201,7 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
 
     episodes, _, _, _, out, _ = tiny_nav
     n = len(episodes)
-    online = np.asarray(out.policy_state.online)
+    online = np.asarray(out.policy_state.record.online)
     oracle, rand = online_summary(online[:n]), online_summary(online[n:])
     assert set(oracle) == {"agent", *RULES}
     # The oracle-value agent picks by the very values it is scored against.
@@ -210,7 +210,7 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
     assert rand["agent"]["decisions"] >= n and rand["agent"]["nrs"] < 0.95
     # Every rule is scored on the same decisions as the agent.
     assert all(rand[r]["decisions"] == rand["agent"]["decisions"] for r in RULES)
-    assert np.all(np.asarray(out.policy_state.changes) <= np.asarray(out.policy_state.decisions))
+    assert np.all(np.asarray(out.policy_state.record.changes) <= np.asarray(out.policy_state.decisions))
 
 
 def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):

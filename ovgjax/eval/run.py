@@ -105,17 +105,17 @@ def _merge(parts: list[dict[str, np.ndarray]], episodes: list[Episode]) -> dict[
 
 def keep_ovg_agent(out) -> dict[str, Any]:
     """What an OVG agent's episodes keep beyond the metrics: the online
-    scores of its decisions and its graph's bookkeeping (``NavState``)."""
+    scores of its decisions and its graph's bookkeeping (``NavState`` and its ``NavRecord``)."""
     ps = out.policy_state
     return {
-        "online": ps.online,
+        "online": ps.record.online,
         "decisions": ps.decisions,
         "nodes": ps.ovg.count,
         "overflow": ps.ovg.overflow,
-        "changes": ps.changes,
-        "sightings": ps.sightings,
-        "lm_failures": ps.lm_failures,
-        "boxed": ps.boxed,
-        "goal_false": ps.goal_false,
-        "still": ps.still,
+        "changes": ps.record.changes,
+        "sightings": ps.record.sightings,
+        "lm_failures": ps.record.lm_failures,
+        "boxed": ps.record.boxed,
+        "goal_false": ps.record.goal_false,
+        "still": ps.record.still,
     }
