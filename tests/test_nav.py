@@ -21,7 +21,7 @@ from ovgjax.ovg import OVGSpec
 from ovgjax.ovg.local_map import LocalMap, LocalMapSpec, cell_xy
 from ovgjax.perception import DetectorSpec, make_encoder, text_table
 from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
-from ovgjax.rollout.base import Policy
+from ovgjax.rollout.base import Policy, PoseEstimator
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
 from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
@@ -347,22 +347,47 @@ def test_recording_and_picture_show_the_episode_with_the_papers_node_colours(tin
     np.testing.assert_allclose([float(x) for x in labels], values, atol=0.006)
 
 
-def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre():
+@pytest.fixture(scope="module")
+def odometry_run():
+    """Eight forward actions at the default 160x120 camera, in one rollout
+    (one compile) for both odometry tests: environments 0-1 clean and read by
+    visual odometry, 2-3 with actuation and depth noise and read by depth
+    odometry (the same two episodes). Both estimators run on every
+    environment; each environment is given its own estimator's pose."""
+    from ovgjax.nav.depth_odometry import make_depth_odometry
+
     episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
     cfg = SimConfig()  # the default 160x120 camera
-    eps = episodes[:2]
+    eps = episodes[:2] * 2
     scenes, starts, _, _ = batch_inputs(eps, houses, cfg)
     vo, stats = make_visual_odometry(cfg.camera)
+    do = make_depth_odometry(cfg.camera)
+    use_vo = jnp.arange(4) < 2
+
+    def init(starts, obs):
+        return vo.init(starts, obs), do.init(starts, obs)
+
+    def update(estate, obs, last):
+        (v, v_pose), (d, d_pose) = vo.update(estate[0], obs, last), do.update(estate[1], obs, last)
+        return (v, d), jnp.where(use_vo[:, None], v_pose, d_pose)
+
+    both = PoseEstimator(init, update, lambda estate: do.counts(estate[1]))
     forward = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s + 1, jnp.int32(ACTIONS.move_forward)))
-    out = make_rollout(make_sim(cfg), forward, 8, pose_estimator=vo)(
-        scenes, starts, SimParams(jnp.zeros(2), jnp.zeros(2)), jnp.zeros(2, jnp.int32), jax.random.key(0)
+    noise = (use_vo == 0).astype(jnp.float32)
+    out = make_rollout(make_sim(cfg), forward, 8, pose_estimator=both)(
+        scenes, starts, SimParams(noise, noise), jnp.zeros(4, jnp.int32), jax.random.key(0)
     )
-    true, est = np.asarray(out.poses[-1]), np.asarray(out.est_poses[-1])
-    travelled = np.asarray(out.travelled_m)
+    return out, starts, stats
+
+
+def test_visual_odometry_on_a_straight_run_drifts_a_few_centimetres_per_metre(odometry_run):
+    out, _, stats = odometry_run
+    true, est = np.asarray(out.poses[-1])[:2], np.asarray(out.est_poses[-1])[:2]
+    travelled = np.asarray(out.travelled_m)[:2]
     assert (travelled > 0.5).all(), travelled
     err = np.linalg.norm(true[:, :2] - est[:, :2], axis=-1)
     assert (err <= 0.05 * travelled + 0.01).all(), (err, travelled)
-    assert stats["frames"] == 2 * 8 and stats["seconds"] > 0
+    assert stats["frames"] == 4 * 8 and stats["seconds"] > 0  # every environment's frames
 
 
 def _moved(pose, motion):
@@ -438,30 +463,21 @@ def test_depth_odometry_recovers_known_motions_from_clean_and_noisy_depth():
     assert not np.asarray(fell_back).any() and not np.asarray(motion).any()
 
 
-def test_depth_odometry_in_a_noisy_rollout_tracks_the_pose_and_counts_its_pairs():
+def test_depth_odometry_in_a_noisy_rollout_tracks_the_pose_and_counts_its_pairs(odometry_run):
     """Eight forward actions with actuation and depth noise on: one run is
     blocked by furniture after a metre, the other slides along a flat wall at
     the end, where depth cannot see the slide and the estimate keeps the
     action's nominal (zero) sideways motion. Both stay nearer the truth than
     dead reckoning, the heading to a hundredth of a radian."""
-    from ovgjax.nav.depth_odometry import make_depth_odometry
-
-    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
-    cfg = SimConfig()  # the default 160x120 camera
-    eps = episodes[:2]
-    scenes, starts, _, _ = batch_inputs(eps, houses, cfg)
-    forward = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s + 1, jnp.int32(ACTIONS.move_forward)))
-    out = make_rollout(make_sim(cfg), forward, 8, pose_estimator=make_depth_odometry(cfg.camera))(
-        scenes, starts, SimParams(jnp.ones(2), jnp.ones(2)), jnp.zeros(2, jnp.int32), jax.random.key(0)
-    )
-    true, est = np.asarray(out.poses[-1]), np.asarray(out.est_poses[-1])
-    start = np.asarray(starts)
+    out, starts, _ = odometry_run
+    true, est = np.asarray(out.poses[-1])[2:], np.asarray(out.est_poses[-1])[2:]
+    start = np.asarray(starts)[2:]
     reckoned = start[:, :2] + 8 * ACTIONS.forward_m * np.stack([np.cos(start[:, 2]), np.sin(start[:, 2])], -1)
     err = np.linalg.norm(true[:, :2] - est[:, :2], axis=-1)
     assert (err < 0.8 * np.linalg.norm(true[:, :2] - reckoned, axis=-1)).all(), err
     assert (np.abs(true[:, 2] - est[:, 2]) < 0.01).all() and (np.abs(true[:, 2] - start[:, 2]) > 0.03).all()
     moves, fallbacks = (np.asarray(x) for x in out.odometry)
-    np.testing.assert_array_equal(moves, [8, 8])
+    np.testing.assert_array_equal(moves, [8, 8, 8, 8])
     assert (fallbacks <= moves).all()
 
 

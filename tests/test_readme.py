@@ -1,5 +1,6 @@
 """The README's Python example runs as written, and the oracle it runs
-reaches the goals by short paths (the batched rollout's end-to-end check)."""
+reaches the goals by short paths and keeps each environment's path its own
+(the batched rollout's end-to-end check)."""
 
 import contextlib
 import io
@@ -42,11 +43,25 @@ def test_the_readme_example_runs_and_reports_the_metrics():
         )
         final = jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m))(fields, out4.final.pose[:, :2])
         got = episode_metrics(out4.stopped, final, jnp.array([e.geodesic_distance_m for e in part]), out4.travelled_m)
+        if s == 0:
+            first = out4
         success.append(np.asarray(got.success))
         spl.append(np.asarray(got.spl))
         # Travelled distance is the sum of the recorded steps.
         steps = np.linalg.norm(np.diff(np.asarray(out4.poses)[:, :, :2], axis=0), axis=-1).sum(0)
         np.testing.assert_allclose(steps, np.asarray(out4.travelled_m), rtol=1e-4, atol=1e-4)
+    # The first four in another order: each environment's path is its own, to the bit (the
+    # per-environment keys stay with the positions, but with noise off nothing depends on them).
+    # A batch of one is another XLA program whose contact solver rounds differently (measured
+    # up to 2.4e-4 rad of heading), so it is not compared.
+    order = np.array([2, 0, 3, 1])
+    part = [episodes[i] for i in order]
+    scenes, starts, fields, _ = batch_inputs(part, houses, cfg, shape)
+    again = run(scenes, starts, SimParams(jnp.zeros(4), jnp.zeros(4)), OracleInputs(fields, starts), jax.random.key(0))
+    back = np.argsort(order)
+    np.testing.assert_array_equal(np.asarray(again.poses)[:, back], np.asarray(first.poses))
+    np.testing.assert_array_equal(np.asarray(again.actions)[:, back], np.asarray(first.actions))
+    np.testing.assert_array_equal(np.asarray(again.stop_step)[back], np.asarray(first.stop_step))
     success, spl = np.concatenate(success), np.concatenate(spl)
     assert success.mean() >= 0.9, success
     assert spl[success].mean() > 0.6

@@ -1,4 +1,5 @@
-"""The batched rollout with the shortest-path oracle, and the ObjectNav metrics."""
+"""The gated rollout (decision slots served in batch order) and the ObjectNav metrics; the oracle's
+batched rollout is checked end to end by the README example's test (tests/test_readme.py)."""
 
 from typing import NamedTuple
 
@@ -9,9 +10,6 @@ import pytest
 
 from ovgjax.config import ACTIONS
 from ovgjax.eval import episode_metrics, field_at, mean_ci
-from ovgjax.nav import OracleInputs, make_oracle_policy
-from ovgjax.ovg import OVGSpec
-from ovgjax.perception import make_encoder, text_table
 from ovgjax.rollout import batch_inputs, make_rollout
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, PhysicsConfig, SimConfig, SimParams, make_sim
@@ -57,34 +55,6 @@ def _batch(episodes, houses):
 
 def _clean(n):
     return SimParams(jnp.zeros(n), jnp.zeros(n))
-
-
-def test_batched_rollout_keeps_environments_apart_and_grows_an_ovg(tiny_val):
-    episodes, houses = tiny_val
-    picked = episodes[:3]
-    scenes, starts, fields, t = _batch(picked, houses)
-    sim = make_sim(CFG)
-    table = text_table()
-    spec = OVGSpec(max_nodes=32, feat_dim=table.dim)
-    policy = make_oracle_policy(t.origin_xy, t.cell_size_m, CFG.camera, make_encoder(table), spec)
-    run = make_rollout(sim, policy, max_steps=40)
-    out = run(scenes, starts, _clean(3), OracleInputs(fields, starts), jax.random.key(1))
-    ovg = out.policy_state.ovg
-    assert np.all(np.asarray(ovg.count) >= 2) and np.all(np.asarray(ovg.overflow) == 0)
-    assert np.all(np.asarray(ovg.visited).sum(1) >= 1)
-    # Visited nodes carry all 12 placeholders.
-    vis = np.asarray(ovg.visited)
-    assert np.all(np.asarray(ovg.observed)[vis].all(-1))
-    # The same episodes in another order: each environment's path and graph are its own, to
-    # the bit (the per-environment keys stay with the positions, but with noise off nothing
-    # depends on them).
-    # A batch of one is another XLA program whose contact solver rounds differently (measured
-    # up to 2.4e-4 rad of heading), which can flip a later merge, so it is not compared.
-    order = np.array([2, 0, 1])
-    moved = jax.tree_util.tree_map(lambda x: x[order], (scenes, starts, fields))
-    again = run(moved[0], moved[1], _clean(3), OracleInputs(moved[2], moved[1]), jax.random.key(1))
-    np.testing.assert_array_equal(np.asarray(again.poses)[:, np.argsort(order)], np.asarray(out.poses))
-    np.testing.assert_array_equal(np.asarray(again.policy_state.ovg.count)[np.argsort(order)], np.asarray(ovg.count))
 
 
 def test_gated_rollout_serves_deciders_in_batch_order_and_the_rest_wait(tiny_val):

@@ -25,7 +25,7 @@ from ovgjax.sim.noise import actuation_noise, redwood_depth
 
 MAX_BOXES = 32
 CFG = SimConfig(
-    physics=PhysicsConfig(max_physics_boxes=64),
+    physics=PhysicsConfig(max_physics_boxes=64, contact_boxes=16),
     camera=CameraSpec(width=32, height=24),
     panorama_view=CameraSpec(width=8, height=12, hfov_deg=30.0),
     render_chunk=16,
@@ -53,6 +53,15 @@ def _room(extra=()):
 def sim():
     s = make_sim(CFG)
     return s, jax.jit(s.reset), jax.jit(s.step), jax.jit(s.observe)
+
+
+N_BATCH = 16  # one batch size for every batched test here: one compile of each batched function
+
+
+@pytest.fixture(scope="module")
+def batched(sim):
+    s = sim[0]
+    return jax.jit(jax.vmap(s.reset)), jax.jit(jax.vmap(s.step)), jax.jit(jax.vmap(s.observe))
 
 
 def _run(sim, scene, pose, actions, params=None, seed=0):
@@ -104,17 +113,18 @@ def test_slides_along_a_wall(sim):
     assert float(s.pose[0]) <= 3.0 - AGENT.radius_m + 0.015
 
 
-def test_solver_settings_stay_within_the_contacts_own_sensitivity():
+def test_solver_settings_stay_within_the_contacts_own_sensitivity(batched):
     """The project's physics against MuJoCo's 100 / 50 solver with every
     piece of the house in the model: a batch wandering into walls and a
     pillar (25 pieces, of which the project's model of an action holds the
     16 nearest the base here) ends where the converged solver puts it, to
     within what a 1 mm change of the start does to the converged solver
-    itself (sliding contact is chaotic; 6 / 6 iterations is 50x further off)."""
+    itself (sliding contact is chaotic; 6 / 6 iterations is 50x further off).
+    The project's solver is the module's batched step (``CFG``, 16 contact
+    boxes), compiled once for the batched tests."""
     scene = load_scene(_room([((1.0, 0.5, 0.5), (0.3, 0.3, 0.5), 0.3, V.wall_id, WALL_MAT, 7)]), CFG)
-    own_cfg = dataclasses.replace(CFG, physics=dataclasses.replace(CFG.physics, contact_boxes=16))
-    assert int(scene.physics.valid.sum()) > own_cfg.physics.contact_boxes
-    b = 16
+    assert int(scene.physics.valid.sum()) > CFG.physics.contact_boxes
+    b = N_BATCH
     rng = np.random.default_rng(0)
     actions = rng.choice([ACTIONS.move_forward] * 5 + [ACTIONS.turn_left, ACTIONS.turn_right], size=(30, b))
     xy = rng.uniform(-2.5, 2.5, (4 * b, 2))
@@ -123,14 +133,11 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
     scenes = jax.tree_util.tree_map(lambda x: jnp.stack([x] * b), scene)
     params = SimParams(jnp.zeros(b), jnp.zeros(b))
 
-    def runner(s):  # one compiled step per simulator, for all of its runs
-        step = jax.jit(jax.vmap(s.step))
+    def runner(reset, step):  # one compiled reset and step per simulator, for all of its runs
         keys = jax.random.split(jax.random.key(0), b)
 
         def final(shift=0.0):
-            state = jax.vmap(s.reset)(scenes, jnp.asarray(starts) + jnp.array([shift, 0.0, 0.0]), params)
-            # Placed as the step's own outputs are, so that the first step is not a second compile.
-            state = jax.device_put(state, jax.devices()[0])
+            state = reset(scenes, jnp.asarray(starts) + jnp.array([shift, 0.0, 0.0]), params)
             touched = 0
             for a in actions:
                 state, _ = step(state, jnp.asarray(a, jnp.int32), keys)
@@ -140,10 +147,11 @@ def test_solver_settings_stay_within_the_contacts_own_sensitivity():
         return final
 
     every_piece = dataclasses.replace(CFG.physics, solver_iterations=100, ls_iterations=50, contact_boxes=0)
-    converged = runner(make_sim(dataclasses.replace(CFG, physics=every_piece)))
+    converged_sim = make_sim(dataclasses.replace(CFG, physics=every_piece))
+    converged = runner(jax.jit(jax.vmap(converged_sim.reset)), jax.jit(jax.vmap(converged_sim.step)))
     ref, touched = converged()
     assert touched > 60  # the batch spends much of its time in contact
-    own = np.abs(runner(make_sim(own_cfg))()[0] - ref).mean()
+    own = np.abs(runner(*batched[:2])()[0] - ref).mean()
     nudged = np.abs(converged(shift=1e-3)[0] - ref).mean()
     print(f"mean |dxy|: project's solver {own * 100:.3f} cm, converged from a 1 mm shifted start {nudged * 100:.3f} cm")
     assert own <= 2 * nudged, (own, nudged)
@@ -227,15 +235,6 @@ def test_culled_ray_casting_equals_every_box_on_tiny_houses():
             assert not back.all()  # the rounds served some views whole
         else:
             assert not back.any()
-
-
-N_BATCH = 48  # one batch size for every batched test here: one compile of each batched function
-
-
-@pytest.fixture(scope="module")
-def batched(sim):
-    s = sim[0]
-    return jax.jit(jax.vmap(s.reset)), jax.jit(jax.vmap(s.step)), jax.jit(jax.vmap(s.observe))
 
 
 def test_batched_equals_single(sim, batched):

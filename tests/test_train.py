@@ -78,6 +78,19 @@ def _cfg(steps, **model):
     return TrainConfig(model=m, batch_size=32, total_steps=steps)
 
 
+def test_the_oracles_graphs_grow_and_visited_nodes_carry_every_placeholder(collected, stores):
+    """Every collected trajectory's final OVG has grown past its start node
+    without filling up, and every visited node has all 12 placeholders
+    observed (an arrival looks around)."""
+    report, _ = collected
+    s = stores["train"]
+    assert report["splits"]["train"]["node_overflow"] == 0
+    valid, visited = s.node_time >= 0, s.visit_time >= 0
+    assert (valid.sum(1) >= 2).all() and (visited.sum(1) >= 1).all()
+    assert (visited <= valid).all()
+    assert (s.feat_idx[visited] >= 0).all() and s.feat_idx.shape[-1] == 12
+
+
 def test_store_derives_snapshots_and_is_compact(stores):
     s = stores["train"]
     assert s.snapshots.shape[0] >= s.pos.shape[0]  # at least the start of every trajectory
