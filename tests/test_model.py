@@ -133,16 +133,16 @@ def test_ablation_switches_zero_their_inputs():
     np.testing.assert_allclose(a, b, rtol=1e-6)
 
 
-REF = OVGNetConfig(
-    **{
-        **CFG.__dict__,
-        "residual": True,
-        "norm": "layer",
-        "head_depth": 3,
-        "out_depth": 4,
-        "dropout": 0.5,
-        "edge_weight": "sigmoid_plus_i",
-    }
+# The reference preset at the small widths of CFG (its own head width is 512).
+REF = OVGNetConfig.reference(
+    CFG.visual_dim,
+    CFG.psi_dim,
+    CFG.mu_dim,
+    num_layers=CFG.num_layers,
+    width=CFG.width,
+    head_width=CFG.head_width,
+    out_hidden=CFG.out_hidden,
+    placeholders=CFG.placeholders,
 )
 
 
@@ -265,3 +265,19 @@ def test_rank_loss_is_the_listwise_cross_entropy_over_candidates():
         rank_loss(jnp.asarray(-v), jnp.asarray(v), jnp.asarray(cand), t)
     )
     assert float(rank_loss(jnp.asarray(v), jnp.asarray(v), jnp.zeros((4, 9), bool), t)) == 0.0
+
+
+def test_the_reference_preset_is_the_reference_codes_model_and_refuses_a_clashing_field():
+    from types import SimpleNamespace
+
+    from ovgjax.train.trainer import model_config
+
+    store, table = SimpleNamespace(feat_idx=np.zeros((1, 4, 12), np.int32)), SimpleNamespace(dim=8)
+    ref = model_config(store, table, 3, 64, reference=True, use_visual=False)
+    want = {"residual": True, "norm": "layer", "head_depth": 3, "head_width": 512, "out_depth": 4, "dropout": 0.5}
+    assert {k: getattr(ref, k) for k in want} == want and ref.edge_weight == "sigmoid_plus_i"
+    assert (ref.num_layers, ref.width, ref.visual_dim, ref.placeholders, ref.use_visual) == (3, 64, 96, 12, False)
+    plain = model_config(store, table, 3, 64)
+    assert (plain.residual, plain.norm, plain.head_depth, plain.dropout) == (False, "none", 1, 0.0)
+    with pytest.raises(ValueError, match="sets dropout itself"):
+        model_config(store, table, 3, 64, reference=True, dropout=0.1)

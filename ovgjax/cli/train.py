@@ -202,9 +202,6 @@ def train(argv: list[str]) -> dict:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
     if args.early_stop is not None and not args.dev_houses:
         parser.error("--early-stop needs --dev-houses (the held-out houses it selects on)")
-    if args.reference_model:
-        args.residual, args.norm, args.head_depth, args.head_width = True, "layer", 3, 512
-        args.out_depth, args.dropout, args.edge_weight, args.stop_neighbour = 4, 0.5, "sigmoid_plus_i", True
     data = Path(args.data)
     variant = _variant_name(args)
     out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
@@ -222,24 +219,28 @@ def train(argv: list[str]) -> dict:
     if args.epochs is not None:
         args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
         fits_int32(parser, steps_of_the_epochs=args.steps)
+    shape = {  # the fields the reference model (--reference-model) sets itself
+        "head_width": args.head_width,
+        "head_depth": args.head_depth,
+        "out_depth": args.out_depth,
+        "dropout": args.dropout,
+        "residual": args.residual,
+        "norm": args.norm,
+        "edge_weight": args.edge_weight,
+    }
     model = model_config(
         train_store,
         table,
         args.layers,
         args.width,
+        reference=args.reference_model,
         use_commonsense=not args.no_commonsense,
         use_visual=not args.no_visual,
         compute_dtype="bfloat16" if args.bf16 else "float32",
-        head_width=args.head_width,
-        head_depth=args.head_depth,
         out_hidden=args.out_hidden,
-        out_depth=args.out_depth,
-        dropout=args.dropout,
-        residual=args.residual,
-        norm=args.norm,
-        edge_weight=args.edge_weight,
         slot_width=args.slot_width,
         positions=args.positions,
+        **({} if args.reference_model else shape),
     )
     members = len(seeds) if seeds else 1
     stores = [s for s in (train_store, val_store, select_store) if s is not None]  # all on the device
@@ -249,7 +250,7 @@ def train(argv: list[str]) -> dict:
         batch_size=args.batch,
         total_steps=args.steps,
         keep_unlabelled=args.keep_unlabelled,
-        stop_neighbour=args.stop_neighbour,
+        stop_neighbour=args.stop_neighbour or args.reference_model,
     )
     hyper = Hyper(
         jnp.float32(args.lr),

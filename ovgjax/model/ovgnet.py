@@ -58,6 +58,20 @@ POSITIONS = ("xy", "distances", "both")
 _POSITION_COLUMNS = {"xy": (0, 1), "distances": (3, 4), "both": (0, 1, 3, 4)}
 
 
+REFERENCE_MODEL = {
+    "residual": True,
+    "norm": "layer",
+    "head_depth": 3,
+    "head_width": 512,
+    "out_depth": 4,
+    "dropout": 0.5,
+    "edge_weight": "sigmoid_plus_i",
+}
+"""The fields in which the reference code's OVGNet differs from the paper's
+(``OVGNetConfig.reference``; its training also detaches the neighbour in the
+adjacency loss, ``TrainConfig.stop_neighbour``)."""
+
+
 @dataclass(frozen=True)
 class OVGNetConfig:
     """Static OVGNet settings.
@@ -119,6 +133,14 @@ class OVGNetConfig:
             )
         if self.mu_dim < MU_GEOMETRY:
             raise ValueError(f"OVGNetConfig.mu_dim={self.mu_dim}; mu holds at least the {MU_GEOMETRY} geometry columns")
+
+    @classmethod
+    def reference(cls, visual_dim: int, psi_dim: int, mu_dim: int, **changes) -> OVGNetConfig:
+        """The reference code's larger OVGNet (``REFERENCE_MODEL``): residual
+        GCN layers with layer norm, 3-layer 512-wide per-hop FCNs, a 4-layer
+        output FCN with dropout 0.5, sigmoid(1/d) + I edge weights; ``changes``
+        set any field, a preset's included."""
+        return cls(visual_dim, psi_dim, mu_dim, **{**REFERENCE_MODEL, **changes})
 
     @property
     def input_dim(self) -> int:

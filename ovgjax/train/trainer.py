@@ -23,7 +23,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from ovgjax.benchmark import abstract_nbytes
 from ovgjax.config import LOSS, TRAINING
 from ovgjax.dataset.snapshots import TrajectoryStore, candidates, fitted, snapshot_batch
-from ovgjax.model.ovgnet import OVGNetConfig, apply, init, loss, rank_loss
+from ovgjax.model.ovgnet import REFERENCE_MODEL, OVGNetConfig, apply, init, loss, rank_loss
 from ovgjax.perception.features import MU_GEOMETRY, GoalTables
 
 
@@ -188,19 +188,21 @@ def predict(params: dict, cfg: TrainConfig, store: TrajectoryStore, goals: GoalT
     return apply(params, snap.graphs, cfg.model), snap
 
 
-def model_config(store: TrajectoryStore, table, layers: int, width: int, **switches) -> OVGNetConfig:
+def model_config(
+    store: TrajectoryStore, table, layers: int, width: int, reference: bool = False, **switches
+) -> OVGNetConfig:
     """OVGNet sized for ``store``'s placeholders and ``table``'s text
-    embeddings (``switches``: the other ``OVGNetConfig`` fields)."""
+    embeddings (``switches``: the other ``OVGNetConfig`` fields; ``reference``:
+    from ``OVGNetConfig.reference``, whose fields ``switches`` may not set)."""
     p = store.feat_idx.shape[2]
-    return OVGNetConfig(
-        visual_dim=p * table.dim,
-        psi_dim=p,
-        mu_dim=MU_GEOMETRY + table.dim,
-        num_layers=layers,
-        width=width,
-        placeholders=p,
-        **switches,
-    )
+    dims = {"visual_dim": p * table.dim, "psi_dim": p, "mu_dim": MU_GEOMETRY + table.dim}
+    rest = {"num_layers": layers, "width": width, "placeholders": p, **switches}
+    if reference:
+        clash = sorted(set(switches) & set(REFERENCE_MODEL))
+        if clash:
+            raise ValueError(f"model_config: the reference model sets {', '.join(clash)} itself")
+        return OVGNetConfig.reference(**dims, **rest)
+    return OVGNetConfig(**dims, **rest)
 
 
 class MemoryEstimate(NamedTuple):
