@@ -275,7 +275,7 @@ def test_an_interrupted_evaluation_marks_every_program_it_did_not_finish():
     """Random finished, the frontier explorer's program cut short after 3 of 8
     episodes, the noisy setting's programs never started: each of those is
     listed with the episodes it has, the finished one is not."""
-    from ovgjax.cli.eval import incomplete
+    from ovgjax.eval.evaluate import incomplete
 
     expected = ["random (clean)", "frontier (clean)", "random (noisy)", "frontier (noisy)"]
     summaries = {"random (clean)": {"overall": {"episodes": 8}}, "frontier (clean)": {"overall": {"episodes": 3}}}

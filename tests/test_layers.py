@@ -21,6 +21,8 @@ LAYERS = [
     ("dataset", "eval"),
     ("train",),
     ("testing",),
+    ("checks",),
+    ("bench",),
     ("cli",),
 ]
 LEVEL = {name: i for i, names in enumerate(LAYERS) for name in names}
@@ -71,3 +73,14 @@ def test_the_checker_sees_an_upward_import(tmp_path):
     probe = tmp_path / "probe.py"
     probe.write_text("def f():\n    from ovgjax.cli.eval import evaluate_command\n")
     assert _imports(probe) == [(2, "cli")]
+
+
+def test_the_readmes_layer_table_is_this_list():
+    """The README's table of layers names the same packages, layer by layer."""
+    import re
+
+    text = (ROOT.parent / "README.md").read_text()
+    rows = re.findall(r"^\| (\d+) \| (.+?) \| .+ \|$", text.split("## Layers", 1)[1].split("\n## ", 1)[0], re.M)
+    table = [tuple(name.split(".")[-1] for name in re.findall(r"`([a-z.]+)`", names)) for _, names in rows]
+    assert [int(i) for i, _ in rows] == list(range(len(rows)))
+    assert [set(t) for t in table] == [set(names) for names in LAYERS]

@@ -562,14 +562,9 @@ def test_rule_and_committed_random_values():
 def test_the_odometry_benchmark_builds_its_front_only_observations():
     """``ovgjax bench odometry`` hands the estimators front frames alone (the
     issue of faults: it failed on every run, a View missing its room ids)."""
-    import importlib.util
-    from pathlib import Path
+    from ovgjax.bench import odometry
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_odometry.py"
-    spec = importlib.util.spec_from_file_location("bench_odometry", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    obs = module._frame({"rgb": np.zeros((2, 3, 4, 5, 3), np.uint8), "depth": np.ones((2, 3, 4, 5), np.float32)}, 1)
+    obs = odometry._frame({"rgb": np.zeros((2, 3, 4, 5, 3), np.uint8), "depth": np.ones((2, 3, 4, 5), np.float32)}, 1)
     assert obs.front.depth.shape == (2, 4, 5) and obs.front.rgb.dtype == jnp.uint8
     assert obs.front.semantic is None and obs.front.room is None and obs.panorama is None
 

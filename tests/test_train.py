@@ -452,7 +452,7 @@ def test_a_batch_that_cannot_fit_is_refused_before_compiling(data_dir, tmp_path,
     does not."""
     import re
 
-    from ovgjax.cli import checks
+    from ovgjax import checks
     from ovgjax.dataset.storage import load_store
     from ovgjax.train import model_config
 

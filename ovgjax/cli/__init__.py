@@ -21,23 +21,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
-import runpy
 import sys
 from pathlib import Path
 
-_EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
-_BENCHES = {
-    "kernels": "bench_kernels.py",
-    "sim": "bench_sim.py",
-    "eval": "bench_eval.py",
-    "loop": "bench_loop.py",
-    "train": "bench_train.py",
-    "odometry": "bench_odometry.py",
-    "warp": "bench_warp.py",
-    "signal": "bench_signal.py",
-    "prior": "bench_prior.py",
-    "world": "bench_world.py",
-}
+from ovgjax.bench import BENCHES
+
 # (command, what) -> "module:function", imported only when run.
 _COMMANDS = {
     ("generate", "episodes"): "ovgjax.cli.scene:generate_episodes",
@@ -49,21 +37,6 @@ _COMMANDS = {
     ("sweep", None): "ovgjax.cli.train:sweep",
     ("eval", None): "ovgjax.cli.eval:evaluate_command",
 }
-
-
-def _run_experiment(script: str, argv: list[str]) -> None:
-    path = _EXPERIMENTS / script
-    if not path.is_file():
-        sys.exit(
-            f"ovgjax: {path} not found; the benchmarks live in the source "
-            "checkout's experiments/ folder (install with `pip install -e .`)"
-        )
-    saved = sys.argv
-    sys.argv = [str(path), *argv]
-    try:
-        runpy.run_path(str(path), run_name="__main__")
-    finally:
-        sys.argv = saved
 
 
 def _demo(argv: list[str]) -> None:
@@ -155,7 +128,7 @@ def _demo(argv: list[str]) -> None:
 
 
 def _build_commonsense(argv: list[str]) -> None:
-    from ovgjax.cli.checks import fail_unwritable
+    from ovgjax.checks import fail_unwritable
 
     parser = argparse.ArgumentParser(
         prog="ovgjax build commonsense",
@@ -227,7 +200,7 @@ def _compilation_cache() -> None:
     folder = os.environ.get("OVGJAX_JAX_CACHE", ".jax_cache")
     if folder == "off":
         return
-    from ovgjax.cli.checks import unwritable
+    from ovgjax.checks import unwritable
 
     why = unwritable(folder)
     if why and "OVGJAX_JAX_CACHE" in os.environ:
@@ -357,7 +330,7 @@ def _main(argv: list[str]) -> None:
     leaf = lambda name, text: sub.add_parser(name, help=text, add_help=False)
     groups = {}
     for name, text, choices in (
-        ("bench", "benchmarks (print a table, write JSON)", sorted(_BENCHES)),
+        ("bench", "benchmarks (print a table, write JSON)", sorted(BENCHES)),
         ("generate", "generate data sets: episodes, OVGs", sorted(w for c, w in _COMMANDS if c == "generate")),
         ("view", "pictures and recordings", sorted(w for c, w in _COMMANDS if c == "view")),
         ("build", "rebuild a shipped table in data/", ["text-table", "commonsense"]),
@@ -373,7 +346,7 @@ def _main(argv: list[str]) -> None:
         sys.exit(0 if len(argv) > 1 else 2)
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
-        _run_experiment(_BENCHES[args.what], rest)
+        importlib.import_module(f"ovgjax.bench.{args.what}").main(rest)
         return
     key = (args.command, getattr(args, "what", None))
     if key == ("build", "commonsense"):
@@ -387,7 +360,7 @@ def _main(argv: list[str]) -> None:
             "out", help="file to write (the shipped one is data/text_embeddings.npz: name it to rebuild it)"
         )
         target = text.parse_args(rest).out
-        from ovgjax.cli.checks import fail_unwritable
+        from ovgjax.checks import fail_unwritable
         from ovgjax.perception.text import build_text_table
 
         fail_unwritable(text, "out", target, folder=False)

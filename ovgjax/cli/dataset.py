@@ -10,7 +10,7 @@ import uuid
 from pathlib import Path
 
 from ovgjax.benchmark import abstract_nbytes
-from ovgjax.cli.checks import (
+from ovgjax.checks import (
     RENDERER_HELP,
     claim_out,
     fail_unwritable,

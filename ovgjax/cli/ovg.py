@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax import geometry
-from ovgjax.cli.checks import at_least, fail_unwritable, positive_int, seed_int
+from ovgjax.checks import at_least, fail_unwritable, positive_int, seed_int
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.files import write_image
 from ovgjax.scene import HouseConfig

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ovgjax.benchmark import markdown_table
-from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
+from ovgjax.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.config import EPISODE, GOAL_CATEGORIES
 from ovgjax.files import write_image, write_json
 from ovgjax.progress import Progress

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.cli.checks import at_least, fail_unwritable, input_error, nonneg_float, positive_int, seed_int
+from ovgjax.checks import at_least, fail_unwritable, input_error, nonneg_float, positive_int, seed_int
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.files import write_image
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.cli.checks import (
+from ovgjax.checks import (
     at_least,
     claim_out,
     count,

@@ -7,20 +7,20 @@ the batch; the references are called in a Python loop, as a user without
 ovgjax would. Each timing is a median over repeats after compilation. Prints
 a Markdown table and writes JSON.
 
-    python experiments/bench_kernels.py [--quick] [--out results/bench/kernels.json]
+    ovgjax bench kernels [--quick] [--out results/bench/kernels.json]
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import sys
 
 import jax
 import numpy as np
 
+from ovgjax.bench import bench_parser, finish
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import fail_unwritable, int_list, positive_float, positive_int
+from ovgjax.checks import fail_unwritable
 from ovgjax.config import GRID
 from ovgjax.kernels import dijkstra, fmm_distance
 from ovgjax.testing import (
@@ -151,15 +151,14 @@ def bench_dijkstra(n: int, batch: int, repeats: int, budget_s: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench kernels",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
+    parser = bench_parser(
+        "kernels",
+        __doc__,
+        "results/bench/kernels.json",
+        repeats=(5, "timed runs per case (median)"),
+        budget_s=(20.0, "stop repeating a case after this"),
+        batches="1,64,256",
     )
-    parser.add_argument("--out", default="results/bench/kernels.json", help="JSON output path")
-    parser.add_argument("--repeats", type=positive_int, default=5, help="timed runs per case (median)")
-    parser.add_argument("--budget-s", type=positive_float, default=20.0, help="stop repeating a case after this")
-    parser.add_argument("--batches", type=int_list, default="1,64,256", help="comma-separated batch sizes")
     parser.add_argument("--quick", action="store_true", help="small set: batches 1 and 64, houses at batch 1")
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
@@ -215,16 +214,15 @@ def main(argv: list[str] | None = None) -> dict:
     ]
     table = markdown_table(headers, rows)
     machine = machine_info()
-    print(
-        f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, "
-        f"jax {machine['jax']} on {machine['backend']} ({', '.join(machine['devices'])})"
-    )
-    print(table)
-    for name in sorted({r["reference"] for r in results}):
-        print(f"reference: {name}")
     payload = {"benchmark": "kernels", "machine": machine, "results": results, "table": table}
-    path = write_json(args.out, payload)
-    print(f"\nwrote {path}")
+    finish(
+        args.out,
+        payload,
+        f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, "
+        f"jax {machine['jax']} on {machine['backend']} ({', '.join(machine['devices'])})",
+        table,
+        *(f"reference: {name}" for name in sorted({r["reference"] for r in results})),
+    )
     return payload
 
 

@@ -19,7 +19,7 @@ kernels: rays/s, ray-box tests/s and FLOP/s (``FLOPS_PER_RAY_BOX`` a test,
 ``FLOPS_PER_COLUMN_BOX`` a column's footprint test) against the card's FP32
 peak, the share of views that fell back to the reference, and the speed-up.
 
-    python experiments/bench_sim.py [--batches 1,16,64] [--scenes houses.npz]
+    ovgjax bench sim [--batches 1,16,64] [--scenes houses.npz]
 
 ``--scenes`` loads pre-generated scene arrays (see ``--save-scenes``), so a
 machine without OpenCV can run it. ``--reference-solver IT,LS`` (default
@@ -37,8 +37,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.bench import bench_parser, finish
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import fail_unwritable, input_error, int_list, positive_float, positive_int
+from ovgjax.checks import fail_unwritable, input_error, positive_int
 from ovgjax.files import write_npz
 from ovgjax.scene.arrays import SceneArrays
 from ovgjax.sim import (
@@ -257,21 +258,16 @@ def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench sim",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
+    parser = bench_parser(
+        "sim",
+        __doc__,
+        "results/bench/sim.json",
+        batches=(None, "comma-separated (default by backend)"),
+        steps=(None, "actions per timed rollout"),
+        repeats=(3, "timed runs per measurement (the median is reported)"),
+        budget_s=(30.0, "stop repeating a measurement after this many seconds"),
+        houses=8,
     )
-    parser.add_argument("--out", default="results/bench/sim.json", help="JSON file to write")
-    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
-    parser.add_argument("--steps", type=positive_int, default=None, help="actions per timed rollout")
-    parser.add_argument(
-        "--repeats", type=positive_int, default=3, help="timed runs per measurement (the median is reported)"
-    )
-    parser.add_argument(
-        "--budget-s", type=positive_float, default=30.0, help="stop repeating a measurement after this many seconds"
-    )
-    parser.add_argument("--houses", type=positive_int, default=8, help="distinct houses in the batch")
     parser.add_argument("--scenes", default=None, help="load scene arrays from this .npz")
     parser.add_argument("--save-scenes", default=None, help="write the generated scene arrays here and exit")
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
@@ -459,7 +455,7 @@ def main(argv: list[str] | None = None) -> dict:
         "solver": own,
         "solver_speedups": speedups,
     }
-    print(f"\nwrote {write_json(args.out, payload)}")
+    finish(args.out, payload)
     return payload
 
 

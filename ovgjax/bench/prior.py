@@ -10,18 +10,18 @@ the fold placed in a room (the thin categories: fewer than ``--thin``, or
 none, where the prior falls back to the object's own name). Host only, no
 compilation.
 
-    python experiments/bench_prior.py [--preset mp3d-like]
+    ovgjax bench prior [--preset mp3d-like]
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
 
+from ovgjax.bench import bench_parser
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.cli.checks import fail_unwritable, positive_int
+from ovgjax.checks import fail_unwritable, positive_int
 from ovgjax.data import load_table
 from ovgjax.eval.signal import prior_agreement
 from ovgjax.perception.commonsense import commonsense_table
@@ -35,12 +35,7 @@ def _top(dist: dict[str, float], k: int = 3) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench prior",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
-    )
-    parser.add_argument("--out", default="results/bench/prior.json", help="JSON file to write")
+    parser = bench_parser("prior", __doc__, "results/bench/prior.json")
     parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="whose houses")
     parser.add_argument("--thin", type=positive_int, default=3, help="fewer folded assertions than this is thin")
     args = parser.parse_args(argv)

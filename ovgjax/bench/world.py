@@ -23,14 +23,14 @@ Three parts, on the preset's validation split:
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
 from pathlib import Path
 
+from ovgjax.bench import bench_parser
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.cli.checks import count, fail_unwritable, nonneg_float, positive_int, seed_int, unit_interval
-from ovgjax.config import PAPER_RESULTS
+from ovgjax.checks import claim_out, count, fail_unwritable, nonneg_float, positive_int, seed_int, unit_interval
+from ovgjax.config import EPISODE, PAPER_RESULTS
 from ovgjax.eval.agents import AGENTS, training_prior
 from ovgjax.perception.detector import DETECTORS
 from ovgjax.progress import Progress
@@ -194,11 +194,7 @@ def varied(preset, house: list[str], geodesic_ratio: float | None):
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench world",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0].replace("``", ""),
-    )
+    parser = bench_parser("world", __doc__, "results/bench/world", out_help="folder of world.json and eval/")
     parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="the world to measure")
     parser.add_argument("--episodes", type=count, default=200, help="online episodes an agent (0: structure only)")
     parser.add_argument("--agents", default=BOUND_AGENTS, help=f"online agents, of {', '.join(AGENTS)}")
@@ -219,7 +215,6 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--workers", type=positive_int, default=1, help="processes generating the houses")
     parser.add_argument("--seed", type=seed_int, default=0, help="the rollouts' seed")
-    parser.add_argument("--out", default="results/bench/world", help="folder of world.json and eval/")
     args = parser.parse_args(argv)
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     bad = [a for a in agents if a not in AGENTS]
@@ -254,16 +249,29 @@ def main(argv: list[str] | None = None) -> dict:
     }
     write_json(out / "world.json", doc)  # the structure is kept if the online part is cut short
     if args.episodes:
-        from ovgjax.cli.eval import evaluate_command
+        from ovgjax.eval.evaluate import EvalConfig, evaluate, select_episodes
+        from ovgjax.scene.episodes import under_success_rule
 
-        argv_eval = ["--preset", args.preset, "--agents", ",".join(agents), "--max-episodes", str(args.episodes),
-                     "--batch", str(args.batch), "--detector", args.detector, "--seed", str(args.seed),
-                     "--out", str(out / "eval")]  # fmt: skip
-        argv_eval += ["--small-cameras"] if args.small_cameras else []
-        argv_eval += ["--max-steps", str(args.max_steps)] if args.max_steps else []
-        argv_eval += ["--detector-fp", str(args.detector_fp)] if args.detector_fp is not None else []
+        eval_out = claim_out(parser, out / "eval")
+        eps, eval_houses = under_success_rule(interleave(episodes), houses, EPISODE.success_rule)
+        detector = DETECTORS[args.detector]
+        if args.detector_fp is not None:
+            detector = dataclasses.replace(detector, false_positive_rate=args.detector_fp)
+        config = EvalConfig(
+            agents=tuple(agents),
+            models={},
+            max_steps=args.max_steps or preset.max_steps,
+            batch=args.batch,
+            small_cameras=args.small_cameras,
+            detector=args.detector,
+            detector_spec=detector,
+            seed=args.seed,
+            title=f"{args.preset} val",
+        )
         t1 = time.perf_counter()
-        ev = evaluate_command(argv_eval, generated=(interleave(episodes), houses, preset))
+        meta = {"preset": args.preset, "split": "val", "args": vars(args)}
+        ev = evaluate(config, select_episodes(eps, args.episodes), eval_houses, preset, eval_out, meta,
+                      f"{args.preset}: SR by distance")  # fmt: skip
         rows, goals, got, bins = online_rows(ev)
         print(
             f"\nOnline bounds, {args.episodes} episodes, {ev['max_steps']} steps ({time.perf_counter() - t1:.0f} s):\n"
@@ -274,7 +282,13 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"\nThe paper's random node selection (Table III): SR {100 * paper[0]:.1f}, SPL {100 * paper[1]:.1f}, "
               f"DTS {PAPER_RESULTS.ablation_random_dts_m} m\n")  # fmt: skip
         print(markdown_table(["goal", "measured", "target", ""], goals))
-        doc["online"] = {"argv": argv_eval, "figures": got, "goals": goals, "rows": rows, "eval": str(out / "eval")}
+        doc["online"] = {
+            "config": dataclasses.asdict(config),
+            "figures": got,
+            "goals": goals,
+            "rows": rows,
+            "eval": str(out / "eval"),
+        }
     doc["seconds"] = time.perf_counter() - t0
     write_json(out / "world.json", doc)
     print(f"\nwrote {out / 'world.json'}")

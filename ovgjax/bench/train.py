@@ -13,12 +13,11 @@ block-diagonal sparse adjacency per batch, ``torch.spmm``,
 ``torch.optim.AdamW``) as the reference ratio. ``--sweep K`` also times K
 configurations trained at once under ``jax.vmap`` against one.
 
-    python experiments/bench_train.py [--batches 64,256] [--layers 10 --width 512]
+    ovgjax bench train [--batches 64,256] [--layers 10 --width 512]
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
@@ -26,8 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.bench import bench_parser, finish
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import count, fail_unwritable, int_list, positive_float, positive_int
+from ovgjax.checks import count, fail_unwritable, positive_int
 from ovgjax.config import PAPER_DATASET
 from ovgjax.dataset.snapshots import TrajectoryStore
 from ovgjax.model.ovgnet import OVGNetConfig
@@ -237,23 +237,18 @@ def scale_devices(args, layers: int, width: int, p: int, d: int, n: int, per_dev
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench train",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
+    parser = bench_parser(
+        "train",
+        __doc__,
+        "results/bench/train.json",
+        batches=(None, "comma-separated (default by backend)"),
+        steps=(10, "optimisation steps per timed chunk"),
+        repeats=(3, "timed runs per measurement (the median is reported)"),
+        budget_s=(30.0, "stop repeating a measurement after this many seconds"),
     )
-    parser.add_argument("--out", default="results/bench/train.json", help="JSON file to write")
-    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
     parser.add_argument("--layers", type=positive_int, default=None, help="default 10 on a GPU, 2 on a CPU")
     parser.add_argument("--width", type=positive_int, default=None, help="default 512 on a GPU, 64 on a CPU")
     parser.add_argument("--nodes", type=positive_int, default=128, help="OVG nodes per graph")
-    parser.add_argument("--steps", type=positive_int, default=10, help="optimisation steps per timed chunk")
-    parser.add_argument(
-        "--repeats", type=positive_int, default=3, help="timed runs per measurement (the median is reported)"
-    )
-    parser.add_argument(
-        "--budget-s", type=positive_float, default=30.0, help="stop repeating a measurement after this many seconds"
-    )
     parser.add_argument("--dtypes", default="float32,bfloat16", help="comma-separated compute dtypes to time")
     parser.add_argument("--no-torch", action="store_true", help="skip the PyTorch reference")
     parser.add_argument("--sweep", type=count, default=0, help="also time K vmapped configurations (first batch, f32)")
@@ -385,7 +380,7 @@ def main(argv: list[str] | None = None) -> dict:
         "sweep": sweep,
         "scaling": scaling,
     }
-    print(f"\nwrote {write_json(args.out, payload)}")
+    finish(args.out, payload)
     return payload
 
 

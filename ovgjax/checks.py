@@ -1,4 +1,4 @@
-"""Ranges of the commands' numeric flags, checked as argparse parses them.
+"""Ranges of the commands' and the benchmarks' numeric flags, checked as argparse parses them.
 
 Each is an argparse ``type``: a value outside its range ends the command with
 exit status 2 and ``argument --flag: must be ..., got VALUE`` before anything

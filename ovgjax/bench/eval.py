@@ -22,59 +22,50 @@ estimator, and times the estimator as a stage of its own. ``--renderers
 jax,warp`` times the loop and its stages once with each ray caster
 (``SimConfig.renderer``), the reference beside the first.
 
-    python experiments/bench_eval.py [--batches 1,64] [--scenes houses.npz]
+    ovgjax bench eval [--batches 1,64] [--scenes houses.npz]
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
-
-from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.cli.checks import fail_unwritable, int_list, positive_float, positive_int, renderer_list, unit_interval  # noqa: E402
-from ovgjax.config import DECIDE_SHARE  # noqa: E402
-from ovgjax.geometry import world_to_start_frame  # noqa: E402
-from ovgjax.kernels import dijkstra  # noqa: E402
-from ovgjax.model import ovgnet  # noqa: E402
-from ovgjax.model.ovgnet import OVGNetConfig  # noqa: E402
-from ovgjax.nav.grow import arrive  # noqa: E402
-from ovgjax.nav.local import NavSpec, plan_step  # noqa: E402
-from ovgjax.nav.odometry import ODOMETRY_KINDS, make_odometry  # noqa: E402
-from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy  # noqa: E402
-from ovgjax.nav.values import graph_batch, ovgnet_values  # noqa: E402
-from ovgjax.ovg.graph import OVGSpec  # noqa: E402
-from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe  # noqa: E402
-from ovgjax.perception.features import MU_GEOMETRY, goal_tables, make_encoder  # noqa: E402
-from ovgjax.perception.text import text_table  # noqa: E402
-from ovgjax.rollout import make_rollout  # noqa: E402
-from ovgjax.sim import SimParams, load_scene, make_sim, sim_config  # noqa: E402
+from ovgjax.bench import bench_parser, finish
+from ovgjax.bench.sim import _start_poses, generate_scenes, load_scenes_npz
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.checks import fail_unwritable, positive_int, renderer_list, unit_interval
+from ovgjax.config import DECIDE_SHARE
+from ovgjax.geometry import world_to_start_frame
+from ovgjax.kernels import dijkstra
+from ovgjax.model import ovgnet
+from ovgjax.model.ovgnet import OVGNetConfig
+from ovgjax.nav.grow import arrive
+from ovgjax.nav.local import NavSpec, plan_step
+from ovgjax.nav.odometry import ODOMETRY_KINDS, make_odometry
+from ovgjax.nav.ovgnav import NavInputs, make_ovgnav_policy
+from ovgjax.nav.values import graph_batch, ovgnet_values
+from ovgjax.ovg.graph import OVGSpec
+from ovgjax.ovg.local_map import LocalMapSpec, fuse, observe
+from ovgjax.perception.features import MU_GEOMETRY, goal_tables, make_encoder
+from ovgjax.perception.text import text_table
+from ovgjax.rollout import make_rollout
+from ovgjax.sim import SimParams, load_scene, make_sim, sim_config
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench eval",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
+    parser = bench_parser(
+        "eval",
+        __doc__,
+        "results/bench/eval.json",
+        batches=(None, "comma-separated (default by backend)"),
+        steps=(None, "rollout steps timed"),
+        repeats=(3, "timed runs per measurement (the median is reported)"),
+        budget_s=(30.0, "stop repeating a measurement after this many seconds"),
+        houses=8,
     )
-    parser.add_argument("--out", default="results/bench/eval.json", help="JSON file to write")
-    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
-    parser.add_argument("--steps", type=positive_int, default=None, help="rollout steps timed")
-    parser.add_argument(
-        "--repeats", type=positive_int, default=3, help="timed runs per measurement (the median is reported)"
-    )
-    parser.add_argument(
-        "--budget-s", type=positive_float, default=30.0, help="stop repeating a measurement after this many seconds"
-    )
-    parser.add_argument("--houses", type=positive_int, default=8, help="distinct houses in the batch")
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
     parser.add_argument("--layers", type=positive_int, default=10, help="OVGNet GCN layers")
     parser.add_argument("--width", type=positive_int, default=512, help="OVGNet GCN width")
@@ -289,7 +280,7 @@ def main(argv: list[str] | None = None) -> dict:
         "table": table_loop,
         "stage_table": table_stages,
     }
-    print(f"\nwrote {write_json(args.out, payload)}")
+    finish(args.out, payload)
     return payload
 
 

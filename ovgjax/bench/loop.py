@@ -19,13 +19,12 @@ are equal bit for bit.
 
     ovgjax bench loop [--against 51b4825] [--batch 64] [--steps 48] [--preset mp3d-like --split val]
 
-The worker (``--worker``) imports only what the project has had since
+The worker (``_worker``, this file loaded by path in a process of its own) imports only what the project has had since
 51b4825, so that commit can be the reference.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import pickle
@@ -36,7 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _RESULTS = ("poses", "actions", "stopped", "stop_step", "travelled", "waits", "decisions", "online", "count", "values")
 
 
@@ -166,7 +165,9 @@ def _run_commit(label: str, tree: Path, spec: dict, folder: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
     env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
     print(f"{label}: compiling and running the loop ({tree})", file=sys.stderr, flush=True)
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec), "--out", str(out)]
+    # This file, loaded by path under a name of its own: with the other commit's ovgjax first on the path
+    # (cwd and PYTHONPATH), and not run as a script, whose folder would shadow stdlib modules (signal).
+    cmd = [sys.executable, "-c", _WORKER, str(Path(__file__).resolve()), json.dumps(spec), str(out)]
     proc = subprocess.run(cmd, env=env, cwd=tree)
     if proc.returncode != 0:
         raise SystemExit(f"ovgjax bench loop: the loop of {label} failed (exit {proc.returncode})")
@@ -189,20 +190,15 @@ def _revision(rev: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    from ovgjax.cli.checks import fail_unwritable, positive_int, unit_interval
+    # Imported here, not at the top: the worker loads this file with another commit's ovgjax.
+    from ovgjax.bench import bench_parser
+    from ovgjax.checks import fail_unwritable, positive_int, unit_interval
 
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench loop",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
-    )
-    parser.add_argument("--out", default="results/bench/loop.json", help="JSON file to write")
+    parser = bench_parser("loop", __doc__, "results/bench/loop.json", steps=(48, "rollout steps"), repeats=3)
     parser.add_argument("--against", default=None, help="git revision whose loop runs beside this tree's")
     parser.add_argument("--preset", default="mp3d-like", help="house preset of the episodes")
     parser.add_argument("--split", default="val", help="split whose first episodes run")
     parser.add_argument("--batch", type=positive_int, default=64, help="environments (episodes) in the batch")
-    parser.add_argument("--steps", type=positive_int, default=48, help="rollout steps")
-    parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs (the median is reported)")
     parser.add_argument("--layers", type=positive_int, default=3, help="OVGNet GCN layers")
     parser.add_argument("--width", type=positive_int, default=128, help="OVGNet GCN width")
     parser.add_argument("--max-nodes", type=positive_int, default=128, help="OVG padding size (nodes)")
@@ -334,8 +330,13 @@ def main(argv: list[str] | None = None) -> dict:
     return doc
 
 
+_WORKER = (
+    "import importlib.util, json, sys; from pathlib import Path; "
+    "s = importlib.util.spec_from_file_location('ovgjax_loop_worker', sys.argv[1]); "
+    "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); "
+    "Path(sys.argv[3]).write_text(json.dumps(m._worker(json.loads(sys.argv[2]))))"
+)
+
+
 if __name__ == "__main__":
-    if sys.argv[1:2] == ["--worker"]:  # bench_loop.py --worker SPEC --out FILE (one commit's loop)
-        Path(sys.argv[4]).write_text(json.dumps(_worker(json.loads(sys.argv[2]))))
-    else:
-        main()
+    main()

@@ -10,7 +10,7 @@ encoder of ``--encoders`` sees the same pairs and views. A second table is
 the linear probe from a view's feature to the room type it shows, fitted on
 the training houses' views and scored on the validation houses'.
 
-    python experiments/bench_signal.py [--preset mp3d-like] [--pairs 40] [--model RUN]
+    ovgjax bench signal [--preset mp3d-like] [--pairs 40] [--model RUN]
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.bench import bench_parser
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
+from ovgjax.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.eval import signal as sg
 from ovgjax.perception import ENCODERS, goal_tables, make_encoder, text_table
 from ovgjax.progress import Progress
@@ -44,12 +45,7 @@ def _encoders(text: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench signal",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
-    )
-    parser.add_argument("--out", default="results/bench/signal.json", help="JSON file to write")
+    parser = bench_parser("signal", __doc__, "results/bench/signal.json")
     parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="whose houses")
     parser.add_argument("--pairs", type=positive_int, default=40, help="(pose, goal) pairs per house")
     parser.add_argument("--train-houses", type=positive_int, default=11, help="training houses probed (the first ones)")

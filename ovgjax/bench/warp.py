@@ -11,41 +11,36 @@ frames (depth's largest difference, the share of pixels with equal instance
 ids and with equal RGB). Needs the ``warp`` extra; on a CPU Warp runs on its
 (slow) CPU backend.
 
-    python experiments/bench_warp.py [--batches 4,16] [--scenes houses.npz]
+    ovgjax bench warp [--batches 4,16] [--scenes houses.npz]
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_sim import _start_poses, generate_scenes, load_scenes_npz  # noqa: E402
-
-from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json  # noqa: E402
-from ovgjax.cli.checks import fail_unwritable, int_list, positive_float, positive_int  # noqa: E402
-from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim  # noqa: E402
-from ovgjax.sim.warp_render import MISSING, available  # noqa: E402
+from ovgjax.bench import bench_parser, finish
+from ovgjax.bench.sim import _start_poses, generate_scenes, load_scenes_npz
+from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
+from ovgjax.checks import fail_unwritable
+from ovgjax.sim import SimConfig, SimParams, load_scene, make_sim
+from ovgjax.sim.warp_render import MISSING, available
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench warp",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
+    parser = bench_parser(
+        "warp",
+        __doc__,
+        "results/bench/warp.json",
+        batches=(None, "comma-separated (default by backend)"),
+        repeats=3,
+        budget_s=20.0,
+        houses=8,
     )
-    parser.add_argument("--out", default="results/bench/warp.json", help="JSON file to write")
-    parser.add_argument("--batches", type=int_list, default=None, help="comma-separated (default by backend)")
-    parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs (the median is reported)")
-    parser.add_argument("--budget-s", type=positive_float, default=20.0, help="stop repeating after this many seconds")
-    parser.add_argument("--houses", type=positive_int, default=8, help="distinct houses in the batch")
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
@@ -116,7 +111,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print(table)
     payload = {"benchmark": "warp", "machine": machine, "results": results, "table": table}
-    print(f"\nwrote {write_json(args.out, payload)}")
+    finish(args.out, payload)
     return payload
 
 

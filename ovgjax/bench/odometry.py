@@ -17,12 +17,11 @@ end per metre travelled (median and 90th percentile over episodes) and the
 heading error per metre. Dead reckoning (the nominal motion of every action)
 is the row to beat.
 
-    python experiments/bench_odometry.py [--episodes 8] [--steps 80] [--rate-batch 64]
+    ovgjax bench odometry [--episodes 8] [--steps 80] [--rate-batch 64]
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 
@@ -30,8 +29,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.cli.checks import fail_unwritable, positive_int, seed_int
+from ovgjax.bench import bench_parser, finish
+from ovgjax.benchmark import machine_info, markdown_table, time_call
+from ovgjax.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.config import ACTIONS
 from ovgjax.geometry import rotate
 from ovgjax.nav.odometry import _nominal, make_odometry
@@ -148,14 +148,14 @@ def drift(est: np.ndarray, poses: np.ndarray, pairs: int) -> tuple[float, float,
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="ovgjax bench odometry",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description=__doc__.split("\n")[0],
+    parser = bench_parser(
+        "odometry",
+        __doc__,
+        "results/bench/odometry.json",
+        steps=(80, "steps of each episode driven"),
+        repeats=(5, "timed batched updates (the median is reported)"),
     )
-    parser.add_argument("--out", default="results/bench/odometry.json", help="JSON file to write")
     parser.add_argument("--episodes", type=positive_int, default=8, help="tiny validation episodes (the longest)")
-    parser.add_argument("--steps", type=positive_int, default=80, help="steps of each episode driven")
     parser.add_argument("--threads", type=positive_int, default=os.cpu_count() or 1, help="threads of the parallel run")
     parser.add_argument("--seed", type=seed_int, default=0, help="seed of the noisy rollout")
     parser.add_argument("--small-cameras", action="store_true", help="the 64x48 front camera (CPU runs)")
@@ -168,9 +168,6 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument(
         "--rate-batch", type=positive_int, default=None, help="pairs of depth ICP's batched update (64 CPU, 4096 GPU)"
-    )
-    parser.add_argument(
-        "--repeats", type=positive_int, default=5, help="timed batched updates (the median is reported)"
     )
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
@@ -253,7 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print(table)
     payload = {"benchmark": "odometry", "driver": args.driver, "machine": machine, "results": results, "table": table}
-    print(f"\nwrote {write_json(args.out, payload)}")
+    finish(args.out, payload)
     return payload
 
 
