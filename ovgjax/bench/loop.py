@@ -110,7 +110,7 @@ def _worker(spec: dict) -> dict:
         "travelled": res.travelled_m,
         "waits": res.waits,
         "decisions": ps.decisions,
-        "online": ps.record.online,
+        "online": getattr(ps, "record", ps).online,  # NavRecord since 51e5462
         "count": ps.ovg.count,
         "values": ps.values,
     }
