@@ -195,3 +195,12 @@ def test_deduplicated_table_gives_back_every_row_exactly():
     assert len(table) == len(np.unique(rows, axis=0))
     empty, none = dedupe_rows(np.zeros((0, 8), np.float32))
     assert empty.shape == (0, 8) and none.shape == (0,)
+
+
+def test_the_collection_config_refuses_an_unknown_policy_or_preset():
+    from ovgjax.dataset import CollectConfig
+
+    assert CollectConfig(mix={"oracle": 0.5, "random": 0.5}).ovg_spec(8).feat_dim == 8
+    for bad in ({"mix": {"teleport": 1.0}}, {"mix": {}}, {"preset": "hm3d"}):
+        with pytest.raises(ValueError):
+            CollectConfig(**bad)

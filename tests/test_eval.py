@@ -275,7 +275,7 @@ def test_an_interrupted_evaluation_marks_every_program_it_did_not_finish():
     """Random finished, the frontier explorer's program cut short after 3 of 8
     episodes, the noisy setting's programs never started: each of those is
     listed with the episodes it has, the finished one is not."""
-    from ovgjax.eval.evaluate import incomplete
+    from ovgjax.eval.evaluation import incomplete
 
     expected = ["random (clean)", "frontier (clean)", "random (noisy)", "frontier (noisy)"]
     summaries = {"random (clean)": {"overall": {"episodes": 8}}, "frontier (clean)": {"overall": {"episodes": 3}}}
@@ -304,3 +304,17 @@ def test_table_three_lists_the_bounds_with_their_share_of_the_oracles_headroom()
     assert "| room oracle (bound) | 4 | 50.0 ± 56.6 | 50.0 ± 56.6 | - | - | 25.0 ±" in text
     assert "| 33% | - |" in text and "| 100% | - |" in text
     assert text.index("random subgoal") < text.index("room oracle (bound)") < text.index("geodesic oracle (bound)")
+
+
+def test_the_evaluation_config_refuses_unknown_agents_and_settings_and_picks_episodes_round_robin():
+    from ovgjax.eval import EvalConfig
+    from ovgjax.eval.evaluation import select_episodes
+
+    EvalConfig(agents=("random", "mine"), models={"mine": "some/folder"}, max_steps=10)  # a variant's name
+    for bad in ({"agents": ("telepathy",)}, {"agents": ()}, {"settings": ("windy",)}, {"settings": ()}):
+        with pytest.raises(ValueError):
+            EvalConfig(**{"agents": ("random",), "models": {}, "max_steps": 10, **bad})
+    episodes, _, _ = generate_split(PRESETS["tiny"], "val")
+    picked = select_episodes(episodes, 4)
+    assert len(picked) == 4 and {e.house_seed for e in picked} == {e.house_seed for e in episodes}  # every house
+    assert select_episodes(episodes) == episodes

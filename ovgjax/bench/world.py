@@ -249,7 +249,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     write_json(out / "world.json", doc)  # the structure is kept if the online part is cut short
     if args.episodes:
-        from ovgjax.eval.evaluate import EvalConfig, evaluate, select_episodes
+        from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
         from ovgjax.scene.episodes import under_success_rule
 
         eval_out = claim_out(parser, out / "eval")

@@ -24,7 +24,7 @@ from ovgjax.eval.agents import (
     model_folders,
     parse_variants,
 )
-from ovgjax.eval.evaluate import EvalConfig, evaluate, select_episodes
+from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
 from ovgjax.model.io import load_model
 from ovgjax.nav.odometry import ODOMETRY_KINDS
 from ovgjax.ovg.graph import OVGSpec

@@ -9,6 +9,7 @@ from ovgjax.dataset.collect import (
     history_size,
     make_collector,
 )
+from ovgjax.dataset.generate import CollectConfig, collect_store
 from ovgjax.dataset.snapshots import (
     Snapshots,
     TrajectoryStore,
@@ -23,10 +24,12 @@ from ovgjax.dataset.snapshots import (
 
 __all__ = [
     "POLICIES",
+    "CollectConfig",
     "Snapshots",
     "TrajectoryStore",
     "assign_policies",
     "candidates",
+    "collect_store",
     "collecting_policy",
     "concat",
     "decision_steps",

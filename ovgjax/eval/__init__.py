@@ -1,6 +1,7 @@
 """Evaluation: episode sets run through the rollout (``run``), scored with the
 ObjectNav metrics (``metrics``, ``stats``) and reported as the paper's tables (``report``)."""
 
+from ovgjax.eval.evaluation import EvalConfig, evaluate
 from ovgjax.eval.metrics import (
     EpisodeMetrics,
     episode_metrics,
@@ -22,10 +23,12 @@ from ovgjax.eval.stats import (
 )
 
 __all__ = [
+    "EvalConfig",
     "FAILURE_CAUSES",
     "EpisodeMetrics",
     "episode_metrics",
     "episode_stats",
+    "evaluate",
     "failure_causes",
     "field_at",
     "keep_ovg_agent",
