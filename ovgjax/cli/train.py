@@ -9,7 +9,6 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ovgjax.checks import (
     at_least,
@@ -28,15 +27,14 @@ from ovgjax.checks import (
     seed_list,
 )
 from ovgjax.config import LOSS, TRAINING
-from ovgjax.dataset.snapshots import to_device
 from ovgjax.dataset.storage import check_splits, load_store
 from ovgjax.files import write_json
-from ovgjax.model.io import save_model
 from ovgjax.model.ovgnet import POSITIONS, OVGNetConfig
 from ovgjax.perception.features import goal_tables
 from ovgjax.perception.text import text_table
-from ovgjax.train.loop import fit
 from ovgjax.train.trainer import Hyper, TrainConfig, data_mesh, epoch_steps, model_config
+from ovgjax.train.training_run import NothingLearned, RunConfig, run
+from ovgjax.train.training_run import sweep as sweep_grid
 
 
 def _load_data(data: Path, prog: str):
@@ -71,7 +69,7 @@ def _variant_name(args) -> str:
     return "-".join(x for x, on in named if on)
 
 
-def train(argv: list[str]) -> dict:
+def _train_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ovgjax train",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -187,6 +185,11 @@ def train(argv: list[str]) -> dict:
         help="comma-separated seeds trained side by side in one compiled program (jax.vmap), "
         "each model in OUT/seed-S (pass the folder OUT to `ovgjax eval --model` to pool them)",
     )
+    return parser
+
+
+def _checked_train_args(parser: argparse.ArgumentParser, argv: list[str]):
+    """(args, seeds or None): the flags, their combinations checked; exits 2 naming what is wrong."""
     args = parser.parse_args(argv)
     seeds = None
     if args.seeds is not None:
@@ -202,23 +205,12 @@ def train(argv: list[str]) -> dict:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
     if args.early_stop is not None and not args.dev_houses:
         parser.error("--early-stop needs --dev-houses (the held-out houses it selects on)")
-    data = Path(args.data)
-    variant = _variant_name(args)
-    out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
-    fail_unwritable(parser, "--out", out)
-    train_store, val_store, table, data_digest = _load_data(data, "ovgjax train")
-    claim_out(parser, out)
-    select_store = None
-    if args.dev_houses:
-        from ovgjax.dataset.snapshots import split_houses
+    return args, seeds
 
-        try:
-            train_store, select_store = split_houses(train_store, args.dev_houses)
-        except ValueError as err:
-            parser.error(f"--dev-houses {args.dev_houses}: {data / 'train'}: {err}")
-    if args.epochs is not None:
-        args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
-        fits_int32(parser, steps_of_the_epochs=args.steps)
+
+def _run_config(parser, args, seeds, train_store, val_store, select_store, table) -> RunConfig:
+    """The run's model (sized for the data, the reference preset or the flags'), its memory checked
+    (exits 2 when it does not fit), the training settings and hyperparameters."""
     shape = {  # the fields the reference model (--reference-model) sets itself
         "head_width": args.head_width,
         "head_depth": args.head_depth,
@@ -260,57 +252,56 @@ def train(argv: list[str]) -> dict:
         jnp.float32(args.rank_weight),
     )
     mesh = data_mesh() if args.devices == "all" and len(jax.local_devices()) > 1 else None
-    if args.fresh:  # an earlier run's published model must not outlive its checkpoint and look current
-        for folder in [out, *out.glob("seed-*")]:
-            for name in ("model.json", "params.npz", "summary.json"):
-                (folder / name).unlink(missing_ok=True)
+    config = RunConfig(
+        cfg,
+        hyper,
+        chunk_steps=args.chunk,
+        seeds=None if seeds is None else tuple(seeds),
+        seed=args.seed,
+        mesh=mesh,
+        patience=args.early_stop,
+        fresh=args.fresh,
+    )
+    return config
+
+
+def train(argv: list[str]) -> dict:
+    """``ovgjax train``: check the flags and the data, size the model, then ``ovgjax.train.run``."""
+    parser = _train_parser()
+    args, seeds = _checked_train_args(parser, argv)
+    data = Path(args.data)
+    variant = _variant_name(args)
+    out = Path(args.out or f"results/train/{data.name}{'-' + variant if variant else ''}")
+    fail_unwritable(parser, "--out", out)
+    train_store, val_store, table, data_digest = _load_data(data, "ovgjax train")
+    claim_out(parser, out)
+    select_store = None
+    if args.dev_houses:
+        from ovgjax.dataset.snapshots import split_houses
+
+        try:
+            train_store, select_store = split_houses(train_store, args.dev_houses)
+        except ValueError as err:
+            parser.error(f"--dev-houses {args.dev_houses}: {data / 'train'}: {err}")
+    if args.epochs is not None:
+        args.steps = epoch_steps(args.epochs, int(train_store.snapshots.shape[0]), args.batch, args.chunk)
+        fits_int32(parser, steps_of_the_epochs=args.steps)
+    config = _run_config(parser, args, seeds, train_store, val_store, select_store, table)
+    identity = {"data": data_digest, "dev_houses": args.dev_houses, "early_stop": args.early_stop}
     try:
-        state, summary = fit(
-            cfg,
-            hyper,
-            to_device(train_store),
-            goal_tables(table),
-            out,
-            chunk_steps=args.chunk,
-            val_store=to_device(val_store),
-            seed=args.seed if seeds is None else seeds,
-            mesh=mesh,
-            identity={"data": data_digest, "dev_houses": args.dev_houses, "early_stop": args.early_stop},
-            fresh=args.fresh,
-            select_store=None if select_store is None else to_device(select_store),
-            patience=args.early_stop,
+        summary, published = run(
+            config, (train_store, val_store, select_store), goal_tables(table), out, identity, vars(args)
         )
+    except NothingLearned as err:
+        print(f"ovgjax train: {err}. {_NAN_HINT}", file=sys.stderr)
+        raise SystemExit(1) from err
     except ValueError as err:
         raise input_error(f"ovgjax train: {err}") from err
     if summary["stopped"] == "already finished":
         print(f"{out}: this run finished at step {summary['step']}; nothing changed (--fresh trains it again)")
         return summary
-    if summary["step"] == 0:  # nothing was learned: publish nothing
-        print(f"ovgjax train: {summary['stopped']} before any step; nothing written. {_NAN_HINT}", file=sys.stderr)
-        raise SystemExit(1)
-    sizes = dict(train_snapshots=int(train_store.snapshots.shape[0]), val_snapshots=int(val_store.snapshots.shape[0]))
-    if select_store is not None:
-        sizes["dev_snapshots"] = int(select_store.snapshots.shape[0])
-    kept = summary.pop("best_params", state.params)  # the selected chunk's, with --dev-houses
-    if seeds is None:
-        runs = [(out, kept, summary)]
-    else:
-        runs = [
-            (
-                out / f"seed-{s}",
-                jax.tree_util.tree_map(lambda x, i=i: x[i], kept),
-                {"stopped": summary["stopped"], **summary["runs"][i]},
-            )
-            for i, s in enumerate(seeds)
-        ]
-    for folder, params, part in runs:
-        part.update(sizes, args={**vars(args), "seed": part.get("seed", args.seed)})
-        save_model(folder, params, model)
-        write_json(folder / "summary.json", part)
+    for folder, part in published:
         _print_summary(part, folder)
-    if seeds is not None:  # one seed: the run's own summary was written above
-        summary.update(sizes, args=vars(args))
-        write_json(out / "summary.json", summary)
     if summary["stopped"].startswith("non-finite"):
         print(
             f"ovgjax train: {summary['stopped']}; the model, summary and checkpoint in {out} are those of "
@@ -374,10 +365,6 @@ def sweep(argv: list[str]) -> dict:
         parser.error(f"--lr and --beta take comma-separated numbers ({err})")
     if args.steps % args.chunk:
         parser.error(f"--steps ({args.steps}) must be a multiple of --chunk ({args.chunk})")
-    from ovgjax.progress import Progress
-    from ovgjax.train.loop import evaluate, mean_value
-    from ovgjax.train.trainer import init_state, make_train_chunk
-
     data = Path(args.data)
     out = Path(args.out or f"results/sweep/{data.name}")
     fail_unwritable(parser, "--out", out)
@@ -395,40 +382,7 @@ def sweep(argv: list[str]) -> dict:
         [train_store, val_store],
         f"fewer configurations ({len(grid)} of --lr x --beta x --seeds)",
     )
-    hypers = Hyper(
-        jnp.array([g[0] for g in grid], jnp.float32),
-        jnp.full(len(grid), TRAINING.weight_decay),
-        jnp.full(len(grid), LOSS.alpha),
-        jnp.array([g[1] for g in grid], jnp.float32),
-        jnp.zeros(len(grid), jnp.float32),
-    )
-    keys = jax.vmap(jax.random.key)(jnp.array([g[2] for g in grid]))
-    states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
-    run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.chunk), in_axes=(0, 0, None)))
-    train_dev, val_dev = to_device(train_store), to_device(val_store)
-    bar = Progress(args.steps // args.chunk, f"sweep of {len(grid)}")
-    bad_steps = np.zeros(len(grid), np.int64)  # steps a member could not take (non-finite loss or update)
-    for k in range(args.steps // args.chunk):
-        states, m = run(states, hypers, train_dev)
-        bad_steps += np.asarray(~m.finite).sum(1)
-        bar.update(k + 1, f"mean loss {float(jnp.nanmean(m.loss)):.4f}")
-    bar.close()
-    rows = []
-    constant = mean_value(train_dev, goals)
-    for i, (lr, beta, seed_i) in enumerate(grid):
-        params = jax.tree_util.tree_map(lambda x, i=i: x[i], states.params)
-        # Validation with the paper's loss weights, so configurations compare.
-        val = evaluate(params, cfg, val_dev, goals, Hyper.default(), constant=constant)
-        row = {"lr": lr, "beta": beta, "seed": seed_i, **val, "diverged": False}
-        if bad_steps[i] or not np.isfinite(val["loss"]):
-            row.update({k: None for k in val})  # a diverged model's metrics mean nothing: all null
-            row["diverged"] = True
-            row["reason"] = (
-                f"{int(bad_steps[i])} of {args.steps} steps were not finite"
-                if bad_steps[i]
-                else "the validation loss is not finite"
-            )
-        rows.append(row)
+    rows = sweep_grid(cfg, grid, train_store, val_store, goals, args.chunk)
     ranked = [r for r in rows if not r["diverged"]]
     best = max(ranked, key=lambda r: r["nrs"]) if ranked else None
     from ovgjax.benchmark import markdown_table

@@ -18,11 +18,14 @@ from ovgjax.train.trainer import (
     shard_batch,
     train_memory,
 )
+from ovgjax.train.training_run import NothingLearned, RunConfig, run, sweep
 
 __all__ = [
     "Hyper",
     "MemoryEstimate",
+    "NothingLearned",
     "OVGNetMetrics",
+    "RunConfig",
     "StepMetrics",
     "TrainConfig",
     "TrainState",
@@ -41,6 +44,8 @@ __all__ = [
     "ovgnet_metrics",
     "predict",
     "random_nrs",
+    "run",
     "save_checkpoint",
     "summarise",
+    "sweep",
 ]

@@ -1,0 +1,183 @@
+"""A training run from Python: fit, then publish each seed's model into its run folder.
+
+:func:`run` (``ovgjax.train.run``) is what ``ovgjax train`` runs once its flags and data are
+checked: :func:`ovgjax.train.fit` (checkpoints, resume, the selection of a
+chunk on held-out houses, the learning curves), then the model and summary
+of every seed (``out`` for one seed, ``out/seed-S`` for several) beside the
+checkpoint. A run that learned nothing publishes nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+
+from ovgjax.dataset.snapshots import TrajectoryStore, to_device
+from ovgjax.files import write_json
+from ovgjax.model.io import save_model
+from ovgjax.perception.features import GoalTables
+from ovgjax.train.loop import fit
+from ovgjax.train.trainer import Hyper, TrainConfig
+
+
+class NothingLearned(RuntimeError):
+    """The run stopped before its first step (a non-finite loss at once); nothing was published."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One training run's settings beside the model's and the optimiser's.
+
+    Attributes:
+      train: the static training settings (model, batch, steps).
+      hyper: the optimiser's hyperparameters.
+      chunk_steps: steps a compiled chunk (logs and checkpoints between them).
+      seeds: seeds trained side by side in one program (None: one run of ``seed``).
+      seed: the one run's seed.
+      mesh: a device mesh for data parallelism (None: one device).
+      patience: with a select store, stop after this many chunks without a better one.
+      fresh: delete the folder's checkpoint, logs and published models first.
+    """
+
+    train: TrainConfig
+    hyper: Hyper
+    chunk_steps: int = 100
+    seeds: tuple[int, ...] | None = None
+    seed: int = 0
+    mesh: object = None
+    patience: int | None = None
+    fresh: bool = False
+
+
+def run(
+    config: RunConfig,
+    stores: tuple[TrajectoryStore, TrajectoryStore, TrajectoryStore | None],
+    goals: GoalTables,
+    out: Path,
+    identity: dict | None = None,
+    record: dict | None = None,
+) -> tuple[dict, list[tuple[Path, dict]]]:
+    """Train on ``stores`` (training, validation, and the held-out training
+    houses that select a chunk, or None) into ``out`` and publish every
+    seed's model; returns (the run's summary, [(folder, summary)] of each
+    published model). ``identity``: what a resumed run must match besides
+    the settings (the data's checksums); ``record``: what each summary.json
+    keeps of how the run was asked for (the command's flags).
+
+    Raises:
+      NothingLearned: stopped before any step; nothing is written.
+      ValueError: a checkpoint in ``out`` of another run (from ``fit``).
+    """
+    c, out = config, Path(out)
+    train_store, val_store, select_store = stores
+    if c.fresh:  # an earlier run's published model must not outlive its checkpoint and look current
+        for folder in [out, *out.glob("seed-*")]:
+            for name in ("model.json", "params.npz", "summary.json"):
+                (folder / name).unlink(missing_ok=True)
+    state, summary = fit(
+        c.train,
+        c.hyper,
+        to_device(train_store),
+        goals,
+        out,
+        chunk_steps=c.chunk_steps,
+        val_store=to_device(val_store),
+        seed=c.seed if c.seeds is None else list(c.seeds),
+        mesh=c.mesh,
+        identity=identity,
+        fresh=c.fresh,
+        select_store=None if select_store is None else to_device(select_store),
+        patience=c.patience,
+    )
+    if summary["stopped"] == "already finished":
+        return summary, []
+    if summary["step"] == 0:  # nothing was learned: publish nothing
+        raise NothingLearned(f"{summary['stopped']} before any step; nothing written")
+    sizes = {"train_snapshots": int(train_store.snapshots.shape[0]), "val_snapshots": int(val_store.snapshots.shape[0])}
+    if select_store is not None:
+        sizes["dev_snapshots"] = int(select_store.snapshots.shape[0])
+    kept = summary.pop("best_params", state.params)  # the selected chunk's, with a select store
+    record = record or {}
+    if c.seeds is None:
+        runs = [(out, kept, summary)]
+    else:
+        runs = [
+            (
+                out / f"seed-{s}",
+                jax.tree_util.tree_map(lambda x, i=i: x[i], kept),
+                {"stopped": summary["stopped"], **summary["runs"][i]},
+            )
+            for i, s in enumerate(c.seeds)
+        ]
+    published = []
+    for folder, params, part in runs:
+        part.update(sizes, args={**record, "seed": part.get("seed", c.seed)})
+        save_model(folder, params, c.train.model)
+        write_json(folder / "summary.json", part)
+        published.append((folder, part))
+    if c.seeds is not None:  # one seed: the run's own summary was written above
+        summary.update(sizes, args=record)
+        write_json(out / "summary.json", summary)
+    return summary, published
+
+
+def sweep(
+    cfg: TrainConfig,
+    grid: list[tuple[float, float, int]],
+    train_store: TrajectoryStore,
+    val_store: TrajectoryStore,
+    goals: GoalTables,
+    chunk_steps: int,
+) -> list[dict]:
+    """Train every (learning rate, beta, seed) of ``grid`` at once (one
+    compiled chunk, ``jax.vmap`` over the configurations) for
+    ``cfg.total_steps`` steps and validate each with the paper's loss
+    weights, so that configurations compare; one row each, in ``grid``'s
+    order. A member that took a non-finite step or ends with a non-finite
+    validation loss is marked ``diverged``, its metrics null."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ovgjax.config import LOSS, TRAINING
+    from ovgjax.progress import Progress
+    from ovgjax.train.loop import evaluate, mean_value
+    from ovgjax.train.trainer import init_state, make_train_chunk
+
+    n = len(grid)
+    hypers = Hyper(
+        jnp.array([g[0] for g in grid], jnp.float32),
+        jnp.full(n, TRAINING.weight_decay),
+        jnp.full(n, LOSS.alpha),
+        jnp.array([g[1] for g in grid], jnp.float32),
+        jnp.zeros(n, jnp.float32),
+    )
+    keys = jax.vmap(jax.random.key)(jnp.array([g[2] for g in grid]))
+    states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
+    step = jax.jit(jax.vmap(make_train_chunk(cfg, goals, chunk_steps), in_axes=(0, 0, None)))
+    train_dev, val_dev = to_device(train_store), to_device(val_store)
+    chunks = cfg.total_steps // chunk_steps
+    bar = Progress(chunks, f"sweep of {n}")
+    bad_steps = np.zeros(n, np.int64)  # steps a member could not take (non-finite loss or update)
+    for k in range(chunks):
+        states, m = step(states, hypers, train_dev)
+        bad_steps += np.asarray(~m.finite).sum(1)
+        bar.update(k + 1, f"mean loss {float(jnp.nanmean(m.loss)):.4f}")
+    bar.close()
+    rows = []
+    constant = mean_value(train_dev, goals)
+    for i, (lr, beta, seed_i) in enumerate(grid):
+        params = jax.tree_util.tree_map(lambda x, i=i: x[i], states.params)
+        val = evaluate(params, cfg, val_dev, goals, Hyper.default(), constant=constant)
+        row = {"lr": lr, "beta": beta, "seed": seed_i, **val, "diverged": False}
+        if bad_steps[i] or not np.isfinite(val["loss"]):
+            row.update({k: None for k in val})  # a diverged model's metrics mean nothing: all null
+            row["diverged"] = True
+            row["reason"] = (
+                f"{int(bad_steps[i])} of {cfg.total_steps} steps were not finite"
+                if bad_steps[i]
+                else "the validation loss is not finite"
+            )
+        rows.append(row)
+    return rows
