@@ -1,6 +1,7 @@
 # The two commands a fresh machine needs: `make run` and `make test`.
 PYTHON ?= python3
-# Test processes: each test file runs whole in one (its compiled fixtures are shared by its tests).
+# Test processes: each test file runs whole in one (its compiled fixtures are shared by its tests),
+# the slowest files first (tests/conftest.py).
 TEST_WORKERS ?= 2
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -29,7 +30,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check ovgjax tests experiments
 	$(BIN)/ruff format --check ovgjax tests experiments
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 smoke: $(STAMP)
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) -m smoke tests/test_cli.py

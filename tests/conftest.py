@@ -22,3 +22,29 @@ if os.environ.get("OVGJAX_COMPILE_LOG"):
             f.write(json.dumps({**row, **kwargs}) + "\n")
 
     jax.monitoring.register_event_duration_secs_listener(_log_compile)
+
+# The test files, slowest first (their seconds in `make test` at a7953e6, --durations=0). With
+# `--dist loadfile --no-loadscope-reorder` (the Makefile's) the two workers take whole files in this
+# order, so the longest starts at once and the short ones fill in at the end (pytest-xdist's own order,
+# by number of tests, started test_train's 380 s late and left one worker idle for about 50 s).
+_SLOWEST_FIRST = (
+    "test_train.py",  # 383
+    "test_nav.py",  # 275
+    "test_sim.py",  # 114
+    "test_dataset.py",  # 83
+    "test_cli.py",  # 65
+    "test_perception.py",  # 54
+    "test_rollout.py",  # 33
+    "test_ovg.py",  # 32
+    "test_eval.py",  # 28
+    "test_scene.py",  # 27
+    "test_model.py",  # 26
+    "test_readme.py",  # 24
+    "test_sharding.py",  # 24
+    "test_world.py",  # 18
+)
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file keeps its order

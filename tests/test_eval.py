@@ -1,16 +1,11 @@
 """Evaluation: episode batches, per-agent layout, summary tables, the eval command's checks."""
 
-import dataclasses
-
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ovgjax.config import ACTIONS
-from ovgjax.eval import markdown_report, paired_differences, run_episodes, summarise
+from ovgjax.eval import markdown_report, paired_differences, summarise
 from ovgjax.eval.metrics import mcnemar_exact, mean_ci, paired_bootstrap
 from ovgjax.ovg import OVGSpec
-from ovgjax.rollout.base import Policy
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig
 
@@ -76,32 +71,6 @@ def test_mcnemar_exact_and_paired_bootstrap_match_hand_computed_cases():
     assert mean == pytest.approx(m)
     assert lo == pytest.approx(m - half, abs=0.004) and hi == pytest.approx(m + half, abs=0.004)
     assert paired_bootstrap(x, y, seed=7) == (mean, lo, hi) != paired_bootstrap(x, y, seed=8)
-
-
-def test_run_episodes_keeps_batches_and_order():
-    episodes, houses, _ = generate_split(PRESETS["tiny"], "val")
-    eps = episodes[:3]
-    # A policy that stops at once: final distance = the start's, travelled 0.
-    stop = Policy(lambda inputs, key: jnp.int32(0), lambda s, obs, key: (s, jnp.int32(ACTIONS.stop)))
-    prefixes = []
-    res = run_episodes(
-        eps,
-        houses,
-        dataclasses.replace(CFG),
-        lambda t: stop,
-        lambda full, starts, fields, rows: jnp.zeros(len(full), jnp.int32),
-        max_steps=3,
-        batch=2,
-        each_batch=prefixes.append,
-    )
-    assert res["called_stop"].tolist() == [True] * 3
-    # After each batch, the results so far: a prefix of the final ones.
-    assert [len(p["goal"]) for p in prefixes] == [2, 3]
-    for p in prefixes:
-        for k, v in p.items():
-            np.testing.assert_array_equal(v, res[k][: len(v)])
-    np.testing.assert_allclose(res["final_dist_m"], [e.geodesic_distance_m for e in eps], atol=0.15)
-    assert (res["travelled_m"] == 0).all() and res["goal"].tolist() == [e.goal_category for e in eps]
 
 
 def test_agent_groups_lay_jobs_out_episode_by_episode():

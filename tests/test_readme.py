@@ -1,6 +1,7 @@
 """The README's Python example runs as written, and the oracle it runs
 reaches the goals by short paths and keeps each environment's path its own
-(the batched rollout's end-to-end check)."""
+(the batched rollout's end-to-end check); ``run_episodes`` on the example's
+compiled program keeps batches and order."""
 
 import contextlib
 import io
@@ -10,6 +11,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ovgjax.eval import episode_metrics, field_at
 from ovgjax.nav import OracleInputs
@@ -17,7 +19,12 @@ from ovgjax.rollout import batch_inputs
 from ovgjax.sim import SimParams
 
 
-def test_the_readme_example_runs_and_reports_the_metrics():
+@pytest.fixture(scope="module")
+def readme():
+    """The README's example run as written, then its compiled rollout on every
+    validation episode, four at a time (the fields padded to the example's
+    shape, so nothing compiles again): (the example's variables, what it
+    printed, per-episode results, the first batch's output)."""
     text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     assert len(blocks) == 1, "the README has one Python example"
@@ -26,15 +33,10 @@ def test_the_readme_example_runs_and_reports_the_metrics():
     scope: dict = {}
     with contextlib.redirect_stdout(out):
         exec(compile(blocks[0], "README.md", "exec"), scope)
-    m = scope["m"]
-    assert m.success.shape == (4,) and m.spl.shape == (4,)
-    assert float(m.success.mean()) >= 0.75 and float(m.spl.min()) >= 0.0
-    # The example's compiled rollout on every validation episode, four at a time (the
-    # fields padded to the example's shape, so nothing compiles again): the oracle
-    # follows the geodesic field to nearly every goal, on short paths.
     episodes, houses, cfg, run = (scope[k] for k in ("episodes", "houses", "cfg", "run"))
     shape = scope["fields"].shape[1:]
-    success, spl = [], []
+    per_episode = {k: [] for k in ("called_stop", "final_dist_m", "travelled_m", "stop_step", "success", "spl")}
+    first = None
     for s in range(0, len(episodes), 4):
         part = episodes[s : s + 4]
         scenes, starts, fields, t = batch_inputs(part, houses, cfg, shape)
@@ -43,26 +45,69 @@ def test_the_readme_example_runs_and_reports_the_metrics():
         )
         final = jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m))(fields, out4.final.pose[:, :2])
         got = episode_metrics(out4.stopped, final, jnp.array([e.geodesic_distance_m for e in part]), out4.travelled_m)
-        if s == 0:
-            first = out4
-        success.append(np.asarray(got.success))
-        spl.append(np.asarray(got.spl))
+        first = first or out4
+        for k, v in (("called_stop", out4.stopped), ("final_dist_m", final), ("travelled_m", out4.travelled_m),
+                     ("stop_step", out4.stop_step), ("success", got.success), ("spl", got.spl)):  # fmt: skip
+            per_episode[k].append(np.asarray(v))
         # Travelled distance is the sum of the recorded steps.
         steps = np.linalg.norm(np.diff(np.asarray(out4.poses)[:, :, :2], axis=0), axis=-1).sum(0)
         np.testing.assert_allclose(steps, np.asarray(out4.travelled_m), rtol=1e-4, atol=1e-4)
+    return scope, out.getvalue(), {k: np.concatenate(v) for k, v in per_episode.items()}, first
+
+
+def test_the_readme_example_runs_and_reports_the_metrics(readme):
+    scope, printed, res, first = readme
+    m = scope["m"]
+    assert m.success.shape == (4,) and m.spl.shape == (4,)
+    assert float(m.success.mean()) >= 0.75 and float(m.spl.min()) >= 0.0
+    assert re.fullmatch(r"SR \d\.\d\d, SPL \d\.\d\d\n", printed)
+    # On every validation episode the oracle follows the geodesic field to nearly every goal, on short paths.
+    success, spl = res["success"], res["spl"]
+    assert success.mean() >= 0.9, success
+    assert spl[success].mean() > 0.6
     # The first four in another order: each environment's path is its own, to the bit (the
     # per-environment keys stay with the positions, but with noise off nothing depends on them).
     # A batch of one is another XLA program whose contact solver rounds differently (measured
     # up to 2.4e-4 rad of heading), so it is not compared.
+    episodes, houses, cfg, run = (scope[k] for k in ("episodes", "houses", "cfg", "run"))
     order = np.array([2, 0, 3, 1])
     part = [episodes[i] for i in order]
-    scenes, starts, fields, _ = batch_inputs(part, houses, cfg, shape)
+    scenes, starts, fields, _ = batch_inputs(part, houses, cfg, scope["fields"].shape[1:])
     again = run(scenes, starts, SimParams(jnp.zeros(4), jnp.zeros(4)), OracleInputs(fields, starts), jax.random.key(0))
     back = np.argsort(order)
     np.testing.assert_array_equal(np.asarray(again.poses)[:, back], np.asarray(first.poses))
     np.testing.assert_array_equal(np.asarray(again.actions)[:, back], np.asarray(first.actions))
     np.testing.assert_array_equal(np.asarray(again.stop_step)[back], np.asarray(first.stop_step))
-    success, spl = np.concatenate(success), np.concatenate(spl)
-    assert success.mean() >= 0.9, success
-    assert spl[success].mean() > 0.6
-    assert re.fullmatch(r"SR \d\.\d\d, SPL \d\.\d\d\n", out.getvalue())
+
+
+def test_run_episodes_keeps_batches_and_order(readme):
+    """``ovgjax.eval.run_episodes`` on six of the example's episodes, four at a
+    time (the second batch padded), with the example's policy, simulator and
+    field shape (so the example's compiled program, from the cache): each
+    episode's results are those of the example's own batches, in order, and
+    after each batch the results so far are a prefix of the final ones."""
+    from ovgjax.eval import run_episodes
+    from ovgjax.nav import make_oracle_policy
+
+    scope, _, want, _ = readme
+    episodes, houses, cfg = scope["episodes"][:6], scope["houses"], scope["cfg"]
+    prefixes = []
+    res = run_episodes(
+        episodes,
+        houses,
+        cfg,
+        lambda t: make_oracle_policy(t.origin_xy, t.cell_size_m, cfg.camera),
+        lambda eps, starts, fields, rows: OracleInputs(fields, starts),
+        max_steps=150,
+        batch=4,
+        shape=scope["fields"].shape[1:],
+        each_batch=prefixes.append,
+    )
+    for k in ("called_stop", "final_dist_m", "travelled_m", "stop_step"):
+        np.testing.assert_array_equal(res[k], want[k][:6], k)
+    assert res["goal"].tolist() == [e.goal_category for e in episodes]
+    np.testing.assert_array_equal(res["shortest_m"], np.float32([e.geodesic_distance_m for e in episodes]))
+    assert [len(p["goal"]) for p in prefixes] == [4, 6]
+    for p in prefixes:
+        for k, v in p.items():
+            np.testing.assert_array_equal(v, res[k][: len(v)])

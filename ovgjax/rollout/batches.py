@@ -111,6 +111,6 @@ def run_batches(
         full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
         rows = np.minimum(np.arange(k, k + batch), len(episodes) - 1)
         scenes, starts, fields, _ = batch_inputs(full, houses, cfg, shape)
-        params = SimParams(jnp.full(batch, noise), jnp.full(batch, noise))
+        params = SimParams(jnp.full(batch, noise, jnp.float32), jnp.full(batch, noise, jnp.float32))  # strong f32
         out = run(scenes, starts, params, make_inputs(full, starts, fields, rows), jax.random.key(seed + k))
         yield Batch(k, len(chunk), full, starts, fields, out)
