@@ -33,10 +33,10 @@ BENCHES = {
 """Name -> what it measures; the module is ``ovgjax.bench.<name>``."""
 
 _SHARED = {
-    "batches": ("--batches", int_list, "comma-separated batch sizes"),
+    "batches": ("--batches", int_list, "comma-separated batch sizes (none given: chosen by the backend)"),
     "steps": ("--steps", positive_int, "steps timed"),
-    "repeats": ("--repeats", positive_int, "timed runs (the median is reported)"),
-    "budget_s": ("--budget-s", positive_float, "stop repeating after this many seconds"),
+    "repeats": ("--repeats", positive_int, "timed runs per measurement (the median is reported)"),
+    "budget_s": ("--budget-s", positive_float, "stop repeating a measurement after this many seconds"),
     "houses": ("--houses", positive_int, "distinct houses in the batch"),
 }
 

@@ -60,10 +60,10 @@ def main(argv: list[str] | None = None) -> dict:
         "eval",
         __doc__,
         "results/bench/eval.json",
-        batches=(None, "comma-separated (default by backend)"),
+        batches=None,
         steps=(None, "rollout steps timed"),
-        repeats=(3, "timed runs per measurement (the median is reported)"),
-        budget_s=(30.0, "stop repeating a measurement after this many seconds"),
+        repeats=3,
+        budget_s=30.0,
         houses=8,
     )
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")

@@ -262,10 +262,10 @@ def main(argv: list[str] | None = None) -> dict:
         "sim",
         __doc__,
         "results/bench/sim.json",
-        batches=(None, "comma-separated (default by backend)"),
+        batches=None,
         steps=(None, "actions per timed rollout"),
-        repeats=(3, "timed runs per measurement (the median is reported)"),
-        budget_s=(30.0, "stop repeating a measurement after this many seconds"),
+        repeats=3,
+        budget_s=30.0,
         houses=8,
     )
     parser.add_argument("--scenes", default=None, help="load scene arrays from this .npz")

@@ -241,10 +241,10 @@ def main(argv: list[str] | None = None) -> dict:
         "train",
         __doc__,
         "results/bench/train.json",
-        batches=(None, "comma-separated (default by backend)"),
+        batches=None,
         steps=(10, "optimisation steps per timed chunk"),
-        repeats=(3, "timed runs per measurement (the median is reported)"),
-        budget_s=(30.0, "stop repeating a measurement after this many seconds"),
+        repeats=3,
+        budget_s=30.0,
     )
     parser.add_argument("--layers", type=positive_int, default=None, help="default 10 on a GPU, 2 on a CPU")
     parser.add_argument("--width", type=positive_int, default=None, help="default 512 on a GPU, 64 on a CPU")

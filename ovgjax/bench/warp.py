@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> dict:
         "warp",
         __doc__,
         "results/bench/warp.json",
-        batches=(None, "comma-separated (default by backend)"),
+        batches=None,
         repeats=3,
         budget_s=20.0,
         houses=8,
