@@ -173,6 +173,12 @@ def device_memory_bytes() -> int:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
+def fits_rollouts(parser: argparse.ArgumentParser, max_steps: int, batch: int) -> None:
+    """Exit 2 where the per-step record of a batch of rollouts (actions,
+    poses, decisions: about 64 bytes a step and environment) cannot fit."""
+    fits_memory(parser, f"--max-steps {max_steps} at --batch {batch}", max_steps * batch * 64.0)
+
+
 def fits_memory(
     parser: argparse.ArgumentParser, what: str, needed_bytes: float, lower: str = "ask for less", unit_bytes: float = 0
 ) -> None:

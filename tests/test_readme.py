@@ -45,7 +45,8 @@ def readme():
         )
         final = jax.vmap(lambda f, xy: field_at(f, xy, t.origin_xy, t.cell_size_m))(fields, out4.final.pose[:, :2])
         got = episode_metrics(out4.stopped, final, jnp.array([e.geodesic_distance_m for e in part]), out4.travelled_m)
-        first = first or out4
+        if first is None:
+            first = out4
         for k, v in (("called_stop", out4.stopped), ("final_dist_m", final), ("travelled_m", out4.travelled_m),
                      ("stop_step", out4.stop_step), ("success", got.success), ("spl", got.spl)):  # fmt: skip
             per_episode[k].append(np.asarray(v))

@@ -191,7 +191,7 @@ def _revision(rev: str) -> str:
 
 def main(argv: list[str] | None = None) -> dict:
     # Imported here, not at the top: the worker loads this file with another commit's ovgjax.
-    from ovgjax.bench import bench_parser
+    from ovgjax.bench import bench_parser, finish
     from ovgjax.checks import fail_unwritable, positive_int, unit_interval
 
     parser = bench_parser("loop", __doc__, "results/bench/loop.json", steps=(48, "rollout steps"), repeats=3)
@@ -219,7 +219,7 @@ def main(argv: list[str] | None = None) -> dict:
         against = _revision(args.against)
         if not against:
             parser.error(f"--against {args.against!r}: not a commit of {ROOT}")
-    from ovgjax.benchmark import machine_info, markdown_table, write_json
+    from ovgjax.benchmark import machine_info, markdown_table
     from ovgjax.scene import generate_split
 
     episodes, houses, _ = generate_split(PRESETS[args.preset], args.split)
@@ -325,8 +325,7 @@ def main(argv: list[str] | None = None) -> dict:
         "table": text,
         "sensor_table": sensor_text,
     }
-    write_json(args.out, doc)
-    print(f"wrote {args.out}")
+    finish(args.out, doc)
     return doc
 
 

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ovgjax.bench import bench_parser
-from ovgjax.benchmark import machine_info, markdown_table, write_json
+from ovgjax.bench import bench_parser, finish
+from ovgjax.benchmark import machine_info, markdown_table
 from ovgjax.checks import fail_unwritable, positive_int
 from ovgjax.data import load_table
 from ovgjax.eval.signal import prior_agreement
@@ -86,12 +86,13 @@ def main(argv: list[str] | None = None) -> dict:
         "thin": thin,
         "machine": machine_info(),
     }
-    write_json(args.out, doc)  # before printing: a closed pipe must not stop it
-    print(table)
-    print(
+    finish(
+        args.out,
+        doc,
+        table,
         f"the prior's first room type is among the houses' two most frequent for {agree} of {len(rows)} goals; "
         f"median Spearman {np.nanmedian(rho):+.2f} over {np.isfinite(rho).sum()} goals; thin: {', '.join(thin)}; "
-        f"{len(houses)} houses"
+        f"{len(houses)} houses",
     )
     return doc
 

@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.bench import bench_parser
-from ovgjax.benchmark import machine_info, markdown_table, write_json
+from ovgjax.bench import bench_parser, finish
+from ovgjax.benchmark import machine_info, markdown_table
 from ovgjax.checks import fail_unwritable, positive_int, seed_int
 from ovgjax.eval import signal as sg
 from ovgjax.perception import ENCODERS, goal_tables, make_encoder, text_table
@@ -190,7 +190,7 @@ def main(argv: list[str] | None = None) -> dict:
         "elapsed_s": elapsed,
         "machine": machine_info(),
     }
-    write_json(args.out, doc)
+    finish(args.out, doc)
     return doc
 
 

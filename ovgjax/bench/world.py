@@ -29,10 +29,19 @@ from pathlib import Path
 
 from ovgjax.bench import bench_parser
 from ovgjax.benchmark import machine_info, markdown_table, write_json
-from ovgjax.checks import claim_out, count, fail_unwritable, nonneg_float, positive_int, seed_int, unit_interval
+from ovgjax.checks import (
+    claim_out,
+    count,
+    fail_unwritable,
+    fits_rollouts,
+    nonneg_float,
+    positive_int,
+    seed_int,
+    unit_interval,
+)
 from ovgjax.config import EPISODE, PAPER_RESULTS
 from ovgjax.eval.agents import AGENTS, training_prior
-from ovgjax.perception.detector import DETECTORS
+from ovgjax.perception.detector import DETECTORS, detector_spec
 from ovgjax.progress import Progress
 from ovgjax.scene import PRESETS
 from ovgjax.scene.episodes import generate_split, interleave
@@ -252,19 +261,21 @@ def main(argv: list[str] | None = None) -> dict:
         from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
         from ovgjax.scene.episodes import under_success_rule
 
+        max_steps = args.max_steps or preset.max_steps
+        fits_rollouts(parser, max_steps, args.batch)
         eval_out = claim_out(parser, out / "eval")
-        eps, eval_houses = under_success_rule(interleave(episodes), houses, EPISODE.success_rule)
-        detector = DETECTORS[args.detector]
-        if args.detector_fp is not None:
-            detector = dataclasses.replace(detector, false_positive_rate=args.detector_fp)
+        try:
+            eps, eval_houses = under_success_rule(interleave(episodes), houses, EPISODE.success_rule)
+        except ValueError as err:
+            parser.error(f"{preset.name} validation episodes: {err}")
         config = EvalConfig(
             agents=tuple(agents),
             models={},
-            max_steps=args.max_steps or preset.max_steps,
+            max_steps=max_steps,
             batch=args.batch,
             small_cameras=args.small_cameras,
             detector=args.detector,
-            detector_spec=detector,
+            detector_spec=detector_spec(args.detector, false_positive_rate=args.detector_fp),
             seed=args.seed,
             title=f"{args.preset} val",
         )

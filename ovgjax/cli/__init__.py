@@ -337,6 +337,8 @@ def _main(argv: list[str]) -> None:
     ):
         groups[name] = leaf(name, text)
         groups[name].add_argument("what", choices=choices, help="which one")
+    groups["bench"].formatter_class = argparse.RawDescriptionHelpFormatter
+    groups["bench"].epilog = "\n".join(f"  {name:9s} {what}" for name, what in BENCHES.items())
     leaf("train", "train OVGNet on a stored OVG data set")
     leaf("sweep", "train a grid of hyperparameters at once (jax.vmap)")
     leaf("eval", "OVG-Nav and baselines on an episode set (SR, SPL, DTS, online NRS)")

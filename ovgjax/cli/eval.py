@@ -11,7 +11,7 @@ from ovgjax.checks import (
     claim_out,
     count,
     fail_unwritable,
-    fits_memory,
+    fits_rollouts,
     positive_int,
     renderer,
     seed_int,
@@ -28,7 +28,7 @@ from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
 from ovgjax.model.io import load_model
 from ovgjax.nav.odometry import ODOMETRY_KINDS
 from ovgjax.ovg.graph import OVGSpec
-from ovgjax.perception.detector import DETECTORS
+from ovgjax.perception.detector import DETECTORS, detector_spec
 from ovgjax.scene.episodes import PRESETS, generate_split, prepare_houses, under_success_rule
 from ovgjax.scene.habitat import check_in_houses, load_episodes
 
@@ -193,25 +193,19 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
                 load_model(folder)
             except ValueError as err:
                 parser.error(f"agent {agent!r}: {err}")
-    overrides = {"miss_rate": args.detector_miss, "false_positive_rate": args.detector_fp}
     try:
-        args.detector_spec = dataclasses.replace(
-            DETECTORS[args.detector], **{k: v for k, v in overrides.items() if v is not None}
-        )
+        args.detector_spec = detector_spec(args.detector, args.detector_miss, args.detector_fp)
     except ValueError as err:
         parser.error(f"--detector-miss / --detector-fp: {err}")
     return args, agents, settings, models
 
 
-def _episodes(parser: argparse.ArgumentParser, args, generated=None):
-    """(preset, episodes, prepared houses, max steps) of the preset's split
-    (``generated``: its episodes, houses and preset, already made) or of
-    ``--episodes FILE``, checked against their houses."""
-    preset = PRESETS[args.preset] if generated is None else generated[2]
+def _episodes(parser: argparse.ArgumentParser, args):
+    """(preset, episodes, prepared houses, max steps) of the preset's split or
+    of ``--episodes FILE``, checked against their houses."""
+    preset = PRESETS[args.preset]
     max_steps = args.max_steps or preset.max_steps
-    if args.episodes is None and generated is not None:
-        episodes, houses, _ = generated
-    elif args.episodes is None:
+    if args.episodes is None:
         episodes, houses, _ = generate_split(preset, args.split)
     else:
         try:
@@ -233,16 +227,14 @@ def _episodes(parser: argparse.ArgumentParser, args, generated=None):
     return preset, episodes, houses, max_steps
 
 
-def evaluate_command(argv: list[str], generated=None) -> dict:
+def evaluate_command(argv: list[str]) -> dict:
     """``ovgjax eval``: check the flags and models, pick the episodes, and run
     ``ovgjax.eval.evaluate`` (each setting's agent programs, the report
-    written after every batch). ``generated``: (episodes, houses, preset) of
-    a split the caller has made already (a preset varied from a named one)."""
+    written after every batch)."""
     parser = _parser()
     args, agents, settings, models = _checked_args(parser, argv)
-    preset, episodes, houses, max_steps = _episodes(parser, args, generated)
-    # The rollout keeps a few numbers per step and environment (actions, poses, decisions): about 64 bytes.
-    fits_memory(parser, f"--max-steps {max_steps} at --batch {args.batch}", max_steps * args.batch * 64.0)
+    preset, episodes, houses, max_steps = _episodes(parser, args)
+    fits_rollouts(parser, max_steps, args.batch)
     out = claim_out(parser, args.out or f"results/eval/{preset.name}")
     notes = ()
     if args.episodes and args.trust_file:

@@ -5,6 +5,7 @@ after several detections of it. All jit + vmap-able.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -80,6 +81,14 @@ DETECTORS = {
     "perfect": DetectorSpec(),
     "realistic": DetectorSpec(max_range_m=5.0, miss_rate=0.2, false_positive_rate=0.005, confirmations=3),
 }
+
+
+def detector_spec(name: str, miss_rate: float | None = None, false_positive_rate: float | None = None) -> DetectorSpec:
+    """``DETECTORS[name]`` with the rates that are given (None: the named
+    detector's own). Raises ValueError for a rate outside [0, 1]."""
+    rates = {"miss_rate": miss_rate, "false_positive_rate": false_positive_rate}
+    return dataclasses.replace(DETECTORS[name], **{k: v for k, v in rates.items() if v is not None})
+
 
 # Places remembered by the consistency rule (the weakest is replaced).
 SIGHTING_SLOTS = 4

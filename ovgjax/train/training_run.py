@@ -1,4 +1,5 @@
-"""A training run from Python: fit, then publish each seed's model into its run folder.
+"""A training run from Python: fit, then publish each seed's model into its run folder;
+or a grid of hyperparameters trained side by side (:func:`sweep`).
 
 :func:`run` (``ovgjax.train.run``) is what ``ovgjax train`` runs once its flags and data are
 checked: :func:`ovgjax.train.fit` (checkpoints, resume, the selection of a
@@ -13,13 +14,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
+from ovgjax.config import LOSS, TRAINING
 from ovgjax.dataset.snapshots import TrajectoryStore, to_device
 from ovgjax.files import write_json
 from ovgjax.model.io import save_model
 from ovgjax.perception.features import GoalTables
-from ovgjax.train.loop import fit
-from ovgjax.train.trainer import Hyper, TrainConfig
+from ovgjax.progress import Progress
+from ovgjax.train.loop import evaluate, fit, mean_value
+from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
 
 
 class NothingLearned(RuntimeError):
@@ -137,14 +142,6 @@ def sweep(
     weights, so that configurations compare; one row each, in ``grid``'s
     order. A member that took a non-finite step or ends with a non-finite
     validation loss is marked ``diverged``, its metrics null."""
-    import jax.numpy as jnp
-    import numpy as np
-
-    from ovgjax.config import LOSS, TRAINING
-    from ovgjax.progress import Progress
-    from ovgjax.train.loop import evaluate, mean_value
-    from ovgjax.train.trainer import init_state, make_train_chunk
-
     n = len(grid)
     hypers = Hyper(
         jnp.array([g[0] for g in grid], jnp.float32),
