@@ -126,7 +126,7 @@ def test_sweep_member_equals_the_configuration_alone(stores):
 
 
 def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(stores, tmp_path):
-    from ovgjax.train.loop import fit
+    from ovgjax.train import fit
 
     hyper = Hyper.default()._replace(learning_rate=jnp.float32(3e-4))  # the paper's alpha = 1, beta = 100
     _, summary = fit(
@@ -228,8 +228,8 @@ def test_ovgnet_metrics_on_a_constructed_snapshot():
 
 
 def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, tmp_path, monkeypatch):
-    from ovgjax.train import loop
-    from ovgjax.train.loop import CHECKPOINT, fit, load_checkpoint
+    from ovgjax.train import fit, folder, load_checkpoint
+    from ovgjax.train.folder import CHECKPOINT
 
     train = to_device(stores["train"])
     cfg = _cfg(20)
@@ -254,7 +254,7 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
     assert log.read_bytes() == before_log and (tmp_path / "resumed" / CHECKPOINT).read_bytes() == before_ckpt
     # A NaN learning rate on a resumed run (the configuration check set aside for this part): the run
     # stops with the last good metrics, and the checkpoint on disk is the last good one.
-    monkeypatch.setattr(loop, "run_identity", lambda *a: {"same": "run"})
+    monkeypatch.setattr(folder, "run_identity", lambda *a: {"same": "run"})
     fit(cfg, hyper, train, GOALS, tmp_path / "nan", chunk_steps=10, quiet=True, max_chunks=1)
     before = load_checkpoint(tmp_path / "nan" / CHECKPOINT, full)
     state, summary = fit(
@@ -276,7 +276,8 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
 def test_the_best_chunk_survives_a_pause(stores, tmp_path):
     """With selection houses, the best chunk's parameters and record (``best.npz``) are kept across
     a pause: the resumed run ends with the best step and best parameters of an uninterrupted one."""
-    from ovgjax.train.loop import BEST, fit
+    from ovgjax.train import fit
+    from ovgjax.train.folder import BEST
 
     train, select = to_device(stores["train"]), to_device(stores["val"])
     cfg, hyper = _cfg(20), Hyper.default()
@@ -292,7 +293,7 @@ def test_the_best_chunk_survives_a_pause(stores, tmp_path):
 
 
 def test_a_run_resumes_only_itself(stores, tmp_path):
-    from ovgjax.train.loop import fit
+    from ovgjax.train import fit
 
     train = to_device(stores["train"])
     cfg, hyper = _cfg(20), Hyper.default()
@@ -356,7 +357,7 @@ def test_store_round_trips_on_disk_and_names_a_damaged_shard(stores, tmp_path):
 
 
 def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
-    from ovgjax.train.loop import fit
+    from ovgjax.train import fit
 
     train = to_device(stores["train"])
     cfg, hyper = _cfg(20), Hyper.default()
@@ -376,6 +377,10 @@ def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
     assert np.linalg.norm(pair - single) <= 0.005 * np.linalg.norm(single)
     assert np.linalg.norm(other - single) >= 0.5 * np.linalg.norm(single)
     assert summary["stopped"] == "finished" and [r["seed"] for r in summary["runs"]] == [3, 4]
+    # A list of one seed is a stack of one, trained by the single model's program: bit for bit the seed alone.
+    listed, _ = fit(cfg, hyper, train, GOALS, tmp_path / "listed", chunk_steps=10, seed=[4], quiet=True)
+    np.testing.assert_array_equal(flat(listed.params, 0), single)
+    assert (tmp_path / "listed" / "seed-4" / "metrics.jsonl").is_file()
     for s in (3, 4):
         lines = (tmp_path / "both" / f"seed-{s}" / "metrics.jsonl").read_text().splitlines()
         assert [json.loads(x)["step"] for x in lines] == [10, 20]

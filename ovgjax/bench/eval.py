@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -55,7 +56,7 @@ from ovgjax.rollout import make_rollout
 from ovgjax.sim import SimParams, load_scene, make_sim, sim_config
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser():
     parser = bench_parser(
         "eval",
         __doc__,
@@ -99,22 +100,32 @@ def main(argv: list[str] | None = None) -> dict:
         default=["jax"],
         help="comma-separated ray casters, each timing the loop once (jax, warp: MJX-Warp's, the warp extra)",
     )
-    args = parser.parse_args(argv)
-    fail_unwritable(parser, "--out", args.out, folder=False)
-    gpu = jax.default_backend() == "gpu"
-    cfg = sim_config(args.small_cameras)
-    scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
-    batches = args.batches or ([256, 1024, 4096] if gpu else [1, 64])
-    steps = args.steps or (16 if gpu else 4)
+    return parser
+
+
+class _Agent(NamedTuple):
+    """OVG-Nav with the benchmark's OVGNet (random weights) and its parts."""
+
+    policy: object
+    spec: OVGSpec
+    nav: NavSpec
+    encoder: object
+    params: dict
+    model: OVGNetConfig
+    goals: object
+
+
+def _agent(cfg, max_nodes: int, layers: int, width: int) -> _Agent:
+    """OVG-Nav for the cameras of ``cfg`` with a random OVGNet of ``layers`` x ``width``."""
     table = text_table()
-    spec = OVGSpec(max_nodes=args.max_nodes, feat_dim=table.dim, panorama_candidates=True)
+    spec = OVGSpec(max_nodes=max_nodes, feat_dim=table.dim, panorama_candidates=True)
     goals = goal_tables(table)
     model = OVGNetConfig(
         visual_dim=spec.num_placeholders * table.dim,
         psi_dim=spec.num_placeholders,
         mu_dim=MU_GEOMETRY + table.dim,
-        num_layers=args.layers,
-        width=args.width,
+        num_layers=layers,
+        width=width,
     )
     params = ovgnet.init(jax.random.key(0), model)
     encoder = make_encoder(table)
@@ -122,6 +133,109 @@ def main(argv: list[str] | None = None) -> dict:
     policy = make_ovgnav_policy(
         cfg.camera, encoder, ovgnet_values(params, model, goals), spec, nav=nav, pano_camera=cfg.panorama_view
     )
+    return _Agent(policy, spec, nav, encoder, params, model, goals)
+
+
+def _stages(sim, cfg, agent: _Agent, estimator, odometry: str, state, pstate, obs, keys) -> dict:
+    """Each stage of the loop jitted and vmapped alone, with its arguments
+    (states a few steps into a run): {name: (program, arguments)}."""
+    _, spec, nav, encoder, params, model, goals = agent
+    b = keys.shape[0]
+    acts = jnp.ones(b, jnp.int32)
+
+    def arrive_one(s, o, k):
+        xy, h = world_to_start_frame(o.pose, s.inputs.start)
+        return arrive(s.ovg, spec, LocalMapSpec(), cfg.camera, encoder, o, xy, h, k, s.t, s.t > 0)
+
+    def plan_one(s, o):
+        xy, h = world_to_start_frame(o.pose, s.inputs.start)
+        pose = jnp.concatenate([xy - s.anchor, h[None]])
+        m = fuse(s.nav_map, observe(o.front.depth, cfg.camera, nav.map, pose))
+        return plan_step(m, nav, pose, s.ovg.pos[s.subgoal] - s.anchor, jnp.float32(nav.reach_m))
+
+    stages = {
+        "physics step": jax.jit(jax.vmap(sim.step)),
+        "sensors (front + panorama)": jax.jit(sim.observe_batch),
+        "OVG update (encode, expand, link)": jax.jit(jax.vmap(arrive_one)),
+        "OVGNet": jax.jit(
+            lambda s: ovgnet.apply(
+                params,
+                jax.vmap(lambda o, g: jax.tree_util.tree_map(lambda x: x[0], graph_batch(o, goals, g)))(
+                    s.ovg, s.inputs.goal
+                ),
+                model,
+            )
+        ),
+        "Dijkstra": jax.jit(
+            jax.vmap(lambda s: dijkstra(jnp.where(s.ovg.edges > 0, s.ovg.edges, jnp.inf), s.ovg.valid, s.ovg.current))
+        ),
+        "local map + FMM planner": jax.jit(jax.vmap(plan_one)),
+    }
+    stage_args = {
+        "physics step": (state, acts, keys),
+        "sensors (front + panorama)": (state, keys),
+        "OVG update (encode, expand, link)": (pstate, obs, keys),
+        "OVGNet": (pstate,),
+        "Dijkstra": (pstate,),
+        "local map + FMM planner": (pstate, obs),
+    }
+    if estimator is not None:
+        name = f"pose estimator ({odometry} odometry)"
+        stages[name] = jax.jit(estimator.update)
+        stage_args[name] = (estimator.init(state.pose, obs), obs, acts)
+    return {name: (f, stage_args[name]) for name, f in stages.items()}
+
+
+def _tables(results: list[dict]) -> tuple[str, str]:
+    """The loop's table and the stages' table."""
+    rows, srows = [], []
+    for r in results:
+        if "error" in r:
+            rows.append([r["batch"], r["renderer"], r["error"], "-", "-", "-", "-"])
+            continue
+        ref = [r.get("reference_env_steps_per_s", "-"), f"{r['speedup']:.2f}x" if "speedup" in r else "-"]
+        rows.append(
+            [
+                r["batch"],
+                r["renderer"],
+                r["env_steps_per_s"],
+                1e3 * r["loop"]["median_s"] / r["steps"],
+                f"{r['wait_share']:.1%}",
+                *ref,
+            ]
+        )
+        total = sum(s["median_s"] for s in r["stages"].values())
+        srows += [
+            [r["batch"], r["renderer"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"]
+            for name, s in r["stages"].items()
+        ]
+    table_loop = markdown_table(
+        [
+            "batch",
+            "ray caster",
+            "env-steps/s",
+            "ms per batched step",
+            "steps waited",
+            "reference env-steps/s",
+            "speed-up",
+        ],
+        rows,
+    )
+    table_stages = markdown_table(["batch", "ray caster", "stage", "ms per batched step", "share"], srows)
+    return table_loop, table_stages
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
+    gpu = jax.default_backend() == "gpu"
+    cfg = sim_config(args.small_cameras)
+    scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
+    batches = args.batches or ([256, 1024, 4096] if gpu else [1, 64])
+    steps = args.steps or (16 if gpu else 4)
+    agent = _agent(cfg, args.max_nodes, args.layers, args.width)
+    policy, spec = agent.policy, agent.spec
     sims = {name: make_sim(dataclasses.replace(cfg, renderer=name)) for name in args.renderers}
     reference = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference == "on" else None
     share = args.decide_share or None
@@ -175,91 +289,14 @@ def main(argv: list[str] | None = None) -> dict:
         state, pstate = out.final, out.policy_state
         keys = jax.random.split(jax.random.key(3), b)
         obs = jax.jit(sim.observe_batch)(state, keys)
-        acts = jnp.ones(b, jnp.int32)
-
-        def arrive_one(s, o, k):
-            xy, h = world_to_start_frame(o.pose, s.inputs.start)
-            return arrive(s.ovg, spec, LocalMapSpec(), cfg.camera, encoder, o, xy, h, k, s.t, s.t > 0)
-
-        def plan_one(s, o):
-            xy, h = world_to_start_frame(o.pose, s.inputs.start)
-            pose = jnp.concatenate([xy - s.anchor, h[None]])
-            m = fuse(s.nav_map, observe(o.front.depth, cfg.camera, nav.map, pose))
-            return plan_step(m, nav, pose, s.ovg.pos[s.subgoal] - s.anchor, jnp.float32(nav.reach_m))
-
-        stages = {
-            "physics step": jax.jit(jax.vmap(sim.step)),
-            "sensors (front + panorama)": jax.jit(sim.observe_batch),
-            "OVG update (encode, expand, link)": jax.jit(jax.vmap(arrive_one)),
-            "OVGNet": jax.jit(
-                lambda s: ovgnet.apply(
-                    params,
-                    jax.vmap(lambda o, g: jax.tree_util.tree_map(lambda x: x[0], graph_batch(o, goals, g)))(
-                        s.ovg, s.inputs.goal
-                    ),
-                    model,
-                )
-            ),
-            "Dijkstra": jax.jit(
-                jax.vmap(
-                    lambda s: dijkstra(jnp.where(s.ovg.edges > 0, s.ovg.edges, jnp.inf), s.ovg.valid, s.ovg.current)
-                )
-            ),
-            "local map + FMM planner": jax.jit(jax.vmap(plan_one)),
-        }
-        stage_args = {
-            "physics step": (state, acts, keys),
-            "sensors (front + panorama)": (state, keys),
-            "OVG update (encode, expand, link)": (pstate, obs, keys),
-            "OVGNet": (pstate,),
-            "Dijkstra": (pstate,),
-            "local map + FMM planner": (pstate, obs),
-        }
-        if estimator is not None:
-            name = f"pose estimator ({args.odometry} odometry)"
-            stages[name] = jax.jit(estimator.update)
-            stage_args[name] = (estimator.init(state.pose, obs), obs, acts)
+        stages = _stages(sim, cfg, agent, estimator, args.odometry, state, pstate, obs, keys)
         row["stages"] = {
-            name: time_call(lambda f=f, a=stage_args[name]: f(*a), args.repeats, args.budget_s)
-            for name, f in stages.items()
+            name: time_call(lambda f=f, a=a: f(*a), args.repeats, args.budget_s) for name, (f, a) in stages.items()
         }
         results.append(row)
         print(f"  {row['env_steps_per_s']:.1f} env-steps/s", file=sys.stderr, flush=True)
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results})
-    rows, srows = [], []
-    for r in results:
-        if "error" in r:
-            rows.append([r["batch"], r["renderer"], r["error"], "-", "-", "-", "-"])
-            continue
-        ref = [r.get("reference_env_steps_per_s", "-"), f"{r['speedup']:.2f}x" if "speedup" in r else "-"]
-        rows.append(
-            [
-                r["batch"],
-                r["renderer"],
-                r["env_steps_per_s"],
-                1e3 * r["loop"]["median_s"] / r["steps"],
-                f"{r['wait_share']:.1%}",
-                *ref,
-            ]
-        )
-        total = sum(s["median_s"] for s in r["stages"].values())
-        srows += [
-            [r["batch"], r["renderer"], name, 1e3 * s["median_s"], f"{s['median_s'] / total:.0%}"]
-            for name, s in r["stages"].items()
-        ]
-    table_loop = markdown_table(
-        [
-            "batch",
-            "ray caster",
-            "env-steps/s",
-            "ms per batched step",
-            "steps waited",
-            "reference env-steps/s",
-            "speed-up",
-        ],
-        rows,
-    )
-    table_stages = markdown_table(["batch", "ray caster", "stage", "ms per batched step", "share"], srows)
+    table_loop, table_stages = _tables(results)
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "

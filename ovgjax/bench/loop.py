@@ -189,6 +189,67 @@ def _revision(rev: str) -> str:
     return proc.stdout.strip() if proc.returncode == 0 else ""
 
 
+def _interleaved(episodes: list) -> list:
+    """The episodes house by house in turn: each house's first, then each one's second, ..."""
+    by_house: dict[int, list] = {}
+    for e in episodes:
+        by_house.setdefault(e.house_seed, []).append(e)
+    seeds = sorted(by_house)
+    order = [e for k in range(max(map(len, by_house.values()))) for s in seeds for e in by_house[s][k : k + 1]]
+    return order
+
+
+def _tables(rows: dict, against: str | None, batch: int) -> tuple[str, str]:
+    """The loop's table (each commit's compile and steady speed, the
+    speed-up against ``against``) and the sensors' table."""
+    from ovgjax.benchmark import markdown_table
+
+    table = []
+    ref = rows[against[:7]] if against else None
+    for label, r in rows.items():
+        table.append(
+            [
+                label,
+                f"{r['trace_lower_s']:.1f}",
+                f"{r['compile_s']:.1f}",
+                f"{r['ms_per_step']:.0f}",
+                f"{r['env_steps_per_s']:.1f}",
+                f"{r['with_compile_env_steps_per_s']:.1f}",
+                f"{r['temp_mib']:.0f}" if r["temp_mib"] is not None else "-",
+                f"{r['peak_rss_mib']:.0f}",
+                f"{r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}x" if ref else "-",
+            ]
+        )
+    header = [
+        "commit",
+        "trace+lower s",
+        "compile s",
+        "ms per batched step",
+        "env-steps/s",
+        "with compiling",
+        "program temp MiB",
+        "peak RSS MiB",
+        "speed-up",
+    ]
+    text = markdown_table(header, table)
+    sensor_rows = []
+    for label, r in rows.items():
+        s = r["sensors"]
+        per_env = s["step+front"]["temp_mib"] * 1024 / batch if s["step+front"]["temp_mib"] is not None else None
+        sensor_rows.append(
+            [
+                label,
+                f"{s['step']['ms']:.0f}",
+                f"{s['step+front']['ms']:.0f}",
+                f"{s['step+front']['temp_mib']:.1f}" if per_env is not None else "-",
+                f"{per_env:.0f}" if per_env is not None else "-",
+            ]
+        )
+    sensor_header = ["commit", "step ms", "step+front ms", "step+front temp MiB", "KiB an environment"]
+    sensor_text = markdown_table(sensor_header, sensor_rows)
+    return text, sensor_text
+
+
 def main(argv: list[str] | None = None) -> dict:
     # Imported here, not at the top: the worker loads this file with another commit's ovgjax.
     from ovgjax.bench import bench_parser, finish
@@ -219,15 +280,11 @@ def main(argv: list[str] | None = None) -> dict:
         against = _revision(args.against)
         if not against:
             parser.error(f"--against {args.against!r}: not a commit of {ROOT}")
-    from ovgjax.benchmark import machine_info, markdown_table
+    from ovgjax.benchmark import machine_info
     from ovgjax.scene import generate_split
 
     episodes, houses, _ = generate_split(PRESETS[args.preset], args.split)
-    by_house: dict[int, list] = {}
-    for e in episodes:
-        by_house.setdefault(e.house_seed, []).append(e)
-    seeds = sorted(by_house)
-    order = [e for k in range(max(map(len, by_house.values()))) for s in seeds for e in by_house[s][k : k + 1]]
+    order = _interleaved(episodes)
     if len(order) < args.batch:
         parser.error(f"--batch {args.batch}: the {args.preset} {args.split} split has {len(order)} episodes")
     eps = order[: args.batch]
@@ -260,49 +317,7 @@ def main(argv: list[str] | None = None) -> dict:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
             differ = _equal(folder / "this.npz", folder / "against.npz")
             equal = not differ
-    table = []
-    ref = rows[against[:7]] if against else None
-    for label, r in rows.items():
-        table.append(
-            [
-                label,
-                f"{r['trace_lower_s']:.1f}",
-                f"{r['compile_s']:.1f}",
-                f"{r['ms_per_step']:.0f}",
-                f"{r['env_steps_per_s']:.1f}",
-                f"{r['with_compile_env_steps_per_s']:.1f}",
-                f"{r['temp_mib']:.0f}" if r["temp_mib"] is not None else "-",
-                f"{r['peak_rss_mib']:.0f}",
-                f"{r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}x" if ref else "-",
-            ]
-        )
-    header = [
-        "commit",
-        "trace+lower s",
-        "compile s",
-        "ms per batched step",
-        "env-steps/s",
-        "with compiling",
-        "program temp MiB",
-        "peak RSS MiB",
-        "speed-up",
-    ]
-    text = markdown_table(header, table)
-    sensor_rows = []
-    for label, r in rows.items():
-        s = r["sensors"]
-        per_env = s["step+front"]["temp_mib"] * 1024 / args.batch if s["step+front"]["temp_mib"] is not None else None
-        sensor_rows.append(
-            [
-                label,
-                f"{s['step']['ms']:.0f}",
-                f"{s['step+front']['ms']:.0f}",
-                f"{s['step+front']['temp_mib']:.1f}" if per_env is not None else "-",
-                f"{per_env:.0f}" if per_env is not None else "-",
-            ]
-        )
-    sensor_header = ["commit", "step ms", "step+front ms", "step+front temp MiB", "KiB an environment"]
-    sensor_text = markdown_table(sensor_header, sensor_rows)
+    text, sensor_text = _tables(rows, against, args.batch)
     cams = "full" if args.full_cameras else "small"
     print(
         f"\n{args.preset} {args.split}, batch {args.batch}, {args.steps} steps, OVGNet {args.layers}x{args.width}, "

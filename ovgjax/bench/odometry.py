@@ -147,6 +147,42 @@ def drift(est: np.ndarray, poses: np.ndarray, pairs: int) -> tuple[float, float,
     return float(np.linalg.norm(e[:2] - true[:2])), abs(float((e[2] - true[2] + np.pi) % (2 * np.pi) - np.pi)), path
 
 
+def _estimator_result(
+    kind, name: str, d: dict, pairs_of: list, threads_max: int, rate_batch: int, repeats: int
+) -> dict:
+    """One pose estimator (``kind``; None: dead reckoning) over the driven
+    episodes ``d``: its rates (one thread, ``threads_max`` threads, batched)
+    and its drift per metre against the true poses."""
+    rates, batched = {}, None
+    if kind is None:
+        est = dead_reckoning_poses(d)
+    elif kind == "depth":
+        est, stats = odometry_poses(kind, 1, d)
+        batched = batched_rate(d, rate_batch, repeats)
+    else:
+        for threads in sorted({1, threads_max}):
+            est, stats = odometry_poses(kind, threads, d)
+            rates[threads] = stats["frames"] / max(stats["seconds"], 1e-9)
+    pairs = sum(pairs_of)
+    errs = [drift(est[i], d["poses"][i], pairs_of[i]) for i in range(len(pairs_of))]
+    per_m = np.array([e[0] / max(e[2], 1e-9) for e in errs])
+    yaw_per_m = np.array([np.degrees(e[1]) / max(e[2], 1e-9) for e in errs])
+    return {
+        "estimator": name,
+        "pairs": pairs,
+        "pairs_per_s_one_thread": rates.get(1),
+        "pairs_per_s_threads": rates.get(threads_max) if threads_max > 1 else None,
+        "threads": threads_max,
+        "pairs_per_s_batched": batched,
+        "rate_batch": rate_batch if batched else None,
+        "fallback_share": stats["fallbacks"] / max(stats["frames"], 1) if kind else None,
+        "drift_cm_per_m_median": float(np.median(per_m) * 100),
+        "drift_cm_per_m_p90": float(np.percentile(per_m, 90) * 100),
+        "heading_deg_per_m_median": float(np.median(yaw_per_m)),
+        "path_m": float(sum(e[2] for e in errs)),
+    }
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = bench_parser(
         "odometry",
@@ -186,34 +222,8 @@ def main(argv: list[str] | None = None) -> dict:
     rate_batch = args.rate_batch or (4096 if jax.default_backend() == "gpu" else 64)
     for kind in ("depth", "sift", "orb", None):
         name = {"depth": f"depth ICP ({jax.default_backend()})", None: "dead reckoning"}.get(kind, kind)
-        rates, batched = {}, None
-        if kind is None:
-            est = dead_reckoning_poses(d)
-        elif kind == "depth":
-            est, stats = odometry_poses(kind, 1, d)
-            batched = batched_rate(d, rate_batch, args.repeats)
-        else:
-            for threads in sorted({1, args.threads}):
-                est, stats = odometry_poses(kind, threads, d)
-                rates[threads] = stats["frames"] / max(stats["seconds"], 1e-9)
-        pairs = sum(pairs_of)
-        errs = [drift(est[i], d["poses"][i], pairs_of[i]) for i in range(n)]
-        per_m = np.array([e[0] / max(e[2], 1e-9) for e in errs])
-        yaw_per_m = np.array([np.degrees(e[1]) / max(e[2], 1e-9) for e in errs])
-        r = {
-            "estimator": name,
-            "pairs": pairs,
-            "pairs_per_s_one_thread": rates.get(1),
-            "pairs_per_s_threads": rates.get(args.threads) if args.threads > 1 else None,
-            "threads": args.threads,
-            "pairs_per_s_batched": batched,
-            "rate_batch": rate_batch if batched else None,
-            "fallback_share": stats["fallbacks"] / max(stats["frames"], 1) if kind else None,
-            "drift_cm_per_m_median": float(np.median(per_m) * 100),
-            "drift_cm_per_m_p90": float(np.percentile(per_m, 90) * 100),
-            "heading_deg_per_m_median": float(np.median(yaw_per_m)),
-            "path_m": float(sum(e[2] for e in errs)),
-        }
+        r = _estimator_result(kind, name, d, pairs_of, args.threads, rate_batch, args.repeats)
+        pairs, batched = r["pairs"], r["pairs_per_s_batched"]
         results.append(r)
         rows.append(
             [

@@ -257,7 +257,7 @@ def bench_rays(sim, loaded, scenes, batch: int, repeats: int, budget_s: float) -
     return out
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser():
     parser = bench_parser(
         "sim",
         __doc__,
@@ -299,6 +299,89 @@ def main(argv: list[str] | None = None) -> dict:
         action="store_true",
         help="the CPU studies' cameras (64x48 front, 16x24 panorama views; ovgjax eval --small-cameras)",
     )
+    return parser
+
+
+def _tables(results: list[dict], rays: list[dict]) -> tuple[str, str]:
+    """The workloads' table and the ray kernels' table."""
+    rows = []
+    for r in results:
+        mib = "-" if r["program_bytes"] is None else r["program_bytes"] / 2**20
+        if "error" in r:
+            rows.append([r["mode"], r["batch"], r["error"], "-", mib, "-"])
+            continue
+        rows.append(
+            [
+                r["mode"],
+                r["batch"],
+                r["env_steps_per_s"],
+                1e3 * r["time"]["median_s"] / r["steps"],
+                mib,
+                "-" if r["device_peak_bytes"] is None else r["device_peak_bytes"] / 2**20,
+            ]
+        )
+    table = markdown_table(
+        ["workload", "batch", "env-steps/s", "ms per batched step", "program MiB", "device peak MiB"], rows
+    )
+    ray_rows = [
+        [
+            r["kernel"],
+            r["batch"],
+            r["rays_per_env"],
+            r["boxes"],
+            r["rays_per_s"],
+            r["tests_per_s"],
+            r["flop_per_s"] / 1e12,
+            "-" if r["fp32_peak_flop_per_s"] is None else f"{r['fraction_of_peak']:.1%}",
+            f"{r['fallback_views']:.1%}",
+            f"{r['speedup']:.2f}x" if "speedup" in r else "1x",
+        ]
+        for r in rays
+    ]
+    ray_table = markdown_table(
+        [
+            "kernel",
+            "batch",
+            "rays/env",
+            "boxes",
+            "rays/s",
+            "ray-box tests/s",
+            "TFLOP/s",
+            "of FP32 peak",
+            "views fallen back",
+            "speed-up",
+        ],
+        ray_rows,
+    )
+    return table, ray_table
+
+
+def _print_ratios(cfg, batches: list[int], rate: dict, speedups: list[dict], own: str, ref_label: str) -> None:
+    """Each workload against its reference, at every batch where both ran."""
+    for b in batches:
+        pair = ("step+front+pano", b), ("step+front+pano [every box]", b)
+        if set(pair) <= rate.keys():
+            print(f"sensors' culled ray casting against every box: {rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}")
+    for b in batches:
+        for mode in ("step+front", "step+front+pano"):
+            pair = (mode, b), (mode + " [warp]", b)
+            if set(pair) <= rate.keys():
+                print(
+                    f"{mode}, MJX-Warp's ray caster against ovgjax's: {rate[pair[1]] / rate[pair[0]]:.2f}x at batch {b}"
+                )
+    for b in batches:
+        pair = ("step", b), ("step [every piece]", b)
+        if set(pair) <= rate.keys():
+            print(
+                f"physics step, the {cfg.physics.contact_boxes} pieces nearest the base against every piece: "
+                f"{rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}"
+            )
+    for sp in speedups:
+        print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
     if args.warp == "on":
@@ -358,40 +441,7 @@ def main(argv: list[str] | None = None) -> dict:
     for b in batches:
         rays += bench_rays(sim, loaded, scenes, b, args.repeats, args.budget_s)
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results, "rays": rays})
-    rows = []
-    for r in results:
-        mib = "-" if r["program_bytes"] is None else r["program_bytes"] / 2**20
-        if "error" in r:
-            rows.append([r["mode"], r["batch"], r["error"], "-", mib, "-"])
-            continue
-        rows.append(
-            [
-                r["mode"],
-                r["batch"],
-                r["env_steps_per_s"],
-                1e3 * r["time"]["median_s"] / r["steps"],
-                mib,
-                "-" if r["device_peak_bytes"] is None else r["device_peak_bytes"] / 2**20,
-            ]
-        )
-    table = markdown_table(
-        ["workload", "batch", "env-steps/s", "ms per batched step", "program MiB", "device peak MiB"], rows
-    )
-    ray_rows = [
-        [
-            r["kernel"],
-            r["batch"],
-            r["rays_per_env"],
-            r["boxes"],
-            r["rays_per_s"],
-            r["tests_per_s"],
-            r["flop_per_s"] / 1e12,
-            "-" if r["fp32_peak_flop_per_s"] is None else f"{r['fraction_of_peak']:.1%}",
-            f"{r['fallback_views']:.1%}",
-            f"{r['speedup']:.2f}x" if "speedup" in r else "1x",
-        ]
-        for r in rays
-    ]
+    table, ray_table = _tables(results, rays)
     own = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}"
     rate = {(r["mode"], r["batch"]): r["env_steps_per_s"] for r in results if "error" not in r}
     speedups = [
@@ -399,21 +449,6 @@ def main(argv: list[str] | None = None) -> dict:
         for b in batches
         if ref_sim is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()
     ]
-    ray_table = markdown_table(
-        [
-            "kernel",
-            "batch",
-            "rays/env",
-            "boxes",
-            "rays/s",
-            "ray-box tests/s",
-            "TFLOP/s",
-            "of FP32 peak",
-            "views fallen back",
-            "speed-up",
-        ],
-        ray_rows,
-    )
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} "
@@ -422,26 +457,7 @@ def main(argv: list[str] | None = None) -> dict:
         f"{cfg.panorama_view.height}, {cfg.max_boxes} boxes, {cfg.physics.substeps} physics sub-steps"
     )
     print(table)
-    for b in batches:
-        pair = ("step+front+pano", b), ("step+front+pano [every box]", b)
-        if set(pair) <= rate.keys():
-            print(f"sensors' culled ray casting against every box: {rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}")
-    for b in batches:
-        for mode in ("step+front", "step+front+pano"):
-            pair = (mode, b), (mode + " [warp]", b)
-            if set(pair) <= rate.keys():
-                print(
-                    f"{mode}, MJX-Warp's ray caster against ovgjax's: {rate[pair[1]] / rate[pair[0]]:.2f}x at batch {b}"
-                )
-    for b in batches:
-        pair = ("step", b), ("step [every piece]", b)
-        if set(pair) <= rate.keys():
-            print(
-                f"physics step, the {cfg.physics.contact_boxes} pieces nearest the base against every piece: "
-                f"{rate[pair[0]] / rate[pair[1]]:.2f}x at batch {b}"
-            )
-    for sp in speedups:
-        print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
+    _print_ratios(cfg, batches, rate, speedups, own, ref_label)
     print("\nray casting alone, front camera (both kernels give the same image):")
     print(ray_table)
     payload = {

@@ -236,6 +236,67 @@ def scale_devices(args, layers: int, width: int, p: int, d: int, n: int, per_dev
     return {"rows": out, "table": table}
 
 
+def _time_sweep(k, layers, width, p, d, batch, goals, store, results, steps, repeats, budget_s) -> dict:
+    """K vmapped configurations (learning rates spread over a decade) against one configuration's time."""
+    model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=MU_GEOMETRY + d, num_layers=layers, width=width)
+    cfg = TrainConfig(model=model, batch_size=batch, total_steps=1000)
+    hypers = Hyper(
+        jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32),
+        jnp.full(k, 1e-4),
+        jnp.ones(k),
+        jnp.full(k, 100.0),
+        jnp.zeros(k),
+    )
+    states = jax.vmap(lambda key, h: init_state(key, cfg, h))(jax.random.split(jax.random.key(0), k), hypers)
+    run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, steps), in_axes=(0, 0, None)))
+    t = time_call(lambda: run(states, hypers, store), repeats, budget_s)
+    one = next(r for r in results if r["dtype"] == "float32" and r["batch"] == batch)
+    sweep = {
+        "configs": k,
+        "batch": batch,
+        "step_s": t["median_s"] / steps,
+        "cost_vs_one": t["median_s"] / steps / one["step_s"],
+    }
+    print(
+        f"sweep of {k} (batch {batch}, f32): {1e3 * sweep['step_s']:.1f} ms a step, "
+        f"{sweep['cost_vs_one']:.2f}x one configuration's time",
+        file=sys.stderr,
+    )
+    return sweep
+
+
+def _table(results: list[dict]) -> str:
+    """Graphs per second, model FLOP/s and the PyTorch reference, per compute type and batch."""
+    rows = [
+        [
+            r["dtype"],
+            r["batch"],
+            r["graphs_per_s"],
+            1e3 * r["step_s"],
+            r["model_flop_per_s"] / 1e12,
+            "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
+            r["epoch_s"] / 60,
+            "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
+            "-" if "speedup" not in r else r["speedup"],
+        ]
+        for r in results
+    ]
+    return markdown_table(
+        [
+            "compute",
+            "batch",
+            "graphs/s",
+            "ms/step",
+            "model TFLOP/s",
+            "of peak",
+            "epoch min (343,294)",
+            "PyTorch ms/step",
+            "vs PyTorch",
+        ],
+        rows,
+    )
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = bench_parser(
         "train",
@@ -304,60 +365,11 @@ def main(argv: list[str] | None = None) -> dict:
             write_json(args.out, {"benchmark": "train", "partial": True, "results": results})
     sweep = None
     if args.sweep > 1:
-        model = OVGNetConfig(visual_dim=p * d, psi_dim=p, mu_dim=MU_GEOMETRY + d, num_layers=layers, width=width)
-        cfg = TrainConfig(model=model, batch_size=batches[0], total_steps=1000)
-        k = args.sweep
-        hypers = Hyper(
-            jnp.geomspace(1e-4, 1e-3, k).astype(jnp.float32),
-            jnp.full(k, 1e-4),
-            jnp.ones(k),
-            jnp.full(k, 100.0),
-            jnp.zeros(k),
-        )
-        states = jax.vmap(lambda key, h: init_state(key, cfg, h))(jax.random.split(jax.random.key(0), k), hypers)
-        run = jax.jit(jax.vmap(make_train_chunk(cfg, goals, args.steps), in_axes=(0, 0, None)))
-        t = time_call(lambda: run(states, hypers, store), args.repeats, args.budget_s)
-        one = next(r for r in results if r["dtype"] == "float32" and r["batch"] == batches[0])
-        sweep = {
-            "configs": k,
-            "batch": batches[0],
-            "step_s": t["median_s"] / args.steps,
-            "cost_vs_one": t["median_s"] / args.steps / one["step_s"],
-        }
-        print(
-            f"sweep of {k} (batch {batches[0]}, f32): {1e3 * sweep['step_s']:.1f} ms a step, "
-            f"{sweep['cost_vs_one']:.2f}x one configuration's time",
-            file=sys.stderr,
+        sweep = _time_sweep(
+            args.sweep, layers, width, p, d, batches[0], goals, store, results, args.steps, args.repeats, args.budget_s
         )
     scaling = scale_devices(args, layers, width, p, d, n, batches[0], goals, store) if args.devices == "all" else None
-    rows = [
-        [
-            r["dtype"],
-            r["batch"],
-            r["graphs_per_s"],
-            1e3 * r["step_s"],
-            r["model_flop_per_s"] / 1e12,
-            "-" if r["peak_flop_per_s"] is None else f"{r['model_flop_per_s'] / r['peak_flop_per_s']:.1%}",
-            r["epoch_s"] / 60,
-            "-" if "torch_step_s" not in r else 1e3 * r["torch_step_s"],
-            "-" if "speedup" not in r else r["speedup"],
-        ]
-        for r in results
-    ]
-    text = markdown_table(
-        [
-            "compute",
-            "batch",
-            "graphs/s",
-            "ms/step",
-            "model TFLOP/s",
-            "of peak",
-            "epoch min (343,294)",
-            "PyTorch ms/step",
-            "vs PyTorch",
-        ],
-        rows,
-    )
+    text = _table(results)
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "

@@ -202,7 +202,7 @@ def varied(preset, house: list[str], geodesic_ratio: float | None):
     return preset
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser():
     parser = bench_parser("world", __doc__, "results/bench/world", out_help="folder of world.json and eval/")
     parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="the world to measure")
     parser.add_argument("--episodes", type=count, default=200, help="online episodes an agent (0: structure only)")
@@ -224,6 +224,57 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--workers", type=positive_int, default=1, help="processes generating the houses")
     parser.add_argument("--seed", type=seed_int, default=0, help="the rollouts' seed")
+    return parser
+
+
+def _online(parser, args, agents: list[str], preset, episodes, houses, out: Path) -> dict:
+    """Every agent of ``agents`` on ``args.episodes`` validation episodes
+    (``ovgjax.eval.evaluate`` into ``out/eval``), printed against the paper's
+    random node selection and the targets; the part of world.json it fills."""
+    from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
+    from ovgjax.scene.episodes import under_success_rule
+
+    max_steps = args.max_steps or preset.max_steps
+    fits_rollouts(parser, max_steps, args.batch)
+    eval_out = claim_out(parser, out / "eval")
+    try:
+        eps, eval_houses = under_success_rule(interleave(episodes), houses, EPISODE.success_rule)
+    except ValueError as err:
+        parser.error(f"{preset.name} validation episodes: {err}")
+    config = EvalConfig(
+        agents=tuple(agents),
+        models={},
+        max_steps=max_steps,
+        batch=args.batch,
+        small_cameras=args.small_cameras,
+        detector=args.detector,
+        detector_spec=detector_spec(args.detector, false_positive_rate=args.detector_fp),
+        seed=args.seed,
+        title=f"{args.preset} val",
+    )
+    t1 = time.perf_counter()
+    meta = {"preset": args.preset, "split": "val", "args": vars(args)}
+    ev = evaluate(config, select_episodes(eps, args.episodes), eval_houses, preset, eval_out, meta,
+                  f"{args.preset}: SR by distance")  # fmt: skip
+    rows, goals, got, bins = online_rows(ev)
+    print(f"\nOnline bounds, {args.episodes} episodes, {ev['max_steps']} steps ({time.perf_counter() - t1:.0f} s):\n")
+    head = ["agent", "episodes", "SR %", "SPL %", "DTS m", "SR - random", "McNemar p", "false stops / failures"]
+    print(markdown_table(head + [f"SR {b}" for b in bins], rows))
+    paper = PAPER_RESULTS.ablation_random
+    print(f"\nThe paper's random node selection (Table III): SR {100 * paper[0]:.1f}, SPL {100 * paper[1]:.1f}, "
+          f"DTS {PAPER_RESULTS.ablation_random_dts_m} m\n")  # fmt: skip
+    print(markdown_table(["goal", "measured", "target", ""], goals))
+    return {
+        "config": dataclasses.asdict(config),
+        "figures": got,
+        "goals": goals,
+        "rows": rows,
+        "eval": str(out / "eval"),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
     args = parser.parse_args(argv)
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     bad = [a for a in agents if a not in AGENTS]
@@ -258,48 +309,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     write_json(out / "world.json", doc)  # the structure is kept if the online part is cut short
     if args.episodes:
-        from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
-        from ovgjax.scene.episodes import under_success_rule
-
-        max_steps = args.max_steps or preset.max_steps
-        fits_rollouts(parser, max_steps, args.batch)
-        eval_out = claim_out(parser, out / "eval")
-        try:
-            eps, eval_houses = under_success_rule(interleave(episodes), houses, EPISODE.success_rule)
-        except ValueError as err:
-            parser.error(f"{preset.name} validation episodes: {err}")
-        config = EvalConfig(
-            agents=tuple(agents),
-            models={},
-            max_steps=max_steps,
-            batch=args.batch,
-            small_cameras=args.small_cameras,
-            detector=args.detector,
-            detector_spec=detector_spec(args.detector, false_positive_rate=args.detector_fp),
-            seed=args.seed,
-            title=f"{args.preset} val",
-        )
-        t1 = time.perf_counter()
-        meta = {"preset": args.preset, "split": "val", "args": vars(args)}
-        ev = evaluate(config, select_episodes(eps, args.episodes), eval_houses, preset, eval_out, meta,
-                      f"{args.preset}: SR by distance")  # fmt: skip
-        rows, goals, got, bins = online_rows(ev)
-        print(
-            f"\nOnline bounds, {args.episodes} episodes, {ev['max_steps']} steps ({time.perf_counter() - t1:.0f} s):\n"
-        )
-        head = ["agent", "episodes", "SR %", "SPL %", "DTS m", "SR - random", "McNemar p", "false stops / failures"]
-        print(markdown_table(head + [f"SR {b}" for b in bins], rows))
-        paper = PAPER_RESULTS.ablation_random
-        print(f"\nThe paper's random node selection (Table III): SR {100 * paper[0]:.1f}, SPL {100 * paper[1]:.1f}, "
-              f"DTS {PAPER_RESULTS.ablation_random_dts_m} m\n")  # fmt: skip
-        print(markdown_table(["goal", "measured", "target", ""], goals))
-        doc["online"] = {
-            "config": dataclasses.asdict(config),
-            "figures": got,
-            "goals": goals,
-            "rows": rows,
-            "eval": str(out / "eval"),
-        }
+        doc["online"] = _online(parser, args, agents, preset, episodes, houses, out)
     doc["seconds"] = time.perf_counter() - t0
     write_json(out / "world.json", doc)
     print(f"\nwrote {out / 'world.json'}")

@@ -1,6 +1,7 @@
 """Training OVGNet: the jitted, vmappable trainer, the host loop (checkpoints, seeds side by side), metrics."""
 
-from ovgjax.train.loop import evaluate, fit, load_checkpoint, mean_value, save_checkpoint
+from ovgjax.train.folder import RunFolder, load_checkpoint, save_checkpoint
+from ovgjax.train.loop import fit
 from ovgjax.train.metrics import OVGNetMetrics, ovgnet_metrics, random_nrs, summarise
 from ovgjax.train.trainer import (
     Hyper,
@@ -19,6 +20,7 @@ from ovgjax.train.trainer import (
     train_memory,
 )
 from ovgjax.train.training_run import NothingLearned, RunConfig, run, sweep
+from ovgjax.train.validation import evaluate, mean_value
 
 __all__ = [
     "Hyper",
@@ -26,6 +28,7 @@ __all__ = [
     "NothingLearned",
     "OVGNetMetrics",
     "RunConfig",
+    "RunFolder",
     "StepMetrics",
     "TrainConfig",
     "TrainState",

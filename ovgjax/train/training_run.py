@@ -23,8 +23,10 @@ from ovgjax.files import write_json
 from ovgjax.model.io import save_model
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
-from ovgjax.train.loop import evaluate, fit, mean_value
+from ovgjax.train.folder import RunFolder, member
+from ovgjax.train.loop import fit
 from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
+from ovgjax.train.validation import evaluate, mean_value
 
 
 class NothingLearned(RuntimeError):
@@ -75,18 +77,15 @@ def run(
       NothingLearned: stopped before any step; nothing is written.
       ValueError: a checkpoint in ``out`` of another run (from ``fit``).
     """
-    c, out = config, Path(out)
+    c = config
     train_store, val_store, select_store = stores
-    if c.fresh:  # an earlier run's published model must not outlive its checkpoint and look current
-        for folder in [out, *out.glob("seed-*")]:
-            for name in ("model.json", "params.npz", "summary.json"):
-                (folder / name).unlink(missing_ok=True)
+    folder = RunFolder.of(out, c.seed if c.seeds is None else c.seeds)
     state, summary = fit(
         c.train,
         c.hyper,
         to_device(train_store),
         goals,
-        out,
+        folder.root,
         chunk_steps=c.chunk_steps,
         val_store=to_device(val_store),
         seed=c.seed if c.seeds is None else list(c.seeds),
@@ -103,28 +102,18 @@ def run(
     sizes = {"train_snapshots": int(train_store.snapshots.shape[0]), "val_snapshots": int(val_store.snapshots.shape[0])}
     if select_store is not None:
         sizes["dev_snapshots"] = int(select_store.snapshots.shape[0])
-    kept = summary.pop("best_params", state.params)  # the selected chunk's, with a select store
+    kept = folder.as_stack(summary.pop("best_params", state.params))  # the selected chunk's, with a select store
+    parts = [summary] if not folder.several else [{"stopped": summary["stopped"], **r} for r in summary["runs"]]
     record = record or {}
-    if c.seeds is None:
-        runs = [(out, kept, summary)]
-    else:
-        runs = [
-            (
-                out / f"seed-{s}",
-                jax.tree_util.tree_map(lambda x, i=i: x[i], kept),
-                {"stopped": summary["stopped"], **summary["runs"][i]},
-            )
-            for i, s in enumerate(c.seeds)
-        ]
     published = []
-    for folder, params, part in runs:
+    for i, (where, part) in enumerate(zip(folder.seed_folders, parts)):
         part.update(sizes, args={**record, "seed": part.get("seed", c.seed)})
-        save_model(folder, params, c.train.model)
-        write_json(folder / "summary.json", part)
-        published.append((folder, part))
-    if c.seeds is not None:  # one seed: the run's own summary was written above
+        save_model(where, member(kept, i), c.train.model)
+        write_json(where / "summary.json", part)
+        published.append((where, part))
+    if folder.several:  # one seed: the run's own summary was written above
         summary.update(sizes, args=record)
-        write_json(out / "summary.json", summary)
+        write_json(folder.root / "summary.json", summary)
     return summary, published
 
 
@@ -165,7 +154,7 @@ def sweep(
     rows = []
     constant = mean_value(train_dev, goals)
     for i, (lr, beta, seed_i) in enumerate(grid):
-        params = jax.tree_util.tree_map(lambda x, i=i: x[i], states.params)
+        params = member(states.params, i)
         val = evaluate(params, cfg, val_dev, goals, Hyper.default(), constant=constant)
         row = {"lr": lr, "beta": beta, "seed": seed_i, **val, "diverged": False}
         if bad_steps[i] or not np.isfinite(val["loss"]):
