@@ -481,8 +481,9 @@ def test_a_compilation_cache_that_is_a_file_is_one_line_and_exit_2(tmp_path, mon
 
 
 # Each bench at its smallest size, run to its JSON: (argv, a check of what it measured). Those that compile
-# a whole rollout (sim, odometry, eval) are marked smoke: `make smoke` runs them, `make test` leaves them
-# out for the suite's time (about 60 s of compiling on two cores); `bench world --episodes 0` is in test_world.
+# a whole rollout (sim, odometry, eval, loop, world's online part) are marked smoke: `make smoke` runs them,
+# `make test` leaves them out for the suite's time (about 60 s of compiling on two cores); `bench world
+# --episodes 0` is in test_world.
 SMOKE = pytest.mark.smoke
 SMOKE_BENCHES = [
     pytest.param(
@@ -521,6 +522,19 @@ SMOKE_BENCHES = [
         marks=SMOKE,
         id="eval",
     ),
+    pytest.param(
+        ["loop", "--preset", "tiny", "--batch", "2", "--steps", "4", "--repeats", "1"],
+        lambda d: all(r["env_steps_per_s"] > 0 and r["compile_s"] > 0 for r in d["results"].values()),
+        marks=SMOKE,
+        id="loop",
+    ),
+    pytest.param(
+        ["world", "--preset", "tiny", "--episodes", "2", "--agents", "random", "--small-cameras", "--max-steps"]
+        + ["20", "--batch", "2"],
+        lambda d: d["online"]["rows"][0][0] == "random" and d["structure"]["episodes"] > 0,
+        marks=SMOKE,
+        id="world",
+    ),
 ]
 
 
@@ -528,8 +542,9 @@ SMOKE_BENCHES = [
 def test_every_bench_runs_at_its_smallest_size(argv, measured, tmp_path, capsys):
     main(["bench", *argv, "--out", str(tmp_path / "b.json")])
     out = capsys.readouterr().out
-    doc = json.loads((tmp_path / "b.json").read_text())
-    assert doc["benchmark"] and measured(doc), json.dumps(doc)[:800]
+    written = tmp_path / "b.json"
+    doc = json.loads((written / "world.json" if written.is_dir() else written).read_text())  # world: a folder
+    assert measured(doc), json.dumps(doc)[:800]
     assert "|" in out  # its table
 
 

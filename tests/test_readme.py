@@ -1,4 +1,4 @@
-"""The README's Python example runs as written, and the oracle it runs
+"""The README's first Python example runs as written, and the oracle it runs
 reaches the goals by short paths and keeps each environment's path its own
 (the batched rollout's end-to-end check); ``run_episodes`` on the example's
 compiled program keeps batches and order."""
@@ -6,7 +6,6 @@ compiled program keeps batches and order."""
 import contextlib
 import io
 import re
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -20,14 +19,12 @@ from ovgjax.sim import SimParams
 
 
 @pytest.fixture(scope="module")
-def readme():
-    """The README's example run as written, then its compiled rollout on every
-    validation episode, four at a time (the fields padded to the example's
-    shape, so nothing compiles again): (the example's variables, what it
-    printed, per-episode results, the first batch's output)."""
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
-    assert len(blocks) == 1, "the README has one Python example"
+def readme(readme_examples):
+    """The README's first example run as written, then its compiled rollout on
+    every validation episode, four at a time (the fields padded to the
+    example's shape, so nothing compiles again): (the example's variables,
+    what it printed, per-episode results, the first batch's output)."""
+    blocks = readme_examples[:1]
     assert len(blocks[0].strip().splitlines()) <= 16
     out = io.StringIO()
     scope: dict = {}

@@ -1,4 +1,5 @@
-"""Collection through the rollout, snapshot storage, training, sweeps, metrics."""
+"""Collection through the rollout, snapshot storage, training, sweeps, metrics, and the README's
+collect -> train -> eval example, whose store and model the other tests read."""
 
 import json
 import sys
@@ -28,8 +29,9 @@ TABLE = text_table()
 GOALS = goal_tables(TABLE)
 
 
-# How the store of these tests is collected: 12 episodes of the tiny preset's 3 training houses and 8
-# of its 2 validation houses, one batch a split (one compiled program for both), small cameras.
+# How the store of these tests is collected (the README's example collects it so): 12 episodes of the
+# tiny preset's 3 training houses and 8 of its 2 validation houses, one batch a split (one compiled
+# program for both), small cameras.
 COLLECT = [
     "--preset",
     "tiny",
@@ -49,14 +51,36 @@ COLLECT = [
 
 
 @pytest.fixture(scope="module")
-def collected(tmp_path_factory):
-    """The oracle's OVGs collected by ``ovgjax generate ovgs`` (its report, and
-    the folder it wrote): the store the training tests read and the first
-    round of the DAgger test."""
-    from ovgjax.cli.dataset import generate_ovgs
+def readme_pipeline(readme_examples, tmp_path_factory):
+    """The README's collect -> train -> eval example run as written, in a fresh
+    folder: (its variables, what it printed, its results folder). Its store is
+    the one these tests read (``collected``), its model the one they damage
+    and resume (``trained``): the example costs no compile of its own."""
+    import contextlib
+    import io
+    import os
 
-    root = tmp_path_factory.mktemp("collected") / "ovgs"
-    return generate_ovgs(["--policy", "oracle", *COLLECT, "--out", str(root)]), root
+    block = readme_examples[1]
+    assert len(block.strip().splitlines()) <= 20
+    folder, printed, scope = tmp_path_factory.mktemp("readme"), io.StringIO(), {}
+    here = os.getcwd()
+    os.chdir(folder)  # the example writes under results/python
+    try:
+        with contextlib.redirect_stdout(printed):
+            exec(compile(block, "README.md", "exec"), scope)
+    finally:
+        os.chdir(here)
+    return scope, printed.getvalue(), folder / "results" / "python"
+
+
+@pytest.fixture(scope="module")
+def collected(readme_pipeline):
+    """The oracle's OVGs the README's example collects, with the settings of
+    ``ovgjax generate ovgs --policy oracle`` + ``COLLECT`` (its report, and the
+    folder it wrote): the store the training tests read and the first round
+    of the DAgger test."""
+    root = readme_pipeline[2] / "ovgs"
+    return json.loads((root / "report.json").read_text()), root
 
 
 @pytest.fixture(scope="module")
@@ -476,23 +500,24 @@ def test_a_batch_that_cannot_fit_is_refused_before_compiling(data_dir, tmp_path,
 
 
 def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir, tmp_path, capsys):
+    """Runs with the README example's training settings (its compiled chunk, from the cache)."""
     run = tmp_path / "run"
-    code, out, _ = _main(["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL], capsys)
-    assert code == 0 and "finished at step 2" in out
+    code, out, _ = _main(["train", "--data", data_dir, "--out", run, *README_TRAIN], capsys)
+    assert code == 0 and "finished at step 20" in out
     files = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
     assert {"params.npz", "model.json", "summary.json", "metrics.jsonl", "checkpoint.npz"} <= set(files)
     assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
     # The same command again: finished, nothing written.
-    code, out, _ = _main(["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL], capsys)
-    assert code == 0 and "finished at step 2; nothing changed" in out
+    code, out, _ = _main(["train", "--data", data_dir, "--out", run, *README_TRAIN], capsys)
+    assert code == 0 and "finished at step 20; nothing changed" in out
     assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == files
     # Anything different is refused, saying what differs.
     for change, differs in (
         (["--lr", "1e-2"], "hyper.learning_rate: 0.001"),
         (["--no-visual"], "train.model.use_visual: true -> false"),
-        (["--steps", 4], "train.total_steps: 2 -> 4"),
+        (["--steps", 40], "train.total_steps: 20 -> 40"),
     ):
-        argv = ["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL, *change]
+        argv = ["train", "--data", data_dir, "--out", run, *README_TRAIN, *change]
         code, _, err = _main(argv, capsys)
         assert (
             code != 0
@@ -503,7 +528,7 @@ def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir
     assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == files
     # A learning rate that overflows at the first step: exit 1 with a hint, and no model at all.
     bad = tmp_path / "diverged"
-    code, _, err = _main(["train", "--data", data_dir, "--out", bad, "--steps", 2, *SMALL, "--lr", "1e39"], capsys)
+    code, _, err = _main(["train", "--data", data_dir, "--out", bad, *README_TRAIN, "--lr", "1e39"], capsys)
     assert code == 1 and "non-finite" in err and "Lower the learning rate" in err
     assert not (bad / "params.npz").exists() and not (bad / "summary.json").exists()
     # Far too large a step: whatever the loss does, the model kept has finite losses on the unseen houses.
@@ -523,15 +548,15 @@ def test_train_publishes_once_resumes_only_itself_and_nothing_untrained(data_dir
     shutil.copytree(run, damaged)
     with open(damaged / "metrics.jsonl", "a") as f:
         f.write("[1, 2]\n")
-    code, _, err = _main(["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL], capsys)
+    code, _, err = _main(["train", "--data", data_dir, "--out", damaged, *README_TRAIN], capsys)
     assert code == 2 and f"{damaged / 'metrics.jsonl'}:3: not a metrics row" in err and "--fresh" in err
     log = (damaged / "metrics.jsonl").read_text().splitlines()
     (damaged / "metrics.jsonl").write_text("\n".join(log[:2]) + "\n" + log[1][: len(log[1]) // 2])  # cut mid-row
-    code, _, err = _main(["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL], capsys)
+    code, _, err = _main(["train", "--data", data_dir, "--out", damaged, *README_TRAIN], capsys)
     assert code == 2 and f"{damaged / 'metrics.jsonl'}:3: not a JSON line" in err and "--fresh" in err
     # --fresh, then a run that fails: no earlier model is left looking current.
     code, _, err = _main(
-        ["train", "--data", data_dir, "--out", damaged, "--steps", 2, *SMALL, "--lr", "1e39", "--fresh"], capsys
+        ["train", "--data", data_dir, "--out", damaged, *README_TRAIN, "--lr", "1e39", "--fresh"], capsys
     )
     assert code == 1 and not any((damaged / n).exists() for n in ("params.npz", "model.json", "summary.json"))
 
@@ -618,14 +643,15 @@ def test_damaged_data_is_named(data_dir, tmp_path, capsys, damage, message):
     assert not (tmp_path / "run").exists()
 
 
-@pytest.fixture(scope="module")
-def trained(data_dir, tmp_path_factory):
-    """A two-step model folder (with its checkpoint) to damage."""
-    from ovgjax.cli import main
+# The README example's training as ``ovgjax train`` flags.
+README_TRAIN = ["--steps", 20, "--chunk", 10, "--layers", 2, "--width", 32, "--batch", 8]
 
-    run = tmp_path_factory.mktemp("trained")
-    main([str(a) for a in ["train", "--data", data_dir, "--out", run, "--steps", 2, *SMALL]])
-    return run
+
+@pytest.fixture(scope="module")
+def trained(readme_pipeline):
+    """The README example's run folder (model, checkpoint, logs): to damage,
+    to resume, and the DAgger round's model (not to be changed: copy it first)."""
+    return readme_pipeline[2] / "model"
 
 
 DAMAGED_MODEL = [
@@ -659,13 +685,14 @@ def test_a_damaged_checkpoint_is_named(data_dir, trained, tmp_path, capsys):
 def test_kill_9_during_training_then_resume_equals_an_uninterrupted_run(data_dir, trained, tmp_path, capsys):
     """A real ``kill -9`` of ``ovgjax train`` between its two chunks: run again,
     it resumes from the checkpoint, ends with the parameters of the run never
-    interrupted (``trained``, the same command) and logs each step once."""
+    interrupted (``trained``: the README's ``ovgjax.train.run`` of the same
+    settings) and logs each chunk once."""
     import os
     import subprocess
     import time
     from pathlib import Path
 
-    argv = ["train", "--data", data_dir, "--steps", 2, *SMALL]
+    argv = ["train", "--data", data_dir, *README_TRAIN]
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "OVGJAX_JAX_CACHE": str(root / ".jax_cache")}
     cmd = [sys.executable, "-m", "ovgjax.cli", *map(str, argv), "--out", str(tmp_path)]
@@ -683,7 +710,7 @@ def test_kill_9_during_training_then_resume_equals_an_uninterrupted_run(data_dir
     assert sorted(whole.files) == sorted(killed.files)
     for k in whole.files:
         np.testing.assert_array_equal(whole[k], killed[k], err_msg=k)
-    assert [json.loads(x)["step"] for x in log.read_text().splitlines()] == [1, 2]
+    assert [json.loads(x)["step"] for x in log.read_text().splitlines()] == [10, 20]
 
 
 def test_a_diverged_sweep_member_is_never_ranked_and_the_json_stays_json(data_dir, tmp_path, capsys):
@@ -703,19 +730,17 @@ def test_a_diverged_sweep_member_is_never_ranked_and_the_json_stays_json(data_di
     assert doc["best"]["lr"] == 3e-4 and "1 diverged configuration left out" in text
 
 
-def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(collected, trained, tmp_path):
-    """The commands a user runs, on the tiny preset with small cameras: the
-    oracle's graphs (the fixture's collection), a brief training (``trained``),
-    a second round collected by a mix of the oracle and OVG-Nav with that
-    model and appended (DAgger), and an evaluation that reports the online
-    ranking of the agents' own decisions. The second round's oracle episodes
-    run the first round's program (same batch, budget and simulator), from
-    the compilation cache. (Exploration with random subgoals is collected by
-    the library in test_dataset.)"""
+def test_mixed_collection_and_a_dagger_round_through_the_command(collected, trained, tmp_path):
+    """``ovgjax generate ovgs`` on the tiny preset with small cameras: the
+    oracle's graphs (the fixture's collection), then a second round
+    collected by a mix of the oracle and OVG-Nav with the README example's
+    model and appended (DAgger). The second round's oracle episodes run the
+    first round's program (same batch, budget and simulator), from the
+    compilation cache. (Exploration with random subgoals is collected by the
+    library in test_dataset.)"""
     import shutil
 
     from ovgjax.cli.dataset import generate_ovgs
-    from ovgjax.cli.eval import evaluate_command
 
     first, root = collected
     data = tmp_path / "ovgs"
@@ -733,35 +758,26 @@ def test_mixed_collection_a_dagger_round_and_online_nrs_through_the_commands(col
     assert [r["policy"] for r in manifest["config"]["rounds"]] == [{"oracle": 1.0}, {"oracle": 0.5, "ovgnav": 0.5}]
     assert store.pos.shape[0] == 24 and set(np.unique(store.source).tolist()) == {0, 2}
     assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
-    out = tmp_path / "eval"
-    doc = evaluate_command(
-        [
-            "--preset",
-            "tiny",
-            "--agents",
-            "ovgnav,committed-random,farthest",
-            "--model",
-            str(trained),
-            "--small-cameras",
-            "--max-nodes",
-            "24",
-            "--max-steps",
-            "30",
-            "--max-episodes",
-            "1",
-            "--batch",
-            "2",
-            "--out",
-            str(out),
-        ]
-    )
+
+
+def test_the_readme_pipeline_trains_a_model_and_reports_online_nrs(readme_pipeline):
+    """The README's collect -> train -> eval example: the run validates on
+    unseen houses and publishes its model, and the evaluation reports the
+    online ranking of every agent's own decisions, OVG-Nav with that model
+    beside the rule agents."""
+    scope, printed, root = readme_pipeline
+    summary, doc = scope["summary"], scope["doc"]
+    assert summary["stopped"] == "finished" and summary["step"] == 20 and 0 <= summary["val"]["nrs"] <= 1
+    published = {p.name for p in (root / "model").iterdir()}
+    assert {"model.json", "params.npz", "summary.json", "learning_curve.png"} <= published
+    assert printed.rstrip().splitlines()[-1].startswith(f"val NRS {summary['val']['nrs']:.3f}, SR")
     for agent in ("ovgnav", "committed-random", "farthest"):  # the rule agents run beside OVG-Nav
         online = doc["summaries"][agent]["online"]
         assert online["agent"]["decisions"] > 0 and 0 <= online["agent"]["nrs"] <= 1
         assert {"random", "newest", "farthest", "nearest", "least_observed"} <= set(online)
         assert doc["summaries"][agent]["episode_stats"]["decisions_mean"] >= 1
-        # Every failed episode has one cause (30 steps: most time out).
+        # Every failed episode has one cause.
         s = doc["summaries"][agent]
         assert sum(s["failures"]["overall"].values()) == s["success"].count(False)
         assert [c is None for c in s["failure_cause"]] == s["success"]
-    assert "Online: ranking at the agent's own decisions" in (out / "report.md").read_text()
+    assert "Online: ranking at the agent's own decisions" in (root / "eval" / "report.md").read_text()

@@ -64,67 +64,17 @@ def _demo(argv: list[str]) -> None:
     print("== a validation house", flush=True)
     view_house(["--seed", "1000000", "--max-rooms", "5", "--out", str(out / "view")])
     print("== OVGs along shortest paths and from the agent's own exploration (tiny preset, small cameras)", flush=True)
-    generate_ovgs(
-        [
-            "--preset",
-            "tiny",
-            "--small-cameras",
-            "--policy",
-            "oracle:0.5,random:0.5",
-            "--max-steps",
-            "150",
-            "--out",
-            str(out / "ovgs" / "tiny"),
-        ]
-    )
+    tiny = "--preset tiny --small-cameras".split()
+    mix = "--policy oracle:0.5,random:0.5 --max-steps 150".split()
+    generate_ovgs([*tiny, *mix, "--out", str(out / "ovgs" / "tiny")])
     print("== OVGNet, briefly (validated on unseen houses)", flush=True)
-    train(
-        [
-            "--data",
-            str(out / "ovgs" / "tiny"),
-            "--out",
-            str(out / "train" / "tiny"),
-            "--steps",
-            "200",
-            "--chunk",
-            "100",
-            "--batch",
-            "32",
-            "--layers",
-            "2",
-            "--width",
-            "64",
-            "--lr",
-            "3e-4",
-            "--beta",
-            "10",
-            "--fresh",  # the demo's run, each time anew (a folder from an earlier version would be refused)
-        ]
-    )
+    brief = "--steps 200 --chunk 100 --batch 32 --layers 2 --width 64 --lr 3e-4 --beta 10".split()
+    # --fresh: the demo's run, each time anew (a folder from an earlier version would be refused).
+    train(["--data", str(out / "ovgs" / "tiny"), "--out", str(out / "train" / "tiny"), *brief, "--fresh"])
     print("== OVG-Nav and the random-subgoal baseline on the unseen validation houses", flush=True)
-    evaluate_command(
-        [
-            "--preset",
-            "tiny",
-            "--agents",
-            "ovgnav,random,room-oracle,prior-oracle",
-            "--model",
-            str(out / "train" / "tiny"),
-            "--small-cameras",
-            "--batch",
-            "32",
-            "--max-nodes",
-            "64",
-            "--max-steps",
-            "300",
-            "--record",
-            "1",
-            "--record-agents",
-            "ovgnav",
-            "--out",
-            str(out / "eval" / "tiny"),
-        ]
-    )
+    agents = ["--agents", "ovgnav,random,room-oracle,prior-oracle", "--model", str(out / "train" / "tiny")]
+    budget = "--batch 32 --max-nodes 64 --max-steps 300 --record 1 --record-agents ovgnav".split()
+    evaluate_command([*tiny, *agents, *budget, "--out", str(out / "eval" / "tiny")])
 
 
 def _build_commonsense(argv: list[str]) -> None:

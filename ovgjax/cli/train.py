@@ -340,8 +340,7 @@ def _print_summary(summary: dict, folder: Path) -> None:
         )
 
 
-def sweep(argv: list[str]) -> dict:
-    """``ovgjax sweep``: a grid of learning rate x beta x seed in one compiled program."""
+def _sweep_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ovgjax sweep",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -357,6 +356,12 @@ def sweep(argv: list[str]) -> dict:
     parser.add_argument("--batch", type=positive_int, default=64, help="snapshots per optimisation step")
     parser.add_argument("--layers", type=positive_int, default=2, help="GCN layers")
     parser.add_argument("--width", type=positive_int, default=64, help="GCN width")
+    return parser
+
+
+def sweep(argv: list[str]) -> dict:
+    """``ovgjax sweep``: a grid of learning rate x beta x seed in one compiled program."""
+    parser = _sweep_parser()
     args = parser.parse_args(argv)
     try:
         lrs = listed(positive_float, "finite numbers > 0")(args.lr)

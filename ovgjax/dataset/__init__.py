@@ -21,6 +21,7 @@ from ovgjax.dataset.snapshots import (
     snapshot_batch,
     to_device,
 )
+from ovgjax.dataset.storage import load_store
 
 __all__ = [
     "POLICIES",
@@ -36,6 +37,7 @@ __all__ = [
     "fitted_collector",
     "from_ovgs",
     "history_size",
+    "load_store",
     "make_collector",
     "naive_snapshot_bytes",
     "nbytes",

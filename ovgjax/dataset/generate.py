@@ -14,6 +14,7 @@ import shutil
 import time
 import uuid
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from ovgjax.config import DECIDE_SHARE, PAPER_DATASET
@@ -92,6 +93,33 @@ class CollectConfig:
         return OVGSpec(max_nodes=self.max_nodes, feat_dim=feat_dim, panorama_candidates=self.panorama_candidates)
 
 
+def _generate(preset) -> dict:
+    """{split: (episodes interleaved house by house, houses)} of ``preset``'s training and validation splits."""
+    t0 = time.perf_counter()
+    splits = {}
+    for split in ("train", "val"):
+        bar = Progress(len(house_seeds(preset, split)), f"{split} houses", waiting="generating")
+        episodes, houses, _ = generate_split(preset, split, progress=lambda d, t, m: bar.update(d))
+        bar.close()
+        splits[split] = (interleave(episodes), houses)
+    print(f"houses and episodes in {time.perf_counter() - t0:.0f} s", flush=True)
+    return splits
+
+
+def _store_config(preset: str, collection: str, cfg, spec, text_dim: int, split: str) -> dict:
+    """What a split's manifest records of the collection's settings (an appended round must match it)."""
+    return {
+        "preset": preset,
+        "split": split,
+        "collection": collection,
+        "sim": repr(cfg),
+        "ovg": dataclasses.asdict(spec),
+        "text_table_dim": text_dim,
+        "encoder": {"name": "scene", **dataclasses.asdict(SceneEncoderSpec())},
+        "policies": list(POLICIES),
+    }
+
+
 def collect_store(config: CollectConfig, out: Path, value_fn=None) -> dict:
     """Collect ``config``'s store into ``out`` (``out/train``, ``out/val``,
     ``out/report.json``) and return the report; ``value_fn``: OVGNet's
@@ -109,14 +137,7 @@ def collect_store(config: CollectConfig, out: Path, value_fn=None) -> dict:
     # one left by a run that was stopped is removed (the caller holds the folder).
     staging = out / ".staging"
     shutil.rmtree(staging, ignore_errors=True)
-    t0 = time.perf_counter()
-    splits = {}
-    for split in ("train", "val"):
-        bar = Progress(len(house_seeds(preset, split)), f"{split} houses", waiting="generating")
-        episodes, houses, _ = generate_split(preset, split, progress=lambda d, t, m: bar.update(d))
-        bar.close()
-        splits[split] = (interleave(episodes), houses)
-    print(f"houses and episodes in {time.perf_counter() - t0:.0f} s", flush=True)
+    splits = _generate(preset)
     # One simulator, step budget and field shape for both splits: one compile a policy.
     every = [e for eps, _ in splits.values() for e in eps]
     every_house = {s: h for _, houses in splits.values() for s, h in houses.items()}
@@ -127,18 +148,7 @@ def collect_store(config: CollectConfig, out: Path, value_fn=None) -> dict:
     explore_steps = c.max_steps or preset.max_steps
     collection = uuid.uuid4().hex[:12]  # one id for both splits of this run (train checks it)
 
-    def store_config(split: str) -> dict:
-        return {
-            "preset": preset.name,
-            "split": split,
-            "collection": collection,
-            "sim": repr(cfg),
-            "ovg": dataclasses.asdict(spec),
-            "text_table_dim": table.dim,
-            "encoder": {"name": "scene", **dataclasses.asdict(SceneEncoderSpec())},
-            "policies": list(POLICIES),
-        }
-
+    store_config = partial(_store_config, preset.name, collection, cfg, spec, table.dim)
     if c.append:  # refused before anything compiles
         for split in splits:
             if (out / split / "manifest.json").is_file():

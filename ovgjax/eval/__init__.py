@@ -1,7 +1,7 @@
 """Evaluation: episode sets run through the rollout (``run``), scored with the
 ObjectNav metrics (``metrics``, ``stats``) and reported as the paper's tables (``report``)."""
 
-from ovgjax.eval.evaluation import EvalConfig, evaluate
+from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
 from ovgjax.eval.metrics import (
     EpisodeMetrics,
     episode_metrics,
@@ -41,5 +41,6 @@ __all__ = [
     "paired_differences",
     "paper_tables",
     "run_episodes",
+    "select_episodes",
     "summarise",
 ]
