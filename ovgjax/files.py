@@ -131,12 +131,19 @@ def write_image(path: str | Path, image: np.ndarray) -> Path:
     return write_atomic(path, encoded.tobytes())
 
 
+def unreadable(path: str | Path, err: OSError) -> ValueError:
+    """The error for a file that exists but cannot be opened (permissions, a
+    folder in its place): its name, the OS's reason and what to do, which is
+    not to make the data again."""
+    return ValueError(f"{path}: cannot be read ({err.strerror or err}); give the user running ovgjax read access to it")
+
+
 def read_npz(path: str | Path, remedy: str) -> dict[str, np.ndarray]:
     """Every array of the ``.npz`` at ``path``, read in full.
 
     Raises:
       ValueError: naming ``path`` when it is missing, truncated or damaged,
-        with ``remedy`` (what to do about it) appended.
+        with ``remedy`` (what to do about it) appended, or unreadable.
     """
     path = Path(path)
     if not path.is_file():
@@ -145,7 +152,7 @@ def read_npz(path: str | Path, remedy: str) -> dict[str, np.ndarray]:
         with open(path, "rb") as f:
             head = f.read(4)
     except OSError as err:
-        raise ValueError(f"{path}: cannot be read ({err.strerror}); {remedy}") from err
+        raise unreadable(path, err) from err
     if head != b"PK\x03\x04":  # a text file, or another format: NumPy would speak of pickles
         raise ValueError(f"{path}: not an .npz archive (NumPy's zip of arrays); {remedy}")
     try:
@@ -165,6 +172,10 @@ def read_json(path: str | Path, remedy: str):
     if not path.is_file():
         raise ValueError(f"{path}: missing; {remedy}")
     try:
-        return json.loads(path.read_text())
+        text = path.read_text()
+    except OSError as err:
+        raise unreadable(path, err) from err
+    try:
+        return json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: not valid JSON ({err}); {remedy}") from err

@@ -197,6 +197,7 @@ def test_a_reached_subgoal_is_visited(tiny_nav):
 
 def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
     from ovgjax.eval import online_summary
+    from ovgjax.nav.ovgnav import ONLINE_FIELDS
     from ovgjax.ovg.ranking import RULES
 
     episodes, _, _, _, out, _ = tiny_nav
@@ -210,7 +211,18 @@ def test_online_scores_rank_each_agents_own_decisions(tiny_nav):
     assert rand["agent"]["decisions"] >= n and rand["agent"]["nrs"] < 0.95
     # Every rule is scored on the same decisions as the agent.
     assert all(rand[r]["decisions"] == rand["agent"]["decisions"] for r in RULES)
-    assert np.all(np.asarray(out.policy_state.record.changes) <= np.asarray(out.policy_state.decisions))
+    record = out.policy_state.record
+    assert np.all(np.asarray(record.changes) <= np.asarray(out.policy_state.decisions))
+    # Per target: only the decisions that chose a new target (the first and each change), a subset of
+    # the scored decisions; the oracle-value agent keeps a target over several hops.
+    targets = np.asarray(record.online_targets)
+    col = ONLINE_FIELDS.index("decisions")
+    per_env = targets[:, 0, col]
+    assert np.all(per_env <= np.asarray(record.changes) + 1) and np.all(per_env <= online[:, 0, col])
+    oracle_t, rand_t = online_summary(targets[:n]), online_summary(targets[n:])
+    assert n <= oracle_t["agent"]["decisions"] < oracle["agent"]["decisions"]
+    assert oracle_t["agent"]["nrs"] == pytest.approx(1.0) and rand_t["agent"]["nrs"] < 0.95
+    assert all(rand_t[r]["decisions"] == rand_t["agent"]["decisions"] for r in RULES)
 
 
 def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):

@@ -682,6 +682,46 @@ def test_a_damaged_checkpoint_is_named(data_dir, trained, tmp_path, capsys):
     assert code != 0 and "checkpoint.npz: damaged or truncated" in err and "--fresh" in err, err
 
 
+UNREADABLE = [  # (case, whose file, the file)
+    ("train shard", "data", "train/shard-00000.npz"),
+    ("val manifest", "data", "val/manifest.json"),
+    ("model params", "model", "params.npz"),
+    ("model config", "model", "model.json"),
+]
+
+
+@pytest.mark.parametrize("name,where,file", UNREADABLE, ids=[u[0] for u in UNREADABLE])
+def test_an_unreadable_file_is_named_with_the_os_reason(
+    data_dir, trained, tmp_path, capsys, monkeypatch, name, where, file
+):
+    """A file the user may not read exits 2 in one line naming it, the OS's
+    reason and the remedy (read access, not new data), before anything
+    compiles. The suite runs as root, which reads anything, so the refusal
+    of ``open`` is mocked for that one path."""
+    import builtins
+    import errno
+    import io
+
+    path = (data_dir if where == "data" else trained) / file
+    real_open = builtins.open
+
+    def refusing(f, *args, **kwargs):
+        if str(f) == str(path):
+            raise PermissionError(errno.EACCES, "Permission denied", str(f))
+        return real_open(f, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", refusing)
+    monkeypatch.setattr(io, "open", refusing)  # pathlib's
+    if where == "data":
+        argv = ["train", "--data", data_dir, "--out", tmp_path / "run", *README_TRAIN]
+    else:
+        argv = ["eval", "--agents", "ovgnav", "--model", trained, "--out", tmp_path / "run"]
+    code, _, err = _main(argv, capsys)
+    assert code == 2 and "Traceback" not in err and (where == "model" or err.count("\n") == 1), err  # eval: usage too
+    assert f"{path}: cannot be read (Permission denied); give the user running ovgjax read access" in err, err
+    assert not (tmp_path / "run").exists()
+
+
 def test_kill_9_during_training_then_resume_equals_an_uninterrupted_run(data_dir, trained, tmp_path, capsys):
     """A real ``kill -9`` of ``ovgjax train`` between its two chunks: run again,
     it resumes from the checkpoint, ends with the parameters of the run never
@@ -780,4 +820,7 @@ def test_the_readme_pipeline_trains_a_model_and_reports_online_nrs(readme_pipeli
         s = doc["summaries"][agent]
         assert sum(s["failures"]["overall"].values()) == s["success"].count(False)
         assert [c is None for c in s["failure_cause"]] == s["success"]
-    assert "Online: ranking at the agent's own decisions" in (root / "eval" / "report.md").read_text()
+        targets = doc["summaries"][agent]["online_targets"]
+        assert 0 < targets["agent"]["decisions"] <= online["agent"]["decisions"]
+    report = (root / "eval" / "report.md").read_text()
+    assert "Online: ranking at the agent's own decisions" in report and "Online, per target" in report

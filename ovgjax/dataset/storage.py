@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ovgjax.dataset.snapshots import TrajectoryStore, concat, naive_snapshot_bytes, nbytes
-from ovgjax.files import read_npz, write_json, write_npz
+from ovgjax.files import read_npz, unreadable, write_json, write_npz
 
 FORMAT = "ovgjax-ovg-store"
 # 2: superseded placeholder values, decision-step snapshots, label masks, sources;
@@ -166,8 +166,10 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
     path = Path(folder) / "manifest.json"
     try:
         manifest = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
+    except (FileNotFoundError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: cannot read the store's manifest ({err}); re-collect the store") from err
+    except OSError as err:
+        raise unreadable(path, err) from err
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise ValueError(f"{path}: not an ovgjax OVG store (format={got!r})")
@@ -216,7 +218,11 @@ def load_store(folder: str | Path) -> tuple[TrajectoryStore, dict[str, Any]]:
         shard = folder / entry["file"]
         if not shard.is_file():
             raise ValueError(f"{shard}: shard listed in the manifest is missing; re-collect the store")
-        if _sha256(shard) != entry["sha256"]:
+        try:
+            digest = _sha256(shard)
+        except OSError as err:
+            raise unreadable(shard, err) from err
+        if digest != entry["sha256"]:
             raise ValueError(f"{shard}: checksum mismatch (the file is damaged or was changed); re-collect the store")
         data = read_npz(shard, "re-collect the store")
         absent = [f for f in TrajectoryStore._fields if f not in data]

@@ -63,6 +63,39 @@ def online_table(summaries: dict[str, dict[str, Any]]) -> str:
     )
 
 
+def target_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Online NRS of each OVG agent's new targets only (the first decision
+    and every change of target), beside the rules on the same decisions: a
+    committed agent re-decides at every hop towards its target, and the
+    per-decision table scores that target again each time; empty without
+    OVG agents."""
+    from ovgjax.ovg.ranking import RULES
+
+    rows = []
+    for name, s in summaries.items():
+        if "online_targets" not in s:
+            continue
+        o = s["online_targets"]
+        best = max(RULES, key=lambda r: o[r]["nrs"])
+        rows.append(
+            [
+                name,
+                o["agent"]["decisions"],
+                f"{o['agent']['nrs']:.3f}",
+                f"{o['agent']['mdt_m']:.2f}",
+                *(f"{o[r]['nrs']:.3f}" for r in RULES),
+                f"{o['agent']['nrs'] - o[best]['nrs']:+.3f} ({best})",
+            ]
+        )
+    if not rows:
+        return ""
+    head = ["agent", "targets", "NRS", "MDT m", *(f"{r} NRS" for r in RULES), "NRS - best rule"]
+    return (
+        "\n\nOnline, per target: the same ranking at the decisions that chose a new target only (the first "
+        "decision and every change of target), beside the rules on the same decisions:\n\n" + markdown_table(head, rows)
+    )
+
+
 def failure_table(summaries: dict[str, dict[str, Any]]) -> str:
     """The failed episodes of each OVG agent by cause, overall and per
     distance bin; empty without OVG agents."""
@@ -356,4 +389,4 @@ def markdown_report(
         crows.append(row)
     text += "\n\nSR % per goal category (episodes):\n\n"
     text += markdown_table(["category", *summaries], crows)
-    return text + online_table(summaries) + failure_table(summaries)
+    return text + online_table(summaries) + target_table(summaries) + failure_table(summaries)

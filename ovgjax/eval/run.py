@@ -109,6 +109,7 @@ def keep_ovg_agent(out) -> dict[str, Any]:
     ps = out.policy_state
     return {
         "online": ps.record.online,
+        "online_targets": ps.record.online_targets,
         "decisions": ps.decisions,
         "nodes": ps.ovg.count,
         "overflow": ps.ovg.overflow,

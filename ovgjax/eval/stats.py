@@ -54,6 +54,8 @@ def summarise(results: dict[str, np.ndarray]) -> dict[str, Any]:
         out["failures"] = {"overall": tally(every), **{label: tally(mask) for label, mask in bins.items()}}
     if "online" in results:
         out["online"] = online_summary(results["online"])
+    if "online_targets" in results:
+        out["online_targets"] = online_summary(results["online_targets"])
     for g, name in enumerate(GOAL_CATEGORIES):
         mask = results["goal"] == g
         if mask.any():

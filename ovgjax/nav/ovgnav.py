@@ -81,6 +81,9 @@ class NavRecord(NamedTuple):
         of the value function's and each rule's (``ovgjax.ovg.ranking.RULES``)
         fields ``ONLINE_FIELDS``: NRS, MDT, decisions, ESA correct and pairs,
         and the reference-definition ESA, graphs with an edge and MDT.
+      online_targets: the same sums over the decisions that chose a new
+        target (the first decision and every change of target): a committed
+        agent's target scored once, not again at every hop towards it.
       changes: int32[] decisions that chose another target than the one before.
       sightings: int32[] last miles begun.
       lm_failures: int32[] last miles given up.
@@ -93,6 +96,7 @@ class NavRecord(NamedTuple):
     """
 
     online: jax.Array
+    online_targets: jax.Array
     changes: jax.Array
     sightings: jax.Array
     lm_failures: jax.Array
@@ -293,6 +297,7 @@ def init_state(spec: OVGNavSpec, inputs: NavInputs) -> NavState:
     n, i0, no = spec.ovg.max_nodes, jnp.int32(0), jnp.bool_(False)
     record = NavRecord(
         online=jnp.zeros((1 + len(ranking.RULES), len(ONLINE_FIELDS)), jnp.float32),
+        online_targets=jnp.zeros((1 + len(ranking.RULES), len(ONLINE_FIELDS)), jnp.float32),
         changes=i0,
         sightings=i0,
         lm_failures=i0,
@@ -382,7 +387,12 @@ def global_step(
     # After a full turn, decide() has already aimed at another visited node;
     # with none to go back to, the agent is boxed in.
     boxed_in = exhausted & ~look & ~d.any_back
-    record = s.record._replace(online=s.record.online + d.online, changes=s.record.changes + changed.astype(jnp.int32))
+    new_target = changed | (d.any_cand & (s.decisions == 0))
+    record = s.record._replace(
+        online=s.record.online + d.online,
+        online_targets=s.record.online_targets + jnp.where(new_target, d.online, 0.0),
+        changes=s.record.changes + changed.astype(jnp.int32),
+    )
     # The grown OVG where due, the current one elsewhere (``keep``, ``act``).
     s = select(
         due.due,

@@ -97,11 +97,14 @@ def evaluate(
     value difference across edges."""
     n = store.snapshots.shape[0]
     size = max(1, min(batch, n))
+    # The compiled scoring is keyed by what it reads (the model, which nodes are fitted), so runs of
+    # other lengths or batches share it.
+    scoring = TrainConfig(model=cfg.model, keep_unlabelled=cfg.keep_unlabelled)
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
     rand, rules, sources = [], {r: [] for r in RULES}, []
     for s in range(0, n, size):
         k = min(size, n - s)
-        out = _evaluate_batch(params, cfg, store, goals, _padded(np.arange(s, s + k), size), jax.random.key(s))
+        out = _evaluate_batch(params, scoring, store, goals, _padded(np.arange(s, s + k), size), jax.random.key(s))
         got = jax.device_get(jax.tree_util.tree_map(lambda x: x[:k], out))  # one transfer a batch
         batch_sums, metrics, batch_rand, batch_rules, source = got
         sums += np.asarray(batch_sums, np.float64).sum(0)
