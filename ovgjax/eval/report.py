@@ -14,6 +14,23 @@ from ovgjax.eval.stats import DISTANCE_BINS, FAILURE_CAUSES, STUCK_STEPS, paired
 from ovgjax.nav.ovgnav import PROGRESS_M
 
 
+def _online_cells(o: dict[str, dict[str, float]], esa: bool) -> list:
+    """An online summary's cells: the agent's decisions, NRS, (ESA,) MDT, each
+    rule's NRS on the same decisions and the agent's margin over the best."""
+    from ovgjax.ovg.ranking import RULES
+
+    a = o["agent"]
+    best = max(RULES, key=lambda r: o[r]["nrs"])
+    return [
+        a["decisions"],
+        f"{a['nrs']:.3f}",
+        *([f"{a['esa']:.3f}"] if esa else []),
+        f"{a['mdt_m']:.2f}",
+        *(f"{o[r]['nrs']:.3f}" for r in RULES),
+        f"{a['nrs'] - o[best]['nrs']:+.3f} ({best})",
+    ]
+
+
 def online_table(summaries: dict[str, dict[str, Any]]) -> str:
     """Online NRS of each OVG agent's own decisions, beside the feature-free
     rules' on the same decisions; empty without OVG agents."""
@@ -23,17 +40,11 @@ def online_table(summaries: dict[str, dict[str, Any]]) -> str:
     for name, s in summaries.items():
         if "online" not in s:
             continue
-        o, e = s["online"], s["episode_stats"]
-        best = max(RULES, key=lambda r: o[r]["nrs"])
+        e = s["episode_stats"]
         rows.append(
             [
                 name,
-                o["agent"]["decisions"],
-                f"{o['agent']['nrs']:.3f}",
-                f"{o['agent']['esa']:.3f}",
-                f"{o['agent']['mdt_m']:.2f}",
-                *(f"{o[r]['nrs']:.3f}" for r in RULES),
-                f"{o['agent']['nrs'] - o[best]['nrs']:+.3f} ({best})",
+                *_online_cells(s["online"], esa=True),
                 f"{e['decisions_mean']:.1f}",
                 f"{e['nodes_mean']:.0f} / {e['nodes_max']}",
                 f"{100 * e['overflow_share']:.0f}",
@@ -75,18 +86,7 @@ def target_table(summaries: dict[str, dict[str, Any]]) -> str:
     for name, s in summaries.items():
         if "online_targets" not in s:
             continue
-        o = s["online_targets"]
-        best = max(RULES, key=lambda r: o[r]["nrs"])
-        rows.append(
-            [
-                name,
-                o["agent"]["decisions"],
-                f"{o['agent']['nrs']:.3f}",
-                f"{o['agent']['mdt_m']:.2f}",
-                *(f"{o[r]['nrs']:.3f}" for r in RULES),
-                f"{o['agent']['nrs'] - o[best]['nrs']:+.3f} ({best})",
-            ]
-        )
+        rows.append([name, *_online_cells(s["online_targets"], esa=False)])
     if not rows:
         return ""
     head = ["agent", "targets", "NRS", "MDT m", *(f"{r} NRS" for r in RULES), "NRS - best rule"]
