@@ -33,6 +33,48 @@ from ovgjax.scene.episodes import PRESETS, generate_split, prepare_houses, under
 from ovgjax.scene.habitat import check_in_houses, load_episodes
 
 
+def _world_flags(group) -> None:
+    """The rollout's budget and batching, the sensors, the detector and the success rule (``eval``'s group)."""
+    group.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
+    group.add_argument("--batch", type=positive_int, default=8, help="environments per rollout")
+    group.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
+    group.add_argument(
+        "--decide-share",
+        type=unit_interval,
+        default=DECIDE_SHARE,
+        help="decision slots as a share of the batch: the panorama, OVG update and values run only for the "
+        "environments deciding at a step, at most this share (others wait a step, counted); 0: every "
+        "environment every step",
+    )
+    group.add_argument(
+        "--front-candidates-only",
+        action="store_true",
+        help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
+    )
+    group.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
+    group.add_argument("--renderer", type=renderer, default="jax", help=RENDERER_HELP)
+    group.add_argument(
+        "--detector",
+        default="realistic",
+        choices=sorted(DETECTORS),
+        help="the goal detector: realistic (5 m range, 3 detections of one place, per-frame misses and false "
+        "positives) or perfect (every goal pixel within 3 m, nothing else: the upper bound)",
+    )
+    group.add_argument(
+        "--detector-miss", type=float, default=None, help="per-frame miss rate (default: the detector's)"
+    )
+    group.add_argument(
+        "--detector-fp", type=float, default=None, help="per-frame false-positive rate (default: the detector's)"
+    )
+    group.add_argument(
+        "--success",
+        default=EPISODE.success_rule,
+        choices=SUCCESS_RULES,
+        help="success region: view-points (stop within 1 m of the goal where it is in view, as ObjectNav) or "
+        "distance (anywhere navigable within 1 m of it); the episodes stay the same",
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ovgjax eval",
@@ -93,44 +135,7 @@ def _parser() -> argparse.ArgumentParser:
         help="an equal number of episodes per start-to-goal distance bin (< 5 m, 5-10 m, >= 10 m): "
         "--max-episodes / 3 each, or as many as the smallest bin holds",
     )
-    parser.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
-    parser.add_argument("--batch", type=positive_int, default=8, help="environments per rollout")
-    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
-    parser.add_argument(
-        "--decide-share",
-        type=unit_interval,
-        default=DECIDE_SHARE,
-        help="decision slots as a share of the batch: the panorama, OVG update and values run only for the "
-        "environments deciding at a step, at most this share (others wait a step, counted); 0: every "
-        "environment every step",
-    )
-    parser.add_argument(
-        "--front-candidates-only",
-        action="store_true",
-        help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
-    )
-    parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
-    parser.add_argument("--renderer", type=renderer, default="jax", help=RENDERER_HELP)
-    parser.add_argument(
-        "--detector",
-        default="realistic",
-        choices=sorted(DETECTORS),
-        help="the goal detector: realistic (5 m range, 3 detections of one place, per-frame misses and false "
-        "positives) or perfect (every goal pixel within 3 m, nothing else: the upper bound)",
-    )
-    parser.add_argument(
-        "--detector-miss", type=float, default=None, help="per-frame miss rate (default: the detector's)"
-    )
-    parser.add_argument(
-        "--detector-fp", type=float, default=None, help="per-frame false-positive rate (default: the detector's)"
-    )
-    parser.add_argument(
-        "--success",
-        default=EPISODE.success_rule,
-        choices=SUCCESS_RULES,
-        help="success region: view-points (stop within 1 m of the goal where it is in view, as ObjectNav) or "
-        "distance (anywhere navigable within 1 m of it); the episodes stay the same",
-    )
+    _world_flags(parser.add_argument_group("the rollout, sensors and detector"))
     parser.add_argument("--record", type=count, default=0, help="write a rerun recording of the first N episodes")
     parser.add_argument("--record-agents", default=None, help="comma-separated agents to record (default: all)")
     parser.add_argument("--out", default=None, help="default results/eval/<preset>")

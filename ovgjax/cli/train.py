@@ -69,6 +69,58 @@ def _variant_name(args) -> str:
     return "-".join(x for x, on in named if on)
 
 
+def _model_flags(group) -> None:
+    """OVGNet's shape, its inputs and the loss's options (``train``'s argument group)."""
+    group.add_argument("--layers", type=positive_int, default=OVGNetConfig.num_layers, help="GCN layers")
+    group.add_argument("--width", type=positive_int, default=OVGNetConfig.width, help="GCN width")
+    group.add_argument("--head-width", type=positive_int, default=OVGNetConfig.head_width, help="per-hop FCN width")
+    group.add_argument("--head-depth", type=positive_int, default=OVGNetConfig.head_depth, help="per-hop FCN layers")
+    group.add_argument("--out-hidden", type=positive_int, default=OVGNetConfig.out_hidden, help="output FCN width")
+    group.add_argument("--out-depth", type=at_least(2), default=OVGNetConfig.out_depth, help="output FCN layers (>= 2)")
+    group.add_argument("--dropout", type=fraction, default=OVGNetConfig.dropout, help="output FCN dropout in training")
+    group.add_argument("--residual", action="store_true", help="residual GCN layers")
+    group.add_argument(
+        "--slot-width",
+        type=count,
+        default=OVGNetConfig.slot_width,
+        help="one encoder of this width shared by the 12 placeholders, pooled over the observed ones "
+        "(0: the flattened placeholders, as the paper)",
+    )
+    group.add_argument(
+        "--positions",
+        default=OVGNetConfig.positions,
+        choices=POSITIONS,
+        help="the node geometry the model reads: xy in the start frame (the paper's), distances from the start "
+        "and from the agent's node, or both",
+    )
+    group.add_argument("--norm", default=OVGNetConfig.norm, choices=("none", "layer"), help="per-layer normalisation")
+    group.add_argument(
+        "--edge-weight",
+        default=OVGNetConfig.edge_weight,
+        choices=("symmetric", "sigmoid_plus_i"),
+        help="GCN edge weights: symmetric normalisation, or the reference code's sigmoid(1/d) + I",
+    )
+    group.add_argument(
+        "--reference-model",
+        action="store_true",
+        help="the reference code's larger OVGNet: residual, layer norm, 3-layer 512-wide per-hop "
+        "FCNs, a 4-layer output FCN with dropout 0.5, sigmoid(1/d) + I, neighbour detached",
+    )
+    group.add_argument(
+        "--stop-neighbour",
+        action="store_true",
+        help="no gradient through the neighbour's prediction in the adjacency loss",
+    )
+    group.add_argument(
+        "--keep-unlabelled",
+        action="store_true",
+        help="also fit nodes whose value fell back to 0 (no navigable cell near them)",
+    )
+    group.add_argument("--no-commonsense", action="store_true", help="train without psi (Table II)")
+    group.add_argument("--no-visual", action="store_true", help="train without phi")
+    group.add_argument("--bf16", action="store_true", help="bf16 compute, f32 parameters and loss")
+
+
 def _train_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ovgjax train",
@@ -105,56 +157,7 @@ def _train_parser() -> argparse.ArgumentParser:
         help="weight of a listwise ranking term over each snapshot's candidates beside the L2 + adjacency loss "
         "(0: the paper's loss)",
     )
-    parser.add_argument("--layers", type=positive_int, default=OVGNetConfig.num_layers, help="GCN layers")
-    parser.add_argument("--width", type=positive_int, default=OVGNetConfig.width, help="GCN width")
-    parser.add_argument("--head-width", type=positive_int, default=OVGNetConfig.head_width, help="per-hop FCN width")
-    parser.add_argument("--head-depth", type=positive_int, default=OVGNetConfig.head_depth, help="per-hop FCN layers")
-    parser.add_argument("--out-hidden", type=positive_int, default=OVGNetConfig.out_hidden, help="output FCN width")
-    parser.add_argument(
-        "--out-depth", type=at_least(2), default=OVGNetConfig.out_depth, help="output FCN layers (>= 2)"
-    )
-    parser.add_argument("--dropout", type=fraction, default=OVGNetConfig.dropout, help="output FCN dropout in training")
-    parser.add_argument("--residual", action="store_true", help="residual GCN layers")
-    parser.add_argument(
-        "--slot-width",
-        type=count,
-        default=OVGNetConfig.slot_width,
-        help="one encoder of this width shared by the 12 placeholders, pooled over the observed ones "
-        "(0: the flattened placeholders, as the paper)",
-    )
-    parser.add_argument(
-        "--positions",
-        default=OVGNetConfig.positions,
-        choices=POSITIONS,
-        help="the node geometry the model reads: xy in the start frame (the paper's), distances from the start "
-        "and from the agent's node, or both",
-    )
-    parser.add_argument("--norm", default=OVGNetConfig.norm, choices=("none", "layer"), help="per-layer normalisation")
-    parser.add_argument(
-        "--edge-weight",
-        default=OVGNetConfig.edge_weight,
-        choices=("symmetric", "sigmoid_plus_i"),
-        help="GCN edge weights: symmetric normalisation, or the reference code's sigmoid(1/d) + I",
-    )
-    parser.add_argument(
-        "--reference-model",
-        action="store_true",
-        help="the reference code's larger OVGNet: residual, layer norm, 3-layer 512-wide per-hop "
-        "FCNs, a 4-layer output FCN with dropout 0.5, sigmoid(1/d) + I, neighbour detached",
-    )
-    parser.add_argument(
-        "--stop-neighbour",
-        action="store_true",
-        help="no gradient through the neighbour's prediction in the adjacency loss",
-    )
-    parser.add_argument(
-        "--keep-unlabelled",
-        action="store_true",
-        help="also fit nodes whose value fell back to 0 (no navigable cell near them)",
-    )
-    parser.add_argument("--no-commonsense", action="store_true", help="train without psi (Table II)")
-    parser.add_argument("--no-visual", action="store_true", help="train without phi")
-    parser.add_argument("--bf16", action="store_true", help="bf16 compute, f32 parameters and loss")
+    _model_flags(parser.add_argument_group("OVGNet and its loss"))
     parser.add_argument(
         "--dev-houses",
         type=count,
