@@ -62,6 +62,21 @@ def at_least(low: int):
     return _ranged(int, lambda v: v >= low, f"an integer >= {low}", INT32_MAX, _INT32)
 
 
+def one_house_flags(parser: argparse.ArgumentParser) -> None:
+    """``--seed`` and ``--max-rooms`` of a command that draws one generated
+    house (``view ovg``, ``view episode``): a validation house by default,
+    kept small."""
+    from ovgjax.scene.house import HouseConfig
+
+    parser.add_argument("--seed", type=seed_int, default=1_000_000, help="house seed")
+    parser.add_argument(
+        "--max-rooms",
+        type=at_least(HouseConfig.min_rooms),
+        default=5,
+        help=f"rooms of the generated house at most (it has at least {HouseConfig.min_rooms})",
+    )
+
+
 def listed(check, what: str):
     """An argparse type: comma-separated values, at least one, each passing ``check``."""
 

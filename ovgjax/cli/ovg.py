@@ -10,10 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax import geometry
-from ovgjax.checks import at_least, fail_unwritable, positive_int, seed_int
+from ovgjax.checks import fail_unwritable, one_house_flags, positive_int
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.files import write_image
-from ovgjax.scene import HouseConfig
 from ovgjax.viz.ovg import COLOURS_BGR, build_along_oracle, draw_ovg, node_roles
 
 
@@ -23,14 +22,8 @@ def view_ovg(argv: list[str]) -> Path:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="An OVG grown along an oracle path, drawn over the house map.",
     )
-    parser.add_argument("--seed", type=seed_int, default=1_000_000, help="house seed")
+    one_house_flags(parser)
     parser.add_argument("--steps", type=positive_int, default=60, help="oracle steps to grow the OVG along")
-    parser.add_argument(
-        "--max-rooms",
-        type=at_least(HouseConfig.min_rooms),
-        default=5,
-        help=f"rooms of the generated house at most (it has at least {HouseConfig.min_rooms})",
-    )
     parser.add_argument("--out", default="results/view", help="output folder")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     args = parser.parse_args(argv)

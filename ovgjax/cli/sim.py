@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ovgjax.checks import at_least, fail_unwritable, input_error, nonneg_float, positive_int, seed_int
+from ovgjax.checks import fail_unwritable, input_error, nonneg_float, one_house_flags, positive_int
 from ovgjax.config import GOAL_CATEGORIES
 from ovgjax.files import write_image
 from ovgjax.nav.oracle import OracleInputs, make_oracle_policy
@@ -25,15 +25,9 @@ def view_episode(argv: list[str]) -> Path:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Image strip of an agent following the oracle field.",
     )
-    parser.add_argument("--seed", type=seed_int, default=1_000_000, help="house seed")
+    one_house_flags(parser)
     parser.add_argument("--steps", type=positive_int, default=6, help="oracle steps shown")
     parser.add_argument("--noise", type=nonneg_float, default=0.0, help="actuation and depth noise multiplier")
-    parser.add_argument(
-        "--max-rooms",
-        type=at_least(HouseConfig.min_rooms),
-        default=5,
-        help=f"rooms of the generated house at most (it has at least {HouseConfig.min_rooms})",
-    )
     parser.add_argument("--out", default="results/view", help="output folder")
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out)
