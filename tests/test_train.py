@@ -150,16 +150,14 @@ def test_sweep_member_equals_the_configuration_alone(stores):
 
 
 def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(stores, tmp_path):
-    from ovgjax.train import fit
+    from ovgjax.train import RunConfig, fit
 
     hyper = Hyper.default()._replace(learning_rate=jnp.float32(3e-4))  # the paper's alpha = 1, beta = 100
     _, summary = fit(
-        _cfg(200),
-        hyper,
+        RunConfig(_cfg(200), hyper, chunk_steps=100),
         to_device(stores["train"]),
         GOALS,
         tmp_path,
-        chunk_steps=100,
         val_store=to_device(stores["val"]),
         quiet=True,
     )
@@ -252,20 +250,21 @@ def test_ovgnet_metrics_on_a_constructed_snapshot():
 
 
 def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, tmp_path, monkeypatch):
-    from ovgjax.train import fit, folder, load_checkpoint
+    from ovgjax.train import RunConfig, fit, folder, load_checkpoint
     from ovgjax.train.folder import CHECKPOINT
 
     train = to_device(stores["train"])
     cfg = _cfg(20)
     hyper = Hyper.default()
-    full, _ = fit(cfg, hyper, train, GOALS, tmp_path / "full", chunk_steps=10, quiet=True)
+    run = RunConfig(cfg, hyper, chunk_steps=10)
+    full, _ = fit(run, train, GOALS, tmp_path / "full", quiet=True)
     # The same run interrupted after one chunk, then started again on its folder.
-    _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True, max_chunks=1)
+    _, paused = fit(run, train, GOALS, tmp_path / "resumed", quiet=True, max_chunks=1)
     assert paused["stopped"] == "paused" and paused["step"] == 10
     # A row written before a kill and before its checkpoint: the resumed run neither repeats nor keeps it.
     log = tmp_path / "resumed" / "metrics.jsonl"
     log.write_text(log.read_text() + json.dumps({"step": 20, "loss": -1.0}) + "\n")
-    resumed, summary = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
+    resumed, summary = fit(run, train, GOALS, tmp_path / "resumed", quiet=True)
     assert int(resumed.step) == 20 and summary["stopped"] == "finished"
     for a, b in zip(jax.tree_util.tree_leaves(full.params), jax.tree_util.tree_leaves(resumed.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -273,23 +272,16 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
     assert [r["step"] for r in rows] == [10, 20] and rows[-1]["loss"] > 0
     # Run again when finished: nothing is trained or written.
     before_log, before_ckpt = log.read_bytes(), (tmp_path / "resumed" / CHECKPOINT).read_bytes()
-    _, again = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", chunk_steps=10, quiet=True)
+    _, again = fit(run, train, GOALS, tmp_path / "resumed", quiet=True)
     assert again == {"stopped": "already finished", "step": 20}
     assert log.read_bytes() == before_log and (tmp_path / "resumed" / CHECKPOINT).read_bytes() == before_ckpt
     # A NaN learning rate on a resumed run (the configuration check set aside for this part): the run
     # stops with the last good metrics, and the checkpoint on disk is the last good one.
     monkeypatch.setattr(folder, "run_identity", lambda *a: {"same": "run"})
-    fit(cfg, hyper, train, GOALS, tmp_path / "nan", chunk_steps=10, quiet=True, max_chunks=1)
+    fit(run, train, GOALS, tmp_path / "nan", quiet=True, max_chunks=1)
     before = load_checkpoint(tmp_path / "nan" / CHECKPOINT, full)
-    state, summary = fit(
-        cfg,
-        hyper._replace(learning_rate=jnp.float32(jnp.nan)),
-        train,
-        GOALS,
-        tmp_path / "nan",
-        chunk_steps=10,
-        quiet=True,
-    )
+    nan = RunConfig(cfg, hyper._replace(learning_rate=jnp.float32(jnp.nan)), chunk_steps=10)
+    state, summary = fit(nan, train, GOALS, tmp_path / "nan", quiet=True)
     assert "non-finite" in summary["stopped"] and int(state.step) == 10 and summary["step"] == 10
     assert np.isfinite(summary["loss"])
     after = load_checkpoint(tmp_path / "nan" / CHECKPOINT, full)
@@ -300,16 +292,16 @@ def test_resumed_run_equals_uninterrupted_and_nan_keeps_last_checkpoint(stores, 
 def test_the_best_chunk_survives_a_pause(stores, tmp_path):
     """With selection houses, the best chunk's parameters and record (``best.npz``) are kept across
     a pause: the resumed run ends with the best step and best parameters of an uninterrupted one."""
-    from ovgjax.train import fit
+    from ovgjax.train import RunConfig, fit
     from ovgjax.train.folder import BEST
 
     train, select = to_device(stores["train"]), to_device(stores["val"])
     cfg, hyper = _cfg(20), Hyper.default()
-    kw = dict(chunk_steps=10, quiet=True, select_store=select)
-    _, full = fit(cfg, hyper, train, GOALS, tmp_path / "full", **kw)
-    _, paused = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", max_chunks=1, **kw)
+    run, kw = RunConfig(cfg, hyper, chunk_steps=10), dict(quiet=True, select_store=select)
+    _, full = fit(run, train, GOALS, tmp_path / "full", **kw)
+    _, paused = fit(run, train, GOALS, tmp_path / "resumed", max_chunks=1, **kw)
     assert paused["stopped"] == "paused" and paused["best_step"] == 10 and (tmp_path / "resumed" / BEST).is_file()
-    _, resumed = fit(cfg, hyper, train, GOALS, tmp_path / "resumed", **kw)
+    _, resumed = fit(run, train, GOALS, tmp_path / "resumed", **kw)
     assert resumed["stopped"] == "finished" and resumed["best_step"] == full["best_step"]
     assert resumed["select"] == full["select"]
     for a, b in zip(jax.tree_util.tree_leaves(full["best_params"]), jax.tree_util.tree_leaves(resumed["best_params"])):
@@ -317,45 +309,35 @@ def test_the_best_chunk_survives_a_pause(stores, tmp_path):
 
 
 def test_a_run_resumes_only_itself(stores, tmp_path):
-    from ovgjax.train import fit
+    from ovgjax.train import RunConfig, fit
 
     train = to_device(stores["train"])
     cfg, hyper = _cfg(20), Hyper.default()
-    fit(cfg, hyper, train, GOALS, tmp_path, chunk_steps=10, quiet=True, max_chunks=1, identity={"data": "abc"})
-    changes = {
-        "hyper.learning_rate": dict(hyper=hyper._replace(learning_rate=jnp.float32(1e-2))),
-        "chunk_steps": dict(chunk_steps=5),
-        "train.total_steps": dict(cfg=_cfg(40)),
-        "train.model.use_visual": dict(cfg=_cfg(20, use_visual=False)),
-        "data": dict(identity={"data": "abd"}),
-        "seeds": dict(seed=[0, 1]),
-    }
-    for key, change in changes.items():
-        args = dict(cfg=cfg, hyper=hyper, chunk_steps=10, identity={"data": "abc"}, seed=0) | change
-        with pytest.raises(ValueError, match=rf"another configuration \({key}: .*--fresh"):
-            fit(
-                args["cfg"],
-                args["hyper"],
-                train,
-                GOALS,
-                tmp_path,
-                args["chunk_steps"],
-                quiet=True,
-                identity=args["identity"],
-                seed=args["seed"],
-            )
-    # --fresh starts over with the new configuration; the old log goes.
-    state, summary = fit(
-        _cfg(20),
-        hyper._replace(learning_rate=jnp.float32(1e-2)),
+    fit(
+        RunConfig(cfg, hyper, chunk_steps=10),
         train,
         GOALS,
         tmp_path,
-        10,
         quiet=True,
+        max_chunks=1,
         identity={"data": "abc"},
-        fresh=True,
     )
+    changes = {
+        "hyper.learning_rate": dict(hyper=hyper._replace(learning_rate=jnp.float32(1e-2))),
+        "chunk_steps": dict(chunk_steps=5),
+        "train.total_steps": dict(train=_cfg(40)),
+        "train.model.use_visual": dict(train=_cfg(20, use_visual=False)),
+        "data": dict(identity={"data": "abd"}),
+        "seeds": dict(seeds=(0, 1)),
+    }
+    for key, change in changes.items():
+        args = dict(train=cfg, hyper=hyper, chunk_steps=10, identity={"data": "abc"}) | change
+        identity = args.pop("identity")
+        with pytest.raises(ValueError, match=rf"another configuration \({key}: .*--fresh"):
+            fit(RunConfig(**args), train, GOALS, tmp_path, quiet=True, identity=identity)
+    # --fresh starts over with the new configuration; the old log goes.
+    again = RunConfig(_cfg(20), hyper._replace(learning_rate=jnp.float32(1e-2)), chunk_steps=10, fresh=True)
+    state, summary = fit(again, train, GOALS, tmp_path, quiet=True, identity={"data": "abc"})
     assert summary["stopped"] == "finished" and int(state.step) == 20
     assert [json.loads(x)["step"] for x in (tmp_path / "metrics.jsonl").read_text().splitlines()] == [10, 20]
 
@@ -381,12 +363,12 @@ def test_store_round_trips_on_disk_and_names_a_damaged_shard(stores, tmp_path):
 
 
 def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
-    from ovgjax.train import fit
+    from ovgjax.train import RunConfig, fit
 
     train = to_device(stores["train"])
     cfg, hyper = _cfg(20), Hyper.default()
-    both, summary = fit(cfg, hyper, train, GOALS, tmp_path / "both", chunk_steps=10, seed=[3, 4], quiet=True)
-    alone, _ = fit(cfg, hyper, train, GOALS, tmp_path / "alone", chunk_steps=10, seed=4, quiet=True)
+    both, summary = fit(RunConfig(cfg, hyper, 10, seeds=(3, 4)), train, GOALS, tmp_path / "both", quiet=True)
+    alone, _ = fit(RunConfig(cfg, hyper, 10, seed=4), train, GOALS, tmp_path / "alone", quiet=True)
 
     # Seed 4 in the vmapped pair starts from, and draws, what it does alone: up to float
     # rounding, which Adam's normalised steps amplify where a gradient is near zero or a unit
@@ -402,14 +384,14 @@ def test_seeds_side_by_side_equal_each_seed_alone(stores, tmp_path):
     assert np.linalg.norm(other - single) >= 0.5 * np.linalg.norm(single)
     assert summary["stopped"] == "finished" and [r["seed"] for r in summary["runs"]] == [3, 4]
     # A list of one seed is a stack of one, trained by the single model's program: bit for bit the seed alone.
-    listed, _ = fit(cfg, hyper, train, GOALS, tmp_path / "listed", chunk_steps=10, seed=[4], quiet=True)
+    listed, _ = fit(RunConfig(cfg, hyper, 10, seeds=(4,)), train, GOALS, tmp_path / "listed", quiet=True)
     np.testing.assert_array_equal(flat(listed.params, 0), single)
     assert (tmp_path / "listed" / "seed-4" / "metrics.jsonl").is_file()
     for s in (3, 4):
         lines = (tmp_path / "both" / f"seed-{s}" / "metrics.jsonl").read_text().splitlines()
         assert [json.loads(x)["step"] for x in lines] == [10, 20]
     with pytest.raises(ValueError, match="distinct"):
-        fit(cfg, hyper, train, GOALS, tmp_path / "bad", chunk_steps=10, seed=[1, 1], quiet=True)
+        fit(RunConfig(cfg, hyper, 10, seeds=(1, 1)), train, GOALS, tmp_path / "bad", quiet=True)
 
 
 @pytest.mark.parametrize(

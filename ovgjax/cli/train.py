@@ -32,8 +32,8 @@ from ovgjax.files import write_json
 from ovgjax.model.ovgnet import POSITIONS, OVGNetConfig
 from ovgjax.perception.features import goal_tables
 from ovgjax.perception.text import text_table
+from ovgjax.train import NothingLearned, RunConfig, run
 from ovgjax.train.trainer import Hyper, TrainConfig, data_mesh, epoch_steps, model_config
-from ovgjax.train.training_run import NothingLearned, RunConfig, run
 from ovgjax.train.training_run import sweep as sweep_grid
 
 

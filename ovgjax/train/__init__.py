@@ -1,7 +1,7 @@
 """Training OVGNet: the jitted, vmappable trainer, the host loop (checkpoints, seeds side by side), metrics."""
 
 from ovgjax.train.folder import RunFolder, load_checkpoint, save_checkpoint
-from ovgjax.train.loop import fit
+from ovgjax.train.loop import RunConfig, fit
 from ovgjax.train.metrics import OVGNetMetrics, ovgnet_metrics, random_nrs, summarise
 from ovgjax.train.trainer import (
     Hyper,
@@ -19,7 +19,7 @@ from ovgjax.train.trainer import (
     shard_batch,
     train_memory,
 )
-from ovgjax.train.training_run import NothingLearned, RunConfig, run, sweep
+from ovgjax.train.training_run import NothingLearned, run, sweep
 from ovgjax.train.validation import evaluate, mean_value
 
 __all__ = [

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +35,31 @@ from ovgjax.progress import Progress
 from ovgjax.train.folder import BestChunk, RunFolder, member, stack_of_one
 from ovgjax.train.trainer import Hyper, TrainConfig, TrainState, init_state, make_train_chunk
 from ovgjax.train.validation import evaluate, mean_value
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One training run's settings beside the model's and the optimiser's.
+
+    Attributes:
+      train: the static training settings (model, batch, steps).
+      hyper: the optimiser's hyperparameters.
+      chunk_steps: steps a compiled chunk (logs and checkpoints between them).
+      seeds: seeds trained side by side in one program (None: one run of ``seed``).
+      seed: the one run's seed.
+      mesh: a device mesh for data parallelism (None: one device).
+      patience: with a select store, stop after this many chunks without a better one.
+      fresh: delete the folder's checkpoint, logs and published models first.
+    """
+
+    train: TrainConfig
+    hyper: Hyper
+    chunk_steps: int = 100
+    seeds: tuple[int, ...] | None = None
+    seed: int = 0
+    mesh: object = None
+    patience: int | None = None
+    fresh: bool = False
 
 
 def _init_stack(cfg: TrainConfig, hyper: Hyper, seeds: tuple[int, ...]) -> TrainState:
@@ -140,42 +164,36 @@ def _rows(cfg, hyper, goals, m, new: TrainState, seeds: int, seconds: float, sco
 
 
 def fit(
-    cfg: TrainConfig,
-    hyper: Hyper,
+    config: RunConfig,
     store: TrajectoryStore,
     goals: GoalTables,
     out_dir: str | Path,
-    chunk_steps: int = 100,
-    checkpoint_every: int = 1,
     val_store: TrajectoryStore | None = None,
-    seed: int | Sequence[int] = 0,
-    quiet: bool = False,
-    max_chunks: int | None = None,
-    mesh=None,
-    identity: dict | None = None,
-    fresh: bool = False,
     select_store: TrajectoryStore | None = None,
-    patience: int | None = None,
+    identity: dict | None = None,
+    checkpoint_every: int = 1,
+    max_chunks: int | None = None,
+    quiet: bool = False,
 ) -> tuple[TrainState, dict]:
-    """Train for ``cfg.total_steps`` steps (resuming from ``out_dir`` if it holds a checkpoint).
+    """Train ``config.train`` for its ``total_steps`` on ``store`` (resuming
+    from ``out_dir`` if it holds a checkpoint).
 
     A run resumes only itself: the checkpoint records the run's configuration
-    (:func:`ovgjax.train.folder.run_identity` of the arguments plus
-    ``identity``, e.g. the data's checksums), and resuming with anything
-    different raises a ``ValueError`` that lists the differences. ``fresh``
-    deletes the folder's checkpoint, logs and published models first. A run
-    found finished returns at once with ``stopped`` = "already finished" and
+    (:func:`ovgjax.train.folder.run_identity` of ``config`` plus ``identity``,
+    e.g. the data's checksums), and resuming with anything different raises
+    a ``ValueError`` that lists the differences. ``config.fresh`` deletes the
+    folder's checkpoint, logs and published models first. A run found
+    finished returns at once with ``stopped`` = "already finished" and
     changes nothing.
 
-    ``seed`` a sequence of seeds trains one model per seed in one compiled
-    program (``jax.vmap`` over the stacked states; each seed starts from the
+    ``config.seeds`` trains one model per seed in one compiled program
+    (``jax.vmap`` over the stacked states; each seed starts from the
     parameters and draws the batches of its run alone); each seed's log then
     goes to ``out_dir/seed-<s>/metrics.jsonl`` and the returned state is
-    stacked along axis 0. ``max_chunks`` ends this call after that many
-    chunks (a time-sliced run: call again on the same folder to go on);
-    ``mesh`` splits each batch over its devices (``ovgjax.train.data_mesh``;
-    one seed only). ``select_store`` and ``patience``: model selection and
-    early stopping (module doc).
+    stacked along axis 0. ``val_store``: the held-out houses scored every
+    chunk. ``select_store`` and ``config.patience``: model selection and
+    early stopping (module doc). ``max_chunks`` ends this call after that
+    many chunks (a time-sliced run: call again on the same folder to go on).
 
     Returns:
       (final state, summary dict with the last metrics and why it stopped;
@@ -185,14 +203,16 @@ def fit(
       chunk, ``best_step`` names it, and ``summary["best_params"]`` holds the
       parameters to keep (stacked like the state's).
     """
+    cfg, hyper, chunk_steps, patience = config.train, config.hyper, config.chunk_steps, config.patience
+    seed = config.seed if config.seeds is None else list(config.seeds)
     if cfg.total_steps % chunk_steps:
         raise ValueError(f"total_steps={cfg.total_steps} must be a multiple of chunk_steps={chunk_steps}")
     folder = RunFolder.of(out_dir, seed)
     n = len(folder.seeds)
-    if n > 1 and mesh is not None:
+    if n > 1 and config.mesh is not None:
         raise ValueError("several seeds and a device mesh together are not supported: train the seeds one by one")
     ident = folder.identity(cfg, hyper, chunk_steps, identity)
-    if fresh:
+    if config.fresh:
         folder.clear()
     saved = folder.resume(ident)
     state = _init_stack(cfg, hyper, folder.seeds)
@@ -208,7 +228,7 @@ def fit(
     # The constant baseline of validation is fitted to the training set.
     constant = None if val_store is None else mean_value(store, goals, keep_unlabelled=cfg.keep_unlabelled)
     scored = {k: s for k, s in (("val", val_store), ("select", select_store)) if s is not None}
-    chunk = _chunk_program(cfg, goals, chunk_steps, n, mesh)
+    chunk = _chunk_program(cfg, goals, chunk_steps, n, config.mesh)
     bar = None if quiet else Progress(n_chunks, "train" if not folder.several else f"train {n} seeds", start=done)
     summary = run.summary("paused")
     last = n_chunks if max_chunks is None else min(n_chunks, done + max_chunks)

@@ -10,7 +10,6 @@ checkpoint. A run that learned nothing publishes nothing.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import jax
@@ -24,38 +23,13 @@ from ovgjax.model.io import save_model
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
 from ovgjax.train.folder import RunFolder, member
-from ovgjax.train.loop import fit
+from ovgjax.train.loop import RunConfig, fit
 from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
 from ovgjax.train.validation import evaluate, mean_value
 
 
 class NothingLearned(RuntimeError):
     """The run stopped before its first step (a non-finite loss at once); nothing was published."""
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """One training run's settings beside the model's and the optimiser's.
-
-    Attributes:
-      train: the static training settings (model, batch, steps).
-      hyper: the optimiser's hyperparameters.
-      chunk_steps: steps a compiled chunk (logs and checkpoints between them).
-      seeds: seeds trained side by side in one program (None: one run of ``seed``).
-      seed: the one run's seed.
-      mesh: a device mesh for data parallelism (None: one device).
-      patience: with a select store, stop after this many chunks without a better one.
-      fresh: delete the folder's checkpoint, logs and published models first.
-    """
-
-    train: TrainConfig
-    hyper: Hyper
-    chunk_steps: int = 100
-    seeds: tuple[int, ...] | None = None
-    seed: int = 0
-    mesh: object = None
-    patience: int | None = None
-    fresh: bool = False
 
 
 def run(
@@ -81,19 +55,13 @@ def run(
     train_store, val_store, select_store = stores
     folder = RunFolder.of(out, c.seed if c.seeds is None else c.seeds)
     state, summary = fit(
-        c.train,
-        c.hyper,
+        c,
         to_device(train_store),
         goals,
         folder.root,
-        chunk_steps=c.chunk_steps,
         val_store=to_device(val_store),
-        seed=c.seed if c.seeds is None else list(c.seeds),
-        mesh=c.mesh,
-        identity=identity,
-        fresh=c.fresh,
         select_store=None if select_store is None else to_device(select_store),
-        patience=c.patience,
+        identity=identity,
     )
     if summary["stopped"] == "already finished":
         return summary, []
