@@ -61,6 +61,15 @@ class RunConfig:
     patience: int | None = None
     fresh: bool = False
 
+    def folder(self, out: str | Path) -> RunFolder:
+        """The run folder ``out`` of this run's seed or seeds."""
+        return RunFolder.of(out, self.seed if self.seeds is None else self.seeds)
+
+
+def _step_of(state: TrainState) -> int:
+    """The step a (stacked) state has reached."""
+    return int(np.max(np.asarray(state.step)))
+
 
 def _init_stack(cfg: TrainConfig, hyper: Hyper, seeds: tuple[int, ...]) -> TrainState:
     """The initial states of ``seeds``, stacked along axis 0."""
@@ -102,7 +111,7 @@ class _Run:
 
     @property
     def step(self) -> int:
-        return int(np.max(np.asarray(self.state.step)))
+        return _step_of(self.state)
 
     def stale(self, patience: int | None, chunk_steps: int) -> bool:
         """Every seed's best chunk is ``patience`` chunks old or older."""
@@ -150,7 +159,7 @@ def _rows(cfg, hyper, goals, m, new: TrainState, seeds: int, seconds: float, sco
     for i in range(seeds):
         mi, params = member(m, i), member(new.params, i)
         row = {
-            "step": int(np.max(np.asarray(new.step))),
+            "step": _step_of(new),
             "loss": float(np.mean(mi.loss)),
             "l2": float(np.mean(mi.l2)),
             "adj": float(np.mean(mi.adj)),
@@ -204,10 +213,9 @@ def fit(
       parameters to keep (stacked like the state's).
     """
     cfg, hyper, chunk_steps, patience = config.train, config.hyper, config.chunk_steps, config.patience
-    seed = config.seed if config.seeds is None else list(config.seeds)
     if cfg.total_steps % chunk_steps:
         raise ValueError(f"total_steps={cfg.total_steps} must be a multiple of chunk_steps={chunk_steps}")
-    folder = RunFolder.of(out_dir, seed)
+    folder = config.folder(out_dir)
     n = len(folder.seeds)
     if n > 1 and config.mesh is not None:
         raise ValueError("several seeds and a device mesh together are not supported: train the seeds one by one")
@@ -218,10 +226,10 @@ def fit(
     state = _init_stack(cfg, hyper, folder.seeds)
     if saved is not None:
         state = folder.state_of(saved, state)
-    run = _Run(folder, state, [], [None] * n, None, select_store is not None)
-    if run.selecting and folder.best.is_file() and saved is not None:
-        run.best, run.best_params = folder.load_best(state.params)
-    run.rows = folder.trim_logs(run.step)
+    best, best_params = [None] * n, None
+    if select_store is not None and folder.best.is_file() and saved is not None:
+        best, best_params = folder.load_best(state.params)
+    run = _Run(folder, state, folder.trim_logs(_step_of(state)), best, best_params, select_store is not None)
     n_chunks, done = cfg.total_steps // chunk_steps, run.step // chunk_steps
     if done >= n_chunks or run.stale(patience, chunk_steps):
         return folder.as_saved(run.state), {"stopped": "already finished", "step": run.step}
@@ -241,7 +249,7 @@ def fit(
                 seconds = time.perf_counter() - t0
                 finite = np.asarray(m.finite).reshape(n, -1).all(axis=1)
                 if not finite.all():
-                    at = f"the chunk ending at step {int(np.max(np.asarray(new.step)))}{folder.seeds_named(~finite)}"
+                    at = f"the chunk ending at step {_step_of(new)}{folder.seeds_named(~finite)}"
                     summary = run.summary(f"non-finite loss in {at}")
                     break
                 rows = _rows(cfg, hyper, goals, m, new, n, seconds, scored, constant)

@@ -22,7 +22,7 @@ from ovgjax.files import write_json
 from ovgjax.model.io import save_model
 from ovgjax.perception.features import GoalTables
 from ovgjax.progress import Progress
-from ovgjax.train.folder import RunFolder, member
+from ovgjax.train.folder import member
 from ovgjax.train.loop import RunConfig, fit
 from ovgjax.train.trainer import Hyper, TrainConfig, init_state, make_train_chunk
 from ovgjax.train.validation import evaluate, mean_value
@@ -53,7 +53,7 @@ def run(
     """
     c = config
     train_store, val_store, select_store = stores
-    folder = RunFolder.of(out, c.seed if c.seeds is None else c.seeds)
+    folder = c.folder(out)
     state, summary = fit(
         c,
         to_device(train_store),
