@@ -31,3 +31,42 @@ if "jax" in _sys.modules:
     _sys.modules["jax"].config.update("jax_threefry_partitionable", False)
 else:
     _os.environ["JAX_THREEFRY_PARTITIONABLE"] = "false"
+
+# XLA:CPU's code generator: its MLIR fusion emitters (XLA's default) or the
+# classic ones, which compile ovgjax's programs about a third faster and run
+# them about 7% slower (``ovgjax bench loop --against-xla-flags``; the fusion
+# emitters set up an MLIR pass pipeline for each of a rollout program's
+# 1,500 kernels). The classic ones serve where compiling outweighs running:
+# the test suite sets them, and ``ovgjax demo``. ``OVGJAX_CPU_EMITTERS``
+# (classic or fusion) chooses for any process that imports ovgjax before
+# JAX starts its backend.
+CPU_EMITTERS = {"classic": "false", "fusion": "true"}
+# XLA aborts the process at a flag that it does not know, so the flag is set
+# only for the jaxlib versions it was measured with.
+CPU_EMITTER_JAXLIB = ("0.10.",)
+
+
+def use_cpu_emitters(kind: str) -> bool:
+    """Set XLA:CPU's emitters (``CPU_EMITTERS``) in ``XLA_FLAGS`` for a JAX
+    backend that has not started yet; an ``XLA_FLAGS`` that already names
+    them wins. True where the flag is set now; False where it was there
+    already or this jaxlib is not one it was measured with."""
+    from importlib import metadata
+
+    if kind not in CPU_EMITTERS:
+        raise ValueError(f"XLA:CPU emitters {kind!r}: not one of {', '.join(CPU_EMITTERS)}")
+    flags = _os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_use_fusion_emitters" in flags:
+        return False
+    try:
+        version = metadata.version("jaxlib")
+    except metadata.PackageNotFoundError:
+        return False
+    if not version.startswith(CPU_EMITTER_JAXLIB):
+        return False
+    _os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_use_fusion_emitters={CPU_EMITTERS[kind]}".strip()
+    return True
+
+
+if _os.environ.get("OVGJAX_CPU_EMITTERS") in CPU_EMITTERS:  # any other value: the command refuses it
+    use_cpu_emitters(_os.environ["OVGJAX_CPU_EMITTERS"])

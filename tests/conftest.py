@@ -1,13 +1,17 @@
-"""Shared test set-up: CPU only, a persistent compilation cache, float32."""
+"""Shared test set-up: CPU only, ovgjax's XLA settings, a persistent compilation cache, float32."""
 
 import os
 import re
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# XLA:CPU's classic emitters (ovgjax/__init__.py): the suite compiles far more than it runs.
+os.environ.setdefault("OVGJAX_CPU_EMITTERS", "classic")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
+
+import ovgjax  # noqa: E402, F401  (before JAX starts its backend)
 
 _CACHE = Path(__file__).resolve().parents[1] / ".jax_cache"
 jax.config.update("jax_compilation_cache_dir", str(_CACHE))

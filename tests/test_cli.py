@@ -330,6 +330,44 @@ def test_a_backend_that_does_not_start_is_one_line_and_exit_2(platform, tmp_path
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "v").exists()
 
 
+def test_cpu_emitters_are_set_only_for_a_measured_jaxlib_and_never_over_the_users_flag(monkeypatch, capsys):
+    """``use_cpu_emitters`` writes XLA's flag for the jaxlib versions it was
+    measured with (XLA aborts at a flag it does not know), leaves an
+    ``XLA_FLAGS`` that names it alone, and the command refuses any other
+    ``OVGJAX_CPU_EMITTERS`` in one line before JAX starts. The suite itself
+    runs with the classic emitters (tests/conftest.py)."""
+    import os
+    from importlib import metadata
+
+    import ovgjax
+    from ovgjax.cli import main
+
+    if metadata.version("jaxlib").startswith(ovgjax.CPU_EMITTER_JAXLIB):
+        assert "--xla_cpu_use_fusion_emitters=false" in os.environ["XLA_FLAGS"]
+    versions = {"0.10.2": True, "0.11.0": False, "0.4.35": False}
+    for version, known in versions.items():
+        monkeypatch.setattr(metadata, "version", lambda name, v=version: v)
+        monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+        assert ovgjax.use_cpu_emitters("fusion") is known
+        want = "--xla_force_host_platform_device_count=2" + (" --xla_cpu_use_fusion_emitters=true" if known else "")
+        assert os.environ["XLA_FLAGS"] == want, version
+    monkeypatch.setattr(metadata, "version", lambda name: "0.10.2")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
+    assert (
+        ovgjax.use_cpu_emitters("classic") is False and os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    )
+    with pytest.raises(ValueError, match="'mlir': not one of classic, fusion"):
+        ovgjax.use_cpu_emitters("mlir")
+    monkeypatch.setenv("OVGJAX_CPU_EMITTERS", "fast")
+    with pytest.raises(SystemExit) as done:
+        main(["view", "house", "--seed", "1"])
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and err.strip() == (
+        "ovgjax: OVGJAX_CPU_EMITTERS='fast': not one of classic, fusion "
+        "(XLA:CPU's code generator; unset it for XLA's own choice)"
+    )
+
+
 def test_ovgjax_data_reads_its_own_tables_and_the_shipped_ones_for_the_rest(tmp_path, monkeypatch, capsys):
     """A folder holding only a rebuilt commonsense.json (the README's use):
     that table from there, house_priors.json from the shipped folder. A

@@ -143,10 +143,16 @@ def test_sweep_member_equals_the_configuration_alone(stores):
     states = jax.vmap(lambda k, h: init_state(k, cfg, h))(keys, hypers)
     chunk = make_train_chunk(cfg, GOALS, 10)
     swept, _ = jax.jit(jax.vmap(chunk, in_axes=(0, 0, None)))(states, hypers, train)
-    h1 = jax.tree_util.tree_map(lambda x: x[1], hypers)
-    alone, _ = jax.jit(chunk)(init_state(keys[1], cfg, h1), h1, train)
-    for a, b in zip(jax.tree_util.tree_leaves(swept.params), jax.tree_util.tree_leaves(alone.params)):
-        np.testing.assert_allclose(np.asarray(a)[1], np.asarray(b), rtol=2e-4, atol=2e-6)
+    h0, h1 = (jax.tree_util.tree_map(lambda x, i=i: x[i], hypers) for i in (0, 1))
+    alone = jax.jit(chunk)
+    member = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda x: np.asarray(x)[1], swept.params))
+    by_h1, by_h0 = (jax.tree_util.tree_leaves(alone(init_state(keys[1], cfg, h), h, train)[0].params) for h in (h1, h0))
+    # Another XLA program, so floats agree to rounding, which Adam's normalised steps carry
+    # into the parameters whose gradients are near zero (a few of them 5e-6 apart after 10 steps).
+    for a, b in zip(member, by_h1):
+        np.testing.assert_allclose(a, np.asarray(b), rtol=2e-4, atol=1e-5)
+    # The same start under the other member's hyperparameters ends far from it.
+    assert max(float(np.abs(a - np.asarray(b)).max()) for a, b in zip(member, by_h0)) > 1e-3
 
 
 def test_tiny_training_beats_a_constant_and_a_random_choice_on_unseen_houses(stores, tmp_path):

@@ -19,6 +19,13 @@ are equal bit for bit.
 
     ovgjax bench loop [--against 51b4825] [--batch 64] [--steps 48] [--preset mp3d-like --split val]
 
+``--against-xla-flags FLAGS`` runs this tree's loop a second time with
+``XLA_FLAGS=FLAGS`` as the reference instead of another commit's (XLA's own
+MLIR fusion emitters against the classic ones that ovgjax sets on the CPU:
+``--against-xla-flags=--xla_cpu_use_fusion_emitters=true``). ``--rounds N``
+runs each process N times in turn and reports the medians, since one compile
+on a shared machine is noisy.
+
 The worker (``_worker``, this file loaded by path in a process of its own) imports only what the project has had since
 51b4825, so that commit can be the reference.
 """
@@ -159,11 +166,13 @@ def _step_front(jax, jnp, np, sim, state, b: int) -> dict:
     return out
 
 
-def _run_commit(label: str, tree: Path, spec: dict, folder: Path) -> dict:
+def _run_commit(label: str, tree: Path, spec: dict, folder: Path, xla_flags: str | None = None) -> dict:
     out = folder / f"{label}.json"
     spec = {**spec, "results": str(folder / f"{label}.npz")}
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
     env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
+    if xla_flags is not None:
+        env["XLA_FLAGS"] = xla_flags
     print(f"{label}: compiling and running the loop ({tree})", file=sys.stderr, flush=True)
     # This file, loaded by path under a name of its own: with the other commit's ovgjax first on the path
     # (cwd and PYTHONPATH), and not run as a script, whose folder would shadow stdlib modules (signal).
@@ -199,13 +208,34 @@ def _interleaved(episodes: list) -> list:
     return order
 
 
-def _tables(rows: dict, against: str | None, batch: int) -> tuple[str, str]:
-    """The loop's table (each commit's compile and steady speed, the
-    speed-up against ``against``) and the sensors' table."""
+def _median_of_rounds(runs: list[dict]) -> dict:
+    """One process's rounds as one row: the median of each timing, every
+    round's compile and steady seconds beside it, the rest from the first."""
+    import numpy as np
+
+    row = dict(runs[0])
+    for key in (
+        "trace_lower_s",
+        "compile_s",
+        "first_run_s",
+        "steady_s",
+        "ms_per_step",
+        "env_steps_per_s",
+        "with_compile_env_steps_per_s",
+        "peak_rss_mib",
+    ):
+        row[key] = float(np.median([r[key] for r in runs]))
+    row["rounds"] = [{"compile_s": r["compile_s"], "steady_s": r["steady_s"]} for r in runs]
+    return row
+
+
+def _tables(rows: dict, ref_label: str | None, batch: int) -> tuple[str, str]:
+    """The loop's table (each run's compile and steady speed, the
+    speed-up against the row ``ref_label``) and the sensors' table."""
     from ovgjax.benchmark import markdown_table
 
     table = []
-    ref = rows[against[:7]] if against else None
+    ref = rows[ref_label] if ref_label else None
     for label, r in rows.items():
         table.append(
             [
@@ -218,6 +248,7 @@ def _tables(rows: dict, against: str | None, batch: int) -> tuple[str, str]:
                 f"{r['temp_mib']:.0f}" if r["temp_mib"] is not None else "-",
                 f"{r['peak_rss_mib']:.0f}",
                 f"{r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}x" if ref else "-",
+                f"{ref['compile_s'] / r['compile_s']:.2f}x" if ref else "-",
             ]
         )
     header = [
@@ -230,6 +261,7 @@ def _tables(rows: dict, against: str | None, batch: int) -> tuple[str, str]:
         "program temp MiB",
         "peak RSS MiB",
         "speed-up",
+        "compile speed-up",
     ]
     text = markdown_table(header, table)
     sensor_rows = []
@@ -267,7 +299,16 @@ def main(argv: list[str] | None = None) -> dict:
         "--decide-share", type=unit_interval, default=0.25, help="decision slots as a share of the batch"
     )
     parser.add_argument("--full-cameras", action="store_true", help="the full cameras instead of the CPU studies'")
+    parser.add_argument(
+        "--against-xla-flags",
+        default=None,
+        metavar="FLAGS",
+        help="run this tree's loop again with XLA_FLAGS=FLAGS as the reference (instead of --against)",
+    )
+    parser.add_argument("--rounds", type=positive_int, default=1, help="processes of each loop, run in turn (medians)")
     args = parser.parse_args(argv)
+    if args.against is not None and args.against_xla_flags is not None:
+        parser.error("--against and --against-xla-flags: give one reference")
     if not 0.0 < args.decide_share <= 1.0:
         parser.error(f"--decide-share: must be in (0, 1], got {args.decide_share:g}")
     fail_unwritable(parser, "--out", args.out, folder=False)
@@ -300,33 +341,42 @@ def main(argv: list[str] | None = None) -> dict:
         "decide_share": args.decide_share,
         "small_cameras": not args.full_cameras,
     }
-    rows = {}
     with tempfile.TemporaryDirectory(prefix="ovgjax-bench-loop-") as tmp:
         folder = Path(tmp)
         spec["episodes"] = str(folder / "episodes.pkl")
         with open(spec["episodes"], "wb") as f:
             pickle.dump((eps, {s: houses[s] for s in {e.house_seed for e in eps}}), f)
-        rows[this] = _run_commit("this", ROOT, spec, folder)
-        equal = None
+        ref_label, tree, flags = None, None, None
         if against is not None:
-            tree = folder / "against"
+            ref_label, tree = against[:7], folder / "against"
             subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), against], cwd=ROOT, check=True)
-            try:
-                rows[against[:7]] = _run_commit("against", tree, spec, folder)
-            finally:
+        elif args.against_xla_flags is not None:
+            ref_label, tree, flags = f"{this}, XLA_FLAGS={args.against_xla_flags}", ROOT, args.against_xla_flags
+        runs = {this: [], ref_label: []}
+        try:
+            for _ in range(args.rounds):
+                runs[this].append(_run_commit("this", ROOT, spec, folder))
+                if ref_label is not None:
+                    runs[ref_label].append(_run_commit("against", tree, spec, folder, flags))
+        finally:
+            if against is not None:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
+        rows = {label: _median_of_rounds(r) for label, r in runs.items() if r}
+        equal = differ = None
+        if ref_label is not None:
             differ = _equal(folder / "this.npz", folder / "against.npz")
             equal = not differ
-    text, sensor_text = _tables(rows, against, args.batch)
+    text, sensor_text = _tables(rows, ref_label, args.batch)
     cams = "full" if args.full_cameras else "small"
     print(
         f"\n{args.preset} {args.split}, batch {args.batch}, {args.steps} steps, OVGNet {args.layers}x{args.width}, "
-        f"decision slots {args.decide_share:g}, {cams} cameras"
+        f"decision slots {args.decide_share:g}, {cams} cameras; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}"
+        + (f", the medians of {args.rounds} processes each" if args.rounds > 1 else "")
     )
     print(text)
     print("\nthe physics step and the front camera alone, from the rollouts' final states:")
     print(sensor_text)
-    if against is not None:
+    if ref_label is not None:
         print("results equal bit for bit" if equal else f"results DIFFER in: {', '.join(differ)}")
     doc = {
         "benchmark": "loop",
@@ -335,8 +385,11 @@ def main(argv: list[str] | None = None) -> dict:
         "batch": args.batch,
         "results": rows,
         "against": against,
+        "against_xla_flags": args.against_xla_flags,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "rounds": args.rounds,
         "equal": equal,
-        "differ": None if against is None else differ,
+        "differ": differ,
         "table": text,
         "sensor_table": sensor_text,
     }
