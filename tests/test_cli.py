@@ -133,6 +133,7 @@ BAD_NUMBERS = [
     (["bench", "loop", "--against", "no-such-revision"], "--against 'no-such-revision': not a commit of"),
     (["bench", "loop", "--preset", "mp3d"], "--preset 'mp3d': not one of"),
     (["bench", "loop", "--decide-share", "0"], "--decide-share: must be in (0, 1], got 0"),
+    (["bench", "loop", "--against", "HEAD", "--against-xla-flags=-x"], "--against and --against-xla-flags: give one"),
     (["bench", "world", "--agents", "random,telepathy"], "--agents 'random,telepathy': choose from"),
     (["bench", "world", "--house", "rooms=3"], "--house 'rooms=3': take KEY=VALUE with KEY of"),
     (["bench", "world", "--house", "min_rooms=x"], "--house 'min_rooms=x': 'x' is not an integer"),
@@ -561,8 +562,13 @@ SMOKE_BENCHES = [
         id="eval",
     ),
     pytest.param(
-        ["loop", "--preset", "tiny", "--batch", "2", "--steps", "4", "--repeats", "1"],
-        lambda d: all(r["env_steps_per_s"] > 0 and r["compile_s"] > 0 for r in d["results"].values()),
+        ["loop", "--preset", "tiny", "--batch", "2", "--steps", "4", "--repeats", "1"]
+        + ["--against-xla-flags=--xla_cpu_use_fusion_emitters=true"],
+        lambda d: (
+            len(d["results"]) == 2
+            and all(r["env_steps_per_s"] > 0 and r["compile_s"] > 0 for r in d["results"].values())
+            and isinstance(d["equal"], bool)
+        ),
         marks=SMOKE,
         id="loop",
     ),
