@@ -37,9 +37,9 @@ else:
 # them about 7% slower (``ovgjax bench loop --against-xla-flags``,
 # docs/benchmarks.md, "XLA:CPU's emitters": the fusion emitters set up MLIR
 # pass pipelines for each of a rollout program's 1,500 kernels). The classic
-# ones serve where compiling outweighs running: the test suite sets them, and
-# ``ovgjax demo``. ``OVGJAX_CPU_EMITTERS`` (classic or fusion) chooses for any
-# process that imports ovgjax before JAX starts its backend.
+# ones serve where compiling outweighs running: the test suite sets them.
+# ``OVGJAX_CPU_EMITTERS`` (classic or fusion) chooses for any process that
+# imports ovgjax before JAX starts its backend.
 CPU_EMITTERS = {"classic": "false", "fusion": "true"}
 # XLA aborts the process at a flag that it does not know, so the flag is set
 # only for the jaxlib versions it was measured with.

@@ -45,10 +45,7 @@ def _demo(argv: list[str]) -> None:
     with random subgoals (half the episodes each), a brief OVGNet training run,
     and OVG-Nav against the random-subgoal baseline and the room-level bounds
     on unseen validation houses (table, JSON, SR by distance, an episode
-    picture and a rerun recording), all under ``--out``.
-
-    It compiles more than it runs, so on the CPU it takes XLA's classic
-    emitters unless ``OVGJAX_CPU_EMITTERS`` says otherwise (ovgjax/__init__.py)."""
+    picture and a rerun recording), all under ``--out``."""
     parser = argparse.ArgumentParser(
         prog="ovgjax demo",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -268,10 +265,9 @@ def _backend_or_exit() -> None:
         raise SystemExit(2) from None
 
 
-def _cpu_emitters_or_exit(argv: list[str]) -> None:
-    """``OVGJAX_CPU_EMITTERS`` checked (one line and exit status 2 for a value
-    other than classic or fusion), and the classic emitters for ``demo``
-    where it is unset: the demo compiles more than it runs (ovgjax/__init__.py)."""
+def _cpu_emitters_or_exit() -> None:
+    """``OVGJAX_CPU_EMITTERS`` checked: one line and exit status 2 for a value
+    other than classic or fusion (ovgjax/__init__.py)."""
     import os
 
     import ovgjax
@@ -284,13 +280,11 @@ def _cpu_emitters_or_exit(argv: list[str]) -> None:
             file=sys.stderr,
         )
         raise SystemExit(2)
-    if kind is None and argv[:1] == ["demo"]:
-        ovgjax.use_cpu_emitters("classic")
 
 
 def _main(argv: list[str]) -> None:
     argv = _joined_negatives(argv)
-    _cpu_emitters_or_exit(argv)
+    _cpu_emitters_or_exit()
     _backend_or_exit()
     _compilation_cache()
     parser = argparse.ArgumentParser(
