@@ -40,7 +40,8 @@ else:
 # ones serve where compiling outweighs running: the test suite sets them.
 # ``OVGJAX_CPU_EMITTERS`` (classic or fusion) chooses for any process that
 # imports ovgjax before JAX starts its backend.
-CPU_EMITTERS = {"classic": "false", "fusion": "true"}
+CPU_EMITTERS = {"classic": "false", "fusion": "true"}  # the values of _EMITTER_FLAG
+_EMITTER_FLAG = "xla_cpu_use_fusion_emitters"
 # XLA aborts the process at a flag that it does not know, so the flag is set
 # only for the jaxlib versions it was measured with.
 CPU_EMITTER_JAXLIB = ("0.10.",)
@@ -56,7 +57,7 @@ def use_cpu_emitters(kind: str) -> bool:
     if kind not in CPU_EMITTERS:
         raise ValueError(f"XLA:CPU emitters {kind!r}: not one of {', '.join(CPU_EMITTERS)}")
     flags = _os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" in flags:
+    if _EMITTER_FLAG in flags:
         return False
     try:
         version = metadata.version("jaxlib")
@@ -64,7 +65,7 @@ def use_cpu_emitters(kind: str) -> bool:
         return False
     if not version.startswith(CPU_EMITTER_JAXLIB):
         return False
-    _os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_use_fusion_emitters={CPU_EMITTERS[kind]}".strip()
+    _os.environ["XLA_FLAGS"] = f"{flags} --{_EMITTER_FLAG}={CPU_EMITTERS[kind]}".strip()
     return True
 
 

@@ -211,7 +211,7 @@ def _interleaved(episodes: list) -> list:
 def _median_of_rounds(runs: list[dict]) -> dict:
     """One process's rounds as one row: the median of each timing, every
     round's compile and steady seconds beside it, the rest from the first."""
-    import numpy as np
+    from statistics import median
 
     row = dict(runs[0])
     for key in (
@@ -224,7 +224,7 @@ def _median_of_rounds(runs: list[dict]) -> dict:
         "with_compile_env_steps_per_s",
         "peak_rss_mib",
     ):
-        row[key] = float(np.median([r[key] for r in runs]))
+        row[key] = float(median(r[key] for r in runs))
     row["rounds"] = [{"compile_s": r["compile_s"], "steady_s": r["steady_s"]} for r in runs]
     return row
 
@@ -352,7 +352,7 @@ def main(argv: list[str] | None = None) -> dict:
             subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), against], cwd=ROOT, check=True)
         elif args.against_xla_flags is not None:
             ref_label, tree, flags = f"{this}, XLA_FLAGS={args.against_xla_flags}", ROOT, args.against_xla_flags
-        runs = {this: [], ref_label: []}
+        runs = {label: [] for label in (this, ref_label) if label is not None}
         try:
             for _ in range(args.rounds):
                 runs[this].append(_run_commit("this", ROOT, spec, folder))
@@ -361,7 +361,7 @@ def main(argv: list[str] | None = None) -> dict:
         finally:
             if against is not None:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
-        rows = {label: _median_of_rounds(r) for label, r in runs.items() if r}
+        rows = {label: _median_of_rounds(r) for label, r in runs.items()}
         equal = differ = None
         if ref_label is not None:
             differ = _equal(folder / "this.npz", folder / "against.npz")
