@@ -52,6 +52,20 @@ def abstract_nbytes(fn: Callable[[], Any]) -> int:
     return sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(jax.eval_shape(fn)))
 
 
+def device_memory_bytes() -> int:
+    """Free memory of the default device: the accelerator's limit less what
+    is in use where JAX reports them, else the host's available memory."""
+    stats = getattr(jax.devices()[0], "memory_stats", lambda: None)()
+    if stats and stats.get("bytes_limit"):
+        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    try:
+        with open("/proc/meminfo") as f:
+            info = dict(line.split(":", 1) for line in f)
+        return int(info["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
 def machine_info() -> dict[str, Any]:
     """Where a benchmark ran: host, CPU count, JAX backend and devices."""
     devices = jax.devices()

@@ -173,19 +173,11 @@ def fail_unwritable(parser: argparse.ArgumentParser, flag: str, path: str | Path
 
 
 def device_memory_bytes() -> int:
-    """Free memory of the default device: the accelerator's limit less what
-    is in use where JAX reports them, else the host's available memory."""
-    import jax
+    """Free memory of the default device (``ovgjax.benchmark.device_memory_bytes``;
+    imported here only when asked, so that a bad flag is refused before JAX starts)."""
+    from ovgjax.benchmark import device_memory_bytes as free
 
-    stats = getattr(jax.devices()[0], "memory_stats", lambda: None)()
-    if stats and stats.get("bytes_limit"):
-        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
-    try:
-        with open("/proc/meminfo") as f:
-            info = dict(line.split(":", 1) for line in f)
-        return int(info["MemAvailable"].split()[0]) * 1024
-    except (OSError, KeyError, ValueError):
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    return free()
 
 
 def fits_rollouts(parser: argparse.ArgumentParser, max_steps: int, batch: int) -> None:

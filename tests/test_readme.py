@@ -109,3 +109,34 @@ def test_run_episodes_keeps_batches_and_order(readme):
     for p in prefixes:
         for k, v in p.items():
             np.testing.assert_array_equal(v, res[k][: len(v)])
+
+
+def test_a_program_too_large_for_the_free_memory_is_refused_before_it_runs(readme, monkeypatch):
+    """``run_batches`` compiles the rollout before its first batch and refuses
+    it (``ProgramTooLarge``) where XLA's figure for its arrays exceeds the free
+    memory: nothing runs, and the message gives the figure and how many
+    environments would fit. With enough memory the compiled program gives the
+    example's own results. (The example's program: nothing compiles again.)"""
+    from ovgjax.rollout import ProgramTooLarge, batches, program_bytes, run_batches
+
+    scope, _, _, first = readme
+    episodes, houses, cfg, run = (scope[k] for k in ("episodes", "houses", "cfg", "run"))
+    shape = scope["fields"].shape[1:]
+    scenes, starts, fields, _ = batch_inputs(episodes[:4], houses, cfg, shape)
+    inputs = OracleInputs(fields, starts)
+    needed = program_bytes(
+        run.lower(scenes, starts, SimParams(jnp.zeros(4), jnp.zeros(4)), inputs, jax.random.key(0)).compile()
+    )
+    nbytes = lambda tree: sum(x.nbytes for x in jax.tree_util.tree_leaves(tree))
+    # The figure holds the batch's inputs, its outputs and the work between them.
+    assert needed > nbytes((scenes, starts, inputs)) + nbytes(first)
+    make_inputs = lambda eps, starts, fields, rows: OracleInputs(fields, starts)
+    monkeypatch.setattr(batches, "device_memory_bytes", lambda: needed - 1)
+    with pytest.raises(ProgramTooLarge) as err:
+        next(run_batches(run, episodes[:6], houses, cfg, make_inputs, 4, shape))
+    assert (err.value.needed, err.value.fits) == (needed, 3)
+    assert f"{needed / 2**30:.2f} GiB of arrays" in str(err.value) and "about 3 fit a batch" in str(err.value)
+    monkeypatch.setattr(batches, "device_memory_bytes", lambda: needed)
+    got = next(run_batches(run, episodes[:4], houses, cfg, make_inputs, 4, shape)).out
+    np.testing.assert_array_equal(np.asarray(got.poses), np.asarray(first.poses))
+    np.testing.assert_array_equal(np.asarray(got.stop_step), np.asarray(first.stop_step))

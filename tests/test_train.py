@@ -788,6 +788,37 @@ def test_mixed_collection_and_a_dagger_round_through_the_command(collected, trai
     assert manifest["snapshots"] == first["splits"]["train"]["snapshots"] + second["splits"]["train"]["snapshots"]
 
 
+def test_a_collection_too_large_for_the_free_memory_is_refused_and_the_store_kept(
+    collected, tmp_path, monkeypatch, capsys
+):
+    """``ovgjax generate ovgs`` over a good store with less free memory than
+    XLA's figure for the collector's program, though more than the OVGs'
+    lower bound that the flags are checked against: exit 2 in one line that
+    names --batch, the figure and what to lower, before the program runs;
+    the store is unchanged and no staging is left. (The fixture's program,
+    from the compilation cache.)"""
+    import shutil
+
+    from ovgjax.cli.dataset import generate_ovgs
+    from ovgjax.rollout import batches
+
+    data = tmp_path / "ovgs"
+    shutil.copytree(collected[1], data)
+    # (The folder's lock names this test's process, which holds it till it ends.)
+    files = lambda: {
+        p.relative_to(data): p.read_bytes() for p in data.rglob("*") if p.is_file() and p.name != ".ovgjax.lock"
+    }
+    before = files()
+    monkeypatch.setattr(batches, "device_memory_bytes", lambda: 2**20)
+    with pytest.raises(SystemExit) as err:
+        generate_ovgs([*COLLECT, "--out", str(data)])
+    said = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.value.code == 2
+    assert said.startswith("ovgjax generate ovgs: --batch 12: a batch of 12 rollouts needs "), said
+    assert "MiB an environment), more than the device's 0.00 GiB free; not one fits" in said and "lower --batch" in said
+    assert files() == before and not (data / ".staging").exists()
+
+
 def test_the_readme_pipeline_trains_a_model_and_reports_online_nrs(readme_pipeline):
     """The README's collect -> train -> eval example: the run validates on
     unseen houses and publishes its model, and the evaluation reports the

@@ -232,6 +232,7 @@ def _online(parser, args, agents: list[str], preset, episodes, houses, out: Path
     (``ovgjax.eval.evaluate`` into ``out/eval``), printed against the paper's
     random node selection and the targets; the part of world.json it fills."""
     from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
+    from ovgjax.rollout import ProgramTooLarge
     from ovgjax.scene.episodes import under_success_rule
 
     max_steps = args.max_steps or preset.max_steps
@@ -254,8 +255,11 @@ def _online(parser, args, agents: list[str], preset, episodes, houses, out: Path
     )
     t1 = time.perf_counter()
     meta = {"preset": args.preset, "split": "val", "args": vars(args)}
-    ev = evaluate(config, select_episodes(eps, args.episodes), eval_houses, preset, eval_out, meta,
-                  f"{args.preset}: SR by distance")  # fmt: skip
+    try:
+        ev = evaluate(config, select_episodes(eps, args.episodes), eval_houses, preset, eval_out, meta,
+                      f"{args.preset}: SR by distance")  # fmt: skip
+    except ProgramTooLarge as err:
+        parser.exit(2, f"{parser.prog}: --batch {args.batch}: {err}; lower --batch\n")
     rows, goals, got, bins = online_rows(ev)
     print(f"\nOnline bounds, {args.episodes} episodes, {ev['max_steps']} steps ({time.perf_counter() - t1:.0f} s):\n")
     head = ["agent", "episodes", "SR %", "SPL %", "DTS m", "SR - random", "McNemar p", "false stops / failures"]

@@ -23,6 +23,7 @@ from ovgjax.dataset.collect import POLICIES, parse_mix
 from ovgjax.dataset.generate import AppendRefused, CollectConfig, StoreNotWritten, collect_store
 from ovgjax.ovg.graph import OVGSpec, init
 from ovgjax.perception.text import text_table
+from ovgjax.rollout import ProgramTooLarge
 from ovgjax.scene.episodes import PRESETS
 
 
@@ -133,7 +134,8 @@ def generate_ovgs(argv: list[str]) -> dict:
         decide_share=args.decide_share,
         seed=args.seed,
     )
-    # Each episode of a batch carries its OVG through the rollout: a lower bound, judged before anything is written.
+    # Each episode of a batch carries its OVG through the rollout: a lower bound, judged before anything is
+    # written or compiled; each compiled collector is judged by XLA's own figure before it runs (run_batches).
     per_ovg = abstract_nbytes(lambda: init(config.ovg_spec(table.dim)))
     fits_memory(
         parser,
@@ -151,3 +153,5 @@ def generate_ovgs(argv: list[str]) -> dict:
         raise input_error(f"ovgjax generate ovgs: {err}") from err
     except StoreNotWritten as err:
         raise SystemExit(f"ovgjax generate ovgs: {err}") from err
+    except ProgramTooLarge as err:
+        raise input_error(f"ovgjax generate ovgs: --batch {args.batch}: {err}; lower --batch or --max-nodes") from err

@@ -12,6 +12,7 @@ from ovgjax.checks import (
     count,
     fail_unwritable,
     fits_rollouts,
+    input_error,
     positive_int,
     renderer,
     seed_int,
@@ -29,6 +30,7 @@ from ovgjax.model.io import load_model
 from ovgjax.nav.odometry import ODOMETRY_KINDS
 from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.detector import DETECTORS, detector_spec
+from ovgjax.rollout import ProgramTooLarge
 from ovgjax.scene.episodes import PRESETS, generate_split, prepare_houses, under_success_rule
 from ovgjax.scene.habitat import check_in_houses, load_episodes
 
@@ -273,4 +275,7 @@ def evaluate_command(argv: list[str]) -> dict:
         "split": args.split,
         "args": {k: v for k, v in vars(args).items() if k != "detector_spec"},
     }
-    return evaluate(config, episodes, houses, preset, out, meta, f"{args.episodes or args.preset}: SR by distance")
+    try:
+        return evaluate(config, episodes, houses, preset, out, meta, f"{args.episodes or args.preset}: SR by distance")
+    except ProgramTooLarge as err:  # before that program ran; the report keeps the programs that finished
+        raise input_error(f"ovgjax eval: --batch {args.batch}: {err}; lower --batch (or --max-nodes)") from err

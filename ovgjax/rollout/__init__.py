@@ -3,11 +3,21 @@
 ``base`` holds the interfaces (``Policy``, ``PoseEstimator``, the simulator's
 ``Sim``), ``loop`` the jitted rollout (``make_rollout``), ``batches`` the
 host side that runs episode lists through it in fixed-size batches
-(``run_batches``), shared by data collection and evaluation.
+(``run_batches``, which refuses a program too large for the free memory
+before it runs), shared by data collection and evaluation.
 """
 
 from ovgjax.rollout.base import Observation, Policy, PoseEstimator, Sim, SimState
-from ovgjax.rollout.batches import Batch, agent_steps, batch_inputs, field_shape, fit_boxes, run_batches
+from ovgjax.rollout.batches import (
+    Batch,
+    ProgramTooLarge,
+    agent_steps,
+    batch_inputs,
+    field_shape,
+    fit_boxes,
+    program_bytes,
+    run_batches,
+)
 from ovgjax.rollout.loop import RolloutOutput, make_rollout
 
 __all__ = [
@@ -15,6 +25,7 @@ __all__ = [
     "Observation",
     "Policy",
     "PoseEstimator",
+    "ProgramTooLarge",
     "RolloutOutput",
     "Sim",
     "SimState",
@@ -23,5 +34,6 @@ __all__ = [
     "field_shape",
     "fit_boxes",
     "make_rollout",
+    "program_bytes",
     "run_batches",
 ]

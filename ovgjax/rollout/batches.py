@@ -4,7 +4,9 @@ Collection and evaluation both run their episodes through
 :func:`run_batches`: every batch is padded to the same size (the last
 episode repeated) with geodesic fields padded to one shape, so one compiled
 rollout serves every batch; each batch's results come back with how many of
-its rows are real.
+its rows are real. The program is compiled before its first batch runs, and
+refused (:class:`ProgramTooLarge`) where XLA's figure for its arrays exceeds
+the device's free memory.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ovgjax.benchmark import device_memory_bytes
 from ovgjax.rollout.loop import RolloutOutput
 from ovgjax.scene.arrays import scene_arrays
 from ovgjax.scene.episodes import Episode, PreparedHouse
@@ -65,6 +68,48 @@ def batch_inputs(
     return scenes, jnp.asarray(start_poses(episodes)), jnp.asarray(fields), t
 
 
+class ProgramTooLarge(ValueError):
+    """A rollout program whose arrays would not fit the device's free memory
+    (raised before it runs, so nothing is allocated for it).
+
+    Attributes:
+      batch: environments a batch; needed: XLA's figure for the compiled
+      program's arguments, outputs and temporaries, in bytes; free: the
+      device's free memory in bytes; fits: about how many environments a
+      batch would fit (the figure grows with the batch).
+    """
+
+    def __init__(self, batch: int, needed: int, free: int):
+        self.batch, self.needed, self.free = batch, needed, free
+        self.fits = int(batch * free // needed)
+        super().__init__(
+            f"a batch of {batch} rollouts needs {needed / 2**30:.2f} GiB of arrays (XLA's figure for the compiled "
+            f"program, {needed / batch / 2**20:.1f} MiB an environment), more than the device's "
+            f"{free / 2**30:.2f} GiB free; " + (f"about {self.fits} fit a batch" if self.fits else "not one fits")
+        )
+
+
+def program_bytes(compiled) -> int:
+    """Bytes a compiled program holds while it runs, by XLA's buffer
+    assignment: its arguments, outputs and temporaries (an output that
+    reuses an argument's buffer counted once)."""
+    m = compiled.memory_analysis()
+    return m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
+
+
+def compiled_within_memory(run: Callable, args: tuple, batch: int) -> Callable:
+    """``run`` (a ``jax.jit`` function) compiled for ``args``, once its
+    arrays are known to fit the device's free memory (:class:`ProgramTooLarge`
+    otherwise); a ``run`` that cannot be lowered comes back as it is."""
+    if not hasattr(run, "lower"):
+        return run
+    compiled = run.lower(*args).compile()
+    needed, free = program_bytes(compiled), device_memory_bytes()
+    if needed > free:
+        raise ProgramTooLarge(batch, needed, free)
+    return compiled
+
+
 class Batch(NamedTuple):
     """One batch run by :func:`run_batches`.
 
@@ -105,12 +150,20 @@ def run_batches(
         the episodes, so that one compile serves every batch);
       noise: actuation and depth noise multiplier (0 = clean);
       seed: batch k's rollout key is ``jax.random.key(seed + k)``.
+
+    Raises:
+      ProgramTooLarge: before the first batch runs, where the compiled
+        program's arrays exceed the device's free memory.
     """
+    compiled = None
     for k in range(0, len(episodes), batch):
         chunk = episodes[k : k + batch]
         full = chunk + [chunk[-1]] * (batch - len(chunk))  # fixed batch shape: one compile
         rows = np.minimum(np.arange(k, k + batch), len(episodes) - 1)
         scenes, starts, fields, _ = batch_inputs(full, houses, cfg, shape)
         params = SimParams(jnp.full(batch, noise, jnp.float32), jnp.full(batch, noise, jnp.float32))  # strong f32
-        out = run(scenes, starts, params, make_inputs(full, starts, fields, rows), jax.random.key(seed + k))
+        args = (scenes, starts, params, make_inputs(full, starts, fields, rows), jax.random.key(seed + k))
+        if compiled is None:
+            compiled = compiled_within_memory(run, args, batch)
+        out = compiled(*args)
         yield Batch(k, len(chunk), full, starts, fields, out)
