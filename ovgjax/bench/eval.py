@@ -225,58 +225,58 @@ def _tables(results: list[dict]) -> tuple[str, str]:
     return table_loop, table_stages
 
 
-def main(argv: list[str] | None = None) -> dict:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    fail_unwritable(parser, "--out", args.out, folder=False)
-    gpu = jax.default_backend() == "gpu"
-    cfg = sim_config(args.small_cameras)
-    scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
-    batches = args.batches or ([256, 1024, 4096] if gpu else [1, 64])
-    steps = args.steps or (16 if gpu else 4)
-    agent = _agent(cfg, args.max_nodes, args.layers, args.width)
-    policy, spec = agent.policy, agent.spec
+def _time_loop(args, sim, reference, policy, estimator, steps: int, call_args: tuple):
+    """(the loop's timing, its waits, the every-box ungated reference's timing
+    or None without a ``reference``), or None where the batch ran out of memory."""
+    try:
+        run = make_rollout(sim, policy, steps, decide_share=args.decide_share or None, pose_estimator=estimator)
+        # The untimed first call (compile and warm-up) also gives the waits.
+        waits = int(run(*call_args, jax.random.key(1)).waits.sum())
+        t_loop = time_call(lambda: run(*call_args, jax.random.key(1)), args.repeats, args.budget_s, warmup=0)
+        t_ref = None
+        if reference is not None:
+            ref_run = make_rollout(reference, policy, steps, pose_estimator=estimator)
+            t_ref = time_call(lambda: ref_run(*call_args, jax.random.key(1)), args.repeats, args.budget_s)
+    except Exception as err:  # an out-of-memory batch is a result, not a crash
+        if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
+            raise
+        return None
+    return t_loop, waits, t_ref
+
+
+def _loop_rows(args, cfg, scenes, batches, steps: int, agent: _Agent, estimator) -> list[dict]:
+    """One row a batch and ray caster: the loop's env-steps/s beside the
+    reference's (timed once a batch, with the first ray caster), then each
+    stage on its own from states a few steps in (the rows so far are written
+    to ``args.out`` as they come, marked partial)."""
     sims = {name: make_sim(dataclasses.replace(cfg, renderer=name)) for name in args.renderers}
     reference = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference == "on" else None
-    share = args.decide_share or None
-    estimator = None if args.odometry == "none" else make_odometry(args.odometry, cfg.camera)[0]
     loaded = [load_scene(s, cfg) for s in scenes]
+    noise = 0.0 if estimator is None else 1.0
     results, reference_rate = [], {}
     for b, name in [(b, name) for b in batches for name in args.renderers]:
         print(f"batch {b}, {name} ray caster", file=sys.stderr, flush=True)
         sim = sims[name]
-        idx = [i % len(loaded) for i in range(b)]
-        env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i] for i in idx])
+        env = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[loaded[i % len(loaded)] for i in range(b)])
         starts = jnp.asarray(_start_poses(scenes, b))
         inputs = NavInputs(jnp.arange(b, dtype=jnp.int32) % 21, starts, jnp.full((b, 8, 8), jnp.inf))
-        noise = 0.0 if estimator is None else 1.0
         params_sim = SimParams(jnp.full(b, noise), jnp.full(b, noise))
         row = {"batch": b, "steps": steps, "renderer": name}
         # The landed configuration is timed once per batch, beside the first ray caster.
-        time_reference = reference is not None and name == args.renderers[0]
-        try:
-            run = make_rollout(sim, policy, steps, decide_share=share, pose_estimator=estimator)
-            # The untimed first call (compile and warm-up) also gives the waits.
-            waits = int(run(env, starts, params_sim, inputs, jax.random.key(1)).waits.sum())
-            t_loop = time_call(
-                lambda: run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s, warmup=0
-            )
-            if time_reference:
-                ref_run = make_rollout(reference, policy, steps, pose_estimator=estimator)
-                t_ref = time_call(
-                    lambda: ref_run(env, starts, params_sim, inputs, jax.random.key(1)), args.repeats, args.budget_s
-                )
-        except Exception as err:  # an out-of-memory batch is a result, not a crash
-            if "RESOURCE_EXHAUSTED" not in str(err) and "out of memory" not in str(err).lower():
-                raise
+        timed_reference = reference if name == args.renderers[0] else None
+        timed = _time_loop(
+            args, sim, timed_reference, agent.policy, estimator, steps, (env, starts, params_sim, inputs)
+        )
+        if timed is None:
             results.append({**row, "error": "out of memory"})
             continue
+        t_loop, waits, t_ref = timed
         row["loop"] = t_loop
         # Steps spent waiting for a decision slot are not env-steps.
         row["env_steps_per_s"] = (b * steps - waits) / t_loop["median_s"]
         row["waits"] = waits
         row["wait_share"] = waits / (b * steps)
-        if time_reference:
+        if t_ref is not None:
             row["reference_loop"] = t_ref
             row["reference_env_steps_per_s"] = reference_rate[b] = b * steps / t_ref["median_s"]
         if b in reference_rate:
@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> dict:
         # The stages compile six more programs: keep the loop's figure if the run is stopped meanwhile.
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results + [row]})
         # States a few steps in, for the stages on their own.
-        out = make_rollout(sim, policy, 3)(env, starts, params_sim, inputs, jax.random.key(2))
+        out = make_rollout(sim, agent.policy, 3)(env, starts, params_sim, inputs, jax.random.key(2))
         state, pstate = out.final, out.policy_state
         keys = jax.random.split(jax.random.key(3), b)
         obs = jax.jit(sim.observe_batch)(state, keys)
@@ -296,14 +296,29 @@ def main(argv: list[str] | None = None) -> dict:
         results.append(row)
         print(f"  {row['env_steps_per_s']:.1f} env-steps/s", file=sys.stderr, flush=True)
         write_json(args.out, {"benchmark": "eval", "partial": True, "results": results})
+    return results
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
+    gpu = jax.default_backend() == "gpu"
+    cfg = sim_config(args.small_cameras)
+    scenes = load_scenes_npz(args.scenes) if args.scenes else generate_scenes(args.houses, cfg)
+    batches = args.batches or ([256, 1024, 4096] if gpu else [1, 64])
+    steps = args.steps or (16 if gpu else 4)
+    agent = _agent(cfg, args.max_nodes, args.layers, args.width)
+    estimator = None if args.odometry == "none" else make_odometry(args.odometry, cfg.camera)[0]
+    results = _loop_rows(args, cfg, scenes, batches, steps, agent, estimator)
     table_loop, table_stages = _tables(results)
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores, jax {machine['jax']} on "
         f"{machine['backend']} ({', '.join(machine['devices'])}); camera {cfg.camera.width}x{cfg.camera.height}, "
         f"panorama 12x{cfg.panorama_view.width}x{cfg.panorama_view.height}, {cfg.max_boxes} boxes, "
-        f"OVG {spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}; {cfg.render_candidates} boxes per image "
-        f"column, decision slots {args.decide_share:g} of the batch (reference: every box, every environment); "
+        f"OVG {agent.spec.max_nodes} nodes, OVGNet {args.layers}x{args.width}; {cfg.render_candidates} boxes per "
+        f"image column, decision slots {args.decide_share:g} of the batch (reference: every box, every environment); "
         + ("clean, true poses" if estimator is None else f"noisy, {args.odometry} odometry")
     )
     print(table_loop)

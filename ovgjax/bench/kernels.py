@@ -150,6 +150,49 @@ def bench_dijkstra(n: int, batch: int, repeats: int, budget_s: float) -> dict:
     }
 
 
+_HEAD = (
+    "kernel",
+    "case",
+    "batch",
+    "iter budget",
+    "ovgjax ms",
+    "reference ms",
+    "ovgjax items/s",
+    "reference items/s",
+    "speed-up",
+    "max rel err",
+    "converged",
+)
+
+
+def _cases(batches, quick: bool) -> list[tuple]:
+    """(kernel, kind, size, batch) of each case: local and whole-house FMM, Dijkstra on two graph sizes."""
+    cases = []
+    for b in [1, 64] if quick else batches:
+        cases += [("fmm", "local", 48, b), ("fmm", "local", 64, b)]
+        if not quick or b == 1:
+            cases.append(("fmm", "house", 400, b))
+        cases += [("dijkstra", None, 128, b), ("dijkstra", None, 256, b)]
+    return cases
+
+
+def _table_row(r: dict) -> list:
+    jt, rt = r["jax"]["median_s"], r["ref"]["median_s"]
+    return [
+        r["kernel"],
+        r["case"],
+        r["batch"],
+        r.get("num_iters_budget", "-"),
+        1e3 * jt,
+        1e3 * rt,
+        r["batch"] / jt,
+        r["batch"] / rt,
+        rt / jt,
+        r["max_rel_err"],
+        f"{r['converged']:.0%}",
+    ]
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = bench_parser(
         "kernels",
@@ -162,15 +205,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--quick", action="store_true", help="small set: batches 1 and 64, houses at batch 1")
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
-    batches = args.batches
-    if args.quick:
-        batches = [1, 64]
-    cases = []
-    for b in batches:
-        cases += [("fmm", "local", 48, b), ("fmm", "local", 64, b)]
-        if not args.quick or b == 1:
-            cases.append(("fmm", "house", 400, b))
-        cases += [("dijkstra", None, 128, b), ("dijkstra", None, 256, b)]
+    cases = _cases(args.batches, args.quick)
     results = []
     for i, (kernel, kind, size, b) in enumerate(cases):
         label = f"{kernel} {kind or ''} {size} x batch {b}"
@@ -181,38 +216,7 @@ def main(argv: list[str] | None = None) -> dict:
             results.append(bench_dijkstra(size, b, args.repeats, args.budget_s))
         # Written after every case, so a run stopped at a time limit keeps what it measured.
         write_json(args.out, {"benchmark": "kernels", "partial": True, "results": results})
-    rows = []
-    for r in results:
-        jt, rt = r["jax"]["median_s"], r["ref"]["median_s"]
-        rows.append(
-            [
-                r["kernel"],
-                r["case"],
-                r["batch"],
-                r.get("num_iters_budget", "-"),
-                1e3 * jt,
-                1e3 * rt,
-                r["batch"] / jt,
-                r["batch"] / rt,
-                rt / jt,
-                r["max_rel_err"],
-                f"{r['converged']:.0%}",
-            ]
-        )
-    headers = [
-        "kernel",
-        "case",
-        "batch",
-        "iter budget",
-        "ovgjax ms",
-        "reference ms",
-        "ovgjax items/s",
-        "reference items/s",
-        "speed-up",
-        "max rel err",
-        "converged",
-    ]
-    table = markdown_table(headers, rows)
+    table = markdown_table(_HEAD, [_table_row(r) for r in results])
     machine = machine_info()
     payload = {"benchmark": "kernels", "machine": machine, "results": results, "table": table}
     finish(

@@ -282,10 +282,10 @@ def _tables(rows: dict, ref_label: str | None, batch: int) -> tuple[str, str]:
     return text, sensor_text
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser():
     # Imported here, not at the top: the worker loads this file with another commit's ovgjax.
-    from ovgjax.bench import bench_parser, finish
-    from ovgjax.checks import fail_unwritable, positive_int, unit_interval
+    from ovgjax.bench import bench_parser
+    from ovgjax.checks import positive_int, unit_interval
 
     parser = bench_parser("loop", __doc__, "results/bench/loop.json", steps=(48, "rollout steps"), repeats=3)
     parser.add_argument("--against", default=None, help="git revision whose loop runs beside this tree's")
@@ -306,14 +306,20 @@ def main(argv: list[str] | None = None) -> dict:
         help="run this tree's loop again with XLA_FLAGS=FLAGS as the reference (instead of --against)",
     )
     parser.add_argument("--rounds", type=positive_int, default=1, help="processes of each loop, run in turn (medians)")
+    return parser
+
+
+def _checked_args(parser, argv):
+    """(the flags, the --against commit or None), every flag checked before anything is generated."""
+    from ovgjax.checks import fail_unwritable
+    from ovgjax.scene import PRESETS
+
     args = parser.parse_args(argv)
     if args.against is not None and args.against_xla_flags is not None:
         parser.error("--against and --against-xla-flags: give one reference")
     if not 0.0 < args.decide_share <= 1.0:
         parser.error(f"--decide-share: must be in (0, 1], got {args.decide_share:g}")
     fail_unwritable(parser, "--out", args.out, folder=False)
-    from ovgjax.scene import PRESETS
-
     if args.preset not in PRESETS:
         parser.error(f"--preset {args.preset!r}: not one of {', '.join(sorted(PRESETS))}")
     against = None
@@ -321,29 +327,23 @@ def main(argv: list[str] | None = None) -> dict:
         against = _revision(args.against)
         if not against:
             parser.error(f"--against {args.against!r}: not a commit of {ROOT}")
-    from ovgjax.benchmark import machine_info
-    from ovgjax.scene import generate_split
+    return args, against
 
-    episodes, houses, _ = generate_split(PRESETS[args.preset], args.split)
-    order = _interleaved(episodes)
-    if len(order) < args.batch:
-        parser.error(f"--batch {args.batch}: the {args.preset} {args.split} split has {len(order)} episodes")
-    eps = order[: args.batch]
+
+def _this_tree() -> str:
+    """This tree's short commit, marked where tracked files have changes."""
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True)
-    this = (head.stdout.strip() or "this tree") + ("+changes" if dirty.stdout.strip() else "")
-    spec = {
-        "steps": args.steps,
-        "repeats": args.repeats,
-        "layers": args.layers,
-        "width": args.width,
-        "max_nodes": args.max_nodes,
-        "decide_share": args.decide_share,
-        "small_cameras": not args.full_cameras,
-    }
+    return (head.stdout.strip() or "this tree") + ("+changes" if dirty.stdout.strip() else "")
+
+
+def _run_loops(args, against: str | None, this: str, spec: dict, eps, houses):
+    """Each loop's medians over ``args.rounds`` processes, this tree's and the
+    reference's in turn: ({label: row}, the reference's label or None,
+    the outputs' fields that differ or None without a reference)."""
     with tempfile.TemporaryDirectory(prefix="ovgjax-bench-loop-") as tmp:
         folder = Path(tmp)
-        spec["episodes"] = str(folder / "episodes.pkl")
+        spec = {**spec, "episodes": str(folder / "episodes.pkl")}
         with open(spec["episodes"], "wb") as f:
             pickle.dump((eps, {s: houses[s] for s in {e.house_seed for e in eps}}), f)
         ref_label, tree, flags = None, None, None
@@ -361,11 +361,32 @@ def main(argv: list[str] | None = None) -> dict:
         finally:
             if against is not None:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
-        rows = {label: _median_of_rounds(r) for label, r in runs.items()}
-        equal = differ = None
-        if ref_label is not None:
-            differ = _equal(folder / "this.npz", folder / "against.npz")
-            equal = not differ
+        differ = None if ref_label is None else _equal(folder / "this.npz", folder / "against.npz")
+        return {label: _median_of_rounds(r) for label, r in runs.items()}, ref_label, differ
+
+
+def main(argv: list[str] | None = None) -> dict:
+    from ovgjax.bench import finish
+    from ovgjax.benchmark import machine_info
+    from ovgjax.scene import PRESETS, generate_split
+
+    parser = _parser()
+    args, against = _checked_args(parser, argv)
+    episodes, houses, _ = generate_split(PRESETS[args.preset], args.split)
+    order = _interleaved(episodes)
+    if len(order) < args.batch:
+        parser.error(f"--batch {args.batch}: the {args.preset} {args.split} split has {len(order)} episodes")
+    spec = {
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "layers": args.layers,
+        "width": args.width,
+        "max_nodes": args.max_nodes,
+        "decide_share": args.decide_share,
+        "small_cameras": not args.full_cameras,
+    }
+    rows, ref_label, differ = _run_loops(args, against, _this_tree(), spec, order[: args.batch], houses)
+    equal = None if differ is None else not differ
     text, sensor_text = _tables(rows, ref_label, args.batch)
     cams = "full" if args.full_cameras else "small"
     print(
@@ -381,7 +402,7 @@ def main(argv: list[str] | None = None) -> dict:
     doc = {
         "benchmark": "loop",
         "machine": machine_info(),
-        "config": {k: v for k, v in spec.items() if k != "episodes"} | {"preset": args.preset, "split": args.split},
+        "config": spec | {"preset": args.preset, "split": args.split},
         "batch": args.batch,
         "results": rows,
         "against": against,

@@ -183,7 +183,7 @@ def _estimator_result(
     }
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser():
     parser = bench_parser(
         "odometry",
         __doc__,
@@ -205,6 +205,41 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--rate-batch", type=positive_int, default=None, help="pairs of depth ICP's batched update (64 CPU, 4096 GPU)"
     )
+    return parser
+
+
+def _table(results: list[dict], threads: int, rate_batch: int) -> str:
+    dash = lambda x, f=lambda v: v: "-" if x is None else f(x)
+    rows = [
+        [
+            r["estimator"],
+            r["pairs"],
+            dash(r["pairs_per_s_one_thread"]),
+            dash(r["pairs_per_s_threads"]),
+            dash(r["pairs_per_s_batched"]),
+            dash(r["fallback_share"], lambda v: f"{v:.1%}"),
+            r["drift_cm_per_m_median"],
+            r["drift_cm_per_m_p90"],
+            r["heading_deg_per_m_median"],
+        ]
+        for r in results
+    ]
+    head = [
+        "estimator",
+        "frame pairs",
+        "pairs/s, 1 thread",
+        f"pairs/s, {threads} threads",
+        f"pairs/s, batch of {rate_batch}",
+        "fell back",
+        "drift cm/m (median)",
+        "drift cm/m (p90)",
+        "heading deg/m (median)",
+    ]
+    return markdown_table(head, rows)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
     args = parser.parse_args(argv)
     fail_unwritable(parser, "--out", args.out, folder=False)
     print(
@@ -215,44 +250,16 @@ def main(argv: list[str] | None = None) -> dict:
     )
     d = drive(args.episodes, args.steps, args.seed, args.driver, args.small_cameras)
     cam, n = d["camera"], d["rgb"].shape[0]
-    rows, results = [], []
     import cv2
 
     pairs_of = [episode_pairs(d["actions"][i]) for i in range(n)]
     rate_batch = args.rate_batch or (4096 if jax.default_backend() == "gpu" else 64)
+    results = []
     for kind in ("depth", "sift", "orb", None):
         name = {"depth": f"depth ICP ({jax.default_backend()})", None: "dead reckoning"}.get(kind, kind)
-        r = _estimator_result(kind, name, d, pairs_of, args.threads, rate_batch, args.repeats)
-        pairs, batched = r["pairs"], r["pairs_per_s_batched"]
-        results.append(r)
-        rows.append(
-            [
-                name,
-                pairs,
-                "-" if r["pairs_per_s_one_thread"] is None else r["pairs_per_s_one_thread"],
-                "-" if r["pairs_per_s_threads"] is None else r["pairs_per_s_threads"],
-                "-" if batched is None else batched,
-                "-" if r["fallback_share"] is None else f"{r['fallback_share']:.1%}",
-                r["drift_cm_per_m_median"],
-                r["drift_cm_per_m_p90"],
-                r["heading_deg_per_m_median"],
-            ]
-        )
-        print(f"  {name}: {pairs} pairs", file=sys.stderr, flush=True)
-    table = markdown_table(
-        [
-            "estimator",
-            "frame pairs",
-            "pairs/s, 1 thread",
-            f"pairs/s, {args.threads} threads",
-            f"pairs/s, batch of {rate_batch}",
-            "fell back",
-            "drift cm/m (median)",
-            "drift cm/m (p90)",
-            "heading deg/m (median)",
-        ],
-        rows,
-    )
+        results.append(_estimator_result(kind, name, d, pairs_of, args.threads, rate_batch, args.repeats))
+        print(f"  {name}: {results[-1]['pairs']} pairs", file=sys.stderr, flush=True)
+    table = _table(results, args.threads, rate_batch)
     machine = machine_info()
     print(
         f"\nmachine: {machine['processor']}, {machine['cpu_count']} cores; OpenCV {cv2.__version__}; "

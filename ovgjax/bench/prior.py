@@ -34,6 +34,35 @@ def _top(dist: dict[str, float], k: int = 3) -> str:
     return ", ".join(f"{r.replace('_', ' ')} {w:.2f}" for r, w in sorted(dist.items(), key=lambda kv: -kv[1])[:k])
 
 
+def _agreement_table(rows: list[dict], thin_below: int) -> str:
+    """The table of ``prior_agreement``'s rows, each marked with the shipped
+    table's support for its goal (``thin``: fewer folded assertions than
+    ``thin_below``, or placed by its own name); the rows gain those fields."""
+    doc_table = load_table("commonsense.json")
+    support = doc_table.get("support", {})
+    fallback = set(doc_table.get("fallback_to_name", []))
+    table_rows = []
+    for r in rows:
+        s = support.get(r["goal"], {})
+        folded = s.get("folded", 0)
+        r["folded_assertions"], r["assertions"] = folded, s.get("assertions", 0)
+        r["thin"] = r["goal"] in fallback or folded < thin_below
+        table_rows.append(
+            [
+                r["goal"],
+                f"{folded} / {r['assertions']}" + (" (thin)" if r["thin"] else ""),
+                _top(r["prior"]) if r["prior"] else f"(its own name: {r['goal'].replace('_', ' ')})",
+                _top(r["houses"]),
+                "yes" if r["agrees"] else "no",
+                "-" if not np.isfinite(r["spearman"]) else f"{r['spearman']:+.2f}",
+            ]
+        )
+    return markdown_table(
+        ["goal", "assertions in a room", "prior (top 3)", "houses (top 3)", "first in houses' top 2", "Spearman"],
+        table_rows,
+    )
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = bench_parser("prior", __doc__, "results/bench/prior.json")
     parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="whose houses")
@@ -50,29 +79,7 @@ def main(argv: list[str] | None = None) -> dict:
     bar.close()
     shares = room_shares(houses)
     rows = prior_agreement(commonsense_table(), shares)
-    doc_table = load_table("commonsense.json")
-    support = doc_table.get("support", {})
-    fallback = set(doc_table.get("fallback_to_name", []))
-    table_rows = []
-    for r in rows:
-        s = support.get(r["goal"], {})
-        folded = s.get("folded", 0)
-        r["folded_assertions"], r["assertions"] = folded, s.get("assertions", 0)
-        r["thin"] = r["goal"] in fallback or folded < args.thin
-        table_rows.append(
-            [
-                r["goal"],
-                f"{folded} / {r['assertions']}" + (" (thin)" if r["thin"] else ""),
-                _top(r["prior"]) if r["prior"] else f"(its own name: {r['goal'].replace('_', ' ')})",
-                _top(r["houses"]),
-                "yes" if r["agrees"] else "no",
-                "-" if not np.isfinite(r["spearman"]) else f"{r['spearman']:+.2f}",
-            ]
-        )
-    table = markdown_table(
-        ["goal", "assertions in a room", "prior (top 3)", "houses (top 3)", "first in houses' top 2", "Spearman"],
-        table_rows,
-    )
+    table = _agreement_table(rows, args.thin)
     agree = sum(r["agrees"] for r in rows)
     rho = np.array([r["spearman"] for r in rows], np.float64)
     thin = [r["goal"] for r in rows if r["thin"]]

@@ -143,6 +143,27 @@ def _room_probes(rooms: dict, encoders) -> tuple[list, dict]:
     return probe_rows, probes
 
 
+def _probe_houses(args, seeds: dict, preset, cfg, encoders: dict, goals, model) -> tuple[dict, dict]:
+    """Every probed house's (pose, goal) pairs: ({split: one dict a pair},
+    {(split, encoder): (features, room types) a view})."""
+    rows = {s: [] for s in SPLITS}  # one dict per pair
+    rooms = {(s, e): ([], []) for s in SPLITS for e in encoders}  # (features, room types) per view
+    bar = Progress(sum(len(v) for v in seeds.values()), "probe houses", waiting="generating and compiling")
+    done = 0
+    for split in SPLITS:
+        for seed in seeds[split]:
+            per_pair = _probe_house(
+                seed, preset, cfg, encoders, goals, model, args.pairs, args.seed, {e: rooms[split, e] for e in encoders}
+            )
+            if not per_pair:
+                continue
+            rows[split] += per_pair
+            done += 1
+            bar.update(done, f"{split} house {seed}: {len(per_pair)} pairs")
+    bar.close()
+    return rows, rooms
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = bench_parser("signal", __doc__, "results/bench/signal.json")
     parser.add_argument("--preset", default="mp3d-like", choices=sorted(PRESETS), help="whose houses")
@@ -173,21 +194,7 @@ def main(argv: list[str] | None = None) -> dict:
         "val": house_seeds(preset, "val")[: args.val_houses],
     }
     t0 = time.perf_counter()
-    rows = {s: [] for s in SPLITS}  # one dict per pair
-    rooms = {(s, e): ([], []) for s in SPLITS for e in encoders}  # (features, room types) per view
-    bar = Progress(sum(len(v) for v in seeds.values()), "probe houses", waiting="generating and compiling")
-    done = 0
-    for split in SPLITS:
-        for seed in seeds[split]:
-            per_pair = _probe_house(
-                seed, preset, cfg, encoders, goals, model, args.pairs, args.seed, {e: rooms[split, e] for e in encoders}
-            )
-            if not per_pair:
-                continue
-            rows[split] += per_pair
-            done += 1
-            bar.update(done, f"{split} house {seed}: {len(per_pair)} pairs")
-    bar.close()
+    rows, rooms = _probe_houses(args, seeds, preset, cfg, encoders, goals, model)
     elapsed = time.perf_counter() - t0
     table_rows, results = _cue_results(rows)
     print(

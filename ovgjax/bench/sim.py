@@ -380,6 +380,57 @@ def _print_ratios(cfg, batches: list[int], rate: dict, speedups: list[dict], own
         print(f"physics step, solver {own} against{ref_label}: {sp['speedup']:.2f}x at batch {sp['batch']}")
 
 
+def _references(parser, args, cfg: SimConfig) -> dict:
+    """The simulators timed beside ``cfg``'s, each None where its flag is off:
+    ``solver`` (other solver iterations) with its label, ``every_piece``
+    (contacts against every piece), ``every_box`` (every ray against every
+    box) and ``warp`` (MJX-Warp's renderer)."""
+    solver, label = None, ""
+    if args.reference_solver != "none":
+        try:
+            it, ls = (positive_int(x) for x in args.reference_solver.split(","))
+        except (ValueError, argparse.ArgumentTypeError):
+            parser.error(f"--reference-solver takes IT,LS (positive integers) or none, got {args.reference_solver!r}")
+        solver = make_sim(
+            dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, solver_iterations=it, ls_iterations=ls))
+        )
+        label = f" [solver {it}/{ls}]"
+    every_piece = None
+    if args.reference_contacts == "on":
+        every_piece = make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, contact_boxes=0)))
+    return {
+        "solver": solver,
+        "solver_label": label,
+        "every_piece": every_piece,
+        "every_box": make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference_render == "on" else None,
+        "warp": make_sim(dataclasses.replace(cfg, renderer="warp")) if args.warp == "on" else None,
+    }
+
+
+def _sim_rows(args, sim, refs: dict, loaded, scenes, batches, steps: int, modes) -> list[dict]:
+    """Each batch's rows: ``sim`` in every mode, then each reference in the
+    modes it is compared in (written to ``args.out`` after every batch)."""
+    time_batch = lambda s, b, m, label="": bench_batch(
+        s, loaded, scenes, b, steps, args.repeats, args.budget_s, m, label
+    )
+    results = []
+    for b in batches:
+        print(f"batch {b}", file=sys.stderr, flush=True)
+        results += time_batch(sim, b, modes)
+        if refs["solver"] is not None:
+            results += time_batch(refs["solver"], b, ("step",), refs["solver_label"])
+        if refs["every_piece"] is not None and "step" in modes:
+            results += time_batch(refs["every_piece"], b, ("step",), " [every piece]")
+        if refs["every_box"] is not None and "step+front+pano" in modes:
+            results += time_batch(refs["every_box"], b, ("step+front+pano",), " [every box]")
+        sensed = tuple(m for m in modes if m != "step")
+        if refs["warp"] is not None and sensed:
+            results += time_batch(refs["warp"], b, sensed, " [warp]")
+        # Written after every batch, so a run stopped at a time limit keeps what it measured.
+        write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
+    return results
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -401,53 +452,21 @@ def main(argv: list[str] | None = None) -> dict:
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
     if any(m not in MODES for m in modes):
         parser.error(f"--modes takes {', '.join(MODES)}, got {args.modes!r}")
-    ref_sim, ref_label = None, ""
-    if args.reference_solver != "none":
-        try:
-            it, ls = (positive_int(x) for x in args.reference_solver.split(","))
-        except (ValueError, argparse.ArgumentTypeError):
-            parser.error(f"--reference-solver takes IT,LS (positive integers) or none, got {args.reference_solver!r}")
-        ref_sim = make_sim(
-            dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, solver_iterations=it, ls_iterations=ls))
-        )
-        ref_label = f" [solver {it}/{ls}]"
+    refs = _references(parser, args, cfg)
     sim = make_sim(cfg)
-    brute = make_sim(dataclasses.replace(cfg, render_candidates=0)) if args.reference_render == "on" else None
-    warp = make_sim(dataclasses.replace(cfg, renderer="warp")) if args.warp == "on" else None
-    every_piece = None
-    if args.reference_contacts == "on":
-        every_piece = make_sim(dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, contact_boxes=0)))
     loaded = [load_scene(s, cfg) for s in scenes]
-    results = []
-    for b in batches:
-        print(f"batch {b}", file=sys.stderr, flush=True)
-        results += bench_batch(sim, loaded, scenes, b, steps, args.repeats, args.budget_s, modes)
-        if ref_sim is not None:
-            results += bench_batch(ref_sim, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step",), ref_label)
-        if every_piece is not None and "step" in modes:
-            results += bench_batch(
-                every_piece, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step",), " [every piece]"
-            )
-        if brute is not None and "step+front+pano" in modes:
-            results += bench_batch(
-                brute, loaded, scenes, b, steps, args.repeats, args.budget_s, ("step+front+pano",), " [every box]"
-            )
-        sensed = tuple(m for m in modes if m != "step")
-        if warp is not None and sensed:
-            results += bench_batch(warp, loaded, scenes, b, steps, args.repeats, args.budget_s, sensed, " [warp]")
-        # Written after every batch, so a run stopped at a time limit keeps what it measured.
-        write_json(args.out, {"benchmark": "sim", "partial": True, "results": results})
+    results = _sim_rows(args, sim, refs, loaded, scenes, batches, steps, modes)
     rays = []
     for b in batches:
         rays += bench_rays(sim, loaded, scenes, b, args.repeats, args.budget_s)
         write_json(args.out, {"benchmark": "sim", "partial": True, "results": results, "rays": rays})
     table, ray_table = _tables(results, rays)
-    own = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}"
+    own, ref_label = f"{cfg.physics.solver_iterations}/{cfg.physics.ls_iterations}", refs["solver_label"]
     rate = {(r["mode"], r["batch"]): r["env_steps_per_s"] for r in results if "error" not in r}
     speedups = [
         {"batch": b, "speedup": rate[("step", b)] / rate[("step" + ref_label, b)]}
         for b in batches
-        if ref_sim is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()
+        if refs["solver"] is not None and {("step", b), ("step" + ref_label, b)} <= rate.keys()
     ]
     machine = machine_info()
     print(

@@ -297,7 +297,7 @@ def _table(results: list[dict]) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser():
     parser = bench_parser(
         "train",
         __doc__,
@@ -318,18 +318,14 @@ def main(argv: list[str] | None = None) -> dict:
         default="1",
         help="'all': data-parallel scaling over 1, 2, 4, ... local devices (first batch per device)",
     )
-    args = parser.parse_args(argv)
-    fail_unwritable(parser, "--out", args.out, folder=False)
-    dtypes = [d.strip() for d in args.dtypes.split(",") if d.strip()]
-    if not dtypes or any(d not in ("float32", "bfloat16") for d in dtypes):
-        parser.error(f"--dtypes takes float32 and/or bfloat16, got {args.dtypes!r}")
-    gpu = jax.default_backend() == "gpu"
-    layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
-    batches = args.batches or ([512, 2048] if gpu else [32, 128])
-    table = text_table()
-    goals = goal_tables(table)
-    p, d, n = 12, table.dim, args.nodes
-    store = jax.device_put(synthetic_store(64, n, p, d, rows=4096))
+    return parser
+
+
+def _time_chunks(args, dtypes, layers: int, width: int, batches, goals, store, p: int, d: int) -> list[dict]:
+    """One row a dtype and batch: a training step's time, graphs/s, model
+    FLOP/s against the card's peak, and PyTorch's step beside it (the
+    rows so far are written to ``args.out`` after each, marked partial)."""
+    n = args.nodes
     kind = jax.devices()[0].device_kind
     peaks = next((v for k, v in PEAK.items() if k in kind), None)
     results = []
@@ -363,6 +359,24 @@ def main(argv: list[str] | None = None) -> dict:
                 row.update(torch_step_s=ref[0], torch=ref[1], torch_device=ref[2], speedup=ref[0] / per_step)
             results.append(row)
             write_json(args.out, {"benchmark": "train", "partial": True, "results": results})
+    return results
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    fail_unwritable(parser, "--out", args.out, folder=False)
+    dtypes = [d.strip() for d in args.dtypes.split(",") if d.strip()]
+    if not dtypes or any(d not in ("float32", "bfloat16") for d in dtypes):
+        parser.error(f"--dtypes takes float32 and/or bfloat16, got {args.dtypes!r}")
+    gpu = jax.default_backend() == "gpu"
+    layers, width = args.layers or (10 if gpu else 2), args.width or (512 if gpu else 64)
+    batches = args.batches or ([512, 2048] if gpu else [32, 128])
+    table = text_table()
+    goals = goal_tables(table)
+    p, d, n = 12, table.dim, args.nodes
+    store = jax.device_put(synthetic_store(64, n, p, d, rows=4096))
+    results = _time_chunks(args, dtypes, layers, width, batches, goals, store, p, d)
     sweep = None
     if args.sweep > 1:
         sweep = _time_sweep(

@@ -77,9 +77,7 @@ def _demo(argv: list[str]) -> None:
     evaluate_command([*tiny, *agents, *budget, "--out", str(out / "eval" / "tiny")])
 
 
-def _build_commonsense(argv: list[str]) -> None:
-    from ovgjax.checks import fail_unwritable
-
+def _commonsense_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ovgjax build commonsense",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -98,6 +96,13 @@ def _build_commonsense(argv: list[str]) -> None:
         help="a goal none of whose assertions names a place in a home keeps its own name as its place (as "
         "the shipped table does); without it such an import is refused, and with it one that places no goal",
     )
+    return parser
+
+
+def _build_commonsense(argv: list[str]) -> None:
+    from ovgjax.checks import fail_unwritable
+
+    parser = _commonsense_parser()
     args = parser.parse_args(argv)
     missing = [f for f in args.files if not Path(f).is_file()]
     if missing:
