@@ -172,6 +172,24 @@ def fail_unwritable(parser: argparse.ArgumentParser, flag: str, path: str | Path
         parser.exit(2, f"{parser.prog}: {flag} {path}: {why}\n")
 
 
+DECIDE_HELP = (
+    "decision slots as a share of the batch: the panorama, OVG update and values run only for the environments "
+    "deciding at a step, at most this share (others wait a step, counted); 0: every environment every step"
+)
+
+
+def add_graph_flags(parser, decide_share: float | None = None, decide_help: str = DECIDE_HELP) -> None:
+    """``--max-nodes`` (the OVG's padding) and ``--decide-share`` (decision
+    slots; default ``ovgjax.config.DECIDE_SHARE``), as every command that
+    runs OVG-Nav's rollout takes them."""
+    from ovgjax.config import DECIDE_SHARE
+    from ovgjax.ovg.graph import OVGSpec
+
+    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
+    share = DECIDE_SHARE if decide_share is None else decide_share
+    parser.add_argument("--decide-share", type=unit_interval, default=share, help=decide_help)
+
+
 def device_memory_bytes() -> int:
     """Free memory of the default device (``ovgjax.benchmark.device_memory_bytes``;
     imported here only when asked, so that a bad flag is refused before JAX starts)."""

@@ -37,8 +37,7 @@ import jax.numpy as jnp
 from ovgjax.bench import bench_parser, finish
 from ovgjax.bench.sim import _start_poses, generate_scenes, load_scenes_npz
 from ovgjax.benchmark import machine_info, markdown_table, time_call, write_json
-from ovgjax.checks import fail_unwritable, positive_int, renderer_list, unit_interval
-from ovgjax.config import DECIDE_SHARE
+from ovgjax.checks import add_graph_flags, fail_unwritable, positive_int, renderer_list
 from ovgjax.geometry import world_to_start_frame
 from ovgjax.kernels import dijkstra
 from ovgjax.model import ovgnet
@@ -70,13 +69,7 @@ def _parser():
     parser.add_argument("--scenes", default=None, help="scene arrays .npz (see bench sim --save-scenes)")
     parser.add_argument("--layers", type=positive_int, default=10, help="OVGNet GCN layers")
     parser.add_argument("--width", type=positive_int, default=512, help="OVGNet GCN width")
-    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
-    parser.add_argument(
-        "--decide-share",
-        type=unit_interval,
-        default=DECIDE_SHARE,
-        help="decision slots as a share of the batch (0: every environment decides every step)",
-    )
+    add_graph_flags(parser)
     parser.add_argument(
         "--reference",
         choices=("on", "off"),

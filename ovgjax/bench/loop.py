@@ -285,7 +285,7 @@ def _tables(rows: dict, ref_label: str | None, batch: int) -> tuple[str, str]:
 def _parser():
     # Imported here, not at the top: the worker loads this file with another commit's ovgjax.
     from ovgjax.bench import bench_parser
-    from ovgjax.checks import positive_int, unit_interval
+    from ovgjax.checks import add_graph_flags, positive_int
 
     parser = bench_parser("loop", __doc__, "results/bench/loop.json", steps=(48, "rollout steps"), repeats=3)
     parser.add_argument("--against", default=None, help="git revision whose loop runs beside this tree's")
@@ -294,10 +294,7 @@ def _parser():
     parser.add_argument("--batch", type=positive_int, default=64, help="environments (episodes) in the batch")
     parser.add_argument("--layers", type=positive_int, default=3, help="OVGNet GCN layers")
     parser.add_argument("--width", type=positive_int, default=128, help="OVGNet GCN width")
-    parser.add_argument("--max-nodes", type=positive_int, default=128, help="OVG padding size (nodes)")
-    parser.add_argument(
-        "--decide-share", type=unit_interval, default=0.25, help="decision slots as a share of the batch"
-    )
+    add_graph_flags(parser, decide_share=0.25, decide_help="decision slots as a share of the batch")
     parser.add_argument("--full-cameras", action="store_true", help="the full cameras instead of the CPU studies'")
     parser.add_argument(
         "--against-xla-flags",

@@ -8,6 +8,7 @@ from pathlib import Path
 from ovgjax.benchmark import abstract_nbytes
 from ovgjax.checks import (
     RENDERER_HELP,
+    add_graph_flags,
     claim_out,
     fail_unwritable,
     fits_memory,
@@ -16,12 +17,10 @@ from ovgjax.checks import (
     positive_int,
     renderer,
     seed_int,
-    unit_interval,
 )
-from ovgjax.config import DECIDE_SHARE
 from ovgjax.dataset.collect import POLICIES, parse_mix
 from ovgjax.dataset.generate import AppendRefused, CollectConfig, StoreNotWritten, collect_store
-from ovgjax.ovg.graph import OVGSpec, init
+from ovgjax.ovg.graph import init
 from ovgjax.perception.text import text_table
 from ovgjax.rollout import ProgramTooLarge
 from ovgjax.scene.episodes import PRESETS
@@ -78,18 +77,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--small-cameras", action="store_true", help="64x48 front, 16x24 panorama views")
     parser.add_argument("--renderer", type=renderer, default="jax", help=RENDERER_HELP)
-    parser.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
+    add_graph_flags(
+        parser,
+        decide_help="decision slots of the exploring policies as a share of the batch (as in ovgjax eval; 0: every "
+        "environment every step)",
+    )
     parser.add_argument(
         "--front-candidates-only",
         action="store_true",
         help="candidates only ahead (-30/0/+30 deg), not also in open panorama directions",
-    )
-    parser.add_argument(
-        "--decide-share",
-        type=unit_interval,
-        default=DECIDE_SHARE,
-        help="decision slots of the exploring policies as a share of the batch (as in ovgjax eval; 0: every "
-        "environment every step)",
     )
     parser.add_argument("--seed", type=seed_int, default=0, help="seed of the rollouts and the policy assignment")
     return parser

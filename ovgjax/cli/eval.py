@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ovgjax.checks import (
     RENDERER_HELP,
+    add_graph_flags,
     claim_out,
     count,
     fail_unwritable,
@@ -16,9 +17,8 @@ from ovgjax.checks import (
     positive_int,
     renderer,
     seed_int,
-    unit_interval,
 )
-from ovgjax.config import DECIDE_SHARE, EPISODE, SUCCESS_RULES
+from ovgjax.config import EPISODE, SUCCESS_RULES
 from ovgjax.eval.agents import (
     AGENTS,
     NO_MODEL,
@@ -28,7 +28,6 @@ from ovgjax.eval.agents import (
 from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
 from ovgjax.model.io import load_model
 from ovgjax.nav.odometry import ODOMETRY_KINDS
-from ovgjax.ovg.graph import OVGSpec
 from ovgjax.perception.detector import DETECTORS, detector_spec
 from ovgjax.rollout import ProgramTooLarge
 from ovgjax.scene.episodes import PRESETS, generate_split, prepare_houses, under_success_rule
@@ -39,15 +38,7 @@ def _world_flags(group) -> None:
     """The rollout's budget and batching, the sensors, the detector and the success rule (``eval``'s group)."""
     group.add_argument("--max-steps", type=positive_int, default=None, help="default: the preset's (500)")
     group.add_argument("--batch", type=positive_int, default=8, help="environments per rollout")
-    group.add_argument("--max-nodes", type=positive_int, default=OVGSpec.max_nodes, help="OVG padding size (nodes)")
-    group.add_argument(
-        "--decide-share",
-        type=unit_interval,
-        default=DECIDE_SHARE,
-        help="decision slots as a share of the batch: the panorama, OVG update and values run only for the "
-        "environments deciding at a step, at most this share (others wait a step, counted); 0: every "
-        "environment every step",
-    )
+    add_graph_flags(group)
     group.add_argument(
         "--front-candidates-only",
         action="store_true",
