@@ -135,7 +135,7 @@ def test_a_program_too_large_for_the_free_memory_is_refused_before_it_runs(readm
     with pytest.raises(ProgramTooLarge) as err:
         next(run_batches(run, episodes[:6], houses, cfg, make_inputs, 4, shape))
     assert (err.value.needed, err.value.fits) == (needed, 3)
-    assert f"{needed / 2**30:.2f} GiB of arrays" in str(err.value) and "about 3 fit a batch" in str(err.value)
+    assert f"{batches.size_text(needed)} of arrays" in str(err.value) and "about 3 fit a batch" in str(err.value)
     monkeypatch.setattr(batches, "device_memory_bytes", lambda: needed)
     got = next(run_batches(run, episodes[:4], houses, cfg, make_inputs, 4, shape)).out
     np.testing.assert_array_equal(np.asarray(got.poses), np.asarray(first.poses))

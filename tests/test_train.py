@@ -815,7 +815,7 @@ def test_a_collection_too_large_for_the_free_memory_is_refused_and_the_store_kep
     said = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.value.code == 2
     assert said.startswith("ovgjax generate ovgs: --batch 12: a batch of 12 rollouts needs "), said
-    assert "MiB an environment), more than the device's 0.00 GiB free; not one fits" in said and "lower --batch" in said
+    assert "MiB an environment), more than the device's 1 MiB free; not one fits" in said and "lower --batch" in said
     assert files() == before and not (data / ".staging").exists()
 
 

@@ -83,10 +83,15 @@ class ProgramTooLarge(ValueError):
         self.batch, self.needed, self.free = batch, needed, free
         self.fits = int(batch * free // needed)
         super().__init__(
-            f"a batch of {batch} rollouts needs {needed / 2**30:.2f} GiB of arrays (XLA's figure for the compiled "
+            f"a batch of {batch} rollouts needs {size_text(needed)} of arrays (XLA's figure for the compiled "
             f"program, {needed / batch / 2**20:.1f} MiB an environment), more than the device's "
-            f"{free / 2**30:.2f} GiB free; " + (f"about {self.fits} fit a batch" if self.fits else "not one fits")
+            f"{size_text(free)} free; " + (f"about {self.fits} fit a batch" if self.fits else "not one fits")
         )
+
+
+def size_text(nbytes: float) -> str:
+    """``nbytes`` in GiB with two decimals, or in whole MiB under a GiB."""
+    return f"{nbytes / 2**30:.2f} GiB" if nbytes >= 2**30 else f"{nbytes / 2**20:.0f} MiB"
 
 
 def program_bytes(compiled) -> int:
