@@ -84,3 +84,24 @@ def test_the_readmes_layer_table_is_this_list():
     table = [tuple(name.split(".")[-1] for name in re.findall(r"`([a-z.]+)`", names)) for _, names in rows]
     assert [int(i) for i, _ in rows] == list(range(len(rows)))
     assert [set(t) for t in table] == [set(names) for names in LAYERS]
+
+
+def test_no_module_is_reached_by_a_name_built_at_run_time():
+    """Every dependency is an import statement that the layer test reads:
+    nothing in the package imports a module by a name built at run time
+    (``ovgjax bench NAME`` and the subcommands import theirs in the open)."""
+    hidden = ("import_module", "__import__", "spec_from_file_location", "run_module", "run_path")
+    bad = []
+    for path in sorted(ROOT.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Call):
+                name = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+                if name in hidden:
+                    bad.append(f"{path.relative_to(ROOT.parent)}:{node.lineno} {name}")
+    assert not bad, "imports hidden from the import graph:\n" + "\n".join(bad)
+
+
+def test_every_listed_bench_has_its_main():
+    from ovgjax.bench import BENCHES, mains
+
+    assert sorted(mains()) == sorted(BENCHES)

@@ -32,6 +32,16 @@ BENCHES = {
 }
 """Name -> what it measures; the module is ``ovgjax.bench.<name>``."""
 
+
+def mains() -> dict[str, Any]:
+    """Each benchmark's ``main(argv)`` by name (``BENCHES``'s names), imported
+    when asked: ``ovgjax --help`` and a bad choice import none of them."""
+    from ovgjax.bench import eval, kernels, loop, odometry, prior, signal, sim, train, warp, world
+
+    modules = (eval, kernels, loop, odometry, prior, signal, sim, train, warp, world)
+    return {m.__name__.rsplit(".", 1)[1]: m.main for m in modules}
+
+
 _SHARED = {
     "batches": ("--batches", int_list, "comma-separated batch sizes (none given: chosen by the backend)"),
     "steps": ("--steps", positive_int, "steps timed"),

@@ -19,7 +19,6 @@ ovgjax demo                          the main job on the embedded defaults
 from __future__ import annotations
 
 import argparse
-import importlib
 import re
 import sys
 from pathlib import Path
@@ -27,16 +26,27 @@ from pathlib import Path
 from ovgjax.bench import BENCHES
 
 # (command, what) -> "module:function", imported only when run.
-_COMMANDS = {
-    ("generate", "episodes"): "ovgjax.cli.scene:generate_episodes",
-    ("generate", "ovgs"): "ovgjax.cli.dataset:generate_ovgs",
-    ("view", "house"): "ovgjax.cli.scene:view_house",
-    ("view", "episode"): "ovgjax.cli.sim:view_episode",
-    ("view", "ovg"): "ovgjax.cli.ovg:view_ovg",
-    ("train", None): "ovgjax.cli.train:train",
-    ("sweep", None): "ovgjax.cli.train:sweep",
-    ("eval", None): "ovgjax.cli.eval:evaluate_command",
+_COMMANDS = {  # (command, what) -> (module of ovgjax.cli, its function)
+    ("generate", "episodes"): ("scene", "generate_episodes"),
+    ("generate", "ovgs"): ("dataset", "generate_ovgs"),
+    ("view", "house"): ("scene", "view_house"),
+    ("view", "episode"): ("sim", "view_episode"),
+    ("view", "ovg"): ("ovg", "view_ovg"),
+    ("train", None): ("train", "train"),
+    ("sweep", None): ("train", "sweep"),
+    ("eval", None): ("eval", "evaluate_command"),
 }
+
+
+def _command(key: tuple[str, str | None]):
+    """The function that runs subcommand ``key``, imported only when a command
+    runs (``ovgjax --help`` and a bad choice start no JAX)."""
+    from ovgjax.cli import dataset, ovg, scene, sim, train
+    from ovgjax.cli import eval as evaluation
+
+    module, name = _COMMANDS[key]
+    modules = {"dataset": dataset, "eval": evaluation, "ovg": ovg, "scene": scene, "sim": sim, "train": train}
+    return getattr(modules[module], name)
 
 
 def _demo(argv: list[str]) -> None:
@@ -321,7 +331,9 @@ def _main(argv: list[str]) -> None:
         sys.exit(0 if len(argv) > 1 else 2)
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
-        importlib.import_module(f"ovgjax.bench.{args.what}").main(rest)
+        from ovgjax.bench import mains
+
+        mains()[args.what](rest)
         return
     key = (args.command, getattr(args, "what", None))
     if key == ("build", "commonsense"):
@@ -343,8 +355,7 @@ def _main(argv: list[str]) -> None:
     elif key == ("demo", None):
         _demo(rest)
     else:
-        module, name = _COMMANDS[key].split(":")
-        getattr(importlib.import_module(module), name)(rest)
+        _command(key)(rest)
 
 
 if __name__ == "__main__":
