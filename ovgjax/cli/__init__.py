@@ -25,7 +25,6 @@ from pathlib import Path
 
 from ovgjax.bench import BENCHES
 
-# (command, what) -> "module:function", imported only when run.
 _COMMANDS = {  # (command, what) -> (module of ovgjax.cli, its function)
     ("generate", "episodes"): ("scene", "generate_episodes"),
     ("generate", "ovgs"): ("dataset", "generate_ovgs"),

@@ -97,8 +97,10 @@ def size_text(nbytes: float) -> str:
 def program_bytes(compiled) -> int:
     """Bytes a compiled program holds while it runs, by XLA's buffer
     assignment: its arguments, outputs and temporaries (an output that
-    reuses an argument's buffer counted once)."""
+    reuses an argument's buffer counted once); 0 where the backend gives no figure."""
     m = compiled.memory_analysis()
+    if m is None:
+        return 0
     return m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
 
 
