@@ -20,9 +20,10 @@ are equal bit for bit.
     ovgjax bench loop [--against 51b4825] [--batch 64] [--steps 48] [--preset mp3d-like --split val]
 
 ``--against-xla-flags FLAGS`` runs this tree's loop a second time with
-``XLA_FLAGS=FLAGS`` as the reference instead of another commit's (XLA's own
-MLIR fusion emitters against the classic ones that ovgjax sets on the CPU:
-``--against-xla-flags=--xla_cpu_use_fusion_emitters=true``). ``--rounds N``
+``XLA_FLAGS=FLAGS`` as the reference instead of another commit's (XLA's
+default MLIR fusion emitters, which the commands use, against the classic ones
+that the test suite sets: ``--against-xla-flags=--xla_cpu_use_fusion_emitters=false``).
+``--rounds N``
 runs each process N times in turn and reports the medians, since one compile
 on a shared machine is noisy.
 
