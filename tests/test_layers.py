@@ -102,6 +102,11 @@ def test_no_module_is_reached_by_a_name_built_at_run_time():
 
 
 def test_every_listed_bench_has_its_main():
-    from ovgjax.bench import BENCHES, mains
+    import pytest
 
-    assert sorted(mains()) == sorted(BENCHES)
+    from ovgjax.bench import BENCHES, main_of
+
+    for name in BENCHES:
+        assert main_of(name).__module__ == f"ovgjax.bench.{name}"
+    with pytest.raises(KeyError, match="no benchmark 'nope'"):
+        main_of("nope")

@@ -33,13 +33,33 @@ BENCHES = {
 """Name -> what it measures; the module is ``ovgjax.bench.<name>``."""
 
 
-def mains() -> dict[str, Any]:
-    """Each benchmark's ``main(argv)`` by name (``BENCHES``'s names), imported
-    when asked: ``ovgjax --help`` and a bad choice import none of them."""
-    from ovgjax.bench import eval, kernels, loop, odometry, prior, signal, sim, train, warp, world
-
-    modules = (eval, kernels, loop, odometry, prior, signal, sim, train, warp, world)
-    return {m.__name__.rsplit(".", 1)[1]: m.main for m in modules}
+def main_of(name: str) -> Any:
+    """Benchmark ``name``'s ``main(argv)`` (a name of ``BENCHES``), its module
+    alone imported, and only when asked: ``ovgjax --help`` and a bad choice
+    import none of them."""
+    if name == "eval":
+        from ovgjax.bench.eval import main
+    elif name == "kernels":
+        from ovgjax.bench.kernels import main
+    elif name == "loop":
+        from ovgjax.bench.loop import main
+    elif name == "odometry":
+        from ovgjax.bench.odometry import main
+    elif name == "prior":
+        from ovgjax.bench.prior import main
+    elif name == "signal":
+        from ovgjax.bench.signal import main
+    elif name == "sim":
+        from ovgjax.bench.sim import main
+    elif name == "train":
+        from ovgjax.bench.train import main
+    elif name == "warp":
+        from ovgjax.bench.warp import main
+    elif name == "world":
+        from ovgjax.bench.world import main
+    else:
+        raise KeyError(f"no benchmark {name!r}; choose from {', '.join(sorted(BENCHES))}")
+    return main
 
 
 _SHARED = {

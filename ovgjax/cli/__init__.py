@@ -330,9 +330,9 @@ def _main(argv: list[str]) -> None:
         sys.exit(0 if len(argv) > 1 else 2)
     args, rest = parser.parse_known_args(argv)
     if args.command == "bench":
-        from ovgjax.bench import mains
+        from ovgjax.bench import main_of
 
-        mains()[args.what](rest)
+        main_of(args.what)(rest)
         return
     key = (args.command, getattr(args, "what", None))
     if key == ("build", "commonsense"):
