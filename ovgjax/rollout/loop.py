@@ -158,9 +158,16 @@ def _sim_start(sim: Sim, gated: bool, max_steps: int, scenes, starts, params, ke
     if gated:
         # Each environment draws by its own step (loop step less its waits),
         # so waiting delays its episode without changing its draws.
-        step_keys = jax.vmap(lambda k: jnp.stack([jax.random.split(x, b) for x in jax.random.split(k, 3)]))(step_keys)
+        step_keys = jax.vmap(lambda k: _split_3_by(k, b))(step_keys)
     s = _SimSide(state, jnp.zeros(b, bool), jnp.full(b, max_steps, jnp.int32), jnp.int32(0))
     return s, k_init, step_keys
+
+
+def _split_3_by(key, b: int) -> jax.Array:
+    """[3, b] keys (observation, action, step for each of b environments) from
+    one split: XLA:CPU compiles each split's threefry hash on its own, and three
+    nested splits took 4x the compile."""
+    return jax.random.split(key, 3 * b).reshape(3, b)
 
 
 def _observe(sim: Sim, gated: bool, s: _SimSide, waits, step_keys):
@@ -171,7 +178,7 @@ def _observe(sim: Sim, gated: bool, s: _SimSide, waits, step_keys):
         k_front, k_pano = jax.vmap(observe_keys)(k_obs)
         obs = Observation(sim.observe_front_batch(s.state, k_front), None, s.state.pose)
     else:
-        k_obs, k_act, k_step = (jax.random.split(k, b) for k in jax.random.split(step_keys[s.t], 3))
+        k_obs, k_act, k_step = _split_3_by(step_keys[s.t], b)
         obs, k_pano = sim.observe_batch(s.state, k_obs), k_obs
     return obs, _StepKeys(k_pano, k_act, k_step)
 

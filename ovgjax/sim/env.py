@@ -180,7 +180,8 @@ def load_scenes(scenes: list[SceneArrays], cfg: SimConfig) -> EnvScene:
 
 
 def _noisy_depth(key, depth, multiplier, spec: CameraSpec):
-    """Redwood noise, then the camera's range again; 0 (no reading) stays 0."""
+    """Redwood noise on float32[..., H, W], then the camera's range again; 0
+    (no reading) stays 0."""
     noisy = noise_lib.redwood_depth(key, depth, multiplier)
     return jnp.where(noisy > 0, jnp.clip(noisy, spec.min_depth_m, spec.max_depth_m), 0.0)
 
@@ -255,11 +256,8 @@ def make_sim(cfg: SimConfig | None = None) -> Sim:
         return front._replace(depth=_noisy_depth(key, front.depth, state.params.depth_noise, cfg.camera))
 
     def panorama_noise(state: SimState, key: jax.Array, pano: View) -> View:
-        keys = jax.random.split(key, pano.depth.shape[0])
-        pano_depth = jax.vmap(_noisy_depth, in_axes=(0, 0, None, None))(
-            keys, pano.depth, state.params.depth_noise, cfg.panorama_view
-        )
-        return pano._replace(depth=pano_depth)
+        # The views' noise in one draw (``noise_lib.redwood_depth``).
+        return pano._replace(depth=_noisy_depth(key, pano.depth, state.params.depth_noise, cfg.panorama_view))
 
     def observe_front(state: SimState, key: jax.Array) -> View:
         """Render the front RGB-D camera (depth noise from ``key``)."""

@@ -75,17 +75,32 @@ def actuation_noise(
 def redwood_depth(
     key: jax.Array, depth: jax.Array, multiplier: jax.Array, noise: DepthNoise = DEPTH_NOISE
 ) -> jax.Array:
-    """Redwood-style noisy depth (float32[H, W] metres in, same out)."""
-    k_jx, k_jy, k_disp = jax.random.split(key, 3)
+    """Redwood-style noisy depth: float32[..., H, W] metres in (one image, or
+    a stack such as a panorama's views), the same shape out.
+
+    Every normal the stack needs comes from one draw on ``key``: XLA:CPU
+    compiles each draw's threefry hash as kernels of its own, and the three
+    draws an image, from split keys, with a split a view, were a sixth of a
+    rollout program's code (``docs/benchmarks.md``, "Compiling")."""
+    z = jax.random.normal(key, (3, *depth.shape))
+    images = lambda x: x.reshape(-1, *depth.shape[-2:])
+    one = lambda z3, d: _redwood_image(z3, d, multiplier, noise)
+    return jax.vmap(one, in_axes=(1, 0))(z.reshape(3, -1, *depth.shape[-2:]), images(depth)).reshape(depth.shape)
+
+
+def _redwood_image(z: jax.Array, depth: jax.Array, multiplier: jax.Array, noise: DepthNoise) -> jax.Array:
+    """One image's Redwood noise from its normals ``z`` float32[3, H, W]
+    (column jitter, row jitter, disparity)."""
     h, w = depth.shape
+    n_jx, n_jy, n_disp = z
     k = jnp.asarray(multiplier, jnp.float32)
-    rows = jnp.arange(h)[:, None] + noise.jitter_px * k * jax.random.normal(k_jy, (h, w))
-    cols = jnp.arange(w)[None, :] + noise.jitter_px * k * jax.random.normal(k_jx, (h, w))
+    rows = jnp.arange(h)[:, None] + noise.jitter_px * k * n_jy
+    cols = jnp.arange(w)[None, :] + noise.jitter_px * k * n_jx
     r = jnp.clip(jnp.round(rows), 0, h - 1).astype(jnp.int32)
     c = jnp.clip(jnp.round(cols), 0, w - 1).astype(jnp.int32)
     jittered = depth[r, c]
     bf, q = noise.baseline_focal, noise.quantisation
-    disp = bf / jnp.maximum(jittered, 1e-6) + noise.disparity_sigma * k * jax.random.normal(k_disp, (h, w))
+    disp = bf / jnp.maximum(jittered, 1e-6) + noise.disparity_sigma * k * n_disp
     steps = jnp.round(disp * q)
     noisy = jnp.where(steps > 0, bf * q / jnp.maximum(steps, 1e-6), 0.0)
     noisy = jnp.where(noisy >= noise.max_valid_m, 0.0, noisy)
