@@ -27,7 +27,8 @@ $(STAMP): pyproject.toml Makefile
 	# dropped above, is serial). Where PYTHONDONTWRITEBYTECODE is set (this project's machines set it),
 	# Python writes none, and every process, each test worker and each command a test starts, would
 	# compile all it imports again: collecting the tests took 15 s a process without it, 9 s with it.
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib ovgjax tests experiments > /dev/null
+	# (The installed packages' own test suites are left out: 5 s of the 17 s here.)
+	$(BIN)/python -m compileall -q -j 0 -x '/site-packages/.*/tests/' $(VENV)/lib ovgjax tests experiments > /dev/null
 	touch $(STAMP)
 
 run: $(STAMP)
