@@ -481,11 +481,12 @@ def test_depth_odometry_in_a_noisy_rollout_tracks_the_pose_and_counts_its_pairs(
     draws of each of two episodes: one is blocked by furniture after about a
     metre, the other slides along a flat wall at the end, where depth cannot
     see the slide and the estimate keeps the action's nominal (zero) sideways
-    motion. Every run stays nearer the truth than dead reckoning, and five of
-    six or more keep the heading to a hundredth of a radian while it turns by
-    more than 0.03. (Over three rollout keys, 18 runs: every position nearer
-    than dead reckoning; headings within 0.01 rad in 6, 5 and 5 runs of six,
-    the worst 0.12 rad off a run that furniture turned by 0.24 rad.)"""
+    motion. Every run stays nearer the truth than dead reckoning, and keeps
+    the heading to a hundredth of a radian while it turns by more than 0.03.
+    (That holds for this rollout key; over three keys, 18 runs, every position
+    was nearer than dead reckoning, and the headings within 0.01 rad in 6, 5
+    and 5 runs of six, the worst 0.12 rad off a run that furniture turned by
+    0.24 rad.)"""
     out, starts, _ = odometry_run
     true, est = np.asarray(out.poses[-1])[2:], np.asarray(out.est_poses[-1])[2:]
     start = np.asarray(starts)[2:]
@@ -493,7 +494,7 @@ def test_depth_odometry_in_a_noisy_rollout_tracks_the_pose_and_counts_its_pairs(
     err = np.linalg.norm(true[:, :2] - est[:, :2], axis=-1)
     assert (err < 0.8 * np.linalg.norm(true[:, :2] - reckoned, axis=-1)).all(), err
     assert (np.abs(true[:, 2] - start[:, 2]) > 0.03).all()  # the noise turned every run
-    assert (np.abs(true[:, 2] - est[:, 2]) < 0.01).sum() >= 5, true[:, 2] - est[:, 2]
+    assert (np.abs(true[:, 2] - est[:, 2]) < 0.01).all(), true[:, 2] - est[:, 2]
     moves, fallbacks = (np.asarray(x) for x in out.odometry)
     np.testing.assert_array_equal(moves, [8] * 8)
     assert (fallbacks <= moves).all()

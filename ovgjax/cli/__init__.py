@@ -38,14 +38,22 @@ _COMMANDS = {  # (command, what) -> (module of ovgjax.cli, its function)
 
 
 def _command(key: tuple[str, str | None]):
-    """The function that runs subcommand ``key``, imported only when a command
-    runs (``ovgjax --help`` and a bad choice start no JAX)."""
-    from ovgjax.cli import dataset, ovg, scene, sim, train
-    from ovgjax.cli import eval as evaluation
-
+    """The function that runs subcommand ``key``, its module alone imported,
+    and only when a command runs (``ovgjax --help`` and a bad choice start no JAX)."""
     module, name = _COMMANDS[key]
-    modules = {"dataset": dataset, "eval": evaluation, "ovg": ovg, "scene": scene, "sim": sim, "train": train}
-    return getattr(modules[module], name)
+    if module == "dataset":
+        from ovgjax.cli import dataset as chosen
+    elif module == "eval":
+        from ovgjax.cli import eval as chosen
+    elif module == "ovg":
+        from ovgjax.cli import ovg as chosen
+    elif module == "scene":
+        from ovgjax.cli import scene as chosen
+    elif module == "sim":
+        from ovgjax.cli import sim as chosen
+    else:
+        from ovgjax.cli import train as chosen
+    return getattr(chosen, name)
 
 
 def _demo(argv: list[str]) -> None:

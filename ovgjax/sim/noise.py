@@ -82,10 +82,10 @@ def redwood_depth(
     compiles each draw's threefry hash as kernels of its own, and the three
     draws an image, from split keys, with a split a view, were a sixth of a
     rollout program's code (``docs/benchmarks.md``, "Compiling")."""
-    z = jax.random.normal(key, (3, *depth.shape))
-    images = lambda x: x.reshape(-1, *depth.shape[-2:])
+    hw = depth.shape[-2:]
+    z = jax.random.normal(key, (3, *depth.shape)).reshape(3, -1, *hw)
     one = lambda z3, d: _redwood_image(z3, d, multiplier, noise)
-    return jax.vmap(one, in_axes=(1, 0))(z.reshape(3, -1, *depth.shape[-2:]), images(depth)).reshape(depth.shape)
+    return jax.vmap(one, in_axes=(1, 0))(z, depth.reshape(-1, *hw)).reshape(depth.shape)
 
 
 def _redwood_image(z: jax.Array, depth: jax.Array, multiplier: jax.Array, noise: DepthNoise) -> jax.Array:
