@@ -17,7 +17,7 @@ from ovgjax.ovg.graph import init
 from ovgjax.scene import PRESETS, generate_house
 from ovgjax.scene.episodes import Episode, generate_split, prepare_house, sample_episodes
 from ovgjax.scene.house import HouseConfig, _cap_goal_rooms
-from ovgjax.scene.stats import _first_holding, goal_rooms, room_of, rooms_saved, world_stats
+from ovgjax.scene.stats import _first_holding, goal_rooms, room_of, rooms_saved, unfavoured_share, world_stats
 
 # Two rooms side by side, [0, 4] x [0, 3] and [4, 8] x [0, 3]; the goal is in the second.
 ROOMS = RoomInputs(
@@ -208,6 +208,27 @@ def test_world_stats_and_rooms_saved_on_a_split():
     best = rooms_saved(episodes, houses, exact)
     assert best["prior_order"] <= flat["prior_order"] and best["random_order"] == flat["random_order"]
     assert isinstance(episodes[0], Episode)
+
+
+def test_unfavoured_share_counts_goal_instances_in_rooms_their_type_does_not_favour():
+    from ovgjax.scene.house import Box, House, Room
+    from ovgjax.scene.vocab import vocab
+
+    v = vocab()
+    rooms = [Room("bedroom", (0, 0, 4, 4), "oak", "white paint"), Room("bathroom", (4, 0, 6, 4), "tile", "white paint")]
+
+    def box(name, room):
+        return Box((1.0, 1.0, 0.3), (0.3, 0.3, 0.3), 0.0, v.class_id(name), 0, 0, room)
+
+    # The bedroom favours beds (mean 1.0 in data/house_priors.json) and the bathroom toilets; a bed in
+    # the bathroom is one its type does not favour; a mirror is no goal category and does not count.
+    boxes = [box("bed", 0), box("bed", 0), box("bed", 1), box("toilet", 1), box("mirror", 1)]
+    house = House(0, (6.0, 4.0), rooms, [], boxes)
+    per_category, of_instances = unfavoured_share([house])
+    assert per_category == pytest.approx((1 / 3 + 0) / 2)  # bed 1 of 3, toilet 0 of 1
+    assert of_instances == pytest.approx(1 / 4)
+    house.boxes.append(box("toilet", 0))  # a toilet in the bedroom
+    assert unfavoured_share([house]) == pytest.approx(((1 / 3 + 1 / 2) / 2, 2 / 5))
 
 
 def test_grouped_bars_write_a_png(tmp_path):

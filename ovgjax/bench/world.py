@@ -53,6 +53,12 @@ BOUND_AGENTS = "random,committed-random,prior-oracle,room-oracle,room-path-oracl
 # the paper's row of random node selection (Table III) and the calibration's targets.
 MP3D_ROOMS = 22.8
 HM3D_REGIONS = 13.4
+# HM3DSem v0.2's goal instances in a region whose room type holds their category less than 0.15
+# times on average (the generator's rule for a room that does not favour a class), over its
+# labelled regions (room proposals; unlabelled ones left out): (the mean over the 21 categories,
+# the share of all instances). Its room labels are votes of indicator objects (a bed votes for
+# a bedroom), which lowers the figure for those categories by construction.
+HM3D_UNFAVOURED = (0.103, 0.035)
 TARGETS = {
     "goal_room_share": 0.15,
     "goal_in_start_room": 0.10,
@@ -76,6 +82,9 @@ def structure_rows(stats: dict, saved: dict) -> list[list]:
         ["share of the rooms holding the goal", f"{stats['goal_room_share']:.3f}",
          f"<= {TARGETS['goal_room_share']}", _met(stats["goal_room_share"] <= TARGETS["goal_room_share"])],
         ["goal instances an episode", f"{stats['goal_instances']:.2f}", "", ""],
+        ["goal instances in a room type not favouring them, a category (of all)",
+         f"{100 * stats['goal_unfavoured']:.1f}% ({100 * stats['goal_unfavoured_of_instances']:.1f}%)",
+         f"HM3DSem {100 * HM3D_UNFAVOURED[0]:.1f}% ({100 * HM3D_UNFAVOURED[1]:.1f}%)", ""],
         ["goal in the start room", f"{100 * stats['goal_in_start_room']:.1f}%",
          f"<= {100 * TARGETS['goal_in_start_room']:.0f}%",
          _met(stats["goal_in_start_room"] <= TARGETS["goal_in_start_room"])],

@@ -3,7 +3,8 @@
 :func:`world_stats` measures what decides how hard ObjectNav is in a set of
 houses and how much room-level semantics can help: rooms and areas, how
 many rooms hold an episode's goal and how many instances it has, how often
-the goal is in the start room, and the start-to-goal distances.
+the goal is in the start room, how many goal instances sit in rooms whose
+type does not favour them, and the start-to-goal distances.
 :func:`rooms_saved` is the offline bound: how many rooms an agent that
 searches rooms in the prior's order visits fewer than one that searches
 them in random order, before it enters a room holding the goal.
@@ -13,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ovgjax.config import EPISODE, GRID
+from ovgjax.config import EPISODE, GOAL_CATEGORIES, GRID
+from ovgjax.data import load_table
 from ovgjax.geometry import nearest_rect
 from ovgjax.scene.episodes import Episode, PreparedHouse
 from ovgjax.scene.vocab import ROOM_TYPES
@@ -73,12 +75,32 @@ def rooms_saved(episodes: list[Episode], houses: dict[int, PreparedHouse], prior
     return {"random_order": r, "prior_order": o, "rooms_saved": r - o}
 
 
+def unfavoured_share(houses) -> tuple[float, float]:
+    """Goal instances in a room whose type does not favour their category
+    (its mean count in ``data/house_priors.json`` under ``favoured_min_count``):
+    (the mean over the categories that occur of each one's share, the share
+    of all instances). HM3DSem's own figures, by the same rule over its
+    labelled regions, are ``HM3D_UNFAVOURED`` in ``ovgjax.bench.world``."""
+    priors = load_table("house_priors.json")
+    rooms, favoured = priors["rooms"], priors["favoured_min_count"]
+    total, off = np.zeros(len(GOAL_CATEGORIES)), np.zeros(len(GOAL_CATEGORIES))
+    for house in houses:
+        for b in house.objects():
+            if b.class_id < len(GOAL_CATEGORIES):
+                name = GOAL_CATEGORIES[b.class_id]
+                total[b.class_id] += 1
+                off[b.class_id] += rooms[house.rooms[b.room].room_type]["mean_count"].get(name, 0.0) < favoured
+    seen = total > 0
+    return float(np.mean(off[seen] / total[seen])), float(off.sum() / max(total.sum(), 1))
+
+
 def world_stats(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> dict:
     """The structure of ``episodes`` in their ``houses``: rooms a house (mean,
     min, max), room and navigable area (m²), the rooms holding an episode's
     goal (count and share of the house's rooms), goal instances an episode,
-    the share of episodes with a goal instance in the start room, and the
-    start-to-goal geodesic (mean, median, quartiles, share in each distance
+    the share of episodes with a goal instance in the start room, the goal
+    instances in rooms whose type does not favour them (``unfavoured_share``,
+    over the houses), and the start-to-goal geodesic (mean, median, quartiles, share in each distance
     bin)."""
     seeds = sorted({e.house_seed for e in episodes})
     n_rooms = np.array([len(houses[s].house.rooms) for s in seeds])
@@ -92,6 +114,7 @@ def world_stats(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> di
         share.append(len(rooms) / len(prep.house.rooms))
         instances.append(count)
         in_start.append(room_of(prep.house, e.start_xy) in rooms)
+    per_category, of_instances = unfavoured_share([houses[s].house for s in seeds])
     d = np.array([e.geodesic_distance_m for e in episodes])
     bins = {label: float(np.mean((d >= lo) & (d < hi))) for lo, hi, label in EPISODE.distance_bins}
     return {
@@ -106,6 +129,8 @@ def world_stats(episodes: list[Episode], houses: dict[int, PreparedHouse]) -> di
         "goal_room_share": float(np.mean(share)),
         "goal_instances": float(np.mean(instances)),
         "goal_in_start_room": float(np.mean(in_start)),
+        "goal_unfavoured": per_category,
+        "goal_unfavoured_of_instances": of_instances,
         "geodesic_mean_m": float(d.mean()),
         "geodesic_median_m": float(np.median(d)),
         "geodesic_q25_m": float(np.quantile(d, 0.25)),
