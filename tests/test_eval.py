@@ -283,7 +283,22 @@ def test_the_evaluation_config_refuses_unknown_agents_and_settings_and_picks_epi
     for bad in ({"agents": ("telepathy",)}, {"agents": ()}, {"settings": ("windy",)}, {"settings": ()}):
         with pytest.raises(ValueError):
             EvalConfig(**{"agents": ("random",), "models": {}, "max_steps": 10, **bad})
+    # A recording comes from the scored run's first batch: 3 episodes of 2 OVG agents need a batch of 6.
+    ok = {"agents": ("random", "oracle", "frontier"), "models": {}, "max_steps": 10, "batch": 6}
+    EvalConfig(**ok, record=3)
+    with pytest.raises(ValueError, match=r"--record 4: .* 3 episodes of the 2 agents at --batch 6; record at most 3"):
+        EvalConfig(**ok, record=4)
+    EvalConfig(**{**ok, "agents": ("frontier",)}, record=4)  # the frontier explorer is never recorded
     episodes, _, _ = generate_split(PRESETS["tiny"], "val")
     picked = select_episodes(episodes, 4)
     assert len(picked) == 4 and {e.house_seed for e in picked} == {e.house_seed for e in episodes}  # every house
     assert select_episodes(episodes) == episodes
+
+
+def test_a_recording_holds_the_last_decisions_panorama_where_none_was_rendered():
+    from ovgjax.viz.episode import _held
+
+    frames = np.zeros((5, 2, 2, 3), np.uint8)
+    frames[1], frames[3] = 7, 9  # rendered at steps 1 and 3 (gated: at decisions)
+    held = _held(frames)
+    assert [int(f.max()) for f in held] == [0, 7, 7, 9, 9] and not frames[2].any()  # the input is left as it was

@@ -24,7 +24,7 @@ from ovgjax.rollout import batch_inputs, fit_boxes, make_rollout
 from ovgjax.rollout.base import Policy, PoseEstimator
 from ovgjax.scene import PRESETS, generate_split
 from ovgjax.sim import CameraSpec, SimConfig, SimParams, make_sim
-from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
+from ovgjax.viz.episode import keep_recording, nav_trace, nav_trace_of, record_episodes
 
 CFG = SimConfig(camera=CameraSpec(width=48, height=36), panorama_view=CameraSpec(width=12, height=18, hfov_deg=30.0))
 DETECT = DetectorSpec(min_area_px=12)
@@ -234,13 +234,18 @@ def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):
     its own step, so waiting only delays it. A rollout's step keys do not
     depend on its length, so 120 loop steps are compared with the fixture's
     300. It is another XLA program, so floats agree to rounding (1-2 ulp in
-    node positions and edge lengths measured over 300 steps), not to the bit."""
+    node positions and edge lengths measured over 300 steps), not to the bit.
+    The trace of two rows (a recording's) shows the panorama of each of their
+    decisions, the one the ungated rollout rendered at that step, and none
+    at the other steps."""
     _, _, _, _, out, (sim, policy, scenes, starts, clean, inputs) = tiny_nav
-    steps = 120
+    steps, rows = 120, (3, 12)
     fields = ("current", "subgoal", "target", "values", "last_mile")
-    run = make_rollout(
-        sim, policy, max_steps=steps, decide_share=0.25, trace=lambda obs, ps: nav_trace_of_state(ps, fields)
-    )
+
+    def trace(obs, ps):
+        return {**nav_trace_of_state(ps, fields), "pano": nav_trace_of(rows)(obs, ps)["pano"], "n": ps.decisions}
+
+    run = make_rollout(sim, policy, max_steps=steps, decide_share=0.25, trace=trace)
     gated = run(scenes, starts, clean, inputs, jax.random.key(0))
     waits = np.asarray(gated.waits)
     assert (waits > 0).sum() >= 8, waits
@@ -263,6 +268,14 @@ def test_gated_decisions_equal_every_environment_deciding_every_step(tiny_nav):
                 np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5, err_msg=name)
             else:
                 np.testing.assert_array_equal(got, want, f"{name}, env {env}")
+        if env in rows:
+            pano, k = np.asarray(gated.trace["pano"])[:, rows.index(env)], np.asarray(gated.trace["n"])[:, env]
+            served = np.diff(np.r_[0, k]) > 0  # the steps it decided at
+            assert served.sum() >= 3 and not pano[~served].any()
+            own_step = np.cumsum(acted) - 1  # a served step is an acted one: its index among them
+            want = np.asarray(out.trace["pano"])[own_step[served], env]
+            near = np.abs(pano[served].astype(int) - want.astype(int)) <= 1
+            assert near.mean() > 0.99, near.mean()
     # Most episodes decide several times in the compared steps, and some stop within them.
     decided = np.diff(np.asarray(gated.trace["target"]), axis=0) != 0
     assert decided.any(0).mean() > 0.5 and np.asarray(gated.stopped).any()

@@ -25,7 +25,7 @@ from ovgjax.eval.agents import (
     model_folders,
     parse_variants,
 )
-from ovgjax.eval.evaluation import EvalConfig, evaluate, select_episodes
+from ovgjax.eval.evaluation import EvalConfig, evaluate, record_fits, select_episodes
 from ovgjax.model.io import load_model
 from ovgjax.nav.odometry import ODOMETRY_KINDS
 from ovgjax.perception.detector import DETECTORS, detector_spec
@@ -164,6 +164,9 @@ def _checked_args(parser: argparse.ArgumentParser, argv: list[str]):
             parser.error(
                 f"--record-agents {args.record_agents!r}: record only agents of --agents ({', '.join(agents)})"
             )
+    why = record_fits(args.record, agents, args.batch)
+    if why:
+        parser.error(why)
     fail_unwritable(parser, "--out", args.out or f"results/eval/{args.preset}")
     models = {
         "ovgnav": args.model,

@@ -98,6 +98,23 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.agents: unknown or none {bad or list(self.agents)}; choose from {AGENTS}")
         if not self.settings or any(s not in ("clean", "noisy") for s in self.settings):
             raise ValueError(f"EvalConfig.settings takes clean and/or noisy, got {self.settings!r}")
+        why = record_fits(self.record, self.agents, self.batch)
+        if why:
+            raise ValueError(f"EvalConfig: {why}")
+
+
+def record_fits(record: int, agents, batch: int) -> str | None:
+    """Why ``record`` episodes cannot be recorded (None if they can): a
+    recording is kept from the scored run's first batch, whose rows hold the
+    OVG agents episode by episode (``make_agents``)."""
+    group = next(iter(agent_groups(list(agents))), [])
+    if not record or group == ["frontier"] or record * len(group) <= batch:
+        return None
+    return (
+        f"--record {record}: recordings are kept from the scored run's first batch, which holds "
+        f"{batch // len(group)} episodes of the {len(group)} agents at --batch {batch}; record at most "
+        f"{batch // len(group)} or raise --batch to {record * len(group)}"
+    )
 
 
 def select_episodes(
@@ -251,45 +268,51 @@ def evaluate(
                     report.keep(res, names, group, done)
                     report.write(final=False)
 
-            res, timing = run_program(c, group, names, setting, episodes, houses, parts, shape, each_batch)
+            rows = _recorded_rows(c, group, recorded, n)
+            res, timing, kept = run_program(c, group, names, setting, episodes, houses, parts, shape, each_batch, rows)
             report.keep(res, names, group, n)
-            for agent, name in zip(group, names):
+            for name in names:
                 report.timings[name] = timing
-                if c.record and agent != "frontier" and agent in recorded:
-                    one = make_agents([agent], cfg, table, spec, c.models, c.detector_spec, rooms)
-                    noise = 1.0 if setting == "noisy" else 0.0
-                    written = record(
-                        episodes[: c.record],
-                        houses,
-                        cfg,
-                        *one,
-                        c.max_steps,
-                        noise,
-                        c.seed,
-                        setting,
-                        report.out / "recordings",
-                        f"{agent}-{setting}",
-                        c.odometry,
-                    )
+            for g, agent in enumerate(group):
+                mine = [j for j, (_, a) in enumerate(rows) if a == g]
+                if mine:
+                    from ovgjax.viz.episode import record_episodes
+
+                    one = {k: v[mine] for k, v in kept.items()}
+                    folder, label = report.out / "recordings", f"{agent}-{setting}"
+                    written = record_episodes(folder, [episodes[rows[j][0]] for j in mine], houses, one, label)
                     print("  wrote " + ", ".join(str(p) for p in written))
             report.write(final=False)
     return report.write()
 
 
 def run_program(
-    c: EvalConfig, group, names, setting, episodes, houses, parts, shape, each_batch=None
-) -> tuple[dict, dict]:
+    c: EvalConfig, group, names, setting, episodes, houses, parts, shape, each_batch=None, rows=()
+) -> tuple[dict, dict, dict]:
     """One compiled program: every agent of ``group`` on every episode in one
     setting (the noisy one with visual odometry), episode by episode;
     ``parts``: (the simulator's config, text table, OVG spec, room
-    knowledge); ``each_batch`` sees the results so far. Returns (results, timing)."""
+    knowledge); ``each_batch`` sees the results so far. ``rows``: the
+    recorded (episode, agent) pairs, whose every step the program also keeps
+    (``nav_trace``, from the first batch; ``_recorded_rows``). Returns
+    (results, timing, the recorded rows' ``recording_of``, in ``rows``' order)."""
     cfg, table, spec, rooms = parts
     noise = 1.0 if setting == "noisy" else 0.0
     estimator, vo_stats = None, None
     if setting == "noisy":
         estimator, vo_stats = make_odometry(c.odometry, cfg.camera)
     make_policy, make_inputs = make_agents(group, cfg, table, spec, c.models, c.detector_spec, rooms)
+    from ovgjax.viz.episode import nav_trace_of, recording_of
+
     jobs = [e for e in episodes for _ in group]
+    slots = [i * len(group) + g for i, g in rows]
+    kept: dict = {}
+
+    def keep(out):
+        if slots and not kept:  # the first batch holds every recorded row (record_fits)
+            kept.update(recording_of(out, slots))
+        return keep_ovg_agent(out)
+
     bar = Progress(len(jobs), ", ".join(names))
     t0 = time.perf_counter()
     batch = min(c.batch, len(jobs))  # no padding beyond one batch
@@ -304,7 +327,8 @@ def run_program(
         noise=noise,
         seed=c.seed,
         pose_estimator=estimator,
-        keep=None if group == ["frontier"] else keep_ovg_agent,
+        keep=None if group == ["frontier"] else keep,
+        trace=None if not rows else nav_trace_of(slots),
         progress=lambda d, t: bar.update(d),
         shape=shape,
         each_batch=each_batch,
@@ -341,41 +365,13 @@ def run_program(
             f"  decision slots {c.decide_share:g} of the batch: {timing['episodes_that_waited']} of "
             f"{len(jobs)} episodes waited, {waits:.0f} steps in all ({waits / max(steps + waits, 1):.2%} of the steps)"
         )
-    return res, timing
+    return res, timing, kept
 
 
-def record(
-    episodes,
-    houses,
-    cfg,
-    make_policy,
-    make_inputs,
-    max_steps: int,
-    noise: float,
-    seed: int,
-    setting: str,
-    folder: Path,
-    name: str,
-    odometry: str = "depth",
-) -> list[Path]:
-    """The recorded configuration of the rollout: the same episodes (and
-    seed) again, alone in their batch, keeping every step's images and
-    decisions (an agent's random draws may differ from its scored run's)."""
-    from ovgjax.viz.episode import keep_recording, nav_trace, record_episodes
-
-    estimator = make_odometry(odometry, cfg.camera)[0] if setting == "noisy" else None
-    res = run_episodes(
-        episodes,
-        houses,
-        cfg,
-        make_policy,
-        make_inputs,
-        max_steps,
-        len(episodes),
-        noise=noise,
-        seed=seed,
-        pose_estimator=estimator,
-        keep=keep_recording,
-        trace=nav_trace,
-    )
-    return record_episodes(folder, episodes, houses, res, name)
+def _recorded_rows(c: EvalConfig, group: list[str], recorded: list[str], n: int) -> list[tuple[int, int]]:
+    """(episode, agent index in ``group``) of each recorded environment, in
+    the order of their rows in the first batch (row = episode x agents +
+    agent, ``make_agents``); none for the frontier explorer."""
+    if not c.record or group == ["frontier"]:
+        return []
+    return [(i, g) for i in range(min(c.record, n)) for g, a in enumerate(group) if a in recorded]

@@ -103,7 +103,9 @@ def make_rollout(
     """A jitted ``run(scenes, starts, params, policy_inputs, key) -> RolloutOutput``.
 
     ``trace(obs, policy_state)`` (batched, optional) picks what to keep of
-    every step, for recordings; it sees no panorama when gated.
+    every step, for recordings; gated, its ``obs.panorama`` holds the
+    panorama rendered for an environment's decision at that step, zeros
+    where none was.
     ``decide_share``: run the policy gated with decision slots for this share
     of the batch, in (0, 1] (module doc; None, or a policy that does not
     split its step: ungated).
@@ -269,9 +271,13 @@ class _Stages:
         # decided (``Policy``): they are not selected again.
         passed = frozenset(id(d) for k, d in leaves if id(k) in own)
         new_p, action = jax.vmap(self.policy.finish)(pre, obs, keys.act, info, decision)
-        return self._finish(a, done, obs, new_e, new_p, action, waiting, passed)
+        shown = None
+        if self.trace is not None:  # the served rows' panoramas, zeros elsewhere
+            full = lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype).at[idx].set(v, mode="drop")  # noqa: E731
+            shown = obs._replace(panorama=jax.tree_util.tree_map(full, pano))
+        return self._finish(a, done, obs, new_e, new_p, action, waiting, passed, shown)
 
-    def _finish(self, a: _AgentSide, done, obs, new_e, new_p, action, waiting, passed):
+    def _finish(self, a: _AgentSide, done, obs, new_e, new_p, action, waiting, passed, traced_obs=None):
         """(the agent side one step on, the action, waiting, what the step
         shows: the action, the pose the agent was given, the trace). Stopped
         and waiting environments keep their states."""
@@ -281,7 +287,7 @@ class _Stages:
         pstate = _select(frozen, a.pstate, new_p, passed)
         a = _AgentSide(pstate, estate, jnp.where(waiting, a.last, action), a.waits + waiting.astype(jnp.int32))
         shown = jnp.where(waiting, ACTIONS.stop, action)
-        traced = None if self.trace is None else self.trace(obs, pstate)
+        traced = None if self.trace is None else self.trace(obs if traced_obs is None else traced_obs, pstate)
         return a, action, waiting, (shown, obs.pose, traced)
 
     def estimate_end(self, a: _AgentSide, done, state: SimState, obs):

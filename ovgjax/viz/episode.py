@@ -2,8 +2,10 @@
 
 Recording is a configuration of the evaluation rollout: it keeps, per step,
 the front RGB-D, the panorama and the agent's decision state
-(:func:`nav_trace`), and the final OVG, whose per-node and per-edge times
-give the graph at every earlier step. The recording shows the house (its
+(:func:`nav_trace`; :func:`nav_trace_of` for a few rows of a scored batch),
+and the final OVG, whose per-node and per-edge times give the graph at
+every earlier step. In a gated rollout the panorama is rendered only for a
+decision, so the recording shows the one of the agent's last decision. The recording shows the house (its
 boxes in 3-D and the top-down map), the true and estimated trajectories,
 the OVG over time with the paper's node colours (visited green, candidate
 blue, current red, subgoal yellow) and predicted values, and the camera
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -48,6 +51,37 @@ def keep_recording(out) -> dict:
     kept.update({f"trace_{k}": swap(v) for k, v in out.trace.items()})
     kept.update({f"ovg_{k}": np.asarray(v) for k, v in out.policy_state.ovg._asdict().items()})
     return kept
+
+
+def nav_trace_of(rows):
+    """:func:`nav_trace` of the batch rows ``rows`` alone (the recorded
+    environments of a scored batch): leaves [k, ...] a step."""
+    idx = np.asarray(rows)
+    return lambda obs, pstate: jax.tree_util.tree_map(lambda x: x[idx], nav_trace(obs, pstate))
+
+
+def recording_of(out, rows) -> dict:
+    """:func:`keep_recording` of the batch rows ``rows`` of a rollout traced
+    with ``nav_trace_of(rows)``, with their ``stop_step``: what
+    :func:`record_episodes` reads, one entry a row."""
+    idx = np.asarray(rows)
+    swap = lambda x: np.swapaxes(np.asarray(x), 0, 1)  # noqa: E731
+    kept = {k: swap(getattr(out, k))[idx] for k in ("poses", "est_poses", "actions")}
+    kept["stop_step"] = np.asarray(out.stop_step)[idx]
+    kept.update({f"trace_{k}": swap(v) for k, v in out.trace.items()})
+    kept.update({f"ovg_{k}": np.asarray(v)[idx] for k, v in out.policy_state.ovg._asdict().items()})
+    return kept
+
+
+def _held(frames: np.ndarray) -> np.ndarray:
+    """``frames`` [T, ...] with each blank frame (all zeros: no panorama was
+    rendered that step, gated) replaced by the last one before it."""
+    out = np.array(frames)
+    blank = ~out.reshape(len(out), -1).any(axis=1)
+    for t in np.flatnonzero(blank):
+        if t:
+            out[t] = out[t - 1]
+    return out
 
 
 def _ovg_of(res: dict, i: int) -> graph.OVG:
@@ -95,6 +129,7 @@ def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str
     node_t, visit_t, edge_t = np.asarray(ovg.node_time), np.asarray(ovg.visit_time), np.asarray(ovg.edge_time)
     edges = np.asarray(ovg.edges)
     rgb_of = {k: v[::-1] for k, v in COLOURS_BGR.items()}
+    panoramas = _held(res["trace_pano"][i])
     rec.log(
         "episode",
         rr.TextDocument(f"goal {GOAL_CATEGORIES[episode.goal_category]}, geodesic {episode.geodesic_distance_m:.2f} m"),
@@ -130,7 +165,7 @@ def record_episode(path: str | Path, prep, episode, res: dict, i: int, name: str
         rec.log("ovg/edges", rr.LineStrips3D(strips, colors=[(90, 90, 90)]))
         rec.log("camera/rgb", rr.Image(res["trace_rgb"][i][t]))
         rec.log("camera/depth", rr.DepthImage(res["trace_depth"][i][t], meter=1.0))
-        rec.log("camera/panorama", rr.Image(np.concatenate(list(res["trace_pano"][i][t]), axis=1)))
+        rec.log("camera/panorama", rr.Image(np.concatenate(list(panoramas[t]), axis=1)))
     rec.flush()
     return record.save(rec, path)
 
@@ -151,4 +186,12 @@ def record_episodes(folder: str | Path, episodes, houses, res: dict, name: str) 
     return written
 
 
-__all__ = ["draw_episode", "keep_recording", "nav_trace", "record_episode", "record_episodes"]
+__all__ = [
+    "draw_episode",
+    "keep_recording",
+    "nav_trace",
+    "nav_trace_of",
+    "record_episode",
+    "record_episodes",
+    "recording_of",
+]
