@@ -843,8 +843,6 @@ def test_the_readme_pipeline_trains_a_model_and_reports_online_nrs(readme_pipeli
         assert 0 < targets["agent"]["decisions"] <= online["agent"]["decisions"]
     report = (root / "eval" / "report.md").read_text()
     assert "Online: ranking at the agent's own decisions" in report and "Online, per target" in report
-    # record=1: each agent's scored episode drawn and recorded from the scored run (no run of its own).
-    episode = doc["episodes"][0]
+    # record=1: OVG-Nav's scored episode drawn and recorded from the scored run (no run of its own).
     written = sorted(p.name for p in (root / "eval" / "recordings").iterdir())
-    assert written == sorted(f"{a}-clean_{episode}.{x}" for a in ("ovgnav", "committed-random", "farthest")
-                             for x in ("png", "rrd"))  # fmt: skip
+    assert written == [f"ovgnav-clean_{doc['episodes'][0]}.{x}" for x in ("png", "rrd")]
