@@ -110,6 +110,8 @@ BAD_NUMBERS = [
     (["eval", "--settings", ","], "--settings takes clean and/or noisy, got ','"),
     (["eval", "--agents", "random", "--record-agents", "bogus"], "--record-agents 'bogus': record only agents of"),
     (["eval", "--agents", "random,oracle", "--batch", "4", "--record", "3"], "--record 3: recordings are kept from"),
+    (["bench", "loop", "--against-tree", "nowhere"], "--against-tree nowhere: no tree of ovgjax there"),
+    (["bench", "loop", "--against", "HEAD", "--against-tree", "."], "--against and --against-tree: give one reference"),
     (["train", "--lr", "-1e-3"], "--lr: must be a finite number > 0, got -0.001"),
     (["sweep", "--lr", "-1e-3"], "--lr and --beta take comma-separated numbers"),
     (["train", "--seed", "18446744073709551617"], "--seed: must be at most 4294967295 (seeds are 32-bit)"),

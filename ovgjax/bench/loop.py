@@ -23,7 +23,10 @@ are equal bit for bit.
 ``XLA_FLAGS=FLAGS`` as the reference instead of another commit's (XLA's
 default MLIR fusion emitters, which the commands use, against the classic ones
 that the test suite sets: ``--against-xla-flags=--xla_cpu_use_fusion_emitters=false``).
-``--rounds N``
+``--against-tree DIR`` takes the reference from a folder that holds another
+tree of ovgjax, for a machine without the history (a device's copy of the
+working tree has no ``.git``): ``git archive REV | tar -x -C DIR`` here,
+then send DIR along. ``--rounds N``
 runs each process N times in turn and reports the medians, since one compile
 on a shared machine is noisy.
 
@@ -193,9 +196,12 @@ def _equal(a: Path, b: Path) -> list[str]:
 
 
 def _revision(rev: str) -> str:
-    proc = subprocess.run(
-        ["git", "rev-parse", "--verify", f"{rev}^{{commit}}"], cwd=ROOT, capture_output=True, text=True
-    )
+    try:
+        proc = subprocess.run(
+            ["git", "rev-parse", "--verify", f"{rev}^{{commit}}"], cwd=ROOT, capture_output=True, text=True
+        )
+    except OSError:  # no git on this machine
+        return ""
     return proc.stdout.strip() if proc.returncode == 0 else ""
 
 
@@ -303,6 +309,12 @@ def _parser():
         metavar="FLAGS",
         help="run this tree's loop again with XLA_FLAGS=FLAGS as the reference (instead of --against)",
     )
+    parser.add_argument(
+        "--against-tree",
+        default=None,
+        metavar="DIR",
+        help="a folder holding another tree of ovgjax (git archive REV) whose loop runs beside this tree's",
+    )
     parser.add_argument("--rounds", type=positive_int, default=1, help="processes of each loop, run in turn (medians)")
     return parser
 
@@ -313,8 +325,15 @@ def _checked_args(parser, argv):
     from ovgjax.scene import PRESETS
 
     args = parser.parse_args(argv)
-    if args.against is not None and args.against_xla_flags is not None:
-        parser.error("--against and --against-xla-flags: give one reference")
+    given = [f for f, v in (("--against", args.against), ("--against-xla-flags", args.against_xla_flags),
+                            ("--against-tree", args.against_tree)) if v is not None]  # fmt: skip
+    if len(given) > 1:
+        parser.error(f"{' and '.join(given)}: give one reference")
+    if args.against_tree is not None and not (Path(args.against_tree) / "ovgjax" / "__init__.py").is_file():
+        parser.error(
+            f"--against-tree {args.against_tree}: no tree of ovgjax there "
+            f"(no {Path(args.against_tree) / 'ovgjax' / '__init__.py'})"
+        )
     if not 0.0 < args.decide_share <= 1.0:
         parser.error(f"--decide-share: must be in (0, 1], got {args.decide_share:g}")
     fail_unwritable(parser, "--out", args.out, folder=False)
@@ -329,9 +348,13 @@ def _checked_args(parser, argv):
 
 
 def _this_tree() -> str:
-    """This tree's short commit, marked where tracked files have changes."""
-    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True)
+    """This tree's short commit, marked where tracked files have changes
+    ("this tree" where there is no history, or no git)."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True)
+    except OSError:
+        return "this tree"
     return (head.stdout.strip() or "this tree") + ("+changes" if dirty.stdout.strip() else "")
 
 
@@ -348,6 +371,9 @@ def _run_loops(args, against: str | None, this: str, spec: dict, eps, houses):
         if against is not None:
             ref_label, tree = against[:7], folder / "against"
             subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), against], cwd=ROOT, check=True)
+        elif args.against_tree is not None:
+            tree = Path(args.against_tree).resolve()
+            ref_label = f"tree {tree.name}"
         elif args.against_xla_flags is not None:
             ref_label, tree, flags = f"{this}, XLA_FLAGS={args.against_xla_flags}", ROOT, args.against_xla_flags
         runs = {label: [] for label in (this, ref_label) if label is not None}
@@ -405,6 +431,7 @@ def main(argv: list[str] | None = None) -> dict:
         "results": rows,
         "against": against,
         "against_xla_flags": args.against_xla_flags,
+        "against_tree": None if args.against_tree is None else str(Path(args.against_tree).resolve()),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "rounds": args.rounds,
         "equal": equal,
