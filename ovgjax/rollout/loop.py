@@ -271,11 +271,11 @@ class _Stages:
         # decided (``Policy``): they are not selected again.
         passed = frozenset(id(d) for k, d in leaves if id(k) in own)
         new_p, action = jax.vmap(self.policy.finish)(pre, obs, keys.act, info, decision)
-        shown = None
+        traced_obs = None
         if self.trace is not None:  # the served rows' panoramas, zeros elsewhere
             full = lambda v: jnp.zeros((b, *v.shape[1:]), v.dtype).at[idx].set(v, mode="drop")  # noqa: E731
-            shown = obs._replace(panorama=jax.tree_util.tree_map(full, pano))
-        return self._finish(a, done, obs, new_e, new_p, action, waiting, passed, shown)
+            traced_obs = obs._replace(panorama=jax.tree_util.tree_map(full, pano))
+        return self._finish(a, done, obs, new_e, new_p, action, waiting, passed, traced_obs)
 
     def _finish(self, a: _AgentSide, done, obs, new_e, new_p, action, waiting, passed, traced_obs=None):
         """(the agent side one step on, the action, waiting, what the step

@@ -5,8 +5,9 @@ the front RGB-D, the panorama and the agent's decision state
 (:func:`nav_trace`; :func:`nav_trace_of` for a few rows of a scored batch),
 and the final OVG, whose per-node and per-edge times give the graph at
 every earlier step. In a gated rollout the panorama is rendered only for a
-decision, so the recording shows the one of the agent's last decision. The recording shows the house (its
-boxes in 3-D and the top-down map), the true and estimated trajectories,
+decision, so the recording shows the one of the agent's last decision.
+The recording shows the house (its boxes in 3-D and the top-down map), the
+true and estimated trajectories,
 the OVG over time with the paper's node colours (visited green, candidate
 blue, current red, subgoal yellow) and predicted values, and the camera
 images. The picture is :func:`ovgjax.viz.ovg.draw_ovg` with the
@@ -44,13 +45,9 @@ def nav_trace(obs, pstate) -> dict:
 
 
 def keep_recording(out) -> dict:
-    """``keep`` for :func:`ovgjax.eval.run.run_episodes`: trajectories, the
-    per-step trace and the final OVG, episode-major."""
-    swap = lambda x: np.swapaxes(np.asarray(x), 0, 1)  # noqa: E731
-    kept = {"poses": swap(out.poses), "est_poses": swap(out.est_poses), "actions": swap(out.actions)}
-    kept.update({f"trace_{k}": swap(v) for k, v in out.trace.items()})
-    kept.update({f"ovg_{k}": np.asarray(v) for k, v in out.policy_state.ovg._asdict().items()})
-    return kept
+    """``keep`` for :func:`ovgjax.eval.run.run_episodes` with :func:`nav_trace`:
+    every row's :func:`recording_of`, episode-major."""
+    return recording_of(out)
 
 
 def nav_trace_of(rows):
@@ -60,15 +57,16 @@ def nav_trace_of(rows):
     return lambda obs, pstate: jax.tree_util.tree_map(lambda x: x[idx], nav_trace(obs, pstate))
 
 
-def recording_of(out, rows) -> dict:
-    """:func:`keep_recording` of the batch rows ``rows`` of a rollout traced
-    with ``nav_trace_of(rows)``, with their ``stop_step``: what
-    :func:`record_episodes` reads, one entry a row."""
-    idx = np.asarray(rows)
+def recording_of(out, rows=None) -> dict:
+    """What :func:`record_episodes` reads, one entry a row: trajectories,
+    ``stop_step``, the per-step trace and the final OVG of the batch rows
+    ``rows`` (None: every row) of a rollout traced with ``nav_trace_of(rows)``
+    (every row: with :func:`nav_trace`)."""
+    idx = slice(None) if rows is None else np.asarray(rows)
     swap = lambda x: np.swapaxes(np.asarray(x), 0, 1)  # noqa: E731
     kept = {k: swap(getattr(out, k))[idx] for k in ("poses", "est_poses", "actions")}
     kept["stop_step"] = np.asarray(out.stop_step)[idx]
-    kept.update({f"trace_{k}": swap(v) for k, v in out.trace.items()})
+    kept.update({f"trace_{k}": swap(v) for k, v in out.trace.items()})  # already the traced rows alone
     kept.update({f"ovg_{k}": np.asarray(v)[idx] for k, v in out.policy_state.ovg._asdict().items()})
     return kept
 
