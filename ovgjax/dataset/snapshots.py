@@ -238,13 +238,29 @@ def feature_rows(store: TrajectoryStore, tr: jax.Array, t: jax.Array) -> jax.Arr
     return earlier.reshape(b, n, p)
 
 
-def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) -> Snapshots:
+def goal_cosines(store: TrajectoryStore, goals: GoalTables) -> jax.Array:
+    """float32[F, G]: the cosine of each feature table row with each goal's
+    prior embedding, psi's values (``commonsense_score``,
+    ``ovgjax.perception.features``); F * G * D products, so compute it once
+    for the many batches drawn from one store."""
+    unit = store.table / jnp.maximum(jnp.linalg.norm(store.table, axis=-1, keepdims=True), 1e-9)
+    return unit @ goals.prior_emb.T
+
+
+def snapshot_batch(
+    store: TrajectoryStore, idx: jax.Array, goals: GoalTables, cosines: jax.Array | None = None
+) -> Snapshots:
     """The snapshots ``store.snapshots[idx]`` (int32[B]) as OVGNet's input.
 
     psi is the aggregated commonsense score of each placeholder (0 where
     unobserved); mu is (x, y, visited, distance from the start, distance
     from the agent's node, goal embedding), as
     ``ovgjax.nav.values.graph_batch`` builds them from a live OVG.
+    ``cosines``: :func:`goal_cosines` of ``store`` (computed here if None).
+    psi is read from it, a row a placeholder: computed from the gathered
+    features instead (normalised, then dotted), this function took three
+    times as long on a CPU and a training step 1.2 to 1.3 times
+    (``docs/benchmarks.md``, "OVGNet training").
     """
     tr, t, current = store.snapshots[idx, 0], store.snapshots[idx, 1], store.snapshots[idx, 2]
     tt = t[:, None]
@@ -256,10 +272,11 @@ def snapshot_batch(store: TrajectoryStore, idx: jax.Array, goals: GoalTables) ->
     edges = jnp.where((et >= 0) & (et <= t[:, None, None]), store.edges[tr], 0.0)
     fi = feature_rows(store, tr, t)
     observed = (fi >= 0) & valid[..., None]
-    feat = jnp.where(observed[..., None], store.table[jnp.maximum(fi, 0)], 0.0)  # [B, N, P, D]
+    rows = jnp.maximum(fi, 0)
+    feat = jnp.where(observed[..., None], store.table[rows], 0.0)  # [B, N, P, D]
     goal = store.goal[tr]
-    unit = feat / jnp.maximum(jnp.linalg.norm(feat, axis=-1, keepdims=True), 1e-9)
-    psi = jnp.where(observed, jnp.einsum("bnpd,bd->bnp", unit, goals.prior_emb[goal]), 0.0)
+    cosines = goal_cosines(store, goals) if cosines is None else cosines
+    psi = jnp.where(observed, cosines[rows, goal[:, None, None]], 0.0)
     b, n = valid.shape
     pos = jnp.where(valid[..., None], store.pos[tr], 0.0)
     mu = jnp.concatenate(
@@ -321,6 +338,7 @@ __all__ = [
     "feature_rows",
     "fitted",
     "from_ovgs",
+    "goal_cosines",
     "naive_snapshot_bytes",
     "nbytes",
     "snapshot_batch",

@@ -22,7 +22,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ovgjax.benchmark import abstract_nbytes
 from ovgjax.config import LOSS, TRAINING
-from ovgjax.dataset.snapshots import TrajectoryStore, candidates, fitted, snapshot_batch
+from ovgjax.dataset.snapshots import TrajectoryStore, candidates, fitted, goal_cosines, snapshot_batch
 from ovgjax.model.ovgnet import REFERENCE_MODEL, OVGNetConfig, apply, init, loss, rank_loss
 from ovgjax.perception.features import MU_GEOMETRY, GoalTables
 
@@ -152,13 +152,13 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
         rank = rank_loss(v_hat, snap.labels, candidates(snap.graphs) & mask, cfg.rank_temperature)
         return parts.total + hyper.gamma * rank, (parts, rank)
 
-    def one(state: TrainState, hyper: Hyper, store: TrajectoryStore):
+    def one(state: TrainState, hyper: Hyper, store: TrajectoryStore, cosines: jax.Array):
         key, k_batch = jax.random.split(state.key)
         k_drop = None
         if cfg.model.dropout > 0:  # static; without dropout the key sequence is the same as ever
             key, k_drop = jax.random.split(key)
         idx = jax.random.randint(k_batch, (cfg.batch_size,), 0, store.snapshots.shape[0])
-        snap = shard_batch(snapshot_batch(store, idx, goals), mesh)
+        snap = shard_batch(snapshot_batch(store, idx, goals, cosines), mesh)
         (total, (parts, rank)), grads = jax.value_and_grad(objective, has_aux=True)(state.params, snap, hyper, k_drop)
         opt = optimizer(cfg, hyper)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
@@ -177,14 +177,16 @@ def make_train_chunk(cfg: TrainConfig, goals: GoalTables, num_steps: int, mesh: 
         raise ValueError(f"batch_size={cfg.batch_size} does not split over {mesh.size} devices")
 
     def chunk(state: TrainState, hyper: Hyper, store: TrajectoryStore):
-        return jax.lax.scan(lambda s, _: one(s, hyper, store), state, None, length=num_steps)
+        cosines = goal_cosines(store, goals)  # once a chunk, for all its steps
+        return jax.lax.scan(lambda s, _: one(s, hyper, store, cosines), state, None, length=num_steps)
 
     return chunk
 
 
-def predict(params: dict, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, idx: jax.Array):
-    """(v_hat float32[B, N], Snapshots) of the snapshots ``idx``."""
-    snap = snapshot_batch(store, idx, goals)
+def predict(params: dict, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, idx: jax.Array, cosines=None):
+    """(v_hat float32[B, N], Snapshots) of the snapshots ``idx`` (``cosines``:
+    ``ovgjax.dataset.snapshots.goal_cosines`` of ``store``, or None)."""
+    snap = snapshot_batch(store, idx, goals, cosines)
     return apply(params, snap.graphs, cfg.model), snap
 
 

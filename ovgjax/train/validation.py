@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ovgjax.dataset.collect import POLICIES
-from ovgjax.dataset.snapshots import TrajectoryStore, fitted, snapshot_batch
+from ovgjax.dataset.snapshots import TrajectoryStore, fitted, goal_cosines, snapshot_batch
 from ovgjax.ovg.ranking import RULES
 from ovgjax.perception.features import GoalTables
 from ovgjax.train.metrics import ovgnet_metrics, random_nrs, rule_metrics, summarise
@@ -50,12 +50,15 @@ def mean_value(
     return total[0] / max(total[1], 1.0)
 
 
+_goal_cosines = jax.jit(goal_cosines)
+
+
 @partial(jax.jit, static_argnums=1)
-def _evaluate_batch(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, idx: jax.Array, key):
+def _evaluate_batch(params, cfg: TrainConfig, store: TrajectoryStore, goals: GoalTables, cosines, idx: jax.Array, key):
     """Everything :func:`evaluate` reads from the snapshots ``idx``, per
     snapshot: the loss's seven sums float32[B, 7], OVGNet's metrics, a
     random pick's expected NRS, each rule's metrics and the source."""
-    v_hat, snap = predict(params, cfg, store, goals, idx)
+    v_hat, snap = predict(params, cfg, store, goals, idx, cosines)
     b, v, mask = snap.graphs, snap.labels, loss_mask(cfg, snap)
     real = (b.edges > 0) & mask[..., :, None] & mask[..., None, :]
     dv = v[..., :, None] - v[..., None, :]
@@ -102,9 +105,11 @@ def evaluate(
     scoring = TrainConfig(model=cfg.model, keep_unlabelled=cfg.keep_unlabelled)
     parts, sums = [], np.zeros(7)  # err2, nodes, v, v2, adj err2, edges, dv2
     rand, rules, sources = [], {r: [] for r in RULES}, []
+    cosines = _goal_cosines(store, goals)  # once for every batch
     for s in range(0, n, size):
         k = min(size, n - s)
-        out = _evaluate_batch(params, scoring, store, goals, _padded(np.arange(s, s + k), size), jax.random.key(s))
+        idx = _padded(np.arange(s, s + k), size)
+        out = _evaluate_batch(params, scoring, store, goals, cosines, idx, jax.random.key(s))
         got = jax.device_get(jax.tree_util.tree_map(lambda x: x[:k], out))  # one transfer a batch
         batch_sums, metrics, batch_rand, batch_rules, source = got
         sums += np.asarray(batch_sums, np.float64).sum(0)
