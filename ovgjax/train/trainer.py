@@ -226,17 +226,19 @@ def train_memory(model: OVGNetConfig, batch: int, nodes: int, members: int = 1, 
     it trains and validates on.
 
     A step's peak is whichever phase holds more per node (float32): building
-    the batch, about 3.3 copies of the gathered placeholders (P x D), or the
-    backward pass through the GCN, about 0.8 of those plus 3 x width and
-    2 x (side input + head width) per layer; the slot encoder adds 2 x P x
-    slot_width to both. The coefficients were fitted to XLA's
-    ``memory_analysis()`` of the compiled chunk (1–3.5% above it at 128 nodes,
-    2 to 10 layers of width 64 to 512, with and without slots; 13% below it
-    at 32 nodes, 64-d text and 6 x 256); ``tests/test_train.py`` holds the
-    estimate against the compiled program's figure."""
+    the batch, about 1.6 copies of the gathered placeholders (P x D; 3.3
+    while psi was computed from them, ``snapshot_batch``), or the backward
+    pass through the GCN, about 0.8 of those plus 3 x width and 2 x (side
+    input + head width) per layer; the slot encoder adds 2 x P x slot_width
+    to both. The coefficients were fitted to XLA's ``memory_analysis()`` of
+    the compiled chunk (the gather's at 32 to 128 nodes and 2 layers of 64,
+    where XLA's figure was 1.39 to 1.64 copies; the backward pass's at 128
+    nodes, 4 to 10 layers of width 128 to 512, with and without slots, 5% off
+    it or less); ``tests/test_train.py`` holds the estimate against the
+    compiled program's figure."""
     p, d = model.placeholders, model.visual_dim // model.placeholders
     slots = 2 * p * model.slot_width
-    gather = 3.3 * p * d + slots
+    gather = 1.6 * p * d + slots
     per_layer = 3 * model.width + 2 * (model.side_dim + model.head_width * model.head_depth)
     backward = 0.8 * p * d + model.num_layers * per_layer + slots + 2 * model.out_hidden * (model.out_depth - 1)
     step = members * int(4 * nodes * batch * max(gather, backward))
