@@ -258,7 +258,7 @@ def snapshot_batch(
     ``ovgjax.nav.values.graph_batch`` builds them from a live OVG.
     ``cosines``: :func:`goal_cosines` of ``store`` (computed here if None).
     psi is read from it, a row a placeholder: computed from the gathered
-    features instead (normalised, then dotted), this function took three
+    features instead (normalised, then dotted), this function took 2.3 to 3
     times as long on a CPU and a training step 1.2 to 1.3 times
     (``docs/benchmarks.md``, "OVGNet training").
     """
