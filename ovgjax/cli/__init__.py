@@ -90,8 +90,7 @@ def _demo(argv: list[str]) -> None:
     train(["--data", str(out / "ovgs" / "tiny"), "--out", str(out / "train" / "tiny"), *brief, "--fresh"])
     print("== OVG-Nav and the random-subgoal baseline on the unseen validation houses", flush=True)
     agents = ["--agents", "ovgnav,random,room-oracle,prior-oracle", "--model", str(out / "train" / "tiny")]
-    # One batch for the four agents' 64 episodes: 109 s against 130 s as two batches of 32 (docs/benchmarks.md).
-    budget = "--batch 64 --max-nodes 64 --max-steps 300 --record 1 --record-agents ovgnav".split()
+    budget = "--batch 32 --max-nodes 64 --max-steps 300 --record 1 --record-agents ovgnav".split()
     evaluate_command([*tiny, *agents, *budget, "--out", str(out / "eval" / "tiny")])
 
 
